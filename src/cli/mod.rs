@@ -1,0 +1,81 @@
+//! The command line (clap). Each subcommand lives in its own module; errors
+//! that come from bad input exit with code 2 and name the bad value.
+
+mod model;
+mod precompute;
+mod trajectory;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "exemplar", version, about = "Teach a car's reward function by examples: the domain, the teaching, the study server")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Precompute the optimal trajectory of every (environment, hypothesis) pair, with a disk cache.
+    Precompute(precompute::PrecomputeArgs),
+    /// Show one optimal trajectory: controls, states, features, reward, strategy.
+    Trajectory(trajectory::TrajectoryArgs),
+    /// Print every model constant, Θ, θ*, the features and their normalisation.
+    Model(model::ModelArgs),
+}
+
+/// Options shared by every command that needs the precomputed domain.
+#[derive(Args, Debug, Clone)]
+pub struct DomainArgs {
+    /// Directory of the precompute cache.
+    #[arg(long, env = "EXEMPLAR_CACHE_DIR", default_value = "./data/cache")]
+    pub cache_dir: PathBuf,
+    /// Compute only every K-th environment (a reduced grid for quick runs; 1 = all).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub every: u32,
+    /// Recompute even if a valid cache exists (the cache is then rewritten).
+    #[arg(long)]
+    pub no_cache: bool,
+}
+
+/// An error caused by the user's input: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+pub fn main() -> ExitCode {
+    init_tracing();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Precompute(a) => precompute::run(a),
+        Command::Trajectory(a) => trajectory::run(a),
+        Command::Model(a) => model::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if let Some(u) = e.downcast_ref::<UsageError>() {
+                eprintln!("error: {u}");
+                ExitCode::from(2)
+            } else {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let json = std::env::var("EXEMPLAR_LOG_JSON").is_ok_and(|v| v == "1");
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    if json {
+        builder.json().init();
+    } else {
+        builder.init();
+    }
+}

@@ -1,0 +1,176 @@
+//! `exemplar precompute`: run (or load) the precompute and report on it.
+
+use std::collections::BTreeMap;
+
+use clap::Args;
+use serde::Serialize;
+
+use super::DomainArgs;
+use crate::driving::cache::{self, LoadReport};
+use crate::driving::env::Environment;
+use crate::driving::gap::{self, GapReport};
+use crate::driving::library::{Domain, PrecomputeSettings, PrecomputeStats};
+
+#[derive(Args, Debug)]
+pub struct PrecomputeArgs {
+    #[command(flatten)]
+    pub domain: DomainArgs,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also measure the optimality gap on N random (environment, θ) pairs
+    /// against a 32-start reference optimization.
+    #[arg(long, value_name = "N")]
+    pub check_gap: Option<usize>,
+    /// Seed of the random pairs of --check-gap.
+    #[arg(long, default_value_t = 1)]
+    pub gap_seed: u64,
+}
+
+/// The settings a CLI invocation asks for.
+pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
+    let mut s = PrecomputeSettings::default();
+    if args.every > 1 {
+        s.environments = Some(
+            (0..crate::driving::env::N_ENVIRONMENTS)
+                .step_by(args.every as usize)
+                .collect(),
+        );
+    }
+    s
+}
+
+/// Loads or computes the domain the arguments describe.
+pub fn load_domain(args: &DomainArgs) -> (Domain, LoadReport) {
+    let settings = settings_for(args);
+    cache::load_or_compute(&args.cache_dir, &settings, !args.no_cache)
+}
+
+#[derive(Serialize)]
+struct Report {
+    environments: usize,
+    hypotheses: usize,
+    theta_star_index: usize,
+    load: LoadReport,
+    precompute: PrecomputeStats,
+    library_candidates: usize,
+    library_candidates_per_interacting_environment: f64,
+    environments_per_class: BTreeMap<&'static str, usize>,
+    environments_per_theta_star_strategy: BTreeMap<&'static str, usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gap: Option<GapReport>,
+}
+
+pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
+    let (domain, load) = load_domain(&args.domain);
+    let mut per_class = BTreeMap::new();
+    let mut per_strategy = BTreeMap::new();
+    let star = domain.hypotheses.star;
+    for (i, lib) in domain.libraries.iter().enumerate() {
+        *per_class.entry(lib.class.name()).or_insert(0) += 1;
+        let o = domain.optimum(i, star);
+        *per_strategy.entry(o.strategy.name()).or_insert(0) += 1;
+    }
+    let candidates: usize = domain.libraries.iter().map(|l| l.candidates.len()).sum();
+    let interacting = domain.stats.interacting_environments.max(1);
+    let gap = args
+        .check_gap
+        .map(|n| gap::check_gap(&domain, n, args.gap_seed));
+    let report = Report {
+        environments: domain.env_ids.len(),
+        hypotheses: domain.hypotheses.len(),
+        theta_star_index: star,
+        load,
+        precompute: domain.stats.clone(),
+        library_candidates: candidates + 2 * domain.hypotheses.len(),
+        library_candidates_per_interacting_environment: domain.stats.specific_candidates as f64
+            / interacting as f64,
+        environments_per_class: per_class,
+        environments_per_theta_star_strategy: per_strategy,
+        gap,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+fn print_report(r: &Report) {
+    println!(
+        "{} environments x {} hypotheses (theta* = #{})",
+        r.environments, r.hypotheses, r.theta_star_index
+    );
+    if r.load.cache_used {
+        println!("loaded from cache {} in {:.2} s", r.load.cache_file.display(), r.load.seconds);
+    } else {
+        println!(
+            "computed in {:.1} s ({}); cache written to {}",
+            r.load.seconds,
+            r.load.cache_problem.as_deref().unwrap_or(""),
+            r.load.cache_file.display()
+        );
+    }
+    let s = &r.precompute;
+    println!(
+        "  goal-only library: {} solves, {:.1} s; {} normalisation rounds",
+        s.goal_only_solves, s.seconds_goal_only, s.normalization_rounds
+    );
+    println!(
+        "  interacting environments: {}; specific solves: {}; candidates: {} ({:.1} per environment, {} infeasible discarded); {:.1} s",
+        s.interacting_environments,
+        s.specific_solves,
+        s.specific_candidates,
+        r.library_candidates_per_interacting_environment,
+        s.discarded_infeasible,
+        s.seconds_specific
+    );
+    println!("  selection of every optimum: {:.1} s", s.seconds_selection);
+    println!("environments per class:");
+    for (k, v) in &r.environments_per_class {
+        println!("  {k:<12} {v:>6}");
+    }
+    println!("environments per strategy of theta*'s optimum:");
+    for (k, v) in &r.environments_per_theta_star_strategy {
+        println!("  {k:<18} {v:>6}");
+    }
+    if let Some(g) = &r.gap {
+        println!(
+            "optimality gap over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; library at least as good in {}",
+            g.pairs,
+            g.seed,
+            100.0 * g.median,
+            100.0 * g.p90,
+            100.0 * g.p99,
+            100.0 * g.max,
+            g.library_better_or_equal
+        );
+        println!(
+            "  goal-only optima: {} pairs, worst {:.4}%; the other car matters: {} pairs, p90 {:.4}%, worst {:.4}%",
+            g.goal_only_pairs,
+            100.0 * g.goal_only_max,
+            g.interacting_pairs,
+            100.0 * g.interacting_p90,
+            100.0 * g.interacting_max
+        );
+        for w in g.worst.iter().take(8) {
+            let e = Environment::from_id(w.env).expect("valid");
+            println!(
+                "  env {} ({:?}, gap {}, lane {:?}, v {} -> {} over {} s), hypothesis {}{}: library {:.5}, reference {:.5} ({:.3}%)",
+                w.env,
+                e.goal,
+                e.gap,
+                e.lane,
+                e.initial_speed,
+                e.final_speed,
+                e.accel_time,
+                w.hypothesis,
+                if w.goal_only { " (goal-only)" } else { "" },
+                w.library_reward,
+                w.reference_reward,
+                100.0 * w.relative_gap
+            );
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! `exemplar trajectory`: one optimal trajectory in full.
+
+use clap::Args;
+use serde::Serialize;
+
+use super::{DomainArgs, UsageError};
+use crate::driving::dynamics::{self, State};
+use crate::driving::env::Environment;
+use crate::driving::features::{self, Features, Problem};
+use crate::driving::hypotheses::parse_theta;
+use crate::driving::optimize::{self, SolverSettings};
+use crate::driving::params::{DT, FEATURE_NAMES};
+use crate::driving::strategy;
+
+#[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("which").required(true).args(["hypothesis", "theta"])))]
+pub struct TrajectoryArgs {
+    /// Environment id (0..21215).
+    #[arg(long)]
+    pub env: usize,
+    /// Index of a hypothesis in Θ.
+    #[arg(long)]
+    pub hypothesis: Option<usize>,
+    /// Any weight vector `a,b,c,d,e` (solved by multi-start if not in Θ).
+    #[arg(long, allow_hyphen_values = true)]
+    pub theta: Option<String>,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub domain: DomainArgs,
+}
+
+#[derive(Serialize)]
+struct Output {
+    environment: Environment,
+    class: &'static str,
+    hypothesis: Option<usize>,
+    theta: Features,
+    /// `[steering rate, acceleration]` per 0.5 s segment.
+    controls: Vec<[f64; 2]>,
+    dt: f64,
+    /// `[x, y, heading, speed, steering angle]` at every step.
+    states: Vec<State>,
+    other_car: Vec<[f64; 2]>,
+    raw_features: Features,
+    normalized_features: Features,
+    feature_names: [&'static str; 5],
+    reward: f64,
+    strategy: &'static str,
+    source: &'static str,
+}
+
+pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
+    let env = Environment::from_id(args.env).map_err(|e| UsageError(e.to_string()))?;
+    let theta_arg = match &args.theta {
+        Some(t) => Some(parse_theta(t).map_err(|e| UsageError(format!("bad --theta {t:?}: {e}")))?),
+        None => None,
+    };
+    let settings = super::precompute::settings_for(&args.domain);
+    if let Some(h) = args.hypothesis {
+        let n = crate::driving::hypotheses::Hypotheses::grid(settings.theta_half_width).len();
+        if h >= n {
+            return Err(UsageError(format!(
+                "hypothesis index {h} is out of range: Θ has {n} hypotheses (0..{})",
+                n - 1
+            ))
+            .into());
+        }
+    }
+    let (domain, _) = super::precompute::load_domain(&args.domain);
+    let Some(i) = domain.index_of(env.id) else {
+        return Err(UsageError(format!(
+            "environment {} is not in the reduced grid (--every {}); use an id that is a multiple of it",
+            env.id, args.domain.every
+        ))
+        .into());
+    };
+    let track = env.other_track();
+    let class = domain.libraries[i].class;
+    // A θ given by value that is a member of Θ uses the library.
+    let hypothesis = args.hypothesis.or_else(|| {
+        theta_arg.and_then(|t| domain.hypotheses.thetas.iter().position(|x| *x == t))
+    });
+    let (theta, controls, source) = match hypothesis {
+        Some(h) => {
+            let o = domain.optimum(i, h);
+            (domain.hypotheses.thetas[h], o.controls, "library")
+        }
+        None => {
+            let theta = theta_arg.expect("clap requires one of the two");
+            let p = Problem {
+                goal: env.goal,
+                weights: domain.normalization.raw_weights(env.goal, &theta),
+                other: Some(&track),
+            };
+            let best = optimize::standard_seeds()
+                .iter()
+                .map(|s| dynamics::round_controls(&optimize::solve(&p, s, &SolverSettings::default()).controls))
+                .min_by(|a, b| p.cost(a).total_cmp(&p.cost(b)))
+                .expect("seeds");
+            (theta, best, "multi-start optimization (θ not in Θ)")
+        }
+    };
+    let states = dynamics::rollout(&controls);
+    let raw = features::raw_features(env.goal, &states, &track);
+    let out = Output {
+        environment: env,
+        class: class.name(),
+        hypothesis,
+        theta,
+        controls: controls.chunks(2).map(|c| [c[0], c[1]]).collect(),
+        dt: DT,
+        states: states.to_vec(),
+        other_car: track.x.iter().zip(&track.y).map(|(x, y)| [*x, *y]).collect(),
+        raw_features: raw,
+        normalized_features: domain.normalization.normalize(env.goal, &raw),
+        feature_names: FEATURE_NAMES,
+        reward: domain.reward(env.goal, &theta, &raw),
+        strategy: strategy::strategy_of(class, env.goal, &states, &track).name(),
+        source,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "environment {} ({:?}; other car: gap {}, lane {:?}, speed {} -> {} over {} s), class {}",
+            env.id, env.goal, env.gap, env.lane, env.initial_speed, env.final_speed, env.accel_time, out.class
+        );
+        println!("theta {:?} ({})", out.theta, out.source);
+        println!("strategy {}, reward {:.6}", out.strategy, out.reward);
+        for (k, name) in FEATURE_NAMES.iter().enumerate() {
+            println!("  {name:<26} raw {:>14.6}  normalised {:>10.6}", raw[k], out.normalized_features[k]);
+        }
+        println!("   t      x        y    heading  speed   steer");
+        for (t, s) in states.iter().enumerate().step_by(5) {
+            println!(
+                "{:4.1} {:7.2} {:8.2} {:8.4} {:6.2} {:7.4}",
+                t as f64 * DT,
+                s[0],
+                s[1],
+                s[2],
+                s[3],
+                s[4]
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,426 @@
+//! The five reward features of paper §4, φ(ξ) = Σ_t γᵗ φ(s_t, a_t, s_{t+1}),
+//! their min–max normalisation, and the optimizer's objective (the negative
+//! reward under given weights, plus exterior penalties for the hard
+//! constraints) with its analytic gradient.
+
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::{self, Controls, H, S, State, StepCache, States, V, X, Y};
+use super::env::{Goal, OtherTrack, body_offset};
+use super::params::{
+    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, N_VARS, PENALTY_WEIGHT,
+    ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+};
+
+pub type Features = [f64; N_FEATURES];
+
+pub const DISTANCE: usize = 0;
+pub const ACCELERATION: usize = 1;
+pub const SPEED_DEVIATION: usize = 2;
+pub const TURNING: usize = 3;
+pub const GOAL: usize = 4;
+
+/// Body centre of a state.
+#[inline]
+pub fn body_centre(s: &State) -> (f64, f64) {
+    let d = body_offset();
+    (s[X] + d * s[H].cos(), s[Y] + d * s[H].sin())
+}
+
+/// The tapered distance Gaussian and its derivative with respect to the
+/// exponent e, for a body centre at offset (dx, dy) from the other car's body
+/// centre (the other car always heads +y, so "along" is y).
+#[inline]
+pub fn gaussian_and_slope(dx: f64, dy: f64) -> (f64, f64) {
+    let e = 0.5 * (dy * dy / (SIGMA_ALONG * SIGMA_ALONG) + dx * dx / (SIGMA_ACROSS * SIGMA_ACROSS));
+    if e >= DISTANCE_CUTOFF {
+        (0.0, 0.0)
+    } else {
+        let ee = (-e).exp();
+        let ec = (-DISTANCE_CUTOFF).exp();
+        (ee - ec * (1.0 + DISTANCE_CUTOFF - e), ec - ee)
+    }
+}
+
+#[inline]
+pub fn gaussian(dx: f64, dy: f64) -> f64 {
+    gaussian_and_slope(dx, dy).0
+}
+
+/// Goal feature of one step: merge is Σ max(0, (x0 + w) − x)², forward is
+/// minus the forward progress of the step, so a negative weight rewards
+/// progress (the paper's s_T[1] would punish it).
+#[inline]
+fn goal_step(goal: Goal, s0: &State, prev: &State, next: &State) -> f64 {
+    match goal {
+        Goal::MergeRight => {
+            let short = (s0[X] + LANE_WIDTH) - next[X];
+            if short > 0.0 { short * short } else { 0.0 }
+        }
+        Goal::Forward => -(next[Y] - prev[Y]),
+    }
+}
+
+/// The four environment-independent features (all but distance).
+pub fn own_features(goal: Goal, states: &States) -> Features {
+    let s0 = &states[0];
+    let mut f = [0.0; N_FEATURES];
+    let mut g = 1.0;
+    for t in 0..STEPS {
+        let (p, n) = (&states[t], &states[t + 1]);
+        let dv = n[V] - p[V];
+        let dev = n[V] - s0[V];
+        f[ACCELERATION] += g * dv * dv;
+        f[SPEED_DEVIATION] += g * dev * dev;
+        f[TURNING] += g * (n[H] - s0[H]).abs();
+        f[GOAL] += g * goal_step(goal, s0, p, n);
+        g *= GAMMA;
+    }
+    f
+}
+
+/// The distance feature against the other car's track.
+pub fn distance_feature(states: &States, other: &OtherTrack) -> f64 {
+    let mut total = 0.0;
+    let mut g = 1.0;
+    for t in 0..STEPS {
+        let (cx, cy) = body_centre(&states[t + 1]);
+        total += g * gaussian(cx - other.x[t + 1], cy - other.y[t + 1]);
+        g *= GAMMA;
+    }
+    total
+}
+
+pub fn raw_features(goal: Goal, states: &States, other: &OtherTrack) -> Features {
+    let mut f = own_features(goal, states);
+    f[DISTANCE] = distance_feature(states, other);
+    f
+}
+
+/// Largest violation of a hard constraint (0 when feasible).
+pub fn constraint_violation(states: &States) -> f64 {
+    let mut worst: f64 = 0.0;
+    for s in &states[1..] {
+        let (cx, _) = body_centre(s);
+        worst = worst
+            .max(cx.abs() - ROAD_LIMIT)
+            .max(s[S].abs() - MAX_STEER)
+            .max(MIN_SPEED - s[V])
+            .max(s[V] - MAX_SPEED);
+    }
+    worst.max(0.0)
+}
+
+/// Min–max normalisation of the four normalised features (the distance
+/// feature stays raw, as in the paper). The goal feature has its own range
+/// per goal, since its meaning differs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    /// `[goal][feature]`; entry DISTANCE is (0, 1), the identity.
+    pub min: [[f64; N_FEATURES]; 2],
+    pub max: [[f64; N_FEATURES]; 2],
+}
+
+impl Normalization {
+    pub fn identity() -> Self {
+        Normalization {
+            min: [[0.0; N_FEATURES]; 2],
+            max: [[1.0; N_FEATURES]; 2],
+        }
+    }
+
+    /// Tightest ranges over the given raw feature vectors.
+    pub fn from_features<'a>(items: impl Iterator<Item = (Goal, &'a Features)>) -> Self {
+        let mut min = [[f64::INFINITY; N_FEATURES]; 2];
+        let mut max = [[f64::NEG_INFINITY; N_FEATURES]; 2];
+        for (goal, f) in items {
+            for k in 1..N_FEATURES {
+                min[goal.index()][k] = min[goal.index()][k].min(f[k]);
+                max[goal.index()][k] = max[goal.index()][k].max(f[k]);
+            }
+        }
+        // Environment-independent features share one range over both goals.
+        for k in 1..GOAL {
+            let lo = min[0][k].min(min[1][k]);
+            let hi = max[0][k].max(max[1][k]);
+            min[0][k] = lo;
+            min[1][k] = lo;
+            max[0][k] = hi;
+            max[1][k] = hi;
+        }
+        for g in 0..2 {
+            min[g][DISTANCE] = 0.0;
+            max[g][DISTANCE] = 1.0;
+            for k in 1..N_FEATURES {
+                if !(max[g][k] - min[g][k] > 1e-12) {
+                    max[g][k] = min[g][k] + 1.0;
+                }
+            }
+        }
+        Normalization { min, max }
+    }
+
+    pub fn range(&self, goal: Goal, k: usize) -> f64 {
+        self.max[goal.index()][k] - self.min[goal.index()][k]
+    }
+
+    pub fn normalize(&self, goal: Goal, raw: &Features) -> Features {
+        let mut n = *raw;
+        for k in 1..N_FEATURES {
+            n[k] = (raw[k] - self.min[goal.index()][k]) / self.range(goal, k);
+        }
+        n
+    }
+
+    /// Weights on raw features equivalent (up to a constant) to θ on
+    /// normalised features.
+    pub fn raw_weights(&self, goal: Goal, theta: &Features) -> Features {
+        let mut w = *theta;
+        for k in 1..N_FEATURES {
+            w[k] = theta[k] / self.range(goal, k);
+        }
+        w
+    }
+
+    pub fn reward(&self, goal: Goal, theta: &Features, raw: &Features) -> f64 {
+        let n = self.normalize(goal, raw);
+        (0..N_FEATURES).map(|k| theta[k] * n[k]).sum()
+    }
+}
+
+/// One optimization problem: maximise w·φ(ξ) (raw features, weights from
+/// [`Normalization::raw_weights`]) in one environment, subject to the hard
+/// constraints.
+#[derive(Clone)]
+pub struct Problem<'a> {
+    pub goal: Goal,
+    pub weights: Features,
+    /// None: no other car (the goal-only problem).
+    pub other: Option<&'a OtherTrack>,
+}
+
+impl Problem<'_> {
+    /// The optimizer's cost (negative reward with smoothed turning, plus
+    /// penalties) and its gradient with respect to the physical controls.
+    pub fn cost_and_gradient(&self, u: &Controls, grad: &mut Controls) -> f64 {
+        let mut states = [[0.0; 5]; STEPS + 1];
+        let mut caches = [StepCache::default(); STEPS];
+        states[0] = dynamics::initial_state();
+        for t in 0..STEPS {
+            let k = dynamics::segment_of(t);
+            let (s, c) = dynamics::step(&states[t], u[2 * k], u[2 * k + 1]);
+            states[t + 1] = s;
+            caches[t] = c;
+        }
+        let s0 = states[0];
+        let w = &self.weights;
+        let d = body_offset();
+        let mut cost = 0.0;
+        // Direct gradient of the cost with respect to each state.
+        let mut gs = [[0.0; 5]; STEPS + 1];
+        *grad = [0.0; N_VARS];
+        let mut g = 1.0;
+        for t in 0..STEPS {
+            let n = states[t + 1];
+            let gsn = &mut gs[t + 1];
+            // Acceleration squared: (v_{t+1} − v_t)² = (dt·a)², a control cost.
+            let k = dynamics::segment_of(t);
+            let a = u[2 * k + 1];
+            cost -= w[ACCELERATION] * g * DT * DT * a * a;
+            grad[2 * k + 1] -= w[ACCELERATION] * g * 2.0 * DT * DT * a;
+            // Speed deviation.
+            let dev = n[V] - s0[V];
+            cost -= w[SPEED_DEVIATION] * g * dev * dev;
+            gsn[V] -= w[SPEED_DEVIATION] * g * 2.0 * dev;
+            // Turning, smoothed at the kink.
+            let dh = n[H] - s0[H];
+            let r = (dh * dh + TURN_SMOOTHING * TURN_SMOOTHING).sqrt();
+            cost -= w[TURNING] * g * (r - TURN_SMOOTHING);
+            gsn[H] -= w[TURNING] * g * dh / r;
+            // Goal.
+            match self.goal {
+                Goal::MergeRight => {
+                    let short = (s0[X] + LANE_WIDTH) - n[X];
+                    if short > 0.0 {
+                        cost -= w[GOAL] * g * short * short;
+                        gsn[X] += w[GOAL] * g * 2.0 * short;
+                    }
+                }
+                Goal::Forward => {
+                    cost += w[GOAL] * g * (n[Y] - states[t][Y]);
+                    gsn[Y] += w[GOAL] * g;
+                    if t > 0 {
+                        gs[t][Y] -= w[GOAL] * g;
+                    }
+                }
+            }
+            let gsn = &mut gs[t + 1];
+            let (sin_h, cos_h) = (caches[t].sin_h, caches[t].cos_h);
+            let cx = n[X] + d * cos_h;
+            let cy = n[Y] + d * sin_h;
+            // Distance to the other car.
+            if let Some(o) = self.other {
+                let dx = cx - o.x[t + 1];
+                let dy = cy - o.y[t + 1];
+                let (gauss, slope) = gaussian_and_slope(dx, dy);
+                if gauss > 0.0 {
+                    cost -= w[DISTANCE] * g * gauss;
+                    let c = -w[DISTANCE] * g * slope;
+                    let gcx = c * dx / (SIGMA_ACROSS * SIGMA_ACROSS);
+                    let gcy = c * dy / (SIGMA_ALONG * SIGMA_ALONG);
+                    gsn[X] += gcx;
+                    gsn[Y] += gcy;
+                    gsn[H] += -gcx * d * sin_h + gcy * d * cos_h;
+                }
+            }
+            // Hard constraints as exterior penalties.
+            let over = cx.abs() - ROAD_LIMIT;
+            if over > 0.0 {
+                cost += PENALTY_WEIGHT * over * over;
+                let gcx = PENALTY_WEIGHT * 2.0 * over * cx.signum();
+                gsn[X] += gcx;
+                gsn[H] += -gcx * d * sin_h;
+            }
+            let over = n[S].abs() - MAX_STEER;
+            if over > 0.0 {
+                cost += PENALTY_WEIGHT * over * over;
+                gsn[S] += PENALTY_WEIGHT * 2.0 * over * n[S].signum();
+            }
+            if n[V] < MIN_SPEED {
+                let e = MIN_SPEED - n[V];
+                cost += PENALTY_WEIGHT * e * e;
+                gsn[V] -= PENALTY_WEIGHT * 2.0 * e;
+            } else if n[V] > MAX_SPEED {
+                let e = n[V] - MAX_SPEED;
+                cost += PENALTY_WEIGHT * e * e;
+                gsn[V] += PENALTY_WEIGHT * 2.0 * e;
+            }
+            g *= GAMMA;
+        }
+        // Adjoint sweep.
+        let mut adj = [0.0; 5];
+        for t in (0..STEPS).rev() {
+            for i in 0..5 {
+                adj[i] += gs[t + 1][i];
+            }
+            let (prev, gu) = dynamics::step_adjoint(&adj, &caches[t]);
+            let k = dynamics::segment_of(t);
+            grad[2 * k] += gu[0];
+            grad[2 * k + 1] += gu[1];
+            adj = prev;
+        }
+        cost
+    }
+
+    pub fn cost(&self, u: &Controls) -> f64 {
+        let mut g = [0.0; N_VARS];
+        self.cost_and_gradient(u, &mut g)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::driving::dynamics::controls_from_fn;
+    use crate::driving::env::Environment;
+    use crate::driving::params::THETA_STAR;
+
+    /// A right lane change with a varying acceleration: stays on the road.
+    fn wiggly_controls() -> Controls {
+        let mut u = crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
+        for k in 0..crate::driving::params::SEGMENTS {
+            u[2 * k + 1] = 4.0 * (0.7 * k as f64).cos() - 1.0;
+        }
+        u
+    }
+
+    fn check_gradient(p: &Problem, u: &Controls) {
+        let mut g = [0.0; N_VARS];
+        p.cost_and_gradient(u, &mut g);
+        for i in 0..N_VARS {
+            let h = 1e-6;
+            let mut up = *u;
+            let mut dn = *u;
+            up[i] += h;
+            dn[i] -= h;
+            let fd = (p.cost(&up) - p.cost(&dn)) / (2.0 * h);
+            let scale = fd.abs().max(g[i].abs()).max(1e-3);
+            assert!(
+                (fd - g[i]).abs() / scale < 1e-4,
+                "variable {i}: analytic {} vs finite difference {fd}",
+                g[i]
+            );
+        }
+    }
+
+    #[test]
+    fn analytic_gradient_matches_finite_differences() {
+        // An environment whose other car is close, so the Gaussian is active.
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == Goal::MergeRight
+                    && e.gap == 100.0
+                    && e.lane == crate::driving::env::Lane::Right
+                    && e.initial_speed == 20.0
+                    && e.accel_time == 0.0
+            })
+            .unwrap();
+        let track = env.other_track();
+        let near = distance_feature(&dynamics::rollout(&wiggly_controls()), &track);
+        assert!(near > 0.05, "the Gaussian must be active: {near}");
+        let weights = [-64.0, -0.01, -0.003, -0.2, -0.001];
+        for goal in Goal::ALL {
+            let p = Problem {
+                goal,
+                weights,
+                other: Some(&track),
+            };
+            check_gradient(&p, &wiggly_controls());
+        }
+        let _ = THETA_STAR;
+    }
+
+    #[test]
+    fn penalties_have_correct_gradients_too() {
+        // Hard left turn and braking: leaves the road, exceeds the steering
+        // bound and reverses.
+        let u = controls_from_fn(|k| (0.6 + 0.05 * k as f64, -15.0 - k as f64));
+        let p = Problem {
+            goal: Goal::Forward,
+            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+            other: None,
+        };
+        let states = dynamics::rollout(&u);
+        assert!(constraint_violation(&states) > 1.0);
+        check_gradient(&p, &u);
+    }
+
+    #[test]
+    fn exact_and_smoothed_turning_agree_away_from_the_kink() {
+        let u = wiggly_controls();
+        let states = dynamics::rollout(&u);
+        assert_eq!(constraint_violation(&states), 0.0);
+        let f = own_features(Goal::MergeRight, &states);
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [0.0, 0.0, 0.0, -1.0, 0.0],
+            other: None,
+        };
+        let smoothed = p.cost(&u);
+        // |sqrt(d² + ε²) − ε − |d|| ≤ ε per step.
+        assert!((smoothed - f[TURNING]).abs() <= STEPS as f64 * TURN_SMOOTHING);
+        assert!(f[TURNING] > 0.1, "the test must turn");
+    }
+
+    #[test]
+    fn normalisation_maps_extremes_to_zero_and_one() {
+        let a = [0.5, 1.0, 10.0, 0.0, 3.0];
+        let b = [0.2, 3.0, 30.0, 2.0, 7.0];
+        let n = Normalization::from_features([(Goal::MergeRight, &a), (Goal::MergeRight, &b)].into_iter());
+        let na = n.normalize(Goal::MergeRight, &a);
+        let nb = n.normalize(Goal::MergeRight, &b);
+        assert_eq!(na[1..], [0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(nb[1..], [1.0, 1.0, 1.0, 1.0]);
+        assert_eq!((na[0], nb[0]), (0.5, 0.2), "distance stays raw");
+    }
+}

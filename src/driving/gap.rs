@@ -1,0 +1,159 @@
+//! The optimality gap of the precompute: for random (environment, θ)
+//! pairs, the library's optimum against the best of a 32-start reference
+//! optimization (the 20 strategy seeds and 12 random perturbed ones), all
+//! under the final normalisation.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::dynamics::{self, Controls, round_controls};
+use super::env::Environment;
+use super::features::{self, Problem};
+use super::library::Domain;
+use super::optimize::{self, Lateral, SolverSettings};
+use super::params::FEASIBILITY_TOLERANCE;
+
+pub const REFERENCE_STARTS: usize = 32;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GapSample {
+    pub env: usize,
+    pub hypothesis: usize,
+    pub library_reward: f64,
+    pub reference_reward: f64,
+    /// (reference − library) / |reference|; negative when the library wins.
+    pub relative_gap: f64,
+    /// True when the optimum is θ's own goal-only optimum, which never
+    /// enters the other car's field (exactly optimal if c0(θ) is).
+    pub goal_only: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GapReport {
+    pub pairs: usize,
+    pub seed: u64,
+    pub median: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub max: f64,
+    pub library_better_or_equal: usize,
+    /// Pairs whose optimum is the goal-only optimum, and their worst gap.
+    pub goal_only_pairs: usize,
+    pub goal_only_max: f64,
+    /// The other pairs (the other car matters), and their p90 and worst gap.
+    pub interacting_pairs: usize,
+    pub interacting_p90: f64,
+    pub interacting_max: f64,
+    pub worst: Vec<GapSample>,
+}
+
+fn random_start(rng: &mut ChaCha8Rng) -> Controls {
+    let lateral = [Lateral::Keep, Lateral::Left, Lateral::Right][rng.random_range(0..3)];
+    let accel = rng.random_range(-15.0..10.0);
+    let start = rng.random_range(0..5);
+    let mut u = optimize::seed(lateral, accel, start);
+    for v in u.iter_mut() {
+        *v += rng.random_range(-0.05..0.05);
+    }
+    u
+}
+
+/// The reference optimum's reward for hypothesis `h` in environment index `i`.
+pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
+    let env = Environment::from_id(domain.env_ids[i]).expect("valid");
+    let track = env.other_track();
+    let theta = &domain.hypotheses.thetas[h];
+    let p = Problem {
+        goal: env.goal,
+        weights: domain.normalization.raw_weights(env.goal, theta),
+        other: Some(&track),
+    };
+    let mut starts = optimize::standard_seeds();
+    while starts.len() < REFERENCE_STARTS {
+        starts.push(random_start(rng));
+    }
+    let settings = SolverSettings {
+        max_iterations: 200,
+        ..SolverSettings::default()
+    };
+    starts
+        .iter()
+        .filter_map(|s| {
+            let u = round_controls(&optimize::solve(&p, s, &settings).controls);
+            let states = dynamics::rollout(&u);
+            (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
+                domain.reward(env.goal, theta, &features::raw_features(env.goal, &states, &track))
+            })
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let idx = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[idx]
+}
+
+pub fn check_gap(domain: &Domain, pairs: usize, seed: u64) -> GapReport {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let picks: Vec<(usize, usize, u64)> = (0..pairs)
+        .map(|_| {
+            (
+                rng.random_range(0..domain.env_ids.len()),
+                rng.random_range(0..domain.hypotheses.len()),
+                rng.random(),
+            )
+        })
+        .collect();
+    let mut samples: Vec<GapSample> = picks
+        .par_iter()
+        .map(|&(i, h, s)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(s);
+            let env = Environment::from_id(domain.env_ids[i]).expect("valid");
+            let o = domain.optimum(i, h);
+            let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
+            let reference = reference_reward(domain, i, h, &mut rng).max(f64::NEG_INFINITY);
+            GapSample {
+                env: env.id,
+                hypothesis: h,
+                library_reward: lib,
+                reference_reward: reference,
+                relative_gap: (reference - lib) / reference.abs().max(1e-12),
+                goal_only: domain.libraries[i].best.get(h).is_none_or(|&b| b == super::library::OWN_GOAL_ONLY),
+            }
+        })
+        .collect();
+    let sorted_gaps = |goal_only: Option<bool>| {
+        let mut g: Vec<f64> = samples
+            .iter()
+            .filter(|s| goal_only.is_none_or(|k| s.goal_only == k))
+            .map(|s| s.relative_gap.max(0.0))
+            .collect();
+        g.sort_by(f64::total_cmp);
+        g
+    };
+    let own = sorted_gaps(Some(true));
+    let inter = sorted_gaps(Some(false));
+    let mut gaps: Vec<f64> = samples.iter().map(|s| s.relative_gap.max(0.0)).collect();
+    gaps.sort_by(f64::total_cmp);
+    samples.sort_by(|a, b| b.relative_gap.total_cmp(&a.relative_gap));
+    GapReport {
+        pairs,
+        seed,
+        median: percentile(&gaps, 0.5),
+        p90: percentile(&gaps, 0.9),
+        p99: percentile(&gaps, 0.99),
+        max: gaps.last().copied().unwrap_or(f64::NAN),
+        library_better_or_equal: samples.iter().filter(|s| s.relative_gap <= 0.0).count(),
+        goal_only_pairs: own.len(),
+        goal_only_max: own.last().copied().unwrap_or(0.0),
+        interacting_pairs: inter.len(),
+        interacting_p90: percentile(&inter, 0.9),
+        interacting_max: inter.last().copied().unwrap_or(0.0),
+        worst: samples.into_iter().take(10).collect(),
+    }
+}

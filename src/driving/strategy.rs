@@ -1,0 +1,286 @@
+//! Environment classes and trajectory strategies (paper Fig. 1), with the
+//! rules of docs/model.md:
+//!
+//! * An environment *interacts* when the goal-only optimum of θ* (the
+//!   trajectory the car would drive if the other car were absent) enters the
+//!   other car's distance field (the tapered Gaussian is nonzero at some
+//!   step). A non-interacting environment is of class *other*.
+//! * Interacting with the merge goal: *merging*. With the forward goal: the
+//!   other car is ahead at the first step of interaction: *braking*; behind:
+//!   *tailgating*.
+//! * Strategies: merging — *ahead* if the car's body centre ends ahead of
+//!   the other car's, else *behind*; braking — *pass* if the car ever leaves
+//!   the centre lane (|x| ≥ w/2), else *follow*; tailgating — *yield* if it
+//!   ever leaves the centre lane, else *speed up*; other — the goal.
+
+use serde::Serialize;
+
+use super::dynamics::States;
+use super::env::{Goal, OtherTrack};
+use super::features::{body_centre, gaussian};
+use super::params::{LANE_WIDTH, STEPS};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum EnvClass {
+    Merging,
+    Braking,
+    Tailgating,
+    Other,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    MergeAhead,
+    MergeBehind,
+    BrakeFollow,
+    BrakePass,
+    TailgateSpeedUp,
+    TailgateYield,
+    OtherMerge,
+    OtherForward,
+}
+
+impl EnvClass {
+    pub const ALL: [EnvClass; 4] = [
+        EnvClass::Merging,
+        EnvClass::Braking,
+        EnvClass::Tailgating,
+        EnvClass::Other,
+    ];
+    pub fn strategies(self) -> [Strategy; 2] {
+        match self {
+            EnvClass::Merging => [Strategy::MergeAhead, Strategy::MergeBehind],
+            EnvClass::Braking => [Strategy::BrakeFollow, Strategy::BrakePass],
+            EnvClass::Tailgating => [Strategy::TailgateSpeedUp, Strategy::TailgateYield],
+            EnvClass::Other => [Strategy::OtherMerge, Strategy::OtherForward],
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvClass::Merging => "merging",
+            EnvClass::Braking => "braking",
+            EnvClass::Tailgating => "tailgating",
+            EnvClass::Other => "other",
+        }
+    }
+}
+
+impl Strategy {
+    pub const ALL: [Strategy; 8] = [
+        Strategy::MergeAhead,
+        Strategy::MergeBehind,
+        Strategy::BrakeFollow,
+        Strategy::BrakePass,
+        Strategy::TailgateSpeedUp,
+        Strategy::TailgateYield,
+        Strategy::OtherMerge,
+        Strategy::OtherForward,
+    ];
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    pub fn from_index(i: usize) -> Option<Strategy> {
+        Strategy::ALL.get(i).copied()
+    }
+    pub fn class(self) -> EnvClass {
+        EnvClass::ALL[self.index() / 2]
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::MergeAhead => "merge_ahead",
+            Strategy::MergeBehind => "merge_behind",
+            Strategy::BrakeFollow => "brake_follow",
+            Strategy::BrakePass => "brake_pass",
+            Strategy::TailgateSpeedUp => "tailgate_speed_up",
+            Strategy::TailgateYield => "tailgate_yield",
+            Strategy::OtherMerge => "other_merge",
+            Strategy::OtherForward => "other_forward",
+        }
+    }
+}
+
+/// The first step at which the trajectory enters the other car's distance
+/// field, if any.
+pub fn first_interaction(states: &States, other: &OtherTrack) -> Option<usize> {
+    (1..=STEPS).find(|&t| {
+        let (cx, cy) = body_centre(&states[t]);
+        gaussian(cx - other.x[t], cy - other.y[t]) > 0.0
+    })
+}
+
+/// The class of an environment, from the goal-only trajectory of θ*.
+pub fn classify_environment(goal: Goal, goal_only: &States, other: &OtherTrack) -> EnvClass {
+    match first_interaction(goal_only, other) {
+        None => EnvClass::Other,
+        Some(t) => match goal {
+            Goal::MergeRight => EnvClass::Merging,
+            Goal::Forward => {
+                let (_, cy) = body_centre(&goal_only[t]);
+                if other.y[t] > cy {
+                    EnvClass::Braking
+                } else {
+                    EnvClass::Tailgating
+                }
+            }
+        },
+    }
+}
+
+/// h(ξ): the strategy of a trajectory in an environment of the given class.
+pub fn strategy_of(class: EnvClass, goal: Goal, states: &States, other: &OtherTrack) -> Strategy {
+    let left_lane = || states.iter().any(|s| body_centre(s).0.abs() >= LANE_WIDTH / 2.0);
+    match class {
+        EnvClass::Merging => {
+            let (_, cy) = body_centre(&states[STEPS]);
+            if cy > other.y[STEPS] {
+                Strategy::MergeAhead
+            } else {
+                Strategy::MergeBehind
+            }
+        }
+        EnvClass::Braking => {
+            if left_lane() {
+                Strategy::BrakePass
+            } else {
+                Strategy::BrakeFollow
+            }
+        }
+        EnvClass::Tailgating => {
+            if left_lane() {
+                Strategy::TailgateYield
+            } else {
+                Strategy::TailgateSpeedUp
+            }
+        }
+        EnvClass::Other => match goal {
+            Goal::MergeRight => Strategy::OtherMerge,
+            Goal::Forward => Strategy::OtherForward,
+        },
+    }
+}
+
+/// Whether the two cars' footprints (rectangles CAR_LENGTH × CAR_WIDTH
+/// around the body centres; ours turned by its heading, the other's along
+/// +y) overlap at some step or half-step.
+pub fn collides(states: &States, other: &OtherTrack) -> bool {
+    use super::params::{CAR_LENGTH, CAR_WIDTH};
+    let overlap = |cx: f64, cy: f64, h: f64, ox: f64, oy: f64| {
+        // Separating-axis test of two rectangles.
+        let (s, c) = h.sin_cos();
+        let axes = [(c, s), (-s, c), (1.0, 0.0), (0.0, 1.0)];
+        let ours = [(c, s, CAR_LENGTH / 2.0), (-s, c, CAR_WIDTH / 2.0)];
+        let theirs = [(0.0, 1.0, CAR_LENGTH / 2.0), (1.0, 0.0, CAR_WIDTH / 2.0)];
+        let (dx, dy) = (ox - cx, oy - cy);
+        axes.iter().all(|&(ax, ay)| {
+            let r = |v: &[(f64, f64, f64); 2]| -> f64 {
+                v.iter().map(|&(ux, uy, half)| half * (ux * ax + uy * ay).abs()).sum()
+            };
+            (dx * ax + dy * ay).abs() < r(&ours) + r(&theirs)
+        })
+    };
+    (1..=STEPS).any(|t| {
+        let (cx, cy) = body_centre(&states[t]);
+        let (px, py) = body_centre(&states[t - 1]);
+        let h = states[t][super::dynamics::H];
+        let hp = states[t - 1][super::dynamics::H];
+        overlap(cx, cy, h, other.x[t], other.y[t])
+            || overlap(
+                0.5 * (cx + px),
+                0.5 * (cy + py),
+                0.5 * (h + hp),
+                0.5 * (other.x[t] + other.x[t - 1]),
+                0.5 * (other.y[t] + other.y[t - 1]),
+            )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::driving::dynamics::rollout;
+    use crate::driving::env::{Environment, Lane};
+    use crate::driving::optimize::{Lateral, seed};
+
+    fn env(goal: Goal, gap: f64, lane: Lane, speed: f64) -> Environment {
+        Environment::all()
+            .find(|e| {
+                e.goal == goal
+                    && e.gap == gap
+                    && e.lane == lane
+                    && e.initial_speed == speed
+                    && e.accel_time == 0.0
+            })
+            .expect("in the grid")
+    }
+
+    fn straight() -> States {
+        rollout(&seed(Lateral::Keep, 0.0, 0))
+    }
+
+    #[test]
+    fn slow_car_ahead_in_our_lane_is_braking_with_follow_and_pass() {
+        let e = env(Goal::Forward, 100.0, Lane::Center, 20.0);
+        let track = e.other_track();
+        let class = classify_environment(e.goal, &straight(), &track);
+        assert_eq!(class, EnvClass::Braking);
+        let follow = rollout(&seed(Lateral::Keep, -15.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &follow, &track), Strategy::BrakeFollow);
+        let pass = rollout(&seed(Lateral::Left, 0.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &pass, &track), Strategy::BrakePass);
+        assert!(collides(&straight(), &track), "driving on would hit it");
+        assert!(!collides(&pass, &track));
+    }
+
+    #[test]
+    fn fast_car_behind_in_our_lane_is_tailgating_with_speed_up_and_yield() {
+        let e = env(Goal::Forward, -100.0, Lane::Center, 80.0);
+        let track = e.other_track();
+        let class = classify_environment(e.goal, &straight(), &track);
+        assert_eq!(class, EnvClass::Tailgating);
+        let speed_up = rollout(&seed(Lateral::Keep, 15.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &speed_up, &track), Strategy::TailgateSpeedUp);
+        let yield_ = rollout(&seed(Lateral::Right, 0.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &yield_, &track), Strategy::TailgateYield);
+    }
+
+    #[test]
+    fn car_in_the_target_lane_makes_merging_ahead_or_behind() {
+        // The other car is beside us in the right lane (gap 100 at speed 30:
+        // we close 20 units/s and meet it while merging).
+        let e = env(Goal::MergeRight, 100.0, Lane::Right, 30.0);
+        let track = e.other_track();
+        let merge = rollout(&seed(Lateral::Right, 0.0, 0));
+        let class = classify_environment(e.goal, &merge, &track);
+        assert_eq!(class, EnvClass::Merging);
+        let ahead = rollout(&seed(Lateral::Right, 10.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &ahead, &track), Strategy::MergeAhead);
+        let behind = rollout(&seed(Lateral::Right, -15.0, 0));
+        assert_eq!(strategy_of(class, e.goal, &behind, &track), Strategy::MergeBehind);
+    }
+
+    #[test]
+    fn a_far_car_in_another_lane_is_other_with_the_goal_as_strategy() {
+        for (goal, want) in [(Goal::Forward, Strategy::OtherForward), (Goal::MergeRight, Strategy::OtherMerge)] {
+            let e = env(goal, 240.0, Lane::Left, 80.0);
+            let track = e.other_track();
+            let traj = match goal {
+                Goal::Forward => straight(),
+                Goal::MergeRight => rollout(&seed(Lateral::Right, 0.0, 0)),
+            };
+            let class = classify_environment(goal, &traj, &track);
+            assert_eq!(class, EnvClass::Other);
+            assert_eq!(strategy_of(class, goal, &traj, &track), want);
+        }
+    }
+
+    #[test]
+    fn strategies_belong_to_their_classes() {
+        for c in EnvClass::ALL {
+            for s in c.strategies() {
+                assert_eq!(s.class(), c);
+            }
+        }
+    }
+}

@@ -1,0 +1,72 @@
+//! The precompute cache: a valid file is used; a corrupt, truncated or
+//! stale one is detected and rebuilt, never trusted.
+
+use std::fs;
+
+use exemplar::driving::cache::{self, CacheError};
+use exemplar::driving::library::PrecomputeSettings;
+
+fn small() -> PrecomputeSettings {
+    PrecomputeSettings {
+        theta_half_width: 1,
+        environments: Some(vec![0, 1, 500, 3000, 3001, 10000, 12000, 15000, 20000]),
+        ..PrecomputeSettings::default()
+    }
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("exemplar-cache-test-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn second_load_uses_the_cache_and_returns_the_same_domain() {
+    let dir = tempdir("roundtrip");
+    let (a, first) = cache::load_or_compute(&dir, &small(), true);
+    assert!(!first.cache_used);
+    let (b, second) = cache::load_or_compute(&dir, &small(), true);
+    assert!(second.cache_used);
+    assert_eq!(a.libraries, b.libraries);
+    assert_eq!(a.goal_only, b.goal_only);
+    assert_eq!(a.normalization, b.normalization);
+    assert_eq!(a.env_ids, b.env_ids);
+}
+
+#[test]
+fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
+    let dir = tempdir("bad");
+    let settings = small();
+    let (good, _) = cache::load_or_compute(&dir, &settings, true);
+    let file = cache::path(&dir);
+    let bytes = fs::read(&file).unwrap();
+
+    // One flipped byte in the payload.
+    let mut corrupt = bytes.clone();
+    let k = corrupt.len() - 100;
+    corrupt[k] ^= 0x55;
+    fs::write(&file, &corrupt).unwrap();
+    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::Corrupt)));
+    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, true);
+    assert!(!report.cache_used);
+    assert!(report.cache_problem.unwrap().contains("corrupt"));
+    assert_eq!(rebuilt.libraries, good.libraries);
+    assert!(cache::load(&dir, &settings).is_ok(), "the rebuilt cache is valid");
+
+    // Truncated.
+    fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::Truncated)));
+
+    // Garbage.
+    fs::write(&file, b"not a cache").unwrap();
+    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::BadMagic)));
+
+    // Stale: built from other inputs.
+    fs::write(&file, &bytes).unwrap();
+    let mut other = settings.clone();
+    other.environments = Some(vec![0, 1]);
+    assert!(matches!(cache::load(&dir, &other), Err(CacheError::Stale)));
+    let (d, report) = cache::load_or_compute(&dir, &other, true);
+    assert!(!report.cache_used);
+    assert_eq!(d.env_ids, vec![0, 1]);
+}
