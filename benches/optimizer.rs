@@ -1,1 +1,80 @@
-fn main(){}
+//! Benchmarks of the driving domain: one optimizer solve, and the
+//! precompute's inner loop (everything done for one interacting
+//! environment: its specific candidates and the optimum of all 2,401
+//! hypotheses).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use exemplar::driving::dynamics;
+use exemplar::driving::env::{Environment, Goal, Lane};
+use exemplar::driving::features::Problem;
+use exemplar::driving::library::{
+    self, Envelope, PrecomputeSettings, design_indices, specific_candidates,
+};
+use exemplar::driving::optimize::{self, Lateral, SolverSettings};
+
+fn braking_env() -> Environment {
+    Environment::all()
+        .find(|e| {
+            e.goal == Goal::Forward
+                && e.gap == 100.0
+                && e.lane == Lane::Center
+                && e.initial_speed == 20.0
+                && e.accel_time == 0.0
+        })
+        .expect("in the grid")
+}
+
+fn benches(c: &mut Criterion) {
+    let env = braking_env();
+    // The normalisation and goal-only library of a one-environment precompute.
+    let settings = PrecomputeSettings {
+        environments: Some(vec![env.id]),
+        ..PrecomputeSettings::default()
+    };
+    let domain = library::precompute(&settings);
+    let hyps = &domain.hypotheses;
+    let norm = &domain.normalization;
+    let track = env.other_track();
+    let problem = Problem {
+        goal: env.goal,
+        weights: norm.raw_weights(env.goal, hyps.theta_star()),
+        other: Some(&track),
+    };
+    let solver = SolverSettings::default();
+    let start = optimize::seed(Lateral::Keep, 0.0, 0);
+    c.bench_function("solve_theta_star_braking_from_keep_lane", |b| {
+        b.iter(|| optimize::solve(black_box(&problem), black_box(&start), &solver))
+    });
+
+    let goal_only = &domain.goal_only[env.goal.index()];
+    let states: Vec<_> = goal_only.controls.iter().map(dynamics::rollout).collect();
+    let envelope = Envelope::of(&states);
+    let design = design_indices(hyps, &settings);
+    let star_u = goal_only.controls[hyps.star];
+    let mut group = c.benchmark_group("precompute_inner_loop");
+    group.sample_size(10);
+    group.bench_function("one_interacting_environment", |b| {
+        b.iter(|| {
+            let (spec, solves, _) =
+                specific_candidates(&env, &star_u, hyps, norm, &design, &solver);
+            library::select_optima(
+                &env,
+                hyps,
+                norm,
+                goal_only,
+                &states,
+                &envelope,
+                &spec,
+                &[],
+                hyps.star,
+                solves as u32,
+            )
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(driving, benches);
+criterion_main!(driving);

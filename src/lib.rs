@@ -1,5 +1,5 @@
 //! Exemplar: the driving domain, teaching, and the study server of
 //! *Enabling Robots to Communicate Reward Functions*.
 
-pub mod driving;
 pub mod cli;
+pub mod driving;

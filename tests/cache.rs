@@ -46,20 +46,32 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     let k = corrupt.len() - 100;
     corrupt[k] ^= 0x55;
     fs::write(&file, &corrupt).unwrap();
-    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::Corrupt)));
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Corrupt)
+    ));
     let (rebuilt, report) = cache::load_or_compute(&dir, &settings, true);
     assert!(!report.cache_used);
     assert!(report.cache_problem.unwrap().contains("corrupt"));
     assert_eq!(rebuilt.libraries, good.libraries);
-    assert!(cache::load(&dir, &settings).is_ok(), "the rebuilt cache is valid");
+    assert!(
+        cache::load(&dir, &settings).is_ok(),
+        "the rebuilt cache is valid"
+    );
 
     // Truncated.
     fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
-    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::Truncated)));
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Truncated)
+    ));
 
     // Garbage.
     fs::write(&file, b"not a cache").unwrap();
-    assert!(matches!(cache::load(&dir, &settings), Err(CacheError::BadMagic)));
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::BadMagic)
+    ));
 
     // Stale: built from other inputs.
     fs::write(&file, &bytes).unwrap();

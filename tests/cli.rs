@@ -6,10 +6,16 @@ use std::process::Command;
 fn exemplar(args: &[&str]) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
         .args(args)
-        .env("EXEMPLAR_CACHE_DIR", std::env::temp_dir().join("exemplar-cli-test-unused"))
+        .env(
+            "EXEMPLAR_CACHE_DIR",
+            std::env::temp_dir().join("exemplar-cli-test-unused"),
+        )
         .output()
         .expect("runs");
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]

@@ -11,7 +11,11 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "exemplar", version, about = "Teach a car's reward function by examples: the domain, the teaching, the study server")]
+#[command(
+    name = "exemplar",
+    version,
+    about = "Teach a car's reward function by examples: the domain, the teaching, the study server"
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -72,7 +76,9 @@ fn init_tracing() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let json = std::env::var("EXEMPLAR_LOG_JSON").is_ok_and(|v| v == "1");
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     if json {
         builder.json().init();
     } else {

@@ -41,7 +41,11 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
     } else {
         println!("{}", serde_json::to_string_pretty(&out.constants)?);
         println!("normalization: {:?}", out.normalization);
-        println!("{} hypotheses, theta* = #{}", out.hypotheses.len(), out.theta_star_index);
+        println!(
+            "{} hypotheses, theta* = #{}",
+            out.hypotheses.len(),
+            out.theta_star_index
+        );
     }
     Ok(())
 }

@@ -103,7 +103,11 @@ fn print_report(r: &Report) {
         r.environments, r.hypotheses, r.theta_star_index
     );
     if r.load.cache_used {
-        println!("loaded from cache {} in {:.2} s", r.load.cache_file.display(), r.load.seconds);
+        println!(
+            "loaded from cache {} in {:.2} s",
+            r.load.cache_file.display(),
+            r.load.seconds
+        );
     } else {
         println!(
             "computed in {:.1} s ({}); cache written to {}",

@@ -78,9 +78,9 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
     let track = env.other_track();
     let class = domain.libraries[i].class;
     // A θ given by value that is a member of Θ uses the library.
-    let hypothesis = args.hypothesis.or_else(|| {
-        theta_arg.and_then(|t| domain.hypotheses.thetas.iter().position(|x| *x == t))
-    });
+    let hypothesis = args
+        .hypothesis
+        .or_else(|| theta_arg.and_then(|t| domain.hypotheses.thetas.iter().position(|x| *x == t)));
     let (theta, controls, source) = match hypothesis {
         Some(h) => {
             let o = domain.optimum(i, h);
@@ -95,7 +95,11 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
             };
             let best = optimize::standard_seeds()
                 .iter()
-                .map(|s| dynamics::round_controls(&optimize::solve(&p, s, &SolverSettings::default()).controls))
+                .map(|s| {
+                    dynamics::round_controls(
+                        &optimize::solve(&p, s, &SolverSettings::default()).controls,
+                    )
+                })
                 .min_by(|a, b| p.cost(a).total_cmp(&p.cost(b)))
                 .expect("seeds");
             (theta, best, "multi-start optimization (θ not in Θ)")
@@ -111,7 +115,12 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         controls: controls.chunks(2).map(|c| [c[0], c[1]]).collect(),
         dt: DT,
         states: states.to_vec(),
-        other_car: track.x.iter().zip(&track.y).map(|(x, y)| [*x, *y]).collect(),
+        other_car: track
+            .x
+            .iter()
+            .zip(&track.y)
+            .map(|(x, y)| [*x, *y])
+            .collect(),
         raw_features: raw,
         normalized_features: domain.normalization.normalize(env.goal, &raw),
         feature_names: FEATURE_NAMES,
@@ -124,12 +133,22 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "environment {} ({:?}; other car: gap {}, lane {:?}, speed {} -> {} over {} s), class {}",
-            env.id, env.goal, env.gap, env.lane, env.initial_speed, env.final_speed, env.accel_time, out.class
+            env.id,
+            env.goal,
+            env.gap,
+            env.lane,
+            env.initial_speed,
+            env.final_speed,
+            env.accel_time,
+            out.class
         );
         println!("theta {:?} ({})", out.theta, out.source);
         println!("strategy {}, reward {:.6}", out.strategy, out.reward);
         for (k, name) in FEATURE_NAMES.iter().enumerate() {
-            println!("  {name:<26} raw {:>14.6}  normalised {:>10.6}", raw[k], out.normalized_features[k]);
+            println!(
+                "  {name:<26} raw {:>14.6}  normalised {:>10.6}",
+                raw[k], out.normalized_features[k]
+            );
         }
         println!("   t      x        y    heading  speed   steer");
         for (t, s) in states.iter().enumerate().step_by(5) {

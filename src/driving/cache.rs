@@ -103,19 +103,29 @@ impl<'a> Reader<'a> {
         Ok(self.take(1)?[0])
     }
     fn u16(&mut self) -> Result<u16, CacheError> {
-        Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().expect("2 bytes"),
+        ))
     }
     fn u32(&mut self) -> Result<u32, CacheError> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
     fn u64(&mut self) -> Result<u64, CacheError> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
     fn f32(&mut self) -> Result<f32, CacheError> {
-        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(f32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
     fn f64(&mut self) -> Result<f64, CacheError> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
     fn features(&mut self) -> Result<Features, CacheError> {
         let mut f = [0.0; N_FEATURES];
@@ -182,12 +192,19 @@ fn encode(domain: &Domain) -> Vec<u8> {
         }
         w.bytes(&lib.strategy);
     }
-    w.bytes(serde_json::to_string(&domain.stats).expect("stats serialise").as_bytes());
+    w.bytes(
+        serde_json::to_string(&domain.stats)
+            .expect("stats serialise")
+            .as_bytes(),
+    );
     w.0
 }
 
 fn decode(payload: &[u8], settings: &PrecomputeSettings) -> Result<Domain, CacheError> {
-    let mut r = Reader { buf: payload, pos: 0 };
+    let mut r = Reader {
+        buf: payload,
+        pos: 0,
+    };
     let hypotheses = Hypotheses::grid(settings.theta_half_width);
     let mut normalization = Normalization::identity();
     for g in 0..2 {
@@ -260,15 +277,17 @@ fn decode(payload: &[u8], settings: &PrecomputeSettings) -> Result<Domain, Cache
             solves,
         });
     }
-    let stats: PrecomputeStats = serde_json::from_slice(r.bytes()?)
-        .map_err(|_| CacheError::Malformed("statistics"))?;
+    let stats: PrecomputeStats =
+        serde_json::from_slice(r.bytes()?).map_err(|_| CacheError::Malformed("statistics"))?;
     if r.pos != payload.len() {
         return Err(CacheError::Malformed("trailing bytes"));
     }
     Ok(Domain {
         hypotheses,
         normalization,
-        goal_only: goal_only.try_into().map_err(|_| CacheError::Malformed("goals"))?,
+        goal_only: goal_only
+            .try_into()
+            .map_err(|_| CacheError::Malformed("goals"))?,
         env_ids,
         libraries,
         stats,
@@ -361,7 +380,10 @@ pub fn load_or_compute(
                 Some(CacheError::Missing.to_string())
             }
             Err(e) => {
-                tracing::warn!("ignoring the cache at {}: {e}; rebuilding it", file.display());
+                tracing::warn!(
+                    "ignoring the cache at {}: {e}; rebuilding it",
+                    file.display()
+                );
                 Some(e.to_string())
             }
         }

@@ -209,7 +209,10 @@ mod tests {
         for (i, e) in all.iter().enumerate() {
             assert_eq!(e.id, i);
         }
-        assert_eq!(Environment::from_id(21_216), Err(UnknownEnvironment(21_216)));
+        assert_eq!(
+            Environment::from_id(21_216),
+            Err(UnknownEnvironment(21_216))
+        );
     }
 
     #[test]
@@ -234,8 +237,9 @@ mod tests {
             .filter(|e| e.accel_time != 0.0 && e.final_speed == e.initial_speed)
             .count();
         assert_eq!(twins, 1536);
-        let keys: std::collections::HashSet<_> =
-            Environment::all().map(|e| (e.goal, e.motion_key())).collect();
+        let keys: std::collections::HashSet<_> = Environment::all()
+            .map(|e| (e.goal, e.motion_key()))
+            .collect();
         assert_eq!(keys.len(), 21_216 - 1536);
     }
 

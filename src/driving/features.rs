@@ -5,11 +5,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{self, Controls, H, S, State, StepCache, States, V, X, Y};
+use super::dynamics::{self, Controls, H, S, State, States, StepCache, V, X, Y};
 use super::env::{Goal, OtherTrack, body_offset};
 use super::params::{
-    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, N_VARS, PENALTY_WEIGHT,
-    ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, N_VARS,
+    PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
 };
 
 pub type Features = [f64; N_FEATURES];
@@ -327,7 +327,8 @@ mod tests {
 
     /// A right lane change with a varying acceleration: stays on the road.
     fn wiggly_controls() -> Controls {
-        let mut u = crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
+        let mut u =
+            crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
         for k in 0..crate::driving::params::SEGMENTS {
             u[2 * k + 1] = 4.0 * (0.7 * k as f64).cos() - 1.0;
         }
@@ -416,7 +417,9 @@ mod tests {
     fn normalisation_maps_extremes_to_zero_and_one() {
         let a = [0.5, 1.0, 10.0, 0.0, 3.0];
         let b = [0.2, 3.0, 30.0, 2.0, 7.0];
-        let n = Normalization::from_features([(Goal::MergeRight, &a), (Goal::MergeRight, &b)].into_iter());
+        let n = Normalization::from_features(
+            [(Goal::MergeRight, &a), (Goal::MergeRight, &b)].into_iter(),
+        );
         let na = n.normalize(Goal::MergeRight, &a);
         let nb = n.normalize(Goal::MergeRight, &b);
         assert_eq!(na[1..], [0.0, 0.0, 0.0, 0.0]);

@@ -84,7 +84,11 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
             let u = round_controls(&optimize::solve(&p, s, &settings).controls);
             let states = dynamics::rollout(&u);
             (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
-                domain.reward(env.goal, theta, &features::raw_features(env.goal, &states, &track))
+                domain.reward(
+                    env.goal,
+                    theta,
+                    &features::raw_features(env.goal, &states, &track),
+                )
             })
         })
         .fold(f64::NEG_INFINITY, f64::max)
@@ -123,7 +127,10 @@ pub fn check_gap(domain: &Domain, pairs: usize, seed: u64) -> GapReport {
                 library_reward: lib,
                 reference_reward: reference,
                 relative_gap: (reference - lib) / reference.abs().max(1e-12),
-                goal_only: domain.libraries[i].best.get(h).is_none_or(|&b| b == super::library::OWN_GOAL_ONLY),
+                goal_only: domain.libraries[i]
+                    .best
+                    .get(h)
+                    .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY),
             }
         })
         .collect();

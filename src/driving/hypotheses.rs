@@ -140,15 +140,27 @@ mod tests {
     fn parse_theta_rejects_bad_input() {
         assert_eq!(parse_theta("-64,-0.1,-1,-0.1,-0.5").unwrap(), THETA_STAR);
         assert_eq!(parse_theta("1,2"), Err(HypothesisError::WrongLength(2)));
-        assert!(matches!(parse_theta("-1,2,3,inf,5"), Err(HypothesisError::NotFinite { index: 3, .. })));
-        assert!(matches!(parse_theta("-1,2,x,4,5"), Err(HypothesisError::NotFinite { index: 2, .. })));
-        assert!(matches!(parse_theta("1,2,3,4,5"), Err(HypothesisError::DistanceNotNegative(_))));
+        assert!(matches!(
+            parse_theta("-1,2,3,inf,5"),
+            Err(HypothesisError::NotFinite { index: 3, .. })
+        ));
+        assert!(matches!(
+            parse_theta("-1,2,x,4,5"),
+            Err(HypothesisError::NotFinite { index: 2, .. })
+        ));
+        assert!(matches!(
+            parse_theta("1,2,3,4,5"),
+            Err(HypothesisError::DistanceNotNegative(_))
+        ));
     }
 
     #[test]
     fn out_of_range_index_names_the_bound() {
         let h = Hypotheses::grid(1);
         let e = h.get(81).unwrap_err();
-        assert_eq!(e.to_string(), "hypothesis index 81 is out of range: Θ has 81 hypotheses (0..80)");
+        assert_eq!(
+            e.to_string(),
+            "hypothesis index 81 is out of range: Θ has 81 hypotheses (0..80)"
+        );
     }
 }

@@ -49,6 +49,9 @@ pub struct PrecomputeSettings {
     /// Exponents of the coarse sub-grid of goal-only optima added to every
     /// interacting environment's library.
     pub coarse_exponents: Vec<i32>,
+    /// Interacting hypotheses per environment solved individually (chosen
+    /// by farthest-point sampling in exponent space).
+    pub refine_per_environment: usize,
 }
 
 impl Default for PrecomputeSettings {
@@ -67,6 +70,7 @@ impl Default for PrecomputeSettings {
             max_iterations: 60,
             design,
             coarse_exponents: vec![-3, 0, 3],
+            refine_per_environment: 24,
         }
     }
 }
@@ -262,13 +266,43 @@ fn seed_normalization() -> Normalization {
     Normalization::from_features(items.iter().map(|(g, f)| (*g, f)))
 }
 
-fn goal_only_library(
+/// The goal-only optimum of every hypothesis. From scratch: θ* from every
+/// seed of the goal, then continuation over the Θ grid in layers of
+/// increasing exponent distance from θ*, each hypothesis warm-started from
+/// the best solution of its neighbours in the previous layer. With
+/// `previous` (a normalisation refit): each warm-started from its own
+/// previous solution.
+pub fn goal_only_library(
     goal: Goal,
     hyps: &Hypotheses,
     norm: &Normalization,
     previous: Option<&GoalOnlyLibrary>,
     settings: &SolverSettings,
 ) -> (GoalOnlyLibrary, usize) {
+    let problem = |h: usize| Problem {
+        goal,
+        weights: norm.raw_weights(goal, &hyps.thetas[h]),
+        other: None,
+    };
+    let warm = SolverSettings {
+        max_iterations: 30,
+        ..*settings
+    };
+    let finish = |controls: Vec<Controls>, solves: usize| {
+        let own = controls
+            .iter()
+            .map(|u| features::own_features(goal, &dynamics::rollout(u)))
+            .collect();
+        (GoalOnlyLibrary { controls, own }, solves)
+    };
+    if let Some(prev) = previous {
+        let controls: Vec<Controls> = (0..hyps.len())
+            .into_par_iter()
+            .map(|h| solve_from(&problem(h), &[prev.controls[h]], &warm).0)
+            .collect();
+        let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
+        return (lib, hyps.len() + more);
+    }
     let seeds: Vec<Controls> = match goal {
         Goal::MergeRight => {
             let mut v = vec![optimize::seed(optimize::Lateral::Keep, 0.0, 0)];
@@ -284,40 +318,119 @@ fn goal_only_library(
             .map(|&a| optimize::seed(optimize::Lateral::Keep, a, 0))
             .collect(),
     };
-    let thorough = SolverSettings {
-        max_iterations: 100,
+    let n = hyps.exponents.len();
+    let coords =
+        |h: usize| -> [usize; 4] { [h / (n * n * n), (h / (n * n)) % n, (h / n) % n, h % n] };
+    let centre = coords(hyps.star);
+    let layer_of = |h: usize| -> usize {
+        let c = coords(h);
+        (0..4).map(|k| c[k].abs_diff(centre[k])).sum()
+    };
+    let mut controls: Vec<Option<Controls>> = vec![None; hyps.len()];
+    let mut solves = seeds.len();
+    controls[hyps.star] = Some(solve_from(&problem(hyps.star), &seeds, settings).0);
+    let max_layer = (0..hyps.len()).map(layer_of).max().unwrap_or(0);
+    for layer in 1..=max_layer {
+        let members: Vec<usize> = (0..hyps.len()).filter(|&h| layer_of(h) == layer).collect();
+        let solved: Vec<(usize, Controls, usize)> = members
+            .par_iter()
+            .map(|&h| {
+                let c = coords(h);
+                let mut starts = Vec::new();
+                for k in 0..4 {
+                    for step in [-1i64, 1] {
+                        let v = c[k] as i64 + step;
+                        if v < 0 || v >= n as i64 {
+                            continue;
+                        }
+                        let mut d = c;
+                        d[k] = v as usize;
+                        let j = ((d[0] * n + d[1]) * n + d[2]) * n + d[3];
+                        if layer_of(j) + 1 == layer
+                            && let Some(u) = controls[j]
+                        {
+                            starts.push(u);
+                        }
+                    }
+                }
+                let (u, k) = solve_from(&problem(h), &starts, &warm);
+                (h, u, k)
+            })
+            .collect();
+        for (h, u, k) in solved {
+            controls[h] = Some(u);
+            solves += k;
+        }
+    }
+    let controls: Vec<Controls> = controls
+        .into_iter()
+        .map(|c| c.expect("every layer solved"))
+        .collect();
+    let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
+    (lib, solves + more)
+}
+
+/// Consistency sweeps: a hypothesis whose own goal-only solution is beaten,
+/// under its own weights, by another hypothesis's solution cannot be at its
+/// optimum; it is re-solved from the better one. Repeats until no
+/// hypothesis improves (at most 5 sweeps).
+fn polish_goal_only(
+    goal: Goal,
+    hyps: &Hypotheses,
+    norm: &Normalization,
+    mut lib: GoalOnlyLibrary,
+    settings: &SolverSettings,
+) -> (GoalOnlyLibrary, usize) {
+    let warm = SolverSettings {
+        max_iterations: 40,
         ..*settings
     };
-    let results: Vec<(Controls, usize)> = hyps
-        .thetas
-        .par_iter()
-        .enumerate()
-        .map(|(h, theta)| {
-            let p = Problem {
-                goal,
-                weights: norm.raw_weights(goal, theta),
-                other: None,
-            };
-            match previous {
-                Some(prev) => solve_from(
-                    &p,
-                    &[prev.controls[h]],
-                    &SolverSettings {
-                        max_iterations: 40,
-                        ..*settings
-                    },
-                ),
-                None => solve_from(&p, &seeds, &thorough),
-            }
-        })
-        .collect();
-    let solves = results.iter().map(|r| r.1).sum();
-    let controls: Vec<Controls> = results.into_iter().map(|r| r.0).collect();
-    let own = controls
-        .iter()
-        .map(|u| features::own_features(goal, &dynamics::rollout(u)))
-        .collect();
-    (GoalOnlyLibrary { controls, own }, solves)
+    let mut solves = 0;
+    for _ in 0..5 {
+        let fixes: Vec<(usize, Controls, Features)> = (0..hyps.len())
+            .into_par_iter()
+            .filter_map(|h| {
+                let theta = &hyps.thetas[h];
+                let own = norm.reward(goal, theta, &lib.own[h]);
+                let (best, r) = lib
+                    .own
+                    .iter()
+                    .enumerate()
+                    .map(|(j, f)| (j, norm.reward(goal, theta, f)))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .expect("non-empty");
+                if r <= own + 1e-9 * own.abs().max(1e-6) {
+                    return None;
+                }
+                let p = Problem {
+                    goal,
+                    weights: norm.raw_weights(goal, theta),
+                    other: None,
+                };
+                let (u, _) = solve_from(&p, &[lib.controls[best]], &warm);
+                let f = features::own_features(goal, &dynamics::rollout(&u));
+                // Keep the better of the re-solve and the borrowed solution.
+                if norm.reward(goal, theta, &f) >= r {
+                    Some((h, u, f))
+                } else {
+                    Some((h, lib.controls[best], lib.own[best]))
+                }
+            })
+            .collect();
+        solves += fixes.len();
+        tracing::debug!(
+            "goal-only consistency sweep ({goal:?}): {} re-solved",
+            fixes.len()
+        );
+        if fixes.is_empty() {
+            break;
+        }
+        for (h, u, f) in fixes {
+            lib.controls[h] = u;
+            lib.own[h] = f;
+        }
+    }
+    (lib, solves)
 }
 
 fn max_relative_change(a: &Normalization, b: &Normalization) -> f64 {
@@ -333,6 +446,15 @@ fn max_relative_change(a: &Normalization, b: &Normalization) -> f64 {
     worst
 }
 
+/// Indices in Θ of the settings' design hypotheses.
+pub fn design_indices(hyps: &Hypotheses, settings: &PrecomputeSettings) -> Vec<usize> {
+    settings
+        .design
+        .iter()
+        .filter_map(|&e| exponent_index(hyps, e))
+        .collect()
+}
+
 fn exponent_index(hyps: &Hypotheses, e: [i32; 4]) -> Option<usize> {
     let n = hyps.exponents.len();
     let pos = |x: i32| hyps.exponents.iter().position(|&v| v == x);
@@ -345,13 +467,17 @@ fn exponent_index(hyps: &Hypotheses, e: [i32; 4]) -> Option<usize> {
 
 /// Specific candidates of one interacting environment: raw features and
 /// controls of every feasible local optimum.
-fn specific_candidates(
+pub fn specific_candidates(
     env: &Environment,
+    goal_only_controls: &[Controls],
+    goal_only_states: &[States],
     hyps: &Hypotheses,
     norm: &Normalization,
     design: &[usize],
+    refine: usize,
     settings: &SolverSettings,
 ) -> (Vec<(Controls, Features)>, usize, usize) {
+    let goal_only_star = &goal_only_controls[hyps.star];
     let track = env.other_track();
     let star = hyps.theta_star();
     let p_star = Problem {
@@ -360,13 +486,36 @@ fn specific_candidates(
         other: Some(&track),
     };
     let mut solves = 0;
+    // Seeds: the goal-only optimum of θ* and one per manoeuvre.
+    let mut seeds = vec![*goal_only_star];
+    for (lat, a, start) in [
+        (optimize::Lateral::Keep, -15.0, 0),
+        (optimize::Lateral::Keep, 8.0, 0),
+        (optimize::Lateral::Left, 0.0, 0),
+        (optimize::Lateral::Right, 0.0, 0),
+        (optimize::Lateral::Right, -10.0, 1),
+    ] {
+        seeds.push(optimize::seed(lat, a, start));
+    }
+    let mut found: Vec<(f64, Controls)> = seeds
+        .iter()
+        .map(|s| {
+            solves += 1;
+            let sol = optimize::solve(&p_star, s, settings);
+            let u = round_controls(&sol.controls);
+            (p_star.cost(&u), u)
+        })
+        .collect();
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut locals: Vec<Controls> = Vec::new();
-    for s in optimize::standard_seeds() {
-        let sol = optimize::solve(&p_star, &s, settings);
-        solves += 1;
-        let u = round_controls(&sol.controls);
+    for (_, u) in found {
         let duplicate = locals.iter().any(|l| {
-            l.iter().zip(&u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) < 0.05
+            l.iter()
+                .zip(&u)
+                .enumerate()
+                .map(|(i, (a, b))| (a - b).abs() / if i % 2 == 0 { 0.3 } else { 20.0 })
+                .fold(0.0, f64::max)
+                < 0.05
         });
         if !duplicate {
             locals.push(u);
@@ -386,7 +535,7 @@ fn specific_candidates(
         keep(u, &mut out);
     }
     let warm = SolverSettings {
-        max_iterations: 10,
+        max_iterations: 20,
         ..*settings
     };
     for &h in design {
@@ -403,6 +552,69 @@ fn specific_candidates(
             solves += 1;
             keep(round_controls(&sol.controls), &mut out);
         }
+    }
+    // Targeted refinement: hypotheses whose goal-only optimum enters the
+    // other car's field, sampled by farthest-point order in exponent space,
+    // each solved from the best start among its own goal-only optimum and
+    // the candidates so far.
+    let interacting: Vec<usize> = (0..hyps.len())
+        .filter(|&h| strategy::first_interaction(&goal_only_states[h], &track).is_some())
+        .collect();
+    let n = hyps.exponents.len();
+    let coords = |h: usize| -> [i64; 4] {
+        [
+            (h / (n * n * n)) as i64,
+            ((h / (n * n)) % n) as i64,
+            ((h / n) % n) as i64,
+            (h % n) as i64,
+        ]
+    };
+    let dist = |a: usize, b: usize| -> i64 {
+        let (x, y) = (coords(a), coords(b));
+        (0..4).map(|k| (x[k] - y[k]).abs()).sum()
+    };
+    let mut chosen: Vec<usize> = Vec::new();
+    let mut nearest: Vec<i64> = interacting.iter().map(|&h| dist(h, hyps.star)).collect();
+    for _ in 0..refine.min(interacting.len()) {
+        let (pos, _) = nearest
+            .iter()
+            .enumerate()
+            .max_by_key(|&(i, d)| (*d, std::cmp::Reverse(i)))
+            .expect("non-empty");
+        let h = interacting[pos];
+        chosen.push(h);
+        for (i, &g) in interacting.iter().enumerate() {
+            nearest[i] = nearest[i].min(dist(g, h));
+        }
+    }
+    let refine_warm = SolverSettings {
+        max_iterations: 30,
+        ..*settings
+    };
+    for h in chosen {
+        let theta = &hyps.thetas[h];
+        let p = Problem {
+            goal: env.goal,
+            weights: norm.raw_weights(env.goal, theta),
+            other: Some(&track),
+        };
+        let own = goal_only_states[h];
+        let mut best_start = goal_only_controls[h];
+        let mut best_r = norm.reward(
+            env.goal,
+            theta,
+            &features::raw_features(env.goal, &own, &track),
+        );
+        for (u, f) in &out {
+            let r = norm.reward(env.goal, theta, f);
+            if r > best_r {
+                best_r = r;
+                best_start = *u;
+            }
+        }
+        let sol = optimize::solve(&p, &best_start, &refine_warm);
+        solves += 1;
+        keep(round_controls(&sol.controls), &mut out);
     }
     (out, solves, discarded)
 }
@@ -486,11 +698,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         })
         .collect();
     stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
-    let design: Vec<usize> = settings
-        .design
-        .iter()
-        .filter_map(|&e| exponent_index(&hyps, e))
-        .collect();
+    let design = design_indices(&hyps, settings);
     // Physically identical environments (twins) share their candidates.
     let mut first_of_motion: HashMap<(Goal, (i64, usize, i64, i64, i64)), usize> = HashMap::new();
     let mut todo = Vec::new();
@@ -507,36 +715,50 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     // normalisation to (nearly) its final extent, so the full run optimizes
     // under (nearly) the final normalisation.
     let pilot: Vec<usize> = todo.iter().copied().step_by(8).collect();
-    let run_specific = |ids: &[usize], norm: &Normalization, what: &'static str| {
-        let pb = progress_bar(ids.len() as u64, what);
-        let plain = PlainProgress {
-            what,
-            total: ids.len(),
-            done: 0.into(),
+    let run_specific =
+        |ids: &[usize], norm: &Normalization, goal_only: &[GoalOnlyLibrary], what: &'static str| {
+            let pb = progress_bar(ids.len() as u64, what);
+            let plain = PlainProgress {
+                what,
+                total: ids.len(),
+                done: 0.into(),
+            };
+            let states_by_goal: Vec<Vec<States>> = goal_only
+                .iter()
+                .map(|l| l.controls.iter().map(dynamics::rollout).collect())
+                .collect();
+            let out: Vec<(usize, Vec<(Controls, Features)>, usize, usize)> = ids
+                .par_iter()
+                .map(|&i| {
+                    let g = envs[i].goal.index();
+                    let (c, solves, discarded) = specific_candidates(
+                        &envs[i],
+                        &goal_only[g].controls,
+                        &states_by_goal[g],
+                        &hyps,
+                        norm,
+                        &design,
+                        settings.refine_per_environment,
+                        &solver,
+                    );
+                    pb.inc(1);
+                    if pb.is_hidden() {
+                        plain.tick();
+                    }
+                    (i, c, solves, discarded)
+                })
+                .collect();
+            pb.finish_and_clear();
+            out
         };
-        let out: Vec<(usize, Vec<(Controls, Features)>, usize, usize)> = ids
-            .par_iter()
-            .map(|&i| {
-                let (c, solves, discarded) =
-                    specific_candidates(&envs[i], &hyps, norm, &design, &solver);
-                pb.inc(1);
-                if pb.is_hidden() {
-                    plain.tick();
-                }
-                (i, c, solves, discarded)
-            })
-            .collect();
-        pb.finish_and_clear();
-        out
-    };
-    let pilot_out = run_specific(&pilot, &norm, "pilot candidates");
+    let pilot_out = run_specific(&pilot, &norm, &goal_only, "pilot candidates");
     stats.pilot_solves = pilot_out.iter().map(|p| p.2).sum();
     let pilot_extra: Vec<(Goal, Features)> = pilot_out
         .iter()
         .flat_map(|(i, c, _, _)| c.iter().map(|(_, f)| (envs[*i].goal, *f)))
         .collect();
     refit(&mut goal_only, &pilot_extra, &mut norm, &mut stats);
-    let computed = run_specific(&todo, &norm, "specific candidates");
+    let computed = run_specific(&todo, &norm, &goal_only, "specific candidates");
     let mut specific: HashMap<usize, (Vec<(Controls, Features)>, usize)> = HashMap::new();
     for (i, c, solves, discarded) in computed {
         stats.specific_solves += solves;
@@ -648,7 +870,7 @@ impl Envelope {
 }
 
 /// Step 3 for one environment.
-fn select_optima(
+pub fn select_optima(
     env: &Environment,
     hyps: &Hypotheses,
     norm: &Normalization,

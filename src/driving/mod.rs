@@ -9,6 +9,7 @@ pub mod env;
 pub mod features;
 pub mod gap;
 pub mod hypotheses;
+pub mod ilqr;
 pub mod library;
 pub mod optimize;
 pub mod params;

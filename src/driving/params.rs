@@ -13,9 +13,9 @@ pub const ROAD_HALF_WIDTH: f64 = 1.5 * LANE_WIDTH;
 pub const DT: f64 = 0.1;
 /// Number of integration steps: a 5 s horizon.
 pub const STEPS: usize = 50;
-/// Controls are piecewise constant over segments of this many steps (0.5 s):
-/// 10 segments × 2 controls = 20 decision variables.
-pub const STEPS_PER_SEGMENT: usize = 5;
+/// Controls are piecewise constant over segments of this many steps: one
+/// step (0.1 s), so 50 × 2 = 100 decision variables.
+pub const STEPS_PER_SEGMENT: usize = 1;
 pub const SEGMENTS: usize = STEPS / STEPS_PER_SEGMENT;
 pub const N_VARS: usize = 2 * SEGMENTS;
 /// Wheelbase L (units): a car of length 14 has a wheelbase of about 8.
@@ -54,7 +54,7 @@ pub const DISTANCE_CUTOFF: f64 = 10.0;
 /// Smoothing of |Δh| for the optimizer only: sqrt(Δh² + ε²) − ε.
 pub const TURN_SMOOTHING: f64 = 1e-2;
 /// Exterior-penalty weight for the hard constraints inside the optimizer.
-pub const PENALTY_WEIGHT: f64 = 1.0;
+pub const PENALTY_WEIGHT: f64 = 1e3;
 /// A candidate violating a hard constraint by more than this is discarded.
 pub const FEASIBILITY_TOLERANCE: f64 = 1e-2;
 

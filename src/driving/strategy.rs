@@ -130,7 +130,11 @@ pub fn classify_environment(goal: Goal, goal_only: &States, other: &OtherTrack) 
 
 /// h(ξ): the strategy of a trajectory in an environment of the given class.
 pub fn strategy_of(class: EnvClass, goal: Goal, states: &States, other: &OtherTrack) -> Strategy {
-    let left_lane = || states.iter().any(|s| body_centre(s).0.abs() >= LANE_WIDTH / 2.0);
+    let left_lane = || {
+        states
+            .iter()
+            .any(|s| body_centre(s).0.abs() >= LANE_WIDTH / 2.0)
+    };
     match class {
         EnvClass::Merging => {
             let (_, cy) = body_centre(&states[STEPS]);
@@ -175,7 +179,9 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
         let (dx, dy) = (ox - cx, oy - cy);
         axes.iter().all(|&(ax, ay)| {
             let r = |v: &[(f64, f64, f64); 2]| -> f64 {
-                v.iter().map(|&(ux, uy, half)| half * (ux * ax + uy * ay).abs()).sum()
+                v.iter()
+                    .map(|&(ux, uy, half)| half * (ux * ax + uy * ay).abs())
+                    .sum()
             };
             (dx * ax + dy * ay).abs() < r(&ours) + r(&theirs)
         })
@@ -226,9 +232,15 @@ mod tests {
         let class = classify_environment(e.goal, &straight(), &track);
         assert_eq!(class, EnvClass::Braking);
         let follow = rollout(&seed(Lateral::Keep, -15.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &follow, &track), Strategy::BrakeFollow);
+        assert_eq!(
+            strategy_of(class, e.goal, &follow, &track),
+            Strategy::BrakeFollow
+        );
         let pass = rollout(&seed(Lateral::Left, 0.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &pass, &track), Strategy::BrakePass);
+        assert_eq!(
+            strategy_of(class, e.goal, &pass, &track),
+            Strategy::BrakePass
+        );
         assert!(collides(&straight(), &track), "driving on would hit it");
         assert!(!collides(&pass, &track));
     }
@@ -240,9 +252,15 @@ mod tests {
         let class = classify_environment(e.goal, &straight(), &track);
         assert_eq!(class, EnvClass::Tailgating);
         let speed_up = rollout(&seed(Lateral::Keep, 15.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &speed_up, &track), Strategy::TailgateSpeedUp);
+        assert_eq!(
+            strategy_of(class, e.goal, &speed_up, &track),
+            Strategy::TailgateSpeedUp
+        );
         let yield_ = rollout(&seed(Lateral::Right, 0.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &yield_, &track), Strategy::TailgateYield);
+        assert_eq!(
+            strategy_of(class, e.goal, &yield_, &track),
+            Strategy::TailgateYield
+        );
     }
 
     #[test]
@@ -255,14 +273,23 @@ mod tests {
         let class = classify_environment(e.goal, &merge, &track);
         assert_eq!(class, EnvClass::Merging);
         let ahead = rollout(&seed(Lateral::Right, 10.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &ahead, &track), Strategy::MergeAhead);
+        assert_eq!(
+            strategy_of(class, e.goal, &ahead, &track),
+            Strategy::MergeAhead
+        );
         let behind = rollout(&seed(Lateral::Right, -15.0, 0));
-        assert_eq!(strategy_of(class, e.goal, &behind, &track), Strategy::MergeBehind);
+        assert_eq!(
+            strategy_of(class, e.goal, &behind, &track),
+            Strategy::MergeBehind
+        );
     }
 
     #[test]
     fn a_far_car_in_another_lane_is_other_with_the_goal_as_strategy() {
-        for (goal, want) in [(Goal::Forward, Strategy::OtherForward), (Goal::MergeRight, Strategy::OtherMerge)] {
+        for (goal, want) in [
+            (Goal::Forward, Strategy::OtherForward),
+            (Goal::MergeRight, Strategy::OtherMerge),
+        ] {
             let e = env(goal, 240.0, Lane::Left, 80.0);
             let track = e.other_track();
             let traj = match goal {

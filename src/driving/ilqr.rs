@@ -1,0 +1,563 @@
+//! Control-limited iterative LQR (Tassa, Mansard & Todorov 2014) for one
+//! trajectory problem: per-step controls, exact first derivatives of the
+//! dynamics, exact first and second derivatives of every stage cost, a box
+//! QP for the control bounds in the backward pass, and a line search with
+//! Levenberg–Marquardt regularisation. The costs are those of
+//! [`Problem::cost_and_gradient`] (the negative reward with smoothed
+//! turning, plus exterior penalties for the state constraints), so the two
+//! agree to rounding; a test checks it.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::dynamics::{self, Controls, H, S, State, V, X, Y};
+use super::env::{Goal, body_offset};
+use super::features::{ACCELERATION, DISTANCE, GOAL, Problem, SPEED_DEVIATION, TURNING};
+use super::params::{
+    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_ACCEL, MAX_SPEED, MAX_STEER, MAX_STEER_RATE,
+    MIN_SPEED, PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+    WHEELBASE,
+};
+
+type M5 = SMatrix<f64, 5, 5>;
+type M2 = SMatrix<f64, 2, 2>;
+type M25 = SMatrix<f64, 2, 5>;
+type M52 = SMatrix<f64, 5, 2>;
+type V5 = SVector<f64, 5>;
+type V2 = SVector<f64, 2>;
+
+const ALPHAS: [f64; 8] = [1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003, 0.001];
+const LO: [f64; 2] = [-MAX_STEER_RATE, -MAX_ACCEL];
+const HI: [f64; 2] = [MAX_STEER_RATE, MAX_ACCEL];
+
+/// Settings of one solve.
+#[derive(Debug, Clone, Copy)]
+pub struct IlqrSettings {
+    pub max_iterations: usize,
+    /// Stop when an iteration improves the cost by less than this, relatively.
+    pub tolerance: f64,
+}
+
+impl Default for IlqrSettings {
+    fn default() -> Self {
+        IlqrSettings {
+            max_iterations: 100,
+            tolerance: 1e-10,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct IlqrSolution {
+    pub controls: Controls,
+    pub cost: f64,
+    pub iterations: usize,
+    pub rollouts: usize,
+}
+
+fn u_at(u: &Controls, t: usize) -> [f64; 2] {
+    let k = dynamics::segment_of(t);
+    [u[2 * k], u[2 * k + 1]]
+}
+
+/// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
+fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
+    let w = &p.weights;
+    let g = GAMMA.powi(t as i32 - 1);
+    let s0 = dynamics::initial_state();
+    let mut c = 0.0;
+    let mut lx = V5::zeros();
+    let mut lxx = M5::zeros();
+    // Speed deviation.
+    let dev = s[V] - s0[V];
+    c -= w[SPEED_DEVIATION] * g * dev * dev;
+    lx[V] -= w[SPEED_DEVIATION] * g * 2.0 * dev;
+    lxx[(V, V)] -= w[SPEED_DEVIATION] * g * 2.0;
+    // Turning, smoothed.
+    let dh = s[H] - s0[H];
+    let r = (dh * dh + TURN_SMOOTHING * TURN_SMOOTHING).sqrt();
+    c -= w[TURNING] * g * (r - TURN_SMOOTHING);
+    lx[H] -= w[TURNING] * g * dh / r;
+    lxx[(H, H)] -= w[TURNING] * g * TURN_SMOOTHING * TURN_SMOOTHING / (r * r * r);
+    // Goal.
+    match p.goal {
+        Goal::MergeRight => {
+            let short = (s0[X] + LANE_WIDTH) - s[X];
+            if short > 0.0 {
+                c -= w[GOAL] * g * short * short;
+                lx[X] += w[GOAL] * g * 2.0 * short;
+                lxx[(X, X)] -= w[GOAL] * g * 2.0;
+            }
+        }
+        Goal::Forward => {
+            // Σ γ^{t−1}(y_t − y_{t−1}) telescopes into a linear term per y_t.
+            let coef = if t == STEPS { g } else { g - g * GAMMA };
+            c += w[GOAL] * coef * s[Y];
+            lx[Y] += w[GOAL] * coef;
+        }
+    }
+    // Body centre and its derivatives with respect to (x, y, h).
+    let d = body_offset();
+    let (sin_h, cos_h) = s[H].sin_cos();
+    let cx = s[X] + d * cos_h;
+    let cy = s[Y] + d * sin_h;
+    // Adds a cost with gradient (gx, gy) and Hessian [[hxx, hxy], [hxy, hyy]]
+    // in the body centre to the state derivatives.
+    let add_centre = |gx: f64, gy: f64, hxx: f64, hxy: f64, hyy: f64, lx: &mut V5, lxx: &mut M5| {
+        // J = [[1, 0, −d sin h], [0, 1, d cos h]].
+        let jx = [1.0, 0.0, -d * sin_h];
+        let jy = [0.0, 1.0, d * cos_h];
+        let idx = [X, Y, H];
+        for a in 0..3 {
+            lx[idx[a]] += gx * jx[a] + gy * jy[a];
+            for b in 0..3 {
+                lxx[(idx[a], idx[b])] += hxx * jx[a] * jx[b]
+                    + hxy * (jx[a] * jy[b] + jy[a] * jx[b])
+                    + hyy * jy[a] * jy[b];
+            }
+        }
+        lxx[(H, H)] += gx * (-d * cos_h) + gy * (-d * sin_h);
+    };
+    if let Some(o) = p.other {
+        let dx = cx - o.x[t];
+        let dy = cy - o.y[t];
+        let (ax, ay) = (
+            1.0 / (SIGMA_ACROSS * SIGMA_ACROSS),
+            1.0 / (SIGMA_ALONG * SIGMA_ALONG),
+        );
+        let e = 0.5 * (dx * dx * ax + dy * dy * ay);
+        if e < DISTANCE_CUTOFF {
+            let ee = (-e).exp();
+            let ec = (-DISTANCE_CUTOFF).exp();
+            let f = ee - ec * (1.0 + DISTANCE_CUTOFF - e);
+            let f1 = ec - ee;
+            let f2 = ee;
+            let k = -w[DISTANCE] * g;
+            c += k * f;
+            let (ex, ey) = (dx * ax, dy * ay);
+            add_centre(
+                k * f1 * ex,
+                k * f1 * ey,
+                k * (f2 * ex * ex + f1 * ax),
+                k * f2 * ex * ey,
+                k * (f2 * ey * ey + f1 * ay),
+                &mut lx,
+                &mut lxx,
+            );
+        }
+    }
+    let over = cx.abs() - ROAD_LIMIT;
+    if over > 0.0 {
+        c += PENALTY_WEIGHT * over * over;
+        add_centre(
+            PENALTY_WEIGHT * 2.0 * over * cx.signum(),
+            0.0,
+            PENALTY_WEIGHT * 2.0,
+            0.0,
+            0.0,
+            &mut lx,
+            &mut lxx,
+        );
+    }
+    let over = s[S].abs() - MAX_STEER;
+    if over > 0.0 {
+        c += PENALTY_WEIGHT * over * over;
+        lx[S] += PENALTY_WEIGHT * 2.0 * over * s[S].signum();
+        lxx[(S, S)] += PENALTY_WEIGHT * 2.0;
+    }
+    if s[V] < MIN_SPEED {
+        let e = MIN_SPEED - s[V];
+        c += PENALTY_WEIGHT * e * e;
+        lx[V] -= PENALTY_WEIGHT * 2.0 * e;
+        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
+    } else if s[V] > MAX_SPEED {
+        let e = s[V] - MAX_SPEED;
+        c += PENALTY_WEIGHT * e * e;
+        lx[V] += PENALTY_WEIGHT * 2.0 * e;
+        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
+    }
+    if let Some((gx, hx)) = derivs {
+        *gx = lx;
+        *hx = lxx;
+    }
+    c
+}
+
+/// Cost of the control at step t (acceleration squared), with derivatives.
+fn control_cost(p: &Problem, t: usize, u: [f64; 2]) -> (f64, V2, M2) {
+    let k = -p.weights[ACCELERATION] * GAMMA.powi(t as i32) * DT * DT;
+    let a = u[1];
+    (
+        k * a * a,
+        V2::new(0.0, 2.0 * k * a),
+        M2::new(0.0, 0.0, 0.0, 2.0 * k),
+    )
+}
+
+/// Jacobians of the semi-implicit Euler step.
+fn step_jacobians(s: &State, u: [f64; 2]) -> (M5, M52) {
+    let steer = s[S] + DT * u[0];
+    let v = s[V] + DT * u[1];
+    let tan_s = steer.tan();
+    let sec2 = 1.0 + tan_s * tan_s;
+    let h = s[H] + DT * v * tan_s / WHEELBASE;
+    let (sin_h, cos_h) = h.sin_cos();
+    // Partial derivatives of h' with respect to (h, v, s) and (ω, a).
+    let dh_dv = DT * tan_s / WHEELBASE;
+    let dh_ds = DT * v * sec2 / WHEELBASE;
+    let mut fx = M5::identity();
+    let mut fu = M52::zeros();
+    // steer' and v'.
+    fu[(S, 0)] = DT;
+    fu[(V, 1)] = DT;
+    // h'.
+    fx[(H, V)] = dh_dv;
+    fx[(H, S)] = dh_ds;
+    fu[(H, 0)] = dh_ds * DT;
+    fu[(H, 1)] = dh_dv * DT;
+    // x' = x + dt v' cos h', y' = y + dt v' sin h'.
+    let rows = [
+        (X, DT * cos_h, -DT * v * sin_h),
+        (Y, DT * sin_h, DT * v * cos_h),
+    ];
+    for (r, d_dv, d_dh) in rows {
+        fx[(r, H)] = d_dh;
+        fx[(r, V)] = d_dv + d_dh * dh_dv;
+        fx[(r, S)] = d_dh * dh_ds;
+        fu[(r, 0)] = d_dh * dh_ds * DT;
+        fu[(r, 1)] = (d_dv + d_dh * dh_dv) * DT;
+    }
+    (fx, fu)
+}
+
+/// Rolls out and returns states and the total cost.
+fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], f64) {
+    let mut states = [[0.0; 5]; STEPS + 1];
+    states[0] = dynamics::initial_state();
+    let mut cost = 0.0;
+    for t in 0..STEPS {
+        let ut = u_at(u, t);
+        cost += control_cost(p, t, ut).0;
+        states[t + 1] = dynamics::step(&states[t], ut[0], ut[1]).0;
+        cost += state_cost(p, t + 1, &states[t + 1], None);
+    }
+    (states, cost)
+}
+
+/// The problem's total cost (the same as [`Problem::cost`]).
+pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
+    rollout_cost(p, u).1
+}
+
+/// Minimises 0.5 dᵀQd + qᵀd over lo ≤ d ≤ hi for 2-D d, exactly, by
+/// enumerating the active sets. Returns d and which components are free.
+fn box_qp(q_uu: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
+    let obj = |d: &V2| 0.5 * d.dot(&(q_uu * d)) + q_u.dot(d);
+    let inside = |d: &V2| (0..2).all(|i| d[i] >= lo[i] - 1e-12 && d[i] <= hi[i] + 1e-12);
+    let mut best: Option<(f64, V2, [bool; 2])> = None;
+    let consider = |d: V2, free: [bool; 2], best: &mut Option<(f64, V2, [bool; 2])>| {
+        if inside(&d) {
+            let o = obj(&d);
+            if best.as_ref().is_none_or(|b| o < b.0) {
+                *best = Some((o, d, free));
+            }
+        }
+    };
+    if let Some(inv) = q_uu.try_inverse() {
+        consider(-(inv * q_u), [true, true], &mut best);
+    }
+    for fixed in 0..2 {
+        let free = 1 - fixed;
+        for val in [lo[fixed], hi[fixed]] {
+            let qff = q_uu[(free, free)];
+            if qff > 0.0 {
+                let mut d = V2::zeros();
+                d[fixed] = val;
+                d[free] =
+                    (-(q_u[free] + q_uu[(free, fixed)] * val) / qff).clamp(lo[free], hi[free]);
+                let mut f = [false; 2];
+                f[free] = d[free] > lo[free] && d[free] < hi[free];
+                consider(d, f, &mut best);
+            }
+        }
+    }
+    for a in [lo[0], hi[0]] {
+        for b in [lo[1], hi[1]] {
+            consider(V2::new(a, b), [false, false], &mut best);
+        }
+    }
+    let (_, d, free) = best.expect("the corners are always inside");
+    (d, free)
+}
+
+/// Solves the problem from the given controls (one pair per step).
+pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
+    assert_eq!(
+        super::params::STEPS_PER_SEGMENT,
+        1,
+        "iLQR works with per-step controls"
+    );
+    let mut u = *start;
+    for (i, v) in u.iter_mut().enumerate() {
+        *v = v.clamp(LO[i % 2], HI[i % 2]);
+    }
+    let (mut states, mut cost) = rollout_cost(p, &u);
+    let mut rollouts = 1;
+    let mut lambda = 1e-6;
+    let mut iterations = 0;
+    let mut last_alpha: usize = 0;
+    let mut k_ff = [V2::zeros(); STEPS];
+    let mut k_fb = [M25::zeros(); STEPS];
+    while iterations < settings.max_iterations {
+        iterations += 1;
+        // Backward pass.
+        let mut expected = (0.0, 0.0);
+        let mut ok = false;
+        while !ok {
+            let mut vx = V5::zeros();
+            let mut vxx = M5::zeros();
+            state_cost(p, STEPS, &states[STEPS], Some((&mut vx, &mut vxx)));
+            expected = (0.0, 0.0);
+            ok = true;
+            for t in (0..STEPS).rev() {
+                let ut = u_at(&u, t);
+                let (fx, fu) = step_jacobians(&states[t], ut);
+                let (_, lu, luu) = control_cost(p, t, ut);
+                let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
+                if t > 0 {
+                    state_cost(p, t, &states[t], Some((&mut lx, &mut lxx)));
+                }
+                let qx = lx + fx.transpose() * vx;
+                let qu = lu + fu.transpose() * vx;
+                let qxx = lxx + fx.transpose() * vxx * fx;
+                let quu = luu + fu.transpose() * vxx * fu;
+                let qux = fu.transpose() * vxx * fx;
+                let quu_reg = quu + M2::identity() * lambda * (1.0 + quu.diagonal().abs().max());
+                if quu_reg.cholesky().is_none() {
+                    ok = false;
+                    lambda = (lambda * 10.0).max(1e-6);
+                    if lambda > 1e10 {
+                        return IlqrSolution {
+                            controls: u,
+                            cost,
+                            iterations,
+                            rollouts,
+                        };
+                    }
+                    break;
+                }
+                let lo = [LO[0] - ut[0], LO[1] - ut[1]];
+                let hi = [HI[0] - ut[0], HI[1] - ut[1]];
+                let (kk, free) = box_qp(&quu_reg, &qu, lo, hi);
+                let mut big_k = M25::zeros();
+                if free[0] && free[1] {
+                    big_k = -(quu_reg.try_inverse().expect("positive definite") * qux);
+                } else {
+                    for i in 0..2 {
+                        if free[i] && quu_reg[(i, i)] > 0.0 {
+                            for j in 0..5 {
+                                big_k[(i, j)] = -qux[(i, j)] / quu_reg[(i, i)];
+                            }
+                        }
+                    }
+                }
+                k_ff[t] = kk;
+                k_fb[t] = big_k;
+                expected.0 += kk.dot(&qu);
+                expected.1 += 0.5 * kk.dot(&(quu * kk));
+                vx = qx
+                    + big_k.transpose() * quu * kk
+                    + big_k.transpose() * qu
+                    + qux.transpose() * kk;
+                vxx = qxx
+                    + big_k.transpose() * quu * big_k
+                    + big_k.transpose() * qux
+                    + qux.transpose() * big_k;
+                vxx = (vxx + vxx.transpose()) * 0.5;
+            }
+        }
+        // Forward pass with a line search.
+        let mut accepted = false;
+        // Start one step above the last accepted step length.
+        let first = last_alpha.saturating_sub(1);
+        for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
+            let mut un = u;
+            let mut sn = [[0.0; 5]; STEPS + 1];
+            sn[0] = states[0];
+            let mut cn = 0.0;
+            for t in 0..STEPS {
+                let dx = V5::from_fn(|i, _| sn[t][i] - states[t][i]);
+                let du = k_ff[t] * alpha + k_fb[t] * dx;
+                let ut = u_at(&u, t);
+                let unt = [
+                    (ut[0] + du[0]).clamp(LO[0], HI[0]),
+                    (ut[1] + du[1]).clamp(LO[1], HI[1]),
+                ];
+                let k = dynamics::segment_of(t);
+                un[2 * k] = unt[0];
+                un[2 * k + 1] = unt[1];
+                cn += control_cost(p, t, unt).0;
+                sn[t + 1] = dynamics::step(&sn[t], unt[0], unt[1]).0;
+                cn += state_cost(p, t + 1, &sn[t + 1], None);
+            }
+            rollouts += 1;
+            let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
+            let actual = cost - cn;
+            if actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4) {
+                let done = actual < settings.tolerance * (1.0 + cost.abs());
+                u = un;
+                states = sn;
+                cost = cn;
+                lambda = (lambda / 3.0).max(1e-9);
+                accepted = true;
+                last_alpha = ai;
+                if done {
+                    return IlqrSolution {
+                        controls: u,
+                        cost,
+                        iterations,
+                        rollouts,
+                    };
+                }
+                break;
+            }
+        }
+        if !accepted {
+            last_alpha = 0;
+            lambda = (lambda * 10.0).max(1e-6);
+            if lambda > 1e10 {
+                break;
+            }
+        }
+    }
+    IlqrSolution {
+        controls: u,
+        cost,
+        iterations,
+        rollouts,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::driving::env::{Environment, Lane};
+    use crate::driving::optimize::{Lateral, seed};
+
+    #[test]
+    fn stage_costs_sum_to_the_adjoint_problems_cost() {
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == Goal::Forward
+                    && e.gap == 100.0
+                    && e.lane == Lane::Center
+                    && e.initial_speed == 20.0
+            })
+            .unwrap();
+        let track = env.other_track();
+        for goal in Goal::ALL {
+            let p = Problem {
+                goal,
+                weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+                other: Some(&track),
+            };
+            let u = seed(Lateral::Left, -3.0, 1);
+            let a = total_cost(&p, &u);
+            let b = p.cost(&u);
+            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn stage_cost_derivatives_match_finite_differences() {
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == Goal::MergeRight
+                    && e.gap == 100.0
+                    && e.lane == Lane::Right
+                    && e.initial_speed == 20.0
+            })
+            .unwrap();
+        let track = env.other_track();
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+            other: Some(&track),
+        };
+        let states = dynamics::rollout(&seed(Lateral::Right, 0.0, 0));
+        let mut checked_gaussian = false;
+        for t in 1..=STEPS {
+            let s = states[t];
+            let (mut gx, mut hx) = (V5::zeros(), M5::zeros());
+            state_cost(&p, t, &s, Some((&mut gx, &mut hx)));
+            let (cx, cy) = features::body_centre(&s);
+            checked_gaussian |= features::gaussian(cx - track.x[t], cy - track.y[t]) > 1e-3;
+            for i in 0..5 {
+                let h = 1e-5;
+                let mut up = s;
+                let mut dn = s;
+                up[i] += h;
+                dn[i] -= h;
+                let fd = (state_cost(&p, t, &up, None) - state_cost(&p, t, &dn, None)) / (2.0 * h);
+                assert!(
+                    (fd - gx[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "t {t} grad {i}: {} vs {fd}",
+                    gx[i]
+                );
+                let (mut gu, mut hd) = (V5::zeros(), M5::zeros());
+                let (mut gd, mut hu) = (V5::zeros(), M5::zeros());
+                state_cost(&p, t, &up, Some((&mut gu, &mut hu)));
+                state_cost(&p, t, &dn, Some((&mut gd, &mut hd)));
+                for j in 0..5 {
+                    let fd = (gu[j] - gd[j]) / (2.0 * h);
+                    assert!(
+                        (fd - hx[(j, i)]).abs() < 1e-4 * (1.0 + fd.abs()),
+                        "t {t} hess {j},{i}: {} vs {fd}",
+                        hx[(j, i)]
+                    );
+                }
+            }
+        }
+        assert!(checked_gaussian, "the test must exercise the Gaussian");
+    }
+
+    #[test]
+    fn dynamics_jacobians_match_finite_differences() {
+        let s = [1.0, 5.0, 1.45, 42.0, 0.05];
+        let u = [0.1, -3.0];
+        let (fx, fu) = step_jacobians(&s, u);
+        for i in 0..5 {
+            let h = 1e-6;
+            let mut up = s;
+            let mut dn = s;
+            up[i] += h;
+            dn[i] -= h;
+            let a = dynamics::step(&up, u[0], u[1]).0;
+            let b = dynamics::step(&dn, u[0], u[1]).0;
+            for r in 0..5 {
+                let fd = (a[r] - b[r]) / (2.0 * h);
+                assert!(
+                    (fd - fx[(r, i)]).abs() < 1e-6,
+                    "fx[{r},{i}] {} vs {fd}",
+                    fx[(r, i)]
+                );
+            }
+        }
+        for i in 0..2 {
+            let h = 1e-6;
+            let mut up = u;
+            let mut dn = u;
+            up[i] += h;
+            dn[i] -= h;
+            let a = dynamics::step(&s, up[0], up[1]).0;
+            let b = dynamics::step(&s, dn[0], dn[1]).0;
+            for r in 0..5 {
+                let fd = (a[r] - b[r]) / (2.0 * h);
+                assert!(
+                    (fd - fu[(r, i)]).abs() < 1e-6,
+                    "fu[{r},{i}] {} vs {fd}",
+                    fu[(r, i)]
+                );
+            }
+        }
+    }
+}
