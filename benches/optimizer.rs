@@ -41,6 +41,7 @@ fn benches(c: &mut Criterion) {
         goal: env.goal,
         weights: norm.raw_weights(env.goal, hyps.theta_star()),
         other: Some(&track),
+        keep_lane: false,
     };
     let solver = SolverSettings::default();
     let start = optimize::seed(Lateral::Keep, 0.0, 0);

@@ -40,6 +40,10 @@ pub struct DomainArgs {
     /// Compute only every K-th environment (a reduced grid for quick runs; 1 = all).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub every: u32,
+    /// Interacting hypotheses solved individually per environment (the
+    /// precompute's main accuracy/speed trade-off).
+    #[arg(long)]
+    pub refine: Option<usize>,
     /// Recompute even if a valid cache exists (the cache is then rewritten).
     #[arg(long)]
     pub no_cache: bool,

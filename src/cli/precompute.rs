@@ -22,6 +22,9 @@ pub struct PrecomputeArgs {
     /// against a 32-start reference optimization.
     #[arg(long, value_name = "N")]
     pub check_gap: Option<usize>,
+    /// Draw the pairs of --check-gap only where the other car matters.
+    #[arg(long)]
+    pub gap_interacting_only: bool,
     /// Seed of the random pairs of --check-gap.
     #[arg(long, default_value_t = 1)]
     pub gap_seed: u64,
@@ -30,6 +33,9 @@ pub struct PrecomputeArgs {
 /// The settings a CLI invocation asks for.
 pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
     let mut s = PrecomputeSettings::default();
+    if let Some(r) = args.refine {
+        s.refine_per_environment = r;
+    }
     if args.every > 1 {
         s.environments = Some(
             (0..crate::driving::env::N_ENVIRONMENTS)
@@ -75,7 +81,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
     let interacting = domain.stats.interacting_environments.max(1);
     let gap = args
         .check_gap
-        .map(|n| gap::check_gap(&domain, n, args.gap_seed));
+        .map(|n| gap::check_gap(&domain, n, args.gap_seed, args.gap_interacting_only));
     let report = Report {
         environments: domain.env_ids.len(),
         hypotheses: domain.hypotheses.len(),

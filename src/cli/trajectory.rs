@@ -92,6 +92,7 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
                 goal: env.goal,
                 weights: domain.normalization.raw_weights(env.goal, &theta),
                 other: Some(&track),
+                keep_lane: false,
             };
             let best = optimize::standard_seeds()
                 .iter()

@@ -197,7 +197,14 @@ pub struct Problem<'a> {
     pub weights: Features,
     /// None: no other car (the goal-only problem).
     pub other: Option<&'a OtherTrack>,
+    /// Also keep the body centre inside the centre lane (|x_c| ≤ w/2 − 1):
+    /// finds the best trajectory of the in-lane strategies (follow, speed
+    /// up) when the unconstrained optimizer would leave the lane.
+    pub keep_lane: bool,
 }
+
+/// Half-width of the band the body centre keeps to with `keep_lane`.
+pub const LANE_KEEP_LIMIT: f64 = LANE_WIDTH / 2.0 - 1.0;
 
 impl Problem<'_> {
     /// The optimizer's cost (negative reward with smoothed turning, plus
@@ -274,6 +281,15 @@ impl Problem<'_> {
                 }
             }
             // Hard constraints as exterior penalties.
+            if self.keep_lane {
+                let over = cx.abs() - LANE_KEEP_LIMIT;
+                if over > 0.0 {
+                    cost += PENALTY_WEIGHT * over * over;
+                    let gcx = PENALTY_WEIGHT * 2.0 * over * cx.signum();
+                    gsn[X] += gcx;
+                    gsn[H] += -gcx * d * sin_h;
+                }
+            }
             let over = cx.abs() - ROAD_LIMIT;
             if over > 0.0 {
                 cost += PENALTY_WEIGHT * over * over;
@@ -375,6 +391,7 @@ mod tests {
                 goal,
                 weights,
                 other: Some(&track),
+                keep_lane: false,
             };
             check_gradient(&p, &wiggly_controls());
         }
@@ -390,6 +407,7 @@ mod tests {
             goal: Goal::Forward,
             weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
             other: None,
+            keep_lane: false,
         };
         let states = dynamics::rollout(&u);
         assert!(constraint_violation(&states) > 1.0);
@@ -406,6 +424,7 @@ mod tests {
             goal: Goal::MergeRight,
             weights: [0.0, 0.0, 0.0, -1.0, 0.0],
             other: None,
+            keep_lane: false,
         };
         let smoothed = p.cost(&u);
         // |sqrt(d² + ε²) − ε − |d|| ≤ ε per step.

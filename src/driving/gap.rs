@@ -69,6 +69,7 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
         goal: env.goal,
         weights: domain.normalization.raw_weights(env.goal, theta),
         other: Some(&track),
+        keep_lane: false,
     };
     let mut starts = optimize::standard_seeds();
     while starts.len() < REFERENCE_STARTS {
@@ -102,17 +103,31 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[idx]
 }
 
-pub fn check_gap(domain: &Domain, pairs: usize, seed: u64) -> GapReport {
+/// Whether the optimum of hypothesis h in environment index i is its own
+/// goal-only optimum (the other car plays no part).
+fn is_goal_only(domain: &Domain, i: usize, h: usize) -> bool {
+    domain.libraries[i]
+        .best
+        .get(h)
+        .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY)
+}
+
+/// The gap on `pairs` random pairs; with `interacting_only`, only pairs
+/// where the other car matters (the hard ones) are drawn.
+pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: bool) -> GapReport {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let picks: Vec<(usize, usize, u64)> = (0..pairs)
-        .map(|_| {
-            (
-                rng.random_range(0..domain.env_ids.len()),
-                rng.random_range(0..domain.hypotheses.len()),
-                rng.random(),
-            )
-        })
-        .collect();
+    let mut picks: Vec<(usize, usize, u64)> = Vec::with_capacity(pairs);
+    let mut draws = 0usize;
+    while picks.len() < pairs && draws < 10_000_000 {
+        draws += 1;
+        let i = rng.random_range(0..domain.env_ids.len());
+        let h = rng.random_range(0..domain.hypotheses.len());
+        let s: u64 = rng.random();
+        if interacting_only && is_goal_only(domain, i, h) {
+            continue;
+        }
+        picks.push((i, h, s));
+    }
     let mut samples: Vec<GapSample> = picks
         .par_iter()
         .map(|&(i, h, s)| {
@@ -149,7 +164,7 @@ pub fn check_gap(domain: &Domain, pairs: usize, seed: u64) -> GapReport {
     gaps.sort_by(f64::total_cmp);
     samples.sort_by(|a, b| b.relative_gap.total_cmp(&a.relative_gap));
     GapReport {
-        pairs,
+        pairs: samples.len(),
         seed,
         median: percentile(&gaps, 0.5),
         p90: percentile(&gaps, 0.9),

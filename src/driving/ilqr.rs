@@ -11,7 +11,7 @@ use nalgebra::{SMatrix, SVector};
 
 use super::dynamics::{self, Controls, H, S, State, V, X, Y};
 use super::env::{Goal, body_offset};
-use super::features::{ACCELERATION, DISTANCE, GOAL, Problem, SPEED_DEVIATION, TURNING};
+use super::features::{self, ACCELERATION, DISTANCE, GOAL, Problem, SPEED_DEVIATION, TURNING};
 use super::params::{
     DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_ACCEL, MAX_SPEED, MAX_STEER, MAX_STEER_RATE,
     MIN_SPEED, PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
@@ -140,6 +140,21 @@ fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5
                 k * (f2 * ex * ex + f1 * ax),
                 k * f2 * ex * ey,
                 k * (f2 * ey * ey + f1 * ay),
+                &mut lx,
+                &mut lxx,
+            );
+        }
+    }
+    if p.keep_lane {
+        let over = cx.abs() - features::LANE_KEEP_LIMIT;
+        if over > 0.0 {
+            c += PENALTY_WEIGHT * over * over;
+            add_centre(
+                PENALTY_WEIGHT * 2.0 * over * cx.signum(),
+                0.0,
+                PENALTY_WEIGHT * 2.0,
+                0.0,
+                0.0,
                 &mut lx,
                 &mut lxx,
             );
@@ -459,6 +474,7 @@ mod tests {
                 goal,
                 weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
                 other: Some(&track),
+                keep_lane: false,
             };
             let u = seed(Lateral::Left, -3.0, 1);
             let a = total_cost(&p, &u);
@@ -482,6 +498,7 @@ mod tests {
             goal: Goal::MergeRight,
             weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
             other: Some(&track),
+            keep_lane: false,
         };
         let states = dynamics::rollout(&seed(Lateral::Right, 0.0, 0));
         let mut checked_gaussian = false;

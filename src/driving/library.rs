@@ -70,7 +70,7 @@ impl Default for PrecomputeSettings {
             max_iterations: 60,
             design,
             coarse_exponents: vec![-3, 0, 3],
-            refine_per_environment: 24,
+            refine_per_environment: 64,
         }
     }
 }
@@ -283,6 +283,7 @@ pub fn goal_only_library(
         goal,
         weights: norm.raw_weights(goal, &hyps.thetas[h]),
         other: None,
+        keep_lane: false,
     };
     let warm = SolverSettings {
         max_iterations: 30,
@@ -406,6 +407,7 @@ fn polish_goal_only(
                     goal,
                     weights: norm.raw_weights(goal, theta),
                     other: None,
+                    keep_lane: false,
                 };
                 let (u, _) = solve_from(&p, &[lib.controls[best]], &warm);
                 let f = features::own_features(goal, &dynamics::rollout(&u));
@@ -484,6 +486,7 @@ pub fn specific_candidates(
         goal: env.goal,
         weights: norm.raw_weights(env.goal, star),
         other: Some(&track),
+        keep_lane: false,
     };
     let mut solves = 0;
     // Seeds: the goal-only optimum of θ* and one per manoeuvre.
@@ -506,6 +509,26 @@ pub fn specific_candidates(
             (p_star.cost(&u), u)
         })
         .collect();
+    // Where the other car is in our lane, the in-lane strategy (follow,
+    // speed up) is also solved with the car held in its lane: θ* may prefer
+    // to leave it, and the unconstrained optimizer then never returns.
+    let class = strategy::classify_environment(env.goal, &goal_only_states[hyps.star], &track);
+    let in_lane_class = matches!(class, EnvClass::Braking | EnvClass::Tailgating);
+    if in_lane_class {
+        let p_lane = Problem {
+            keep_lane: true,
+            ..p_star.clone()
+        };
+        for s in [
+            *goal_only_star,
+            optimize::seed(optimize::Lateral::Keep, -15.0, 0),
+            optimize::seed(optimize::Lateral::Keep, 8.0, 0),
+        ] {
+            solves += 1;
+            let u = round_controls(&optimize::solve(&p_lane, &s, settings).controls);
+            found.push((p_star.cost(&u), u));
+        }
+    }
     found.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut locals: Vec<Controls> = Vec::new();
     for (_, u) in found {
@@ -521,18 +544,23 @@ pub fn specific_candidates(
             locals.push(u);
         }
     }
-    let mut out = Vec::new();
+    // Every candidate with the hypothesis it was optimized for.
+    let mut out: Vec<(Controls, Features)> = Vec::new();
+    let mut origin: Vec<usize> = Vec::new();
     let mut discarded = 0;
-    let mut keep = |u: Controls, out: &mut Vec<(Controls, Features)>| {
-        let states = dynamics::rollout(&u);
-        if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
-            discarded += 1;
-            return;
-        }
-        out.push((u, features::raw_features(env.goal, &states, &track)));
-    };
+    let mut keep =
+        |u: Controls, h: usize, out: &mut Vec<(Controls, Features)>, origin: &mut Vec<usize>| {
+            let states = dynamics::rollout(&u);
+            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+                discarded += 1;
+                return false;
+            }
+            out.push((u, features::raw_features(env.goal, &states, &track)));
+            origin.push(h);
+            true
+        };
     for &u in &locals {
-        keep(u, &mut out);
+        keep(u, hyps.star, &mut out, &mut origin);
     }
     let warm = SolverSettings {
         max_iterations: 20,
@@ -546,20 +574,18 @@ pub fn specific_candidates(
             goal: env.goal,
             weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
+            keep_lane: false,
         };
         for &l in &locals {
             let sol = optimize::solve(&p, &l, &warm);
             solves += 1;
-            keep(round_controls(&sol.controls), &mut out);
+            keep(round_controls(&sol.controls), h, &mut out, &mut origin);
         }
     }
-    // Targeted refinement: hypotheses whose goal-only optimum enters the
-    // other car's field, sampled by farthest-point order in exponent space,
-    // each solved from the best start among its own goal-only optimum and
-    // the candidates so far.
-    let interacting: Vec<usize> = (0..hyps.len())
-        .filter(|&h| strategy::first_interaction(&goal_only_states[h], &track).is_some())
-        .collect();
+    // Refinement over the hypotheses whose goal-only optimum enters the
+    // other car's field, in farthest-point order: repeatedly solve the one
+    // farthest (exponent L1 distance) from every hypothesis some candidate
+    // was optimized for, warm-started from its best candidate so far.
     let n = hyps.exponents.len();
     let coords = |h: usize| -> [i64; 4] {
         [
@@ -569,52 +595,105 @@ pub fn specific_candidates(
             (h % n) as i64,
         ]
     };
-    let dist = |a: usize, b: usize| -> i64 {
+    let distance = |a: usize, b: usize| -> i64 {
         let (x, y) = (coords(a), coords(b));
         (0..4).map(|k| (x[k] - y[k]).abs()).sum()
     };
-    let mut chosen: Vec<usize> = Vec::new();
-    let mut nearest: Vec<i64> = interacting.iter().map(|&h| dist(h, hyps.star)).collect();
-    for _ in 0..refine.min(interacting.len()) {
-        let (pos, _) = nearest
-            .iter()
-            .enumerate()
-            .max_by_key(|&(i, d)| (*d, std::cmp::Reverse(i)))
-            .expect("non-empty");
-        let h = interacting[pos];
-        chosen.push(h);
-        for (i, &g) in interacting.iter().enumerate() {
-            nearest[i] = nearest[i].min(dist(g, h));
-        }
+    // Per hypothesis, the best start of each strategy (a homotopy class
+    // the optimizer will not leave): refinement solves from each, so a
+    // strategy that only some hypotheses prefer is not lost.
+    let strategy_slot = |u: &Controls| -> usize {
+        let s = strategy::strategy_of(class, env.goal, &dynamics::rollout(u), &track);
+        usize::from(s != class.strategies()[0])
+    };
+    let mut slot: Vec<usize> = out.iter().map(|(u, _)| strategy_slot(u)).collect();
+    struct Entry {
+        h: usize,
+        best: [Option<(f64, usize)>; 2],
+        own: (f64, usize),
+        far: i64,
     }
+    let update = |best: &mut [Option<(f64, usize)>; 2], r: f64, k: usize, sl: usize| {
+        if best[sl].is_none_or(|(br, _)| r > br) {
+            best[sl] = Some((r, k));
+        }
+    };
+    let mut entries: Vec<Entry> = (0..hyps.len())
+        .filter(|&h| strategy::first_interaction(&goal_only_states[h], &track).is_some())
+        .map(|h| {
+            let theta = &hyps.thetas[h];
+            let own = &goal_only_states[h];
+            let mut e = Entry {
+                h,
+                best: [None, None],
+                own: (
+                    norm.reward(
+                        env.goal,
+                        theta,
+                        &features::raw_features(env.goal, own, &track),
+                    ),
+                    strategy_slot(&goal_only_controls[h]),
+                ),
+                far: origin
+                    .iter()
+                    .map(|&o| distance(h, o))
+                    .min()
+                    .unwrap_or(i64::MAX),
+            };
+            for (k, (_, f)) in out.iter().enumerate() {
+                update(&mut e.best, norm.reward(env.goal, theta, f), k, slot[k]);
+            }
+            e
+        })
+        .collect();
     let refine_warm = SolverSettings {
         max_iterations: 30,
         ..*settings
     };
-    for h in chosen {
-        let theta = &hyps.thetas[h];
+    for _ in 0..refine {
+        let Some(pick) = entries
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.far > 0)
+            .max_by_key(|(i, e)| (e.far, std::cmp::Reverse(*i)))
+            .map(|(i, _)| i)
+        else {
+            break;
+        };
+        let h = entries[pick].h;
         let p = Problem {
             goal: env.goal,
-            weights: norm.raw_weights(env.goal, theta),
+            weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
+            keep_lane: false,
         };
-        let own = goal_only_states[h];
-        let mut best_start = goal_only_controls[h];
-        let mut best_r = norm.reward(
-            env.goal,
-            theta,
-            &features::raw_features(env.goal, &own, &track),
-        );
-        for (u, f) in &out {
-            let r = norm.reward(env.goal, theta, f);
-            if r > best_r {
-                best_r = r;
-                best_start = *u;
+        // Solved: this hypothesis is not picked again whatever the outcome.
+        entries[pick].far = 0;
+        for sl in 0..2 {
+            let own = entries[pick].own;
+            let start = match entries[pick].best[sl] {
+                Some((r, k)) if own.1 != sl || r >= own.0 => out[k].0,
+                _ if own.1 == sl => goal_only_controls[h],
+                _ => continue,
+            };
+            let p = Problem {
+                keep_lane: in_lane_class && sl == 0,
+                ..p.clone()
+            };
+            let sol = optimize::solve(&p, &start, &refine_warm);
+            solves += 1;
+            if !keep(round_controls(&sol.controls), h, &mut out, &mut origin) {
+                continue;
+            }
+            let k = out.len() - 1;
+            slot.push(strategy_slot(&out[k].0));
+            let f = out[k].1;
+            for e in entries.iter_mut() {
+                e.far = e.far.min(distance(e.h, h));
+                let r = norm.reward(env.goal, &hyps.thetas[e.h], &f);
+                update(&mut e.best, r, k, slot[k]);
             }
         }
-        let sol = optimize::solve(&p, &best_start, &refine_warm);
-        solves += 1;
-        keep(round_controls(&sol.controls), &mut out);
     }
     (out, solves, discarded)
 }

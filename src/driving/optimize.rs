@@ -91,6 +91,7 @@ mod tests {
             goal: Goal::MergeRight,
             weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
             other: None,
+            keep_lane: false,
         };
         let start = seed(Lateral::Keep, 0.0, 0);
         let before = p.cost(&start);
