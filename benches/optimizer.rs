@@ -53,13 +53,20 @@ fn benches(c: &mut Criterion) {
     let states: Vec<_> = goal_only.controls.iter().map(dynamics::rollout).collect();
     let envelope = Envelope::of(&states);
     let design = design_indices(hyps, &settings);
-    let star_u = goal_only.controls[hyps.star];
     let mut group = c.benchmark_group("precompute_inner_loop");
     group.sample_size(10);
     group.bench_function("one_interacting_environment", |b| {
         b.iter(|| {
-            let (spec, solves, _) =
-                specific_candidates(&env, &star_u, hyps, norm, &design, &solver);
+            let (spec, solves, _) = specific_candidates(
+                &env,
+                &goal_only.controls,
+                &states,
+                hyps,
+                norm,
+                &design,
+                settings.refine_per_environment,
+                &solver,
+            );
             library::select_optima(
                 &env,
                 hyps,

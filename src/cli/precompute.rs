@@ -9,7 +9,9 @@ use super::DomainArgs;
 use crate::driving::cache::{self, LoadReport};
 use crate::driving::env::Environment;
 use crate::driving::gap::{self, GapReport};
-use crate::driving::library::{Domain, PrecomputeSettings, PrecomputeStats};
+use crate::driving::library::{
+    Domain, PrecomputeSettings, PrecomputeStats, Validation, validate_theta_star,
+};
 
 #[derive(Args, Debug)]
 pub struct PrecomputeArgs {
@@ -25,6 +27,10 @@ pub struct PrecomputeArgs {
     /// Draw the pairs of --check-gap only where the other car matters.
     #[arg(long)]
     pub gap_interacting_only: bool,
+    /// Check θ*'s optimum in every environment: on the road, and clear of
+    /// the other car wherever some trajectory of the library is.
+    #[arg(long)]
+    pub validate: bool,
     /// Seed of the random pairs of --check-gap.
     #[arg(long, default_value_t = 1)]
     pub gap_seed: u64,
@@ -65,6 +71,8 @@ struct Report {
     environments_per_theta_star_strategy: BTreeMap<&'static str, usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     gap: Option<GapReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    validation: Option<Validation>,
 }
 
 pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
@@ -94,6 +102,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
         environments_per_class: per_class,
         environments_per_theta_star_strategy: per_strategy,
         gap,
+        validation: args.validate.then(|| validate_theta_star(&domain)),
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -104,6 +113,17 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
 }
 
 fn print_report(r: &Report) {
+    if let Some(v) = &r.validation {
+        println!(
+            "validation of theta*'s optimum over {} environments: {} off the road, {} avoidable collisions {:?}, {} unavoidable collisions {:?}",
+            v.environments,
+            v.off_road.len(),
+            v.avoidable_collisions.len(),
+            v.avoidable_collisions,
+            v.unavoidable_collisions.len(),
+            v.unavoidable_collisions
+        );
+    }
     println!(
         "{} environments x {} hypotheses (theta* = #{})",
         r.environments, r.hypotheses, r.theta_star_index

@@ -152,7 +152,7 @@ impl Normalization {
             min[g][DISTANCE] = 0.0;
             max[g][DISTANCE] = 1.0;
             for k in 1..N_FEATURES {
-                if !(max[g][k] - min[g][k] > 1e-12) {
+                if max[g][k] - min[g][k] <= 1e-12 || max[g][k].is_nan() || min[g][k].is_nan() {
                     max[g][k] = min[g][k] + 1.0;
                 }
             }

@@ -77,6 +77,7 @@ impl Default for PrecomputeSettings {
 
 /// Where a candidate comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // most candidates are specific
 pub enum Source {
     /// The goal-only optimum of hypothesis i.
     GoalOnly(u16),
@@ -90,6 +91,10 @@ pub struct Candidate {
     pub raw: Features,
     pub strategy: Strategy,
 }
+
+type MotionKey = (i64, usize, i64, i64, i64);
+/// (environment index, candidates with their raw features, solves, discarded).
+type SpecificResult = (usize, Vec<(Controls, Features)>, usize, usize);
 
 /// Marks "the optimum is θ's own goal-only optimum c0(θ)".
 pub const OWN_GOAL_ONLY: u16 = u16::MAX;
@@ -235,7 +240,7 @@ impl PlainProgress {
     fn tick(&self) {
         let d = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let step = (self.total / 10).max(1);
-        if d % step == 0 || d == self.total {
+        if d.is_multiple_of(step) || d == self.total {
             tracing::info!("{}: {d}/{}", self.what, self.total);
         }
     }
@@ -779,7 +784,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
     let design = design_indices(&hyps, settings);
     // Physically identical environments (twins) share their candidates.
-    let mut first_of_motion: HashMap<(Goal, (i64, usize, i64, i64, i64)), usize> = HashMap::new();
+    let mut first_of_motion: HashMap<(Goal, MotionKey), usize> = HashMap::new();
     let mut todo = Vec::new();
     for (i, e) in envs.iter().enumerate() {
         if interacting[i] {
@@ -794,50 +799,61 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     // normalisation to (nearly) its final extent, so the full run optimizes
     // under (nearly) the final normalisation.
     let pilot: Vec<usize> = todo.iter().copied().step_by(8).collect();
-    let run_specific =
-        |ids: &[usize], norm: &Normalization, goal_only: &[GoalOnlyLibrary], what: &'static str| {
-            let pb = progress_bar(ids.len() as u64, what);
-            let plain = PlainProgress {
-                what,
-                total: ids.len(),
-                done: 0.into(),
-            };
-            let states_by_goal: Vec<Vec<States>> = goal_only
-                .iter()
-                .map(|l| l.controls.iter().map(dynamics::rollout).collect())
-                .collect();
-            let out: Vec<(usize, Vec<(Controls, Features)>, usize, usize)> = ids
-                .par_iter()
-                .map(|&i| {
-                    let g = envs[i].goal.index();
-                    let (c, solves, discarded) = specific_candidates(
-                        &envs[i],
-                        &goal_only[g].controls,
-                        &states_by_goal[g],
-                        &hyps,
-                        norm,
-                        &design,
-                        settings.refine_per_environment,
-                        &solver,
-                    );
-                    pb.inc(1);
-                    if pb.is_hidden() {
-                        plain.tick();
-                    }
-                    (i, c, solves, discarded)
-                })
-                .collect();
-            pb.finish_and_clear();
-            out
+    let run_specific = |ids: &[usize],
+                        norm: &Normalization,
+                        goal_only: &[GoalOnlyLibrary],
+                        refine: usize,
+                        what: &'static str| {
+        let pb = progress_bar(ids.len() as u64, what);
+        let plain = PlainProgress {
+            what,
+            total: ids.len(),
+            done: 0.into(),
         };
-    let pilot_out = run_specific(&pilot, &norm, &goal_only, "pilot candidates");
+        let states_by_goal: Vec<Vec<States>> = goal_only
+            .iter()
+            .map(|l| l.controls.iter().map(dynamics::rollout).collect())
+            .collect();
+        let out: Vec<SpecificResult> = ids
+            .par_iter()
+            .map(|&i| {
+                let g = envs[i].goal.index();
+                let (c, solves, discarded) = specific_candidates(
+                    &envs[i],
+                    &goal_only[g].controls,
+                    &states_by_goal[g],
+                    &hyps,
+                    norm,
+                    &design,
+                    refine,
+                    &solver,
+                );
+                pb.inc(1);
+                if pb.is_hidden() {
+                    plain.tick();
+                }
+                (i, c, solves, discarded)
+            })
+            .collect();
+        pb.finish_and_clear();
+        out
+    };
+    // The pilot skips the refinement: the extremes that set the
+    // normalisation come from the strategy seeds and the axis hypotheses.
+    let pilot_out = run_specific(&pilot, &norm, &goal_only, 0, "pilot candidates");
     stats.pilot_solves = pilot_out.iter().map(|p| p.2).sum();
     let pilot_extra: Vec<(Goal, Features)> = pilot_out
         .iter()
         .flat_map(|(i, c, _, _)| c.iter().map(|(_, f)| (envs[*i].goal, *f)))
         .collect();
     refit(&mut goal_only, &pilot_extra, &mut norm, &mut stats);
-    let computed = run_specific(&todo, &norm, &goal_only, "specific candidates");
+    let computed = run_specific(
+        &todo,
+        &norm,
+        &goal_only,
+        settings.refine_per_environment,
+        "specific candidates",
+    );
     let mut specific: HashMap<usize, (Vec<(Controls, Features)>, usize)> = HashMap::new();
     for (i, c, solves, discarded) in computed {
         stats.specific_solves += solves;
@@ -1068,4 +1084,57 @@ pub fn describe(domain: &Domain, i: usize, h: usize) -> (Optimum, Features, f64)
 
 pub fn rollout_of(o: &Optimum) -> States {
     dynamics::rollout(&o.controls)
+}
+
+/// Checks of θ*'s optimum over every environment of a domain.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Validation {
+    pub environments: usize,
+    /// Environments where θ*'s trajectory leaves the road or breaks a bound.
+    pub off_road: Vec<usize>,
+    /// Environments where θ*'s trajectory overlaps the other car although
+    /// some trajectory of the environment's library does not.
+    pub avoidable_collisions: Vec<usize>,
+    /// Environments where every library trajectory overlaps the other car.
+    pub unavoidable_collisions: Vec<usize>,
+}
+
+/// Validates θ*'s optimum in every environment of the domain.
+pub fn validate_theta_star(domain: &Domain) -> Validation {
+    let star = domain.hypotheses.star;
+    let per_env: Vec<(usize, bool, Option<bool>)> = (0..domain.env_ids.len())
+        .into_par_iter()
+        .map(|i| {
+            let id = domain.env_ids[i];
+            let env = Environment::from_id(id).expect("valid");
+            let track = env.other_track();
+            let states = dynamics::rollout(&domain.optimum(i, star).controls);
+            let off_road = features::constraint_violation(&states) > FEASIBILITY_TOLERANCE;
+            let collision = strategy::collides(&states, &track).then(|| {
+                let goal_only = &domain.goal_only[env.goal.index()].controls;
+                let lib = &domain.libraries[i];
+                lib.candidates
+                    .iter()
+                    .map(|c| domain.candidate_controls(env.goal, c))
+                    .chain(goal_only.iter().copied())
+                    .any(|u| !strategy::collides(&dynamics::rollout(&u), &track))
+            });
+            (id, off_road, collision)
+        })
+        .collect();
+    let mut v = Validation {
+        environments: per_env.len(),
+        ..Validation::default()
+    };
+    for (id, off_road, collision) in per_env {
+        if off_road {
+            v.off_road.push(id);
+        }
+        match collision {
+            Some(true) => v.avoidable_collisions.push(id),
+            Some(false) => v.unavoidable_collisions.push(id),
+            None => {}
+        }
+    }
+    v
 }
