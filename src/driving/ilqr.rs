@@ -9,7 +9,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use super::dynamics::{self, Controls, H, S, State, V, X, Y};
+use super::dynamics::{self, Controls, H, S, State, StepCache, V, X, Y};
 use super::env::{Goal, body_offset};
 use super::features::{self, ACCELERATION, DISTANCE, GOAL, Problem, SPEED_DEVIATION, TURNING};
 use super::params::{
@@ -60,7 +60,19 @@ fn u_at(u: &Controls, t: usize) -> [f64; 2] {
 }
 
 /// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
+#[cfg(test)]
 fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
+    state_cost_with(p, t, s, s[H].sin_cos(), derivs)
+}
+
+/// [`state_cost`] with the heading's (sin, cos) already known.
+fn state_cost_with(
+    p: &Problem,
+    t: usize,
+    s: &State,
+    (sin_h, cos_h): (f64, f64),
+    derivs: Option<(&mut V5, &mut M5)>,
+) -> f64 {
     let w = &p.weights;
     let g = GAMMA.powi(t as i32 - 1);
     let s0 = dynamics::initial_state();
@@ -97,7 +109,6 @@ fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5
     }
     // Body centre and its derivatives with respect to (x, y, h).
     let d = body_offset();
-    let (sin_h, cos_h) = s[H].sin_cos();
     let cx = s[X] + d * cos_h;
     let cy = s[Y] + d * sin_h;
     // Adds a cost with gradient (gx, gy) and Hessian [[hxx, hxy], [hxy, hyy]]
@@ -209,13 +220,16 @@ fn control_cost(p: &Problem, t: usize, u: [f64; 2]) -> (f64, V2, M2) {
 }
 
 /// Jacobians of the semi-implicit Euler step.
+#[cfg(test)]
 fn step_jacobians(s: &State, u: [f64; 2]) -> (M5, M52) {
-    let steer = s[S] + DT * u[0];
-    let v = s[V] + DT * u[1];
-    let tan_s = steer.tan();
+    step_jacobians_cached(&dynamics::step(s, u[0], u[1]).1)
+}
+
+/// Jacobians of the semi-implicit Euler step from the values its forward
+/// evaluation kept.
+fn step_jacobians_cached(c: &StepCache) -> (M5, M52) {
+    let (v, tan_s, sin_h, cos_h) = (c.v_new, c.tan_s, c.sin_h, c.cos_h);
     let sec2 = 1.0 + tan_s * tan_s;
-    let h = s[H] + DT * v * tan_s / WHEELBASE;
-    let (sin_h, cos_h) = h.sin_cos();
     // Partial derivatives of h' with respect to (h, v, s) and (ω, a).
     let dh_dv = DT * tan_s / WHEELBASE;
     let dh_ds = DT * v * sec2 / WHEELBASE;
@@ -245,22 +259,27 @@ fn step_jacobians(s: &State, u: [f64; 2]) -> (M5, M52) {
 }
 
 /// Rolls out and returns states and the total cost.
-fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], f64) {
+type Caches = [StepCache; STEPS];
+
+fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], Caches, f64) {
     let mut states = [[0.0; 5]; STEPS + 1];
+    let mut caches = [StepCache::default(); STEPS];
     states[0] = dynamics::initial_state();
     let mut cost = 0.0;
     for t in 0..STEPS {
         let ut = u_at(u, t);
         cost += control_cost(p, t, ut).0;
-        states[t + 1] = dynamics::step(&states[t], ut[0], ut[1]).0;
-        cost += state_cost(p, t + 1, &states[t + 1], None);
+        let (s, c) = dynamics::step(&states[t], ut[0], ut[1]);
+        states[t + 1] = s;
+        caches[t] = c;
+        cost += state_cost_with(p, t + 1, &s, (c.sin_h, c.cos_h), None);
     }
-    (states, cost)
+    (states, caches, cost)
 }
 
 /// The problem's total cost (the same as [`Problem::cost`]).
 pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
-    rollout_cost(p, u).1
+    rollout_cost(p, u).2
 }
 
 /// Minimises 0.5 dᵀQd + qᵀd over lo ≤ d ≤ hi for 2-D d, exactly, by
@@ -278,7 +297,12 @@ fn box_qp(q_uu: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
         }
     };
     if let Some(inv) = q_uu.try_inverse() {
-        consider(-(inv * q_u), [true, true], &mut best);
+        // The unconstrained minimum of a convex QP is optimal when feasible.
+        let d = -(inv * q_u);
+        if inside(&d) {
+            return (d, [true, true]);
+        }
+        consider(d, [true, true], &mut best);
     }
     for fixed in 0..2 {
         let free = 1 - fixed;
@@ -304,6 +328,81 @@ fn box_qp(q_uu: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
     (d, free)
 }
 
+/// The backward pass: feedforward and feedback gains into `k_ff`, `k_fb`,
+/// and the expected decrease's linear and quadratic parts, or None when a
+/// regularised Q_uu is not positive definite.
+fn backward(
+    p: &Problem,
+    u: &Controls,
+    states: &[State; STEPS + 1],
+    caches: &Caches,
+    lambda: f64,
+    k_ff: &mut [V2; STEPS],
+    k_fb: &mut [M25; STEPS],
+) -> Option<(f64, f64)> {
+    let mut vx = V5::zeros();
+    let mut vxx = M5::zeros();
+    let last = &caches[STEPS - 1];
+    state_cost_with(
+        p,
+        STEPS,
+        &states[STEPS],
+        (last.sin_h, last.cos_h),
+        Some((&mut vx, &mut vxx)),
+    );
+    let mut expected = (0.0, 0.0);
+    for t in (0..STEPS).rev() {
+        let ut = u_at(u, t);
+        let (fx, fu) = step_jacobians_cached(&caches[t]);
+        let (_, lu, luu) = control_cost(p, t, ut);
+        let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
+        if t > 0 {
+            let c = &caches[t - 1];
+            state_cost_with(
+                p,
+                t,
+                &states[t],
+                (c.sin_h, c.cos_h),
+                Some((&mut lx, &mut lxx)),
+            );
+        }
+        let qx = lx + fx.transpose() * vx;
+        let qu = lu + fu.transpose() * vx;
+        let fu_v = fu.transpose() * vxx;
+        let qxx = lxx + fx.transpose() * (vxx * fx);
+        let quu = luu + fu_v * fu;
+        let qux = fu_v * fx;
+        let quu_reg = quu + M2::identity() * lambda * (1.0 + quu.diagonal().abs().max());
+        quu_reg.cholesky()?;
+        let lo = [LO[0] - ut[0], LO[1] - ut[1]];
+        let hi = [HI[0] - ut[0], HI[1] - ut[1]];
+        let (kk, free) = box_qp(&quu_reg, &qu, lo, hi);
+        let mut big_k = M25::zeros();
+        if free[0] && free[1] {
+            big_k = -(quu_reg.try_inverse().expect("positive definite") * qux);
+        } else {
+            for i in 0..2 {
+                if free[i] && quu_reg[(i, i)] > 0.0 {
+                    for j in 0..5 {
+                        big_k[(i, j)] = -qux[(i, j)] / quu_reg[(i, i)];
+                    }
+                }
+            }
+        }
+        k_ff[t] = kk;
+        k_fb[t] = big_k;
+        expected.0 += kk.dot(&qu);
+        expected.1 += 0.5 * kk.dot(&(quu * kk));
+        vx = qx + big_k.transpose() * quu * kk + big_k.transpose() * qu + qux.transpose() * kk;
+        vxx = qxx
+            + big_k.transpose() * quu * big_k
+            + big_k.transpose() * qux
+            + qux.transpose() * big_k;
+        vxx = (vxx + vxx.transpose()) * 0.5;
+    }
+    Some(expected)
+}
+
 /// Solves the problem from the given controls (one pair per step).
 pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
     assert_eq!(
@@ -315,7 +414,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
     for (i, v) in u.iter_mut().enumerate() {
         *v = v.clamp(LO[i % 2], HI[i % 2]);
     }
-    let (mut states, mut cost) = rollout_cost(p, &u);
+    let (mut states, mut caches, mut cost) = rollout_cost(p, &u);
     let mut rollouts = 1;
     let mut lambda = 1e-6;
     let mut iterations = 0;
@@ -324,31 +423,11 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
     let mut k_fb = [M25::zeros(); STEPS];
     while iterations < settings.max_iterations {
         iterations += 1;
-        // Backward pass.
-        let mut expected = (0.0, 0.0);
-        let mut ok = false;
-        while !ok {
-            let mut vx = V5::zeros();
-            let mut vxx = M5::zeros();
-            state_cost(p, STEPS, &states[STEPS], Some((&mut vx, &mut vxx)));
-            expected = (0.0, 0.0);
-            ok = true;
-            for t in (0..STEPS).rev() {
-                let ut = u_at(&u, t);
-                let (fx, fu) = step_jacobians(&states[t], ut);
-                let (_, lu, luu) = control_cost(p, t, ut);
-                let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
-                if t > 0 {
-                    state_cost(p, t, &states[t], Some((&mut lx, &mut lxx)));
-                }
-                let qx = lx + fx.transpose() * vx;
-                let qu = lu + fu.transpose() * vx;
-                let qxx = lxx + fx.transpose() * vxx * fx;
-                let quu = luu + fu.transpose() * vxx * fu;
-                let qux = fu.transpose() * vxx * fx;
-                let quu_reg = quu + M2::identity() * lambda * (1.0 + quu.diagonal().abs().max());
-                if quu_reg.cholesky().is_none() {
-                    ok = false;
+        // Backward pass, raising the regularisation until it succeeds.
+        let expected = loop {
+            match backward(p, &u, &states, &caches, lambda, &mut k_ff, &mut k_fb) {
+                Some(e) => break e,
+                None => {
                     lambda = (lambda * 10.0).max(1e-6);
                     if lambda > 1e10 {
                         return IlqrSolution {
@@ -358,44 +437,16 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                             rollouts,
                         };
                     }
-                    break;
                 }
-                let lo = [LO[0] - ut[0], LO[1] - ut[1]];
-                let hi = [HI[0] - ut[0], HI[1] - ut[1]];
-                let (kk, free) = box_qp(&quu_reg, &qu, lo, hi);
-                let mut big_k = M25::zeros();
-                if free[0] && free[1] {
-                    big_k = -(quu_reg.try_inverse().expect("positive definite") * qux);
-                } else {
-                    for i in 0..2 {
-                        if free[i] && quu_reg[(i, i)] > 0.0 {
-                            for j in 0..5 {
-                                big_k[(i, j)] = -qux[(i, j)] / quu_reg[(i, i)];
-                            }
-                        }
-                    }
-                }
-                k_ff[t] = kk;
-                k_fb[t] = big_k;
-                expected.0 += kk.dot(&qu);
-                expected.1 += 0.5 * kk.dot(&(quu * kk));
-                vx = qx
-                    + big_k.transpose() * quu * kk
-                    + big_k.transpose() * qu
-                    + qux.transpose() * kk;
-                vxx = qxx
-                    + big_k.transpose() * quu * big_k
-                    + big_k.transpose() * qux
-                    + qux.transpose() * big_k;
-                vxx = (vxx + vxx.transpose()) * 0.5;
             }
-        }
+        };
         // Forward pass with a line search.
         let mut accepted = false;
         // Start one step above the last accepted step length.
         let first = last_alpha.saturating_sub(1);
         for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
             let mut un = u;
+            let mut cn_caches = [StepCache::default(); STEPS];
             let mut sn = [[0.0; 5]; STEPS + 1];
             sn[0] = states[0];
             let mut cn = 0.0;
@@ -411,8 +462,10 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                 un[2 * k] = unt[0];
                 un[2 * k + 1] = unt[1];
                 cn += control_cost(p, t, unt).0;
-                sn[t + 1] = dynamics::step(&sn[t], unt[0], unt[1]).0;
-                cn += state_cost(p, t + 1, &sn[t + 1], None);
+                let (st, sc) = dynamics::step(&sn[t], unt[0], unt[1]);
+                sn[t + 1] = st;
+                cn_caches[t] = sc;
+                cn += state_cost_with(p, t + 1, &st, (sc.sin_h, sc.cos_h), None);
             }
             rollouts += 1;
             let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
@@ -421,6 +474,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                 let done = actual < settings.tolerance * (1.0 + cost.abs());
                 u = un;
                 states = sn;
+                caches = cn_caches;
                 cost = cn;
                 lambda = (lambda / 3.0).max(1e-9);
                 accepted = true;

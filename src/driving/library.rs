@@ -569,7 +569,7 @@ pub fn specific_candidates(
     }
     let warm = SolverSettings {
         max_iterations: 20,
-        ..*settings
+        tolerance: 1e-8,
     };
     for &h in design {
         if h == hyps.star {
@@ -653,7 +653,7 @@ pub fn specific_candidates(
         .collect();
     let refine_warm = SolverSettings {
         max_iterations: 30,
-        ..*settings
+        tolerance: 1e-8,
     };
     for _ in 0..refine {
         let Some(pick) = entries
