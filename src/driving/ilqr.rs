@@ -21,9 +21,21 @@ use super::params::{
 type M5 = SMatrix<f64, 5, 5>;
 type M2 = SMatrix<f64, 2, 2>;
 type M25 = SMatrix<f64, 2, 5>;
+#[cfg(test)]
 type M52 = SMatrix<f64, 5, 2>;
 type V5 = SVector<f64, 5>;
 type V2 = SVector<f64, 2>;
+
+/// γ^t for t = 0..=STEPS.
+const GAMMA_POW: [f64; STEPS + 1] = {
+    let mut g = [1.0; STEPS + 1];
+    let mut t = 1;
+    while t <= STEPS {
+        g[t] = g[t - 1] * GAMMA;
+        t += 1;
+    }
+    g
+};
 
 const ALPHAS: [f64; 8] = [1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003, 0.001];
 const LO: [f64; 2] = [-MAX_STEER_RATE, -MAX_ACCEL];
@@ -74,7 +86,7 @@ fn state_cost_with(
     derivs: Option<(&mut V5, &mut M5)>,
 ) -> f64 {
     let w = &p.weights;
-    let g = GAMMA.powi(t as i32 - 1);
+    let g = GAMMA_POW[t - 1];
     let s0 = dynamics::initial_state();
     let mut c = 0.0;
     let mut lx = V5::zeros();
@@ -210,7 +222,7 @@ fn state_cost_with(
 
 /// Cost of the control at step t (acceleration squared), with derivatives.
 fn control_cost(p: &Problem, t: usize, u: [f64; 2]) -> (f64, V2, M2) {
-    let k = -p.weights[ACCELERATION] * GAMMA.powi(t as i32) * DT * DT;
+    let k = -p.weights[ACCELERATION] * GAMMA_POW[t] * DT * DT;
     let a = u[1];
     (
         k * a * a,
@@ -226,7 +238,8 @@ fn step_jacobians(s: &State, u: [f64; 2]) -> (M5, M52) {
 }
 
 /// Jacobians of the semi-implicit Euler step from the values its forward
-/// evaluation kept.
+/// evaluation kept (dense; the solver uses [`sparse_jacobians`]).
+#[cfg(test)]
 fn step_jacobians_cached(c: &StepCache) -> (M5, M52) {
     let (v, tan_s, sin_h, cos_h) = (c.v_new, c.tan_s, c.sin_h, c.cos_h);
     let sec2 = 1.0 + tan_s * tan_s;
@@ -256,6 +269,92 @@ fn step_jacobians_cached(c: &StepCache) -> (M5, M52) {
         fu[(r, 1)] = (d_dv + d_dh * dh_dv) * DT;
     }
     (fx, fu)
+}
+
+/// The step's Jacobians in sparse form: f_x = I + N, with N's eight
+/// nonzeros and f_u's eight, as (row, column, value).
+struct SparseJacobians {
+    n: [(usize, usize, f64); 8],
+    fu: [(usize, usize, f64); 8],
+}
+
+fn sparse_jacobians(c: &StepCache) -> SparseJacobians {
+    let (v, tan_s, sin_h, cos_h) = (c.v_new, c.tan_s, c.sin_h, c.cos_h);
+    let sec2 = 1.0 + tan_s * tan_s;
+    let dh_dv = DT * tan_s / WHEELBASE;
+    let dh_ds = DT * v * sec2 / WHEELBASE;
+    let (xv, xh) = (DT * cos_h, -DT * v * sin_h);
+    let (yv, yh) = (DT * sin_h, DT * v * cos_h);
+    SparseJacobians {
+        n: [
+            (H, V, dh_dv),
+            (H, S, dh_ds),
+            (X, H, xh),
+            (X, V, xv + xh * dh_dv),
+            (X, S, xh * dh_ds),
+            (Y, H, yh),
+            (Y, V, yv + yh * dh_dv),
+            (Y, S, yh * dh_ds),
+        ],
+        fu: [
+            (S, 0, DT),
+            (V, 1, DT),
+            (H, 0, dh_ds * DT),
+            (H, 1, dh_dv * DT),
+            (X, 0, xh * dh_ds * DT),
+            (X, 1, (xv + xh * dh_dv) * DT),
+            (Y, 0, yh * dh_ds * DT),
+            (Y, 1, (yv + yh * dh_dv) * DT),
+        ],
+    }
+}
+
+/// The products of the backward pass, exploiting the sparsity:
+/// (f_xᵀ v, f_uᵀ v, f_xᵀ V f_x, f_uᵀ V f_u, f_uᵀ V f_x).
+fn sparse_products(j: &SparseJacobians, vx: &V5, vxx: &M5) -> (V5, V2, M5, M2, M25) {
+    let mut fx_v = *vx;
+    for &(r, c, val) in &j.n {
+        fx_v[c] += val * vx[r];
+    }
+    let mut fu_v = V2::zeros();
+    for &(r, a, val) in &j.fu {
+        fu_v[a] += val * vx[r];
+    }
+    // A = V f_x = V + V N.
+    let mut a_m = *vxx;
+    for &(r, c, val) in &j.n {
+        for i in 0..5 {
+            a_m[(i, c)] += vxx[(i, r)] * val;
+        }
+    }
+    // f_xᵀ A = A + Nᵀ A.
+    let mut q_xx = a_m;
+    for &(r, c, val) in &j.n {
+        for k in 0..5 {
+            q_xx[(c, k)] += val * a_m[(r, k)];
+        }
+    }
+    // B = f_uᵀ V.
+    let mut b = M25::zeros();
+    for &(r, a, val) in &j.fu {
+        for k in 0..5 {
+            b[(a, k)] += val * vxx[(r, k)];
+        }
+    }
+    let mut q_uu = M2::zeros();
+    for &(r, c, val) in &j.fu {
+        for a in 0..2 {
+            q_uu[(a, c)] += b[(a, r)] * val;
+        }
+    }
+    // B f_x = B + B N.
+    let mut q_ux = b;
+    for &(r, c, val) in &j.n {
+        for a in 0..2 {
+            q_ux[(a, c)] += b[(a, r)] * val;
+        }
+    }
+    (fx_v, fu_v, q_xx, q_uu, q_ux)
 }
 
 /// Rolls out and returns states and the total cost.
@@ -353,7 +452,7 @@ fn backward(
     let mut expected = (0.0, 0.0);
     for t in (0..STEPS).rev() {
         let ut = u_at(u, t);
-        let (fx, fu) = step_jacobians_cached(&caches[t]);
+        let jac = sparse_jacobians(&caches[t]);
         let (_, lu, luu) = control_cost(p, t, ut);
         let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
         if t > 0 {
@@ -366,12 +465,12 @@ fn backward(
                 Some((&mut lx, &mut lxx)),
             );
         }
-        let qx = lx + fx.transpose() * vx;
-        let qu = lu + fu.transpose() * vx;
-        let fu_v = fu.transpose() * vxx;
-        let qxx = lxx + fx.transpose() * (vxx * fx);
-        let quu = luu + fu_v * fu;
-        let qux = fu_v * fx;
+        let (fx_v, fu_v, fx_vxx_fx, fu_vxx_fu, fu_vxx_fx) = sparse_products(&jac, &vx, &vxx);
+        let qx = lx + fx_v;
+        let qu = lu + fu_v;
+        let qxx = lxx + fx_vxx_fx;
+        let quu = luu + fu_vxx_fu;
+        let qux = fu_vxx_fx;
         let quu_reg = quu + M2::identity() * lambda * (1.0 + quu.diagonal().abs().max());
         quu_reg.cholesky()?;
         let lo = [LO[0] - ut[0], LO[1] - ut[1]];
@@ -393,12 +492,34 @@ fn backward(
         k_fb[t] = big_k;
         expected.0 += kk.dot(&qu);
         expected.1 += 0.5 * kk.dot(&(quu * kk));
-        vx = qx + big_k.transpose() * quu * kk + big_k.transpose() * qu + qux.transpose() * kk;
-        vxx = qxx
-            + big_k.transpose() * quu * big_k
-            + big_k.transpose() * qux
-            + qux.transpose() * big_k;
-        vxx = (vxx + vxx.transpose()) * 0.5;
+        // V_x = Q_x + Kᵀ(Q_uu k + Q_u) + Q_uxᵀ k and, with T = Q_uu K + Q_ux,
+        // V_xx = Q_xx + Kᵀ T + Q_uxᵀ K (symmetrised).
+        let w = quu * kk + qu;
+        let tm = quu * big_k + qux;
+        for i in 0..5 {
+            vx[i] = qx[i]
+                + big_k[(0, i)] * w[0]
+                + big_k[(1, i)] * w[1]
+                + qux[(0, i)] * kk[0]
+                + qux[(1, i)] * kk[1];
+        }
+        for i in 0..5 {
+            for j in i..5 {
+                let a = qxx[(i, j)]
+                    + big_k[(0, i)] * tm[(0, j)]
+                    + big_k[(1, i)] * tm[(1, j)]
+                    + qux[(0, i)] * big_k[(0, j)]
+                    + qux[(1, i)] * big_k[(1, j)];
+                let b = qxx[(j, i)]
+                    + big_k[(0, j)] * tm[(0, i)]
+                    + big_k[(1, j)] * tm[(1, i)]
+                    + qux[(0, j)] * big_k[(0, i)]
+                    + qux[(1, j)] * big_k[(1, i)];
+                let m = 0.5 * (a + b);
+                vxx[(i, j)] = m;
+                vxx[(j, i)] = m;
+            }
+        }
     }
     Some(expected)
 }
@@ -589,6 +710,22 @@ mod tests {
             }
         }
         assert!(checked_gaussian, "the test must exercise the Gaussian");
+    }
+
+    #[test]
+    fn sparse_backward_products_equal_the_dense_ones() {
+        let s = [1.0, 5.0, 1.45, 42.0, 0.05];
+        let c = dynamics::step(&s, 0.1, -3.0).1;
+        let (fx, fu) = step_jacobians_cached(&c);
+        let vx = V5::from_fn(|i, _| 0.3 * i as f64 - 0.7);
+        let m = M5::from_fn(|i, j| ((i * 5 + j) as f64 * 0.37).sin());
+        let vxx = m + m.transpose();
+        let (a, b, cc, d, e) = sparse_products(&sparse_jacobians(&c), &vx, &vxx);
+        assert!((a - fx.transpose() * vx).norm() < 1e-12);
+        assert!((b - fu.transpose() * vx).norm() < 1e-12);
+        assert!((cc - fx.transpose() * vxx * fx).norm() < 1e-12);
+        assert!((d - fu.transpose() * vxx * fu).norm() < 1e-12);
+        assert!((e - fu.transpose() * vxx * fx).norm() < 1e-12);
     }
 
     #[test]
