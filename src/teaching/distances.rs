@@ -1,0 +1,537 @@
+//! The distance of every hypothesis's optimal trajectory ξ_E^θ to the
+//! target's ξ_E^θ* in every environment, for the three metrics of paper
+//! §3.2, and nothing else: this table is all the user models need.
+//!
+//! * reward-based: `θᵀ(φ(ξ^θ) − φ(ξ^θ*))` on the normalised features, ≥ 0
+//!   because ξ^θ is optimal under θ (clamped at 0 where the library's
+//!   optimum is not quite optimal; values within a rounding tolerance of 0
+//!   are stored as exactly 0, so exact-inference IRL is `d = 0`);
+//! * Euclidean: the mean over t = 1..T of the distance between the two
+//!   cars' positions (x, y) at step t (heading, speed and steering are left
+//!   out: they are not positions, and their units would dominate or vanish);
+//! * strategy-based: whether h(ξ^θ) = h(ξ^θ*).
+//!
+//! Environments whose distance vectors (and target strategy) are identical
+//! share one *profile*; the ~18,000 environments in which every hypothesis
+//! drives its goal-only optimum collapse into one profile per goal. Profiles
+//! are numbered in the order of their lowest environment id, which is the
+//! representative the greedy search shows.
+
+use std::collections::HashMap;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::driving::dynamics::{self, Controls, States};
+use crate::driving::env::Environment;
+use crate::driving::features::{self, Features};
+use crate::driving::library::{Domain, OWN_GOAL_ONLY};
+use crate::driving::params::STEPS;
+use crate::driving::strategy::{EnvClass, Strategy};
+
+/// Relative tolerance below which a reward-based distance counts as 0.
+pub const REWARD_TOLERANCE: f64 = 1e-12;
+
+/// One environment's distances, as a caller builds them by hand (tests,
+/// other domains).
+#[derive(Debug, Clone)]
+pub struct EnvDistances {
+    pub env_id: usize,
+    pub class: EnvClass,
+    /// Per hypothesis, reward-based distance (≥ 0; 0 for the target).
+    pub reward: Vec<f64>,
+    /// Per hypothesis, Euclidean distance (≥ 0; 0 for the target).
+    pub euclid: Vec<f64>,
+    /// Per hypothesis, the strategy of its optimum.
+    pub strategy: Vec<Strategy>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TableStats {
+    /// Environments in which every hypothesis drives its goal-only optimum.
+    pub goal_only_environments: usize,
+    /// (environment, hypothesis) pairs whose reward-based distance came out
+    /// negative beyond the tolerance (a library optimum beaten by θ*'s
+    /// under θ) and was clamped to 0.
+    pub clamped_negative_rewards: usize,
+    pub most_negative_reward: f64,
+}
+
+/// Per-environment distances, grouped into profiles.
+#[derive(Debug, Clone)]
+pub struct DistanceTable {
+    hypotheses: usize,
+    target: usize,
+    words: usize,
+    /// `profiles × hypotheses`, row-major.
+    reward: Vec<f32>,
+    euclid: Vec<f32>,
+    /// `profiles × words`: bit h set when h's optimum has θ*'s strategy.
+    same_strategy: Vec<u64>,
+    profile_strategy: Vec<Strategy>,
+    /// Environment index of each profile's lowest-id member.
+    representative: Vec<usize>,
+    members: Vec<u32>,
+    env_ids: Vec<usize>,
+    env_class: Vec<EnvClass>,
+    env_profile: Vec<u32>,
+    pub stats: TableStats,
+}
+
+/// One profile's rows before deduplication.
+struct Rows {
+    reward: Vec<f32>,
+    euclid: Vec<f32>,
+    same_strategy: Vec<u64>,
+    strategy: Strategy,
+}
+
+impl Rows {
+    fn key(&self) -> [u8; 32] {
+        let mut h = blake3::Hasher::new();
+        h.update(&[self.strategy.index() as u8]);
+        for v in self.reward.iter().chain(&self.euclid) {
+            h.update(&v.to_bits().to_le_bytes());
+        }
+        for w in &self.same_strategy {
+            h.update(&w.to_le_bytes());
+        }
+        *h.finalize().as_bytes()
+    }
+}
+
+pub fn words_for(hypotheses: usize) -> usize {
+    hypotheses.div_ceil(64)
+}
+
+fn bits_of(n: usize, f: impl Fn(usize) -> bool) -> Vec<u64> {
+    let mut bits = vec![0u64; words_for(n)];
+    for h in 0..n {
+        if f(h) {
+            bits[h / 64] |= 1 << (h % 64);
+        }
+    }
+    bits
+}
+
+/// Positions (x, y) of a trajectory at steps 1..=T.
+pub type Path = [[f64; 2]; STEPS];
+
+fn path_of(states: &States) -> Path {
+    let mut p = [[0.0; 2]; STEPS];
+    for t in 0..STEPS {
+        p[t] = [states[t + 1][dynamics::X], states[t + 1][dynamics::Y]];
+    }
+    p
+}
+
+pub fn path_of_controls(u: &Controls) -> Path {
+    path_of(&dynamics::rollout(u))
+}
+
+/// The paper's Euclidean-based distance on positions: mean over t = 1..T.
+pub fn mean_position_distance(a: &Path, b: &Path) -> f64 {
+    let total: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+        .sum();
+    total / STEPS as f64
+}
+
+/// Reward-based distance `θᵀφ(ξ^θ) − θᵀφ(ξ^θ*)`, with the tolerance and
+/// clamping of the module doc; the second value is the unclamped one.
+fn reward_distance(own: f64, of_target: f64) -> (f64, f64) {
+    let d = own - of_target;
+    if d <= REWARD_TOLERANCE * (1.0 + own.abs()) {
+        (0.0, d)
+    } else {
+        (d, d)
+    }
+}
+
+impl DistanceTable {
+    pub fn hypotheses(&self) -> usize {
+        self.hypotheses
+    }
+    pub fn target(&self) -> usize {
+        self.target
+    }
+    pub fn words(&self) -> usize {
+        self.words
+    }
+    pub fn profiles(&self) -> usize {
+        self.representative.len()
+    }
+    pub fn environments(&self) -> usize {
+        self.env_ids.len()
+    }
+    pub fn env_id(&self, i: usize) -> usize {
+        self.env_ids[i]
+    }
+    pub fn env_class(&self, i: usize) -> EnvClass {
+        self.env_class[i]
+    }
+    pub fn profile_of(&self, i: usize) -> usize {
+        self.env_profile[i] as usize
+    }
+    /// The strategy of the target's optimum in environment `i`.
+    pub fn env_strategy(&self, i: usize) -> Strategy {
+        self.profile_strategy[self.profile_of(i)]
+    }
+    pub fn profile_strategy(&self, p: usize) -> Strategy {
+        self.profile_strategy[p]
+    }
+    /// The environment index the greedy search shows for profile `p`.
+    pub fn representative(&self, p: usize) -> usize {
+        self.representative[p]
+    }
+    /// Number of environments sharing profile `p`.
+    pub fn members(&self, p: usize) -> usize {
+        self.members[p] as usize
+    }
+    pub fn reward_row(&self, p: usize) -> &[f32] {
+        &self.reward[p * self.hypotheses..(p + 1) * self.hypotheses]
+    }
+    pub fn euclid_row(&self, p: usize) -> &[f32] {
+        &self.euclid[p * self.hypotheses..(p + 1) * self.hypotheses]
+    }
+    pub fn same_strategy_row(&self, p: usize) -> &[u64] {
+        &self.same_strategy[p * self.words..(p + 1) * self.words]
+    }
+    pub fn same_strategy(&self, p: usize, h: usize) -> bool {
+        self.same_strategy_row(p)[h / 64] >> (h % 64) & 1 == 1
+    }
+    /// Environment index of an environment id, if present.
+    pub fn index_of(&self, env_id: usize) -> Option<usize> {
+        self.env_ids.binary_search(&env_id).ok()
+    }
+
+    /// A table from hand-built distances (environments in any order).
+    pub fn from_environments(
+        hypotheses: usize,
+        target: usize,
+        mut envs: Vec<EnvDistances>,
+    ) -> DistanceTable {
+        assert!(target < hypotheses, "target {target} outside Θ");
+        envs.sort_by_key(|e| e.env_id);
+        let rows = envs
+            .iter()
+            .map(|e| {
+                assert_eq!(e.reward.len(), hypotheses);
+                assert_eq!(e.euclid.len(), hypotheses);
+                assert_eq!(e.strategy.len(), hypotheses);
+                let s = e.strategy[target];
+                Some(Rows {
+                    reward: e.reward.iter().map(|&v| v as f32).collect(),
+                    euclid: e.euclid.iter().map(|&v| v as f32).collect(),
+                    same_strategy: bits_of(hypotheses, |h| e.strategy[h] == s),
+                    strategy: s,
+                })
+            })
+            .collect();
+        Self::assemble(
+            hypotheses,
+            target,
+            envs.iter().map(|e| e.env_id).collect(),
+            envs.iter().map(|e| e.class).collect(),
+            rows,
+            |_| unreachable!("every row is given"),
+            TableStats::default(),
+        )
+    }
+
+    /// The table of a precomputed domain, teaching hypothesis `target`.
+    pub fn from_domain(domain: &Domain, target: usize) -> DistanceTable {
+        let hyps = &domain.hypotheses;
+        let n = hyps.len();
+        assert!(target < n, "target {target} outside Θ");
+        let norm = &domain.normalization;
+        // Per goal: goal-only paths, and each hypothesis's reward of its own
+        // goal-only optimum (distance feature 0).
+        let goal_only_paths: Vec<Vec<Path>> = domain
+            .goal_only
+            .par_iter()
+            .map(|l| l.controls.iter().map(path_of_controls).collect())
+            .collect();
+        let goal_only_raw = |g: usize, h: usize| -> Features {
+            let mut f = domain.goal_only[g].own[h];
+            f[features::DISTANCE] = 0.0;
+            f
+        };
+        let goals = crate::driving::env::Goal::ALL;
+        let own_reward: Vec<Vec<f64>> = goals
+            .iter()
+            .map(|&goal| {
+                (0..n)
+                    .map(|h| norm.reward(goal, &hyps.thetas[h], &goal_only_raw(goal.index(), h)))
+                    .collect()
+            })
+            .collect();
+        // Euclidean distance of every goal-only optimum to the target's.
+        let goal_only_euclid: Vec<Vec<f64>> = (0..2)
+            .map(|g| {
+                let t = &goal_only_paths[g][target];
+                goal_only_paths[g]
+                    .iter()
+                    .map(|p| mean_position_distance(p, t))
+                    .collect()
+            })
+            .collect();
+
+        let envs: Vec<Environment> = domain
+            .env_ids
+            .iter()
+            .map(|&id| Environment::from_id(id).expect("valid id"))
+            .collect();
+        let per_env: Vec<Option<(Rows, usize, f64)>> = (0..envs.len())
+            .into_par_iter()
+            .map(|i| {
+                let lib = &domain.libraries[i];
+                if lib.best.is_empty() {
+                    return None;
+                }
+                let env = &envs[i];
+                let g = env.goal.index();
+                let track_free = |c: u16| c == OWN_GOAL_ONLY;
+                let raw_of = |h: usize| -> Features {
+                    match lib.best[h] {
+                        OWN_GOAL_ONLY => goal_only_raw(g, h),
+                        c => lib.candidates[c as usize].raw,
+                    }
+                };
+                let target_pick = lib.best[target];
+                let target_raw = raw_of(target);
+                let target_path = match target_pick {
+                    OWN_GOAL_ONLY => goal_only_paths[g][target],
+                    c => path_of_controls(
+                        &domain.candidate_controls(env.goal, &lib.candidates[c as usize]),
+                    ),
+                };
+                let mut candidate_euclid: Vec<Option<f64>> = vec![None; lib.candidates.len()];
+                let mut reward = Vec::with_capacity(n);
+                let mut euclid = Vec::with_capacity(n);
+                let mut clamped = 0;
+                let mut most_negative: f64 = 0.0;
+                for h in 0..n {
+                    let theta = &hyps.thetas[h];
+                    let pick = lib.best[h];
+                    let own = if track_free(pick) {
+                        own_reward[g][h]
+                    } else {
+                        norm.reward(env.goal, theta, &raw_of(h))
+                    };
+                    let (d, raw_d) = if pick == target_pick && !track_free(pick) {
+                        (0.0, 0.0)
+                    } else {
+                        reward_distance(own, norm.reward(env.goal, theta, &target_raw))
+                    };
+                    if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
+                        clamped += 1;
+                        most_negative = most_negative.min(raw_d);
+                    }
+                    reward.push(d.max(0.0) as f32);
+                    let e = match (pick, target_pick) {
+                        (OWN_GOAL_ONLY, OWN_GOAL_ONLY) => goal_only_euclid[g][h],
+                        (OWN_GOAL_ONLY, _) => {
+                            mean_position_distance(&goal_only_paths[g][h], &target_path)
+                        }
+                        (c, t) if c == t => 0.0,
+                        (c, _) => *candidate_euclid[c as usize].get_or_insert_with(|| {
+                            let u =
+                                domain.candidate_controls(env.goal, &lib.candidates[c as usize]);
+                            mean_position_distance(&path_of_controls(&u), &target_path)
+                        }),
+                    };
+                    euclid.push(e as f32);
+                }
+                let s = lib.strategy[target];
+                let rows = Rows {
+                    reward,
+                    euclid,
+                    same_strategy: bits_of(n, |h| lib.strategy[h] == s),
+                    strategy: Strategy::from_index(s as usize).expect("stored strategy"),
+                };
+                Some((rows, clamped, most_negative))
+            })
+            .collect();
+        let mut stats = TableStats::default();
+        let mut rows = Vec::with_capacity(per_env.len());
+        for r in per_env {
+            match r {
+                Some((rows_i, clamped, most_negative)) => {
+                    stats.clamped_negative_rewards += clamped;
+                    stats.most_negative_reward = stats.most_negative_reward.min(most_negative);
+                    rows.push(Some(rows_i));
+                }
+                None => {
+                    stats.goal_only_environments += 1;
+                    rows.push(None);
+                }
+            }
+        }
+        // The goal-only profile of a goal: every hypothesis drives c0(θ).
+        let goal_only_rows = |i: usize| -> Rows {
+            let goal = envs[i].goal;
+            let g = goal.index();
+            let target_raw = goal_only_raw(g, target);
+            let reward = (0..n)
+                .map(|h| {
+                    let own = own_reward[g][h];
+                    let d = reward_distance(own, norm.reward(goal, &hyps.thetas[h], &target_raw)).0;
+                    d.max(0.0) as f32
+                })
+                .collect();
+            let strategy = match goal {
+                crate::driving::env::Goal::MergeRight => Strategy::OtherMerge,
+                crate::driving::env::Goal::Forward => Strategy::OtherForward,
+            };
+            Rows {
+                reward,
+                euclid: goal_only_euclid[g].iter().map(|&v| v as f32).collect(),
+                same_strategy: bits_of(n, |_| true),
+                strategy,
+            }
+        };
+        Self::assemble(
+            n,
+            target,
+            domain.env_ids.clone(),
+            domain.libraries.iter().map(|l| l.class).collect(),
+            rows,
+            goal_only_rows,
+            stats,
+        )
+    }
+
+    /// Deduplicates rows into profiles. `rows[i]` None: environment i is a
+    /// goal-only environment whose rows `fill(i)` gives (called once per
+    /// distinct goal-only key).
+    fn assemble(
+        hypotheses: usize,
+        target: usize,
+        env_ids: Vec<usize>,
+        env_class: Vec<EnvClass>,
+        rows: Vec<Option<Rows>>,
+        fill: impl Fn(usize) -> Rows,
+        stats: TableStats,
+    ) -> DistanceTable {
+        let words = words_for(hypotheses);
+        let mut table = DistanceTable {
+            hypotheses,
+            target,
+            words,
+            reward: Vec::new(),
+            euclid: Vec::new(),
+            same_strategy: Vec::new(),
+            profile_strategy: Vec::new(),
+            representative: Vec::new(),
+            members: Vec::new(),
+            env_profile: Vec::with_capacity(env_ids.len()),
+            env_ids,
+            env_class,
+            stats,
+        };
+        let mut by_key: HashMap<[u8; 32], u32> = HashMap::new();
+        // All goal-only environments of a goal have the same rows: computed
+        // once, at the first one.
+        let mut goal_only_profile: HashMap<crate::driving::env::Goal, u32> = HashMap::new();
+        for (i, r) in rows.into_iter().enumerate() {
+            let goal_only_goal = match &r {
+                Some(_) => None,
+                None => Some(
+                    Environment::from_id(table.env_ids[i])
+                        .map(|e| e.goal)
+                        .expect("valid id"),
+                ),
+            };
+            if let Some(goal) = goal_only_goal
+                && let Some(&p) = goal_only_profile.get(&goal)
+            {
+                table.env_profile.push(p);
+                table.members[p as usize] += 1;
+                continue;
+            }
+            let r = r.unwrap_or_else(|| fill(i));
+            let p = match by_key.get(&r.key()) {
+                Some(&p) => {
+                    table.members[p as usize] += 1;
+                    p
+                }
+                None => {
+                    let p = table.representative.len() as u32;
+                    by_key.insert(r.key(), p);
+                    table.reward.extend_from_slice(&r.reward);
+                    table.euclid.extend_from_slice(&r.euclid);
+                    table.same_strategy.extend_from_slice(&r.same_strategy);
+                    table.profile_strategy.push(r.strategy);
+                    table.representative.push(i);
+                    table.members.push(1);
+                    p
+                }
+            };
+            if let Some(goal) = goal_only_goal {
+                goal_only_profile.insert(goal, p);
+            }
+            table.env_profile.push(p);
+        }
+        table
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env(id: usize, reward: &[f64], euclid: &[f64], strategy: &[Strategy]) -> EnvDistances {
+        EnvDistances {
+            env_id: id,
+            class: EnvClass::Merging,
+            reward: reward.to_vec(),
+            euclid: euclid.to_vec(),
+            strategy: strategy.to_vec(),
+        }
+    }
+
+    #[test]
+    fn identical_environments_share_a_profile_represented_by_the_lowest_id() {
+        use Strategy::{MergeAhead as A, MergeBehind as B};
+        let t = DistanceTable::from_environments(
+            3,
+            0,
+            vec![
+                env(9, &[0.0, 1.0, 2.0], &[0.0, 3.0, 4.0], &[A, B, A]),
+                env(4, &[0.0, 1.0, 2.0], &[0.0, 3.0, 4.0], &[A, B, A]),
+                env(5, &[0.0, 1.0, 2.5], &[0.0, 3.0, 4.0], &[A, B, A]),
+            ],
+        );
+        assert_eq!(t.environments(), 3);
+        assert_eq!(t.profiles(), 2);
+        // Sorted by id: 4, 5, 9; 4 and 9 share profile 0.
+        assert_eq!(t.env_id(0), 4);
+        assert_eq!(t.profile_of(0), t.profile_of(2));
+        assert_eq!(t.representative(t.profile_of(2)), 0);
+        assert_eq!(t.members(0), 2);
+        assert!(t.same_strategy(0, 2) && !t.same_strategy(0, 1));
+    }
+
+    #[test]
+    fn mean_position_distance_averages_over_the_steps() {
+        let a = [[0.0, 0.0]; STEPS];
+        let mut b = [[3.0, 4.0]; STEPS];
+        assert_eq!(mean_position_distance(&a, &b), 5.0);
+        for p in b.iter_mut().take(STEPS / 2) {
+            *p = [0.0, 0.0];
+        }
+        assert_eq!(mean_position_distance(&a, &b), 2.5);
+    }
+
+    #[test]
+    fn reward_distance_within_rounding_is_zero_and_negative_is_reported() {
+        assert_eq!(reward_distance(-3.0, -3.0 - 1e-15).0, 0.0);
+        assert!(reward_distance(-3.0, -3.1).0 > 0.09);
+        let (d, raw) = reward_distance(-3.0, -2.0);
+        assert_eq!(d, 0.0);
+        assert_eq!(raw, -1.0);
+    }
+}

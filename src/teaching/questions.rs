@@ -1,0 +1,202 @@
+//! The six test questions (paper §6.1): for each strategy of the merging,
+//! braking and tailgating classes, one environment where θ*'s optimum takes
+//! that strategy, drawn at random among those not used for training (nor
+//! physically identical to one that is), with four options: θ*'s own
+//! trajectory, one more of the same strategy and two of the class's other
+//! strategy. The three wrong options are optima of other hypotheses, each
+//! at least `question_threshold` below θ*'s trajectory in reward under θ*,
+//! and no two options lie within [`MIN_OPTION_SEPARATION`] of each other
+//! (mean position distance), so that none looks like another. Options are
+//! listed in a seeded random order.
+
+use std::collections::{BTreeMap, HashSet};
+
+use rand::seq::SliceRandom;
+use serde::Serialize;
+
+use super::distances::{DistanceTable, Path, mean_position_distance, path_of_controls as path};
+use super::{TeachingConfig, TeachingError, streams};
+use crate::driving::env::Environment;
+use crate::driving::library::{Domain, OWN_GOAL_ONLY};
+use crate::driving::strategy::{EnvClass, Strategy};
+
+/// Least mean position distance (units) between any two options.
+pub const MIN_OPTION_SEPARATION: f64 = 1.0;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct QuestionOption {
+    /// A hypothesis whose optimum this trajectory is (the target for the
+    /// correct option, else the lowest such index).
+    pub hypothesis: usize,
+    pub strategy: Strategy,
+    /// θ*ᵀφ(ξ^θ*) − θ*ᵀφ(this): 0 for the correct option.
+    pub reward_gap: f64,
+    pub correct: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TestQuestion {
+    /// The strategy θ*'s optimum takes here.
+    pub strategy: Strategy,
+    pub class: EnvClass,
+    pub env_id: usize,
+    #[serde(skip)]
+    pub env_index: usize,
+    pub options: Vec<QuestionOption>,
+    /// Position of the correct option in `options`.
+    pub correct_option: usize,
+}
+
+/// A trajectory of environment i: which library entry it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+enum Entry {
+    Candidate(u16),
+    OwnGoalOnly(usize),
+}
+
+fn physical_key(env_id: usize) -> (crate::driving::env::Goal, (i64, usize, i64, i64, i64)) {
+    let e = Environment::from_id(env_id).expect("valid id");
+    (e.goal, e.motion_key())
+}
+
+pub fn select_questions(
+    domain: &Domain,
+    table: &DistanceTable,
+    training: &[usize],
+    config: &TeachingConfig,
+) -> Result<Vec<TestQuestion>, TeachingError> {
+    let mut rng = streams::rng(config.seed, streams::QUESTIONS);
+    let used: HashSet<_> = training
+        .iter()
+        .map(|&i| physical_key(table.env_id(i)))
+        .collect();
+    let mut questions = Vec::new();
+    for strategy in Strategy::ALL
+        .into_iter()
+        .filter(|s| s.class() != EnvClass::Other)
+    {
+        let mut eligible: Vec<usize> = (0..table.environments())
+            .filter(|&i| table.env_strategy(i) == strategy)
+            .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
+            .collect();
+        eligible.shuffle(&mut rng);
+        let question = eligible
+            .iter()
+            .find_map(|&i| question_in(domain, table, i, config.question_threshold, &mut rng));
+        match question {
+            Some(q) => questions.push(q),
+            None => {
+                return Err(TeachingError::NoTestEnvironment {
+                    strategy: strategy.name(),
+                    threshold: config.question_threshold,
+                });
+            }
+        }
+    }
+    Ok(questions)
+}
+
+/// The question of environment `i`, if its library has enough options.
+fn question_in(
+    domain: &Domain,
+    table: &DistanceTable,
+    i: usize,
+    threshold: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Option<TestQuestion> {
+    let lib = &domain.libraries[i];
+    if lib.best.is_empty() {
+        return None;
+    }
+    let env = Environment::from_id(table.env_id(i)).expect("valid id");
+    let target = table.target();
+    let theta = &domain.hypotheses.thetas[target];
+    let entry = |h: usize| match lib.best[h] {
+        OWN_GOAL_ONLY => Entry::OwnGoalOnly(h),
+        c => Entry::Candidate(c),
+    };
+    let target_entry = entry(target);
+    let star = domain.optimum(i, target);
+    let star_reward = domain.reward(env.goal, theta, &star.raw);
+    let strategy = star.strategy;
+    let other = lib
+        .class
+        .strategies()
+        .into_iter()
+        .find(|&s| s != strategy)
+        .expect("two strategies per class");
+    // The lowest hypothesis of every distinct trajectory but θ*'s.
+    let mut distinct: BTreeMap<Entry, usize> = BTreeMap::new();
+    for h in 0..table.hypotheses() {
+        let e = entry(h);
+        if e != target_entry {
+            distinct.entry(e).or_insert(h);
+        }
+    }
+    let mut by_hypothesis: Vec<usize> = distinct.into_values().collect();
+    by_hypothesis.sort_unstable();
+    let mut same = Vec::new();
+    let mut opposite = Vec::new();
+    for h in by_hypothesis {
+        let o = domain.optimum(i, h);
+        let gap = star_reward - domain.reward(env.goal, theta, &o.raw);
+        if !(gap > 0.0 && gap >= threshold) {
+            continue;
+        }
+        let option = QuestionOption {
+            hypothesis: h,
+            strategy: o.strategy,
+            reward_gap: gap,
+            correct: false,
+        };
+        if o.strategy == strategy {
+            same.push((option, path(&o.controls)));
+        } else if o.strategy == other {
+            opposite.push((option, path(&o.controls)));
+        }
+    }
+    same.shuffle(rng);
+    opposite.shuffle(rng);
+    let mut chosen = vec![(
+        QuestionOption {
+            hypothesis: target,
+            strategy,
+            reward_gap: 0.0,
+            correct: true,
+        },
+        path(&star.controls),
+    )];
+    let mut take = |pool: Vec<(QuestionOption, Path)>, k: usize| {
+        let mut taken = 0;
+        for candidate in pool {
+            if taken == k {
+                break;
+            }
+            if chosen
+                .iter()
+                .all(|(_, p)| mean_position_distance(p, &candidate.1) >= MIN_OPTION_SEPARATION)
+            {
+                chosen.push(candidate);
+                taken += 1;
+            }
+        }
+        taken == k
+    };
+    if !take(same, 1) || !take(opposite, 2) {
+        return None;
+    }
+    let mut options: Vec<QuestionOption> = chosen.into_iter().map(|c| c.0).collect();
+    options.shuffle(rng);
+    let correct_option = options
+        .iter()
+        .position(|o| o.correct)
+        .expect("θ* is an option");
+    Some(TestQuestion {
+        strategy,
+        class: lib.class,
+        env_id: env.id,
+        env_index: i,
+        options,
+        correct_option,
+    })
+}
