@@ -1,8 +1,10 @@
 //! The command line (clap). Each subcommand lives in its own module; errors
 //! that come from bad input exit with code 2 and name the bad value.
 
+mod evaluate;
 mod model;
 mod precompute;
+mod select;
 mod trajectory;
 
 use std::path::PathBuf;
@@ -29,6 +31,13 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Print every model constant, Θ, θ*, the features and their normalisation.
     Model(model::ModelArgs),
+    /// Select every condition's training sequence (greedy under each user
+    /// model, with the τ/λ search, coverage and the random baselines) and
+    /// the test questions.
+    Select(select::SelectArgs),
+    /// Evaluate every condition's sequence under every user model (Table 2)
+    /// and count examples per strategy (Fig. 2).
+    Evaluate(evaluate::EvaluateArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -61,6 +70,8 @@ pub fn main() -> ExitCode {
         Command::Precompute(a) => precompute::run(a),
         Command::Trajectory(a) => trajectory::run(a),
         Command::Model(a) => model::run(a),
+        Command::Select(a) => select::run(a),
+        Command::Evaluate(a) => evaluate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

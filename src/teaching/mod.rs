@@ -150,8 +150,8 @@ impl Default for TeachingConfig {
     fn default() -> Self {
         TeachingConfig {
             seed: 1,
-            epsilon: 0.01,
-            question_threshold: 0.1,
+            epsilon: 0.001,
+            question_threshold: 0.01,
             target: None,
             max_examples: 10,
             parameter_grid: (-5..=5).map(|k| 10f64.powi(k)).collect(),

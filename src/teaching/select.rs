@@ -59,7 +59,7 @@ impl StopReason {
             StopReason::PosteriorIsOne => "P reached 1",
             StopReason::NoEnvironmentRaisesP => "no environment raises P",
             StopReason::MaxExamples => "reached the example limit",
-            StopReason::GainBelowEpsilon => "next gain below epsilon; coverage added",
+            StopReason::GainBelowEpsilon => "the next gain would be below epsilon",
             StopReason::Baseline => "random baseline",
         }
     }
@@ -119,6 +119,22 @@ pub struct ConditionSelection {
     pub parameter_qualified: Option<bool>,
     /// Strategies that could not be covered (coverage conditions).
     pub uncovered: Vec<Strategy>,
+    /// Examples added for coverage (coverage-noise).
+    pub coverage_examples: usize,
+    /// How the random baseline's sequence ranks among all drawn (random).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub random_draws: Option<RandomDraws>,
+}
+
+/// The exact-IRL posteriors of the random baseline's draws.
+#[derive(Debug, Clone, Serialize)]
+pub struct RandomDraws {
+    pub sequences: usize,
+    pub min_p: f64,
+    pub median_p: f64,
+    pub max_p: f64,
+    /// Fraction of the draws with P_exact(θ*) = 1.
+    pub fraction_certain: f64,
 }
 
 /// Likelihoods of one model over all profiles, in the form its greedy
@@ -452,6 +468,8 @@ fn selection_from_run(
         search,
         parameter_qualified,
         uncovered: run.uncovered.clone(),
+        coverage_examples: run.picks.iter().filter(|p| p.1 == Phase::Coverage).count(),
+        random_draws: None,
     }
 }
 
@@ -476,11 +494,17 @@ fn baseline_selection(
         search: Vec::new(),
         parameter_qualified: None,
         uncovered,
+        coverage_examples: 0,
+        random_draws: None,
     }
 }
 
-/// The random baseline: the median-informative of many random sequences.
-pub fn random_baseline(table: &DistanceTable, config: &TeachingConfig) -> Vec<usize> {
+/// The random baseline: the median-informative of many random sequences,
+/// with the spread of all draws.
+pub fn random_baseline(
+    table: &DistanceTable,
+    config: &TeachingConfig,
+) -> (Vec<usize>, RandomDraws) {
     let n = table.environments();
     let len = config.random_length.min(n);
     let mut rng = streams::rng(config.seed, streams::RANDOM_BASELINE);
@@ -506,7 +530,15 @@ pub fn random_baseline(table: &DistanceTable, config: &TeachingConfig) -> Vec<us
         .collect();
     let mut order: Vec<usize> = (0..sequences.len()).collect();
     order.sort_by(|&a, &b| p[a].total_cmp(&p[b]).then(a.cmp(&b)));
-    sequences[order[(order.len() - 1) / 2]].clone()
+    let median = order[(order.len() - 1) / 2];
+    let draws = RandomDraws {
+        sequences: sequences.len(),
+        min_p: p[order[0]],
+        median_p: p[median],
+        max_p: p[order[order.len() - 1]],
+        fraction_certain: p.iter().filter(|&&v| v >= 1.0).count() as f64 / p.len() as f64,
+    };
+    (sequences[median].clone(), draws)
 }
 
 /// Coverage-random: one random environment per strategy, shuffled; the
@@ -590,13 +622,16 @@ pub fn select_all(
             coverage: true,
         },
     );
-    let random = random_baseline(table, config);
+    let (random, random_draws) = random_baseline(table, config);
     let (cov_random, cov_random_missing) = coverage_random(table, config);
 
     let conditions = Condition::ALL
         .iter()
         .map(|&c| match c {
-            Condition::Random => baseline_selection(table, c, random.clone(), Vec::new()),
+            Condition::Random => ConditionSelection {
+                random_draws: Some(random_draws.clone()),
+                ..baseline_selection(table, c, random.clone(), Vec::new())
+            },
             Condition::CoverageRandom => {
                 baseline_selection(table, c, cov_random.clone(), cov_random_missing.clone())
             }
@@ -760,7 +795,7 @@ mod tests {
             random_sequences: 11,
             ..TeachingConfig::default()
         };
-        assert_eq!(random_baseline(&t, &cfg), random_baseline(&t, &cfg));
+        assert_eq!(random_baseline(&t, &cfg).0, random_baseline(&t, &cfg).0);
         let (a, missing) = coverage_random(&t, &cfg);
         assert_eq!(a.len(), 4);
         assert_eq!(missing.len(), 4);

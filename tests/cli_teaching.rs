@@ -1,0 +1,141 @@
+//! `exemplar select` and `exemplar evaluate`: bad input is refused with
+//! exit code 2 and a message naming the value, before any domain is
+//! loaded; good input prints the sequences and Table 2 (on the reduced grid
+//! `--every 13`, whose precompute cache `tests/teaching.rs` shares).
+
+use std::process::Command;
+
+fn exemplar(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+        .args(args)
+        .env(
+            "EXEMPLAR_CACHE_DIR",
+            std::env::temp_dir().join("exemplar-cli-test-unused"),
+        )
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn refused(args: &[&str], names: &str) {
+    let (code, _, err) = exemplar(args);
+    assert_eq!(code, 2, "{args:?}: {err}");
+    assert!(err.contains(names), "{args:?} should name {names:?}: {err}");
+}
+
+#[test]
+fn unknown_condition_or_model_names_are_refused_by_name() {
+    refused(&["select", "--condition", "noise-star"], "noise-star");
+    refused(&["evaluate", "--condition", "Exact"], "Exact");
+    refused(&["evaluate", "--model", "det-cosine"], "det-cosine");
+}
+
+#[test]
+fn epsilon_seed_and_threshold_out_of_range_are_refused_by_value() {
+    refused(&["select", "--epsilon", "1.5"], "epsilon 1.5");
+    refused(&["select", "--epsilon", "0"], "epsilon 0");
+    refused(&["evaluate", "--epsilon", "nan"], "epsilon NaN");
+    refused(&["select", "--seed", "-1"], "-1");
+    refused(
+        &["select", "--seed", "18446744073709551616"],
+        "18446744073709551616",
+    );
+    refused(&["select", "--question-threshold", "-0.5"], "-0.5");
+}
+
+#[test]
+fn theta_star_outside_the_hypothesis_space_is_refused_with_the_weights() {
+    refused(&["select", "--theta-star", "-64,-0.3,-1,-0.1,-0.5"], "-0.3");
+    let (code, _, err) = exemplar(&["evaluate", "--theta-star", "-64,-0.3,-1,-0.1,-0.5"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("not in Θ"), "{err}");
+    refused(&["select", "--theta-star", "-64,-0.1"], "5 weights");
+}
+
+#[test]
+fn select_and_evaluate_have_help() {
+    for sub in ["select", "evaluate"] {
+        let (code, out, _) = exemplar(&[sub, "--help"]);
+        assert_eq!(code, 0);
+        assert!(
+            out.contains("--condition") && out.contains("--seed"),
+            "{out}"
+        );
+    }
+}
+
+#[test]
+fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every13");
+    let dir = dir.to_str().unwrap();
+    let common = ["--every", "13", "--cache-dir", dir];
+
+    let (code, out, err) = exemplar(&[&["select", "--json"], &common[..]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    let conditions = v["conditions"].as_array().unwrap();
+    let names: Vec<&str> = conditions
+        .iter()
+        .map(|c| c["condition"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "exact",
+            "det-reward",
+            "det-euclid",
+            "strategy",
+            "prob-reward",
+            "prob-euclid",
+            "random",
+            "coverage-random",
+            "coverage-noise"
+        ]
+    );
+    for c in conditions {
+        let ids = c["environment_ids"].as_array().unwrap();
+        assert!(!ids.is_empty());
+        assert_eq!(ids.len(), c["p_after"].as_array().unwrap().len());
+        assert_eq!(ids.len(), c["strategies"].as_array().unwrap().len());
+    }
+    assert_eq!(v["questions"].as_array().unwrap().len(), 6);
+
+    let (code, out, err) = exemplar(&[&["evaluate", "--json"], &common[..]].concat());
+    assert_eq!(code, 0, "{err}");
+    let e: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    let p = e["p"].as_array().unwrap();
+    assert_eq!(p.len(), 6);
+    assert!(p.iter().all(|row| row.as_array().unwrap().len() == 9));
+    assert_eq!(
+        p[0][0].as_f64(),
+        Some(1.0),
+        "exact IRL after the exact sequence"
+    );
+
+    let (code, out, err) = exemplar(
+        &[
+            &[
+                "evaluate",
+                "--model",
+                "prob-strategy",
+                "--condition",
+                "strategy",
+            ],
+            &common[..],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("Table 2") && out.contains("Fig. 2"), "{out}");
+    let rows: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("Table 2"))
+        .skip(2)
+        .take(1)
+        .collect();
+    assert!(rows[0].starts_with("strategy"), "{out}");
+}

@@ -1,0 +1,398 @@
+//! Teaching on a reduced grid: every 13th environment (1,632 of 21,216)
+//! with the full Θ (2,401 hypotheses). The precompute (about 40 s on 2
+//! cores) is cached in Cargo's test scratch directory and shared with
+//! `tests/cli_teaching.rs`, which uses the same settings (`--every 13`).
+//!
+//! The structure of the paper's Table 2 is checked on this grid; where our
+//! domain differs from the paper's (the random baseline under exact IRL,
+//! see docs/teaching.md) the test states what holds instead.
+
+use std::collections::HashSet;
+use std::sync::OnceLock;
+
+use exemplar::driving::cache;
+use exemplar::driving::dynamics::rollout;
+use exemplar::driving::env::{Environment, N_ENVIRONMENTS};
+use exemplar::driving::library::{Domain, PrecomputeSettings};
+use exemplar::driving::strategy::{EnvClass, Strategy};
+use exemplar::teaching::distances::mean_position_distance;
+use exemplar::teaching::{
+    self, Condition, DistanceTable, Evaluation, ModelKind, TeachingConfig, TeachingPlan,
+};
+
+struct Fixture {
+    domain: Domain,
+    table: DistanceTable,
+    plan: TeachingPlan,
+    eval: Evaluation,
+}
+
+fn settings() -> PrecomputeSettings {
+    PrecomputeSettings {
+        environments: Some((0..N_ENVIRONMENTS).step_by(13).collect()),
+        ..PrecomputeSettings::default()
+    }
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every13");
+        let (domain, _) = cache::load_or_compute(&dir, &settings(), true);
+        let table = DistanceTable::from_domain(&domain, domain.hypotheses.star);
+        let plan = teaching::plan_with_table(&domain, &table, &TeachingConfig::default())
+            .expect("a plan on the reduced grid");
+        let conditions: Vec<_> = plan.conditions.iter().collect();
+        let eval = teaching::evaluate(&table, &plan.models, &conditions);
+        Fixture {
+            domain,
+            table,
+            plan,
+            eval,
+        }
+    })
+}
+
+fn first_study() -> Vec<Condition> {
+    Condition::ALL
+        .into_iter()
+        .filter(|c| c.in_first_study())
+        .collect()
+}
+
+fn p(f: &Fixture, m: ModelKind, c: Condition) -> f64 {
+    f.eval.get(m, c).expect("in the table")
+}
+
+#[test]
+fn table_distances_match_the_optima_they_summarise() {
+    let f = fixture();
+    let (d, t) = (&f.domain, &f.table);
+    let star = t.target();
+    // Every environment of one class of the reduced grid, a spread of
+    // hypotheses: the compressed table equals the distances recomputed
+    // from the domain's optima.
+    for i in (0..t.environments()).step_by(37) {
+        let env = Environment::from_id(t.env_id(i)).unwrap();
+        let o_star = d.optimum(i, star);
+        let path = |u: &[f64; 100]| -> [[f64; 2]; 50] {
+            let s = rollout(u);
+            let mut p = [[0.0; 2]; 50];
+            for k in 0..50 {
+                p[k] = [s[k + 1][0], s[k + 1][1]];
+            }
+            p
+        };
+        let star_path = path(&o_star.controls);
+        for h in (0..t.hypotheses()).step_by(97) {
+            let o = d.optimum(i, h);
+            let theta = &d.hypotheses.thetas[h];
+            let reward = (d.reward(env.goal, theta, &o.raw)
+                - d.reward(env.goal, theta, &o_star.raw))
+            .max(0.0);
+            let profile = t.profile_of(i);
+            let got = f64::from(t.reward_row(profile)[h]);
+            assert!(
+                (got - reward).abs() <= 1e-6 * (1.0 + reward),
+                "env {} θ{h}: reward distance {got} vs {reward}",
+                env.id
+            );
+            let euclid = mean_position_distance(&path(&o.controls), &star_path);
+            let got = f64::from(t.euclid_row(profile)[h]);
+            assert!(
+                (got - euclid).abs() <= 1e-5 * (1.0 + euclid),
+                "env {} θ{h}: Euclidean distance {got} vs {euclid}",
+                env.id
+            );
+            assert_eq!(
+                t.same_strategy(profile, h),
+                o.strategy == o_star.strategy,
+                "env {} θ{h}",
+                env.id
+            );
+        }
+        assert_eq!(t.env_strategy(i), o_star.strategy);
+        assert_eq!(t.reward_row(t.profile_of(i))[star], 0.0);
+        assert_eq!(t.euclid_row(t.profile_of(i))[star], 0.0);
+    }
+}
+
+#[test]
+fn goal_only_environments_cannot_tell_theta_star_from_its_rescalings_of_the_last_four_weights() {
+    // Without the other car the distance feature is 0, so θ = (−64, c·θ*₁..₄)
+    // has θ*'s optimum for every c > 0: exact IRL keeps all seven in a
+    // merge environment of class *other* (others may tie with θ* too).
+    let f = fixture();
+    let t = &f.table;
+    let i = (0..t.environments())
+        .find(|&i| {
+            f.domain.libraries[i].best.is_empty()
+                && Environment::from_id(t.env_id(i)).unwrap().goal.index() == 0
+        })
+        .expect("a goal-only merge environment");
+    let kept: Vec<usize> = (0..t.hypotheses())
+        .filter(|&h| t.reward_row(t.profile_of(i))[h] == 0.0)
+        .collect();
+    let star = f.domain.hypotheses.theta_star();
+    let diagonal: Vec<usize> = (0..t.hypotheses())
+        .filter(|&h| {
+            let th = f.domain.hypotheses.thetas[h];
+            let c = th[1] / star[1];
+            (1..5).all(|k| (th[k] - c * star[k]).abs() < 1e-12)
+        })
+        .collect();
+    assert_eq!(diagonal.len(), 7);
+    for h in &diagonal {
+        assert!(
+            kept.contains(h),
+            "rescaling θ{h} of θ* eliminated; kept {kept:?}"
+        );
+    }
+    assert!(kept.len() < t.hypotheses() / 10, "kept {}", kept.len());
+}
+
+#[test]
+fn exact_irl_row_is_one_for_every_sequence_but_the_mostly_goal_only_random_one() {
+    let f = fixture();
+    for c in Condition::ALL {
+        let v = p(f, ModelKind::Exact, c);
+        if c == Condition::Random {
+            // Most random environments are goal-only ones, which cannot
+            // tell θ* from its rescalings (test above): the median draw is
+            // certain only if most draws are.
+            let draws = f.plan.condition(c).random_draws.clone().unwrap();
+            assert_eq!(v, draws.median_p);
+            assert_eq!(
+                v == 1.0,
+                draws.fraction_certain > 0.5,
+                "random: {v}, {draws:?}"
+            );
+        } else {
+            assert_eq!(v, 1.0, "exact IRL after the {c} sequence");
+        }
+    }
+}
+
+#[test]
+fn each_models_own_sequence_scores_highest_or_tied_in_its_row() {
+    let f = fixture();
+    for m in ModelKind::ALL {
+        let own = Condition::ALL
+            .into_iter()
+            .find(|c| c.optimized_model() == Some(m) && c.in_first_study())
+            .unwrap();
+        let mine = p(f, m, own);
+        for c in first_study() {
+            let other = p(f, m, c);
+            assert!(
+                mine >= other - 1e-12,
+                "{m}: own sequence {mine} < {c}'s {other}"
+            );
+        }
+    }
+}
+
+#[test]
+fn random_sequence_is_among_the_three_lowest_in_every_noisy_row() {
+    let f = fixture();
+    for m in ModelKind::ALL
+        .into_iter()
+        .filter(|&m| m != ModelKind::Exact)
+    {
+        let random = p(f, m, Condition::Random);
+        let lower = first_study()
+            .into_iter()
+            .filter(|&c| p(f, m, c) < random)
+            .collect::<Vec<_>>();
+        assert!(
+            lower.len() <= 2,
+            "{m}: random ({random}) beats all but {lower:?}"
+        );
+    }
+}
+
+#[test]
+fn coverage_noise_covers_all_eight_strategies_after_its_noise_star_prefix() {
+    let f = fixture();
+    let c = f.plan.condition(Condition::CoverageNoise);
+    let seen: HashSet<Strategy> = c.strategies.iter().copied().collect();
+    assert_eq!(seen.len(), 8, "{:?}", c.strategies);
+    assert!(c.uncovered.is_empty());
+    // Its greedy part is noise*'s sequence, cut where the gain falls below ε.
+    let noise = f.plan.condition(Condition::DetEuclid);
+    let prefix = c.environment_ids.len() - c.coverage_examples;
+    assert_eq!(c.environment_ids[..prefix], noise.environment_ids[..prefix]);
+    assert_eq!(c.model, noise.model);
+}
+
+#[test]
+fn coverage_random_has_exactly_one_environment_per_strategy() {
+    let f = fixture();
+    let c = f.plan.condition(Condition::CoverageRandom);
+    assert_eq!(c.environment_ids.len(), 8);
+    let mut s = c.strategies.clone();
+    s.sort();
+    assert_eq!(s, Strategy::ALL.to_vec());
+}
+
+#[test]
+fn random_baseline_has_eight_distinct_environments_of_median_exact_informativeness() {
+    let f = fixture();
+    let c = f.plan.condition(Condition::Random);
+    let ids: HashSet<usize> = c.environment_ids.iter().copied().collect();
+    assert_eq!(ids.len(), 8);
+    let d = c.random_draws.as_ref().unwrap();
+    assert_eq!(d.sequences, 1000);
+    assert!(d.min_p <= d.median_p && d.median_p <= d.max_p);
+}
+
+#[test]
+fn exact_irl_needs_few_examples() {
+    let f = fixture();
+    let c = f.plan.condition(Condition::Exact);
+    assert!(
+        (1..=3).contains(&c.environment_ids.len()),
+        "{:?}",
+        c.environment_ids
+    );
+    assert_eq!(*c.p_after.last().unwrap(), 1.0);
+    // Fewer than any noisy model except possibly ties.
+    for cond in [
+        Condition::ProbReward,
+        Condition::ProbEuclid,
+        Condition::Strategy,
+    ] {
+        assert!(c.environment_ids.len() <= f.plan.condition(cond).environment_ids.len());
+    }
+}
+
+#[test]
+fn greedy_sequences_raise_p_at_every_example_and_stay_within_ten() {
+    let f = fixture();
+    for c in Condition::ALL
+        .into_iter()
+        .filter(|c| c.optimized_model().is_some() && *c != Condition::CoverageNoise)
+    {
+        let s = f.plan.condition(c);
+        assert!(
+            !s.environment_ids.is_empty() && s.environment_ids.len() <= 10,
+            "{c}"
+        );
+        assert!(
+            s.p_after.windows(2).all(|w| w[1] > w[0]),
+            "{c}: {:?}",
+            s.p_after
+        );
+        assert!(s.picks.len() <= 10);
+    }
+}
+
+#[test]
+fn chosen_tau_and_lambda_meet_the_rise_criterion_with_the_most_environments() {
+    let f = fixture();
+    for c in [
+        Condition::DetReward,
+        Condition::DetEuclid,
+        Condition::ProbReward,
+        Condition::ProbEuclid,
+    ] {
+        let s = f.plan.condition(c);
+        assert_eq!(s.parameter_qualified, Some(true), "{c}");
+        let chosen = s.model.unwrap().parameter().unwrap();
+        let row = s.search.iter().find(|r| r.value == chosen).unwrap();
+        assert!(row.rise >= 0.1 - 1e-12);
+        assert_eq!(row.unique_environments, s.environment_ids.len());
+        let most = s
+            .search
+            .iter()
+            .filter(|r| r.qualified)
+            .map(|r| r.unique_environments)
+            .max()
+            .unwrap();
+        assert_eq!(row.unique_environments, most, "{c}");
+    }
+}
+
+#[test]
+fn fig2_counts_add_up_to_each_sequence() {
+    let f = fixture();
+    for (k, c) in f.eval.conditions.iter().enumerate() {
+        let total: usize = f.eval.strategy_counts[k].iter().sum();
+        assert_eq!(total, f.plan.condition(*c).environment_ids.len());
+    }
+}
+
+#[test]
+fn test_questions_cover_the_six_interacting_strategies_with_valid_options() {
+    let f = fixture();
+    let training: HashSet<(usize, _)> = f
+        .plan
+        .conditions
+        .iter()
+        .flat_map(|c| c.environment_ids.iter())
+        .map(|&id| {
+            let e = Environment::from_id(id).unwrap();
+            (e.goal.index(), e.motion_key())
+        })
+        .collect();
+    let strategies: Vec<Strategy> = f.plan.questions.iter().map(|q| q.strategy).collect();
+    assert_eq!(strategies, Strategy::ALL[..6].to_vec());
+    let star = f.plan.target;
+    for q in &f.plan.questions {
+        let e = Environment::from_id(q.env_id).unwrap();
+        assert!(
+            !training.contains(&(e.goal.index(), e.motion_key())),
+            "{}",
+            q.env_id
+        );
+        assert_ne!(q.class, EnvClass::Other);
+        let i = f.table.index_of(q.env_id).unwrap();
+        assert_eq!(f.domain.optimum(i, star).strategy, q.strategy);
+        assert_eq!(q.options.len(), 4);
+        assert!(q.options[q.correct_option].correct);
+        assert_eq!(q.options.iter().filter(|o| o.correct).count(), 1);
+        for s in q.class.strategies() {
+            assert_eq!(q.options.iter().filter(|o| o.strategy == s).count(), 2);
+        }
+        for o in &q.options {
+            assert_eq!(f.domain.optimum(i, o.hypothesis).strategy, o.strategy);
+            if o.correct {
+                assert_eq!(o.hypothesis, star);
+            } else {
+                assert_ne!(o.hypothesis, star);
+                assert!(o.reward_gap >= f.plan.config.question_threshold);
+            }
+        }
+    }
+}
+
+#[test]
+fn selection_is_reproducible_to_the_bit_and_the_seed_moves_the_random_draws() {
+    let f = fixture();
+    let again = teaching::plan_with_table(&f.domain, &f.table, &TeachingConfig::default()).unwrap();
+    for (a, b) in f.plan.conditions.iter().zip(&again.conditions) {
+        assert_eq!(a.environment_ids, b.environment_ids);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.p_after), bits(&b.p_after));
+    }
+    let ids = |p: &TeachingPlan| -> Vec<usize> { p.questions.iter().map(|q| q.env_id).collect() };
+    assert_eq!(ids(&f.plan), ids(&again));
+    let other = teaching::plan_with_table(
+        &f.domain,
+        &f.table,
+        &TeachingConfig {
+            seed: 2,
+            ..TeachingConfig::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(
+        f.plan.condition(Condition::CoverageRandom).environment_ids,
+        other.condition(Condition::CoverageRandom).environment_ids
+    );
+    // The model-selected sequences do not depend on the seed.
+    assert_eq!(
+        f.plan.condition(Condition::DetEuclid).environment_ids,
+        other.condition(Condition::DetEuclid).environment_ids
+    );
+}
