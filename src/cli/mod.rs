@@ -53,6 +53,9 @@ pub struct DomainArgs {
     /// precompute's main accuracy/speed trade-off).
     #[arg(long)]
     pub refine: Option<usize>,
+    /// iLQR iterations of each refinement solve.
+    #[arg(long)]
+    pub refine_iterations: Option<usize>,
     /// Recompute even if a valid cache exists (the cache is then rewritten).
     #[arg(long)]
     pub no_cache: bool,

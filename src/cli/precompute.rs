@@ -39,6 +39,9 @@ pub struct PrecomputeArgs {
 /// The settings a CLI invocation asks for.
 pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
     let mut s = PrecomputeSettings::default();
+    if let Some(r) = args.refine_iterations {
+        s.refine_iterations = r;
+    }
     if let Some(r) = args.refine {
         s.refine_per_environment = r;
     }

@@ -383,7 +383,7 @@ pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
 
 /// Minimises 0.5 dᵀQd + qᵀd over lo ≤ d ≤ hi for 2-D d, exactly, by
 /// enumerating the active sets. Returns d and which components are free.
-fn box_qp(q_uu: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
+fn box_qp(q_uu: &M2, q_inv: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
     let obj = |d: &V2| 0.5 * d.dot(&(q_uu * d)) + q_u.dot(d);
     let inside = |d: &V2| (0..2).all(|i| d[i] >= lo[i] - 1e-12 && d[i] <= hi[i] + 1e-12);
     let mut best: Option<(f64, V2, [bool; 2])> = None;
@@ -395,9 +395,9 @@ fn box_qp(q_uu: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
             }
         }
     };
-    if let Some(inv) = q_uu.try_inverse() {
+    {
         // The unconstrained minimum of a convex QP is optimal when feasible.
-        let d = -(inv * q_u);
+        let d = -(q_inv * q_u);
         if inside(&d) {
             return (d, [true, true]);
         }
@@ -472,13 +472,23 @@ fn backward(
         let quu = luu + fu_vxx_fu;
         let qux = fu_vxx_fx;
         let quu_reg = quu + M2::identity() * lambda * (1.0 + quu.diagonal().abs().max());
-        quu_reg.cholesky()?;
+        // Positive definite 2×2: a > 0 and det > 0; its inverse in closed form.
+        let det = quu_reg[(0, 0)] * quu_reg[(1, 1)] - quu_reg[(0, 1)] * quu_reg[(1, 0)];
+        if !(quu_reg[(0, 0)] > 0.0 && det > 0.0) {
+            return None;
+        }
+        let quu_inv = M2::new(
+            quu_reg[(1, 1)] / det,
+            -quu_reg[(0, 1)] / det,
+            -quu_reg[(1, 0)] / det,
+            quu_reg[(0, 0)] / det,
+        );
         let lo = [LO[0] - ut[0], LO[1] - ut[1]];
         let hi = [HI[0] - ut[0], HI[1] - ut[1]];
-        let (kk, free) = box_qp(&quu_reg, &qu, lo, hi);
+        let (kk, free) = box_qp(&quu_reg, &quu_inv, &qu, lo, hi);
         let mut big_k = M25::zeros();
         if free[0] && free[1] {
-            big_k = -(quu_reg.try_inverse().expect("positive definite") * qux);
+            big_k = -(quu_inv * qux);
         } else {
             for i in 0..2 {
                 if free[i] && quu_reg[(i, i)] > 0.0 {

@@ -52,6 +52,8 @@ pub struct PrecomputeSettings {
     /// Interacting hypotheses per environment solved individually (chosen
     /// by farthest-point sampling in exponent space).
     pub refine_per_environment: usize,
+    /// iLQR iterations of each refinement solve (warm-started).
+    pub refine_iterations: usize,
 }
 
 impl Default for PrecomputeSettings {
@@ -70,7 +72,8 @@ impl Default for PrecomputeSettings {
             max_iterations: 60,
             design,
             coarse_exponents: vec![-3, 0, 3],
-            refine_per_environment: 64,
+            refine_per_environment: 128,
+            refine_iterations: 30,
         }
     }
 }
@@ -482,6 +485,7 @@ pub fn specific_candidates(
     norm: &Normalization,
     design: &[usize],
     refine: usize,
+    refine_iterations: usize,
     settings: &SolverSettings,
 ) -> (Vec<(Controls, Features)>, usize, usize) {
     let goal_only_star = &goal_only_controls[hyps.star];
@@ -652,7 +656,7 @@ pub fn specific_candidates(
         })
         .collect();
     let refine_warm = SolverSettings {
-        max_iterations: 30,
+        max_iterations: refine_iterations,
         tolerance: 1e-8,
     };
     for _ in 0..refine {
@@ -674,8 +678,21 @@ pub fn specific_candidates(
         };
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
+        // The best reward of each strategy slot (own goal-only start included).
+        let own = entries[pick].own;
+        let slot_rewards: [f64; 2] = std::array::from_fn(|sl| {
+            let spec = entries[pick].best[sl]
+                .map(|b| b.0)
+                .unwrap_or(f64::NEG_INFINITY);
+            if own.1 == sl { spec.max(own.0) } else { spec }
+        });
+        let top = slot_rewards[0].max(slot_rewards[1]);
         for sl in 0..2 {
-            let own = entries[pick].own;
+            // A strategy far behind the best (by more than half its
+            // magnitude) is not worth a solve for this hypothesis.
+            if slot_rewards[sl] < top - 0.5 * top.abs() {
+                continue;
+            }
             let start = match entries[pick].best[sl] {
                 Some((r, k)) if own.1 != sl || r >= own.0 => out[k].0,
                 _ if own.1 == sl => goal_only_controls[h],
@@ -826,6 +843,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                     norm,
                     &design,
                     refine,
+                    settings.refine_iterations,
                     &solver,
                 );
                 pb.inc(1);
