@@ -65,6 +65,7 @@ fn benches(c: &mut Criterion) {
                 norm,
                 &design,
                 settings.refine_per_environment,
+                settings.refine_iterations,
                 &solver,
             );
             library::select_optima(
