@@ -678,21 +678,8 @@ pub fn specific_candidates(
         };
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
-        // The best reward of each strategy slot (own goal-only start included).
         let own = entries[pick].own;
-        let slot_rewards: [f64; 2] = std::array::from_fn(|sl| {
-            let spec = entries[pick].best[sl]
-                .map(|b| b.0)
-                .unwrap_or(f64::NEG_INFINITY);
-            if own.1 == sl { spec.max(own.0) } else { spec }
-        });
-        let top = slot_rewards[0].max(slot_rewards[1]);
         for sl in 0..2 {
-            // A strategy far behind the best (by more than half its
-            // magnitude) is not worth a solve for this hypothesis.
-            if slot_rewards[sl] < top - 0.5 * top.abs() {
-                continue;
-            }
             let start = match entries[pick].best[sl] {
                 Some((r, k)) if own.1 != sl || r >= own.0 => out[k].0,
                 _ if own.1 == sl => goal_only_controls[h],
