@@ -2,4 +2,8 @@
 //! *Enabling Robots to Communicate Reward Functions*.
 
 pub mod cli;
+pub mod config;
 pub mod driving;
+pub mod store;
+pub mod study;
+pub mod web;

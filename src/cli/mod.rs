@@ -3,6 +3,7 @@
 
 mod model;
 mod precompute;
+mod serve;
 mod trajectory;
 
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Print every model constant, Θ, θ*, the features and their normalisation.
     Model(model::ModelArgs),
+    /// Run the study server (participants' pages, /healthz, /readyz).
+    Serve(serve::ServeArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Precompute(a) => precompute::run(a),
         Command::Trajectory(a) => trajectory::run(a),
         Command::Model(a) => model::run(a),
+        Command::Serve(a) => serve::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,97 @@
+//! `exemplar serve`: the study server. Start-up loads the configuration,
+//! opens the database, binds, and precomputes (or loads) the domain in the
+//! background while `/healthz` already answers; `/readyz` turns 200 when
+//! the domain and plan are ready. Ctrl-C or SIGTERM stops it gracefully.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::config::{Config, Overrides};
+use crate::driving::library::Domain;
+use crate::study::plan::StudyPlan;
+use crate::web::{Application, Preparation};
+
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on [default: 127.0.0.1:3000].
+    #[arg(long, env = "EXEMPLAR_BIND")]
+    pub bind: Option<String>,
+    /// SQLite database file [default: ./data/exemplar.db].
+    #[arg(long, env = "EXEMPLAR_DB")]
+    pub db: Option<PathBuf>,
+    /// Precompute cache directory [default: ./data/cache].
+    #[arg(long, env = "EXEMPLAR_CACHE_DIR")]
+    pub cache_dir: Option<PathBuf>,
+    /// Study configuration (TOML) [default: the built-in one].
+    #[arg(long, env = "EXEMPLAR_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Serve a reduced grid of every K-th environment (for trials).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub every: Option<u32>,
+    /// Recompute the domain even if a valid cache exists.
+    #[arg(long)]
+    pub no_cache: bool,
+}
+
+/// The plan served until teaching's selection is connected: deterministic,
+/// built from the domain, and logged loudly as a stand-in.
+fn stand_in_plan(domain: &Domain) -> StudyPlan {
+    tracing::warn!(
+        "the teaching selection is not connected yet: serving the deterministic stand-in plan (StudyPlan::for_tests)"
+    );
+    StudyPlan::for_tests(domain)
+}
+
+pub fn run(args: ServeArgs) -> anyhow::Result<()> {
+    let config = Config::load(&Overrides {
+        config_file: args.config,
+        bind: args.bind,
+        db: args.db,
+        cache_dir: args.cache_dir,
+        every: args.every,
+    })?;
+    let settings = super::precompute::settings_for(&super::DomainArgs {
+        cache_dir: config.cache_dir.clone(),
+        every: config.every,
+        refine: None,
+        no_cache: args.no_cache,
+    });
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let app = Application::build(
+            config,
+            Preparation::Precompute {
+                settings,
+                use_cache: !args.no_cache,
+                plan: stand_in_plan,
+            },
+        )
+        .await?;
+        app.run_until(shutdown_signal()).await
+    })
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = terminate => {},
+    }
+    tracing::info!("shutting down: finishing in-flight requests");
+}

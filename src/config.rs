@@ -1,0 +1,304 @@
+//! The study server's configuration: one struct, read from an optional TOML
+//! file and then from `EXEMPLAR_*` environment variables (which win), with
+//! defaults that let `exemplar serve` run with neither.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Context;
+use serde::Deserialize;
+
+use crate::study::Condition;
+
+/// Everything `exemplar serve` needs to know.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Address to listen on.
+    pub bind: String,
+    /// SQLite database file (created, with its directory, on first run).
+    pub db: PathBuf,
+    /// Precompute cache directory.
+    pub cache_dir: PathBuf,
+    /// File holding the HMAC key for worker ids. Kept outside the database so
+    /// that a copy of the database alone does not re-identify workers; created
+    /// (random, mode 0600) on first run. Default: `worker-id.key` beside the
+    /// database.
+    pub worker_key_file: Option<PathBuf>,
+    /// Bearer token of the admin pages; None disables them.
+    #[serde(skip)]
+    pub admin_token: Option<String>,
+    /// Compute only every K-th environment (1 = the full grid).
+    pub every: u32,
+    pub study: StudyConfig,
+}
+
+/// What the study itself is: which conditions run, how many participants
+/// each needs, how long an unfinished participant holds a slot.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudyConfig {
+    /// Identifies the study: a worker may take part once per study (and mode).
+    pub id: String,
+    /// Conditions participants are assigned to (DESIGN §5 names).
+    pub active_conditions: Vec<Condition>,
+    /// Valid participants wanted per condition.
+    pub target_per_condition: u32,
+    /// An in-progress participant stops counting for the balance this long
+    /// after their last answer.
+    pub in_progress_cutoff_minutes: u64,
+    /// Seed of everything random (question and option orders are derived
+    /// from it and the participant).
+    pub seed: u64,
+    /// Prolific's completion code for this study (shown and used in the redirect).
+    pub prolific_completion_code: String,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            bind: "127.0.0.1:3000".into(),
+            db: PathBuf::from("./data/exemplar.db"),
+            cache_dir: PathBuf::from("./data/cache"),
+            worker_key_file: None,
+            admin_token: None,
+            every: 1,
+            study: StudyConfig::default(),
+        }
+    }
+}
+
+impl Default for StudyConfig {
+    fn default() -> Self {
+        StudyConfig {
+            id: "exemplar-driving-1".into(),
+            active_conditions: Condition::ALL.to_vec(),
+            target_per_condition: 30,
+            in_progress_cutoff_minutes: 30,
+            seed: 2018,
+            prolific_completion_code: "EXEMPLAR".into(),
+        }
+    }
+}
+
+/// Command-line overrides (each already merged with its env variable by clap).
+#[derive(Debug, Default, Clone)]
+pub struct Overrides {
+    pub config_file: Option<PathBuf>,
+    pub bind: Option<String>,
+    pub db: Option<PathBuf>,
+    pub cache_dir: Option<PathBuf>,
+    pub every: Option<u32>,
+}
+
+impl Config {
+    /// Defaults, then the TOML file (if any), then the environment, then
+    /// the command line.
+    pub fn load(overrides: &Overrides) -> anyhow::Result<Config> {
+        let file = overrides
+            .config_file
+            .clone()
+            .or_else(|| std::env::var_os("EXEMPLAR_CONFIG").map(PathBuf::from));
+        let mut config = match &file {
+            Some(path) => Config::from_toml_file(path)?,
+            None => Config::default(),
+        };
+        config.apply_env(|k| std::env::var(k).ok())?;
+        if let Some(b) = &overrides.bind {
+            config.bind = b.clone();
+        }
+        if let Some(d) = &overrides.db {
+            config.db = d.clone();
+        }
+        if let Some(c) = &overrides.cache_dir {
+            config.cache_dir = c.clone();
+        }
+        if let Some(e) = overrides.every {
+            config.every = e;
+        }
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn from_toml_file(path: &Path) -> anyhow::Result<Config> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the configuration file {}", path.display()))?;
+        Config::from_toml(&text).with_context(|| format!("in {}", path.display()))
+    }
+
+    pub fn from_toml(text: &str) -> anyhow::Result<Config> {
+        Ok(toml::from_str(text)?)
+    }
+
+    /// Applies `EXEMPLAR_*` variables; `get` abstracts the environment for tests.
+    pub fn apply_env(&mut self, get: impl Fn(&str) -> Option<String>) -> anyhow::Result<()> {
+        if let Some(v) = get("EXEMPLAR_BIND") {
+            self.bind = v;
+        }
+        if let Some(v) = get("EXEMPLAR_DB") {
+            self.db = v.into();
+        }
+        if let Some(v) = get("EXEMPLAR_CACHE_DIR") {
+            self.cache_dir = v.into();
+        }
+        if let Some(v) = get("EXEMPLAR_WORKER_KEY_FILE") {
+            self.worker_key_file = Some(v.into());
+        }
+        if let Some(v) = get("EXEMPLAR_ADMIN_TOKEN").filter(|v| !v.is_empty()) {
+            self.admin_token = Some(v);
+        }
+        if let Some(v) = get("EXEMPLAR_STUDY_ID") {
+            self.study.id = v;
+        }
+        if let Some(v) = get("EXEMPLAR_CONDITIONS") {
+            self.study.active_conditions = v
+                .split(',')
+                .map(|s| s.trim().parse::<Condition>())
+                .collect::<Result<_, _>>()
+                .context("EXEMPLAR_CONDITIONS")?;
+        }
+        if let Some(v) = get("EXEMPLAR_TARGET_PER_CONDITION") {
+            self.study.target_per_condition = v.parse().context("EXEMPLAR_TARGET_PER_CONDITION")?;
+        }
+        if let Some(v) = get("EXEMPLAR_IN_PROGRESS_CUTOFF_MINUTES") {
+            self.study.in_progress_cutoff_minutes =
+                v.parse().context("EXEMPLAR_IN_PROGRESS_CUTOFF_MINUTES")?;
+        }
+        if let Some(v) = get("EXEMPLAR_SEED") {
+            self.study.seed = v.parse().context("EXEMPLAR_SEED")?;
+        }
+        if let Some(v) = get("EXEMPLAR_PROLIFIC_COMPLETION_CODE") {
+            self.study.prolific_completion_code = v;
+        }
+        Ok(())
+    }
+
+    pub fn validate(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            !self.study.active_conditions.is_empty(),
+            "at least one condition must be active"
+        );
+        anyhow::ensure!(self.every >= 1, "every must be at least 1");
+        anyhow::ensure!(!self.study.id.is_empty(), "the study id must not be empty");
+        Ok(())
+    }
+
+    pub fn worker_key_path(&self) -> PathBuf {
+        self.worker_key_file.clone().unwrap_or_else(|| {
+            self.db
+                .parent()
+                .map(|p| p.join("worker-id.key"))
+                .unwrap_or_else(|| PathBuf::from("worker-id.key"))
+        })
+    }
+
+    pub fn in_progress_cutoff(&self) -> Duration {
+        Duration::from_secs(self.study.in_progress_cutoff_minutes * 60)
+    }
+}
+
+/// Reads the worker-id HMAC key, creating a random one on first run.
+pub fn load_or_create_key(path: &Path) -> anyhow::Result<Vec<u8>> {
+    use rand::RngCore;
+    match std::fs::read(path) {
+        Ok(bytes) => {
+            let key = hex::decode(String::from_utf8_lossy(&bytes).trim())
+                .with_context(|| format!("the key file {} is not hex", path.display()))?;
+            anyhow::ensure!(
+                key.len() >= 16,
+                "the key in {} is too short",
+                path.display()
+            );
+            Ok(key)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+            }
+            let mut key = vec![0u8; 32];
+            rand::rng().fill_bytes(&mut key);
+            write_private(path, hex::encode(&key).as_bytes())
+                .with_context(|| format!("writing the key file {}", path.display()))?;
+            tracing::info!("created the worker-id key {}", path.display());
+            Ok(key)
+        }
+        Err(e) => Err(e).with_context(|| format!("reading the key file {}", path.display())),
+    }
+}
+
+fn write_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut f = options.open(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_need_no_file_and_no_environment() {
+        let c = Config::default();
+        assert_eq!(c.bind, "127.0.0.1:3000");
+        assert_eq!(c.db, PathBuf::from("./data/exemplar.db"));
+        assert_eq!(c.cache_dir, PathBuf::from("./data/cache"));
+        assert_eq!(c.study.active_conditions.len(), 9);
+        assert_eq!(c.in_progress_cutoff(), Duration::from_secs(1800));
+        assert_eq!(c.worker_key_path(), PathBuf::from("./data/worker-id.key"));
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn toml_then_environment_override_the_defaults() {
+        let mut c = Config::from_toml(
+            "bind = \"127.0.0.1:8080\"\n[study]\nactive_conditions = [\"exact\", \"random\"]\ntarget_per_condition = 5\n",
+        )
+        .unwrap();
+        assert_eq!(c.bind, "127.0.0.1:8080");
+        assert_eq!(
+            c.study.active_conditions,
+            vec![Condition::Exact, Condition::Random]
+        );
+        c.apply_env(|k| match k {
+            "EXEMPLAR_BIND" => Some("127.0.0.1:9".into()),
+            "EXEMPLAR_ADMIN_TOKEN" => Some("secret".into()),
+            "EXEMPLAR_CONDITIONS" => Some("coverage-random, coverage-noise".into()),
+            _ => None,
+        })
+        .unwrap();
+        assert_eq!(c.bind, "127.0.0.1:9");
+        assert_eq!(c.admin_token.as_deref(), Some("secret"));
+        assert_eq!(
+            c.study.active_conditions,
+            vec![Condition::CoverageRandom, Condition::CoverageNoise]
+        );
+        assert_eq!(c.study.target_per_condition, 5);
+    }
+
+    #[test]
+    fn unknown_keys_and_conditions_are_rejected() {
+        assert!(Config::from_toml("bnd = \"x\"").is_err());
+        assert!(Config::from_toml("[study]\nactive_conditions = [\"nope\"]").is_err());
+        let mut c = Config::default();
+        assert!(c.apply_env(|_| Some("nope".into())).is_err());
+    }
+
+    #[test]
+    fn the_worker_key_is_created_once_and_then_reused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/worker.key");
+        let a = load_or_create_key(&path).unwrap();
+        let b = load_or_create_key(&path).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 32);
+    }
+}

@@ -1,0 +1,85 @@
+//! The study's SQLite database: connection, embedded migrations, and every
+//! query, each a named function. Writes that must see a consistent picture
+//! (assignment, recording an answer and advancing the step) run inside one
+//! `BEGIN IMMEDIATE` transaction, which takes SQLite's single write lock up
+//! front so that read-then-write cannot race.
+
+mod answers;
+mod participants;
+
+pub use answers::*;
+pub use participants::*;
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::SqlitePool;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+
+/// Opens (creating it and its directory on first run) the database in WAL
+/// mode and runs the embedded migrations.
+pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
+    use anyhow::Context;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let options = SqliteConnectOptions::from_str("sqlite://")?
+        .filename(path)
+        .create_if_missing(true)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Normal)
+        .foreign_keys(true)
+        .busy_timeout(Duration::from_secs(10));
+    let pool = SqlitePoolOptions::new()
+        .max_connections(8)
+        .connect_with(options)
+        .await
+        .with_context(|| format!("opening the database {}", path.display()))?;
+    sqlx::migrate!()
+        .run(&pool)
+        .await
+        .context("running the database migrations")?;
+    Ok(pool)
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// Row counts of every table, to check that a refused request changed nothing.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
+pub struct TableCounts {
+    pub participants: i64,
+    pub step_events: i64,
+    pub training_views: i64,
+    pub test_answers: i64,
+    pub control_answers: i64,
+    pub demographics: i64,
+    /// Sum of every participant's step number.
+    pub steps: i64,
+}
+
+pub async fn table_counts(pool: &SqlitePool) -> sqlx::Result<TableCounts> {
+    let row: (i64, i64, i64, i64, i64, i64, i64) = sqlx::query_as(
+        "SELECT (SELECT COUNT(*) FROM participants), (SELECT COUNT(*) FROM step_events),
+                (SELECT COUNT(*) FROM training_views), (SELECT COUNT(*) FROM test_answers),
+                (SELECT COUNT(*) FROM control_answers), (SELECT COUNT(*) FROM demographics),
+                (SELECT COALESCE(SUM(step), 0) FROM participants)",
+    )
+    .fetch_one(pool)
+    .await?;
+    Ok(TableCounts {
+        participants: row.0,
+        step_events: row.1,
+        training_views: row.2,
+        test_answers: row.3,
+        control_answers: row.4,
+        demographics: row.5,
+        steps: row.6,
+    })
+}

@@ -1,0 +1,153 @@
+//! What the study shows: per condition, the ordered training environments,
+//! and the test questions with their four candidate trajectories. This is the
+//! interface between teaching (which builds the plan) and the server (which
+//! shows it); the server checks a plan against the domain before serving.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Serialize;
+
+use super::Condition;
+use crate::driving::library::Domain;
+
+/// One test question: an environment and four trajectories, each the optimal
+/// trajectory of a hypothesis in that environment.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TestQuestion {
+    pub environment_id: usize,
+    /// Hypothesis index (into `domain.hypotheses`) of each option, in the
+    /// plan's canonical order (participants see them shuffled).
+    pub options: [usize; 4],
+    /// Index into `options` of θ*'s own trajectory.
+    pub correct: usize,
+}
+
+/// Everything the participants of every condition will be shown.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StudyPlan {
+    /// Training environment ids of each condition, in selection order.
+    pub training: BTreeMap<Condition, Vec<usize>>,
+    pub questions: Vec<TestQuestion>,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlanError {
+    #[error("condition {0} has no training sequence in the plan")]
+    MissingCondition(Condition),
+    #[error("condition {0} has an empty training sequence")]
+    EmptyTraining(Condition),
+    #[error("environment {0} is not in the precomputed domain")]
+    UnknownEnvironment(usize),
+    #[error("hypothesis {0} is out of range (the domain has {1})")]
+    UnknownHypothesis(usize, usize),
+    #[error("the plan has no test questions")]
+    NoQuestions,
+    #[error("test question {0}: option {1} is not θ*'s trajectory")]
+    WrongCorrectOption(usize, usize),
+    #[error("test environment {0} is also a training environment")]
+    TestUsedForTraining(usize),
+}
+
+impl StudyPlan {
+    /// The training sequence of a condition.
+    pub fn training_of(&self, c: Condition) -> &[usize] {
+        self.training.get(&c).map(Vec::as_slice).unwrap_or(&[])
+    }
+
+    /// Checks the plan against the domain and the conditions that will run.
+    pub fn validate(&self, domain: &Domain, active: &[Condition]) -> Result<(), PlanError> {
+        for &c in active {
+            match self.training.get(&c) {
+                None => return Err(PlanError::MissingCondition(c)),
+                Some(v) if v.is_empty() => return Err(PlanError::EmptyTraining(c)),
+                Some(_) => {}
+            }
+        }
+        let training: BTreeSet<usize> = self.training.values().flatten().copied().collect();
+        for &e in &training {
+            domain.index_of(e).ok_or(PlanError::UnknownEnvironment(e))?;
+        }
+        if self.questions.is_empty() {
+            return Err(PlanError::NoQuestions);
+        }
+        let n = domain.hypotheses.len();
+        for (q, question) in self.questions.iter().enumerate() {
+            let e = question.environment_id;
+            domain.index_of(e).ok_or(PlanError::UnknownEnvironment(e))?;
+            if training.contains(&e) {
+                return Err(PlanError::TestUsedForTraining(e));
+            }
+            for &h in &question.options {
+                if h >= n {
+                    return Err(PlanError::UnknownHypothesis(h, n));
+                }
+            }
+            if question.options.get(question.correct) != Some(&domain.hypotheses.star) {
+                return Err(PlanError::WrongCorrectOption(q, question.correct));
+            }
+        }
+        Ok(())
+    }
+
+    /// A deterministic stand-in plan for tests and demos, built from real
+    /// domain data but NOT the teaching selection: condition k trains on
+    /// `2 + k % 3` environments taken in id order with a stride, and six test
+    /// questions take the next unused environments, each with θ* and the
+    /// first three hypotheses whose optimal trajectories differ from θ*'s and
+    /// from each other.
+    pub fn for_tests(domain: &Domain) -> StudyPlan {
+        let ids = &domain.env_ids;
+        assert!(
+            ids.len() >= 12,
+            "the test plan needs at least 12 environments"
+        );
+        let mut training = BTreeMap::new();
+        let mut used = BTreeSet::new();
+        for (k, c) in Condition::ALL.into_iter().enumerate() {
+            let len = 2 + k % 3;
+            let seq: Vec<usize> = (0..len)
+                .map(|j| ids[(k + 3 * j) % (ids.len() / 2)])
+                .collect();
+            used.extend(seq.iter().copied());
+            training.insert(c, seq);
+        }
+        let star = domain.hypotheses.star;
+        let mut questions = Vec::new();
+        for (i, &e) in ids.iter().enumerate().rev() {
+            if questions.len() == 6 {
+                break;
+            }
+            if used.contains(&e) {
+                continue;
+            }
+            let mut chosen = vec![star];
+            let mut seen = vec![domain.optimum(i, star).controls];
+            for h in 0..domain.hypotheses.len() {
+                if chosen.len() == 4 {
+                    break;
+                }
+                let c = domain.optimum(i, h).controls;
+                if !seen.contains(&c) {
+                    seen.push(c);
+                    chosen.push(h);
+                }
+            }
+            if chosen.len() < 4 {
+                continue;
+            }
+            // θ*'s place among the options depends on the question, so the
+            // canonical order is no hint.
+            let correct = questions.len() % 4;
+            chosen.swap(0, correct);
+            questions.push(TestQuestion {
+                environment_id: e,
+                options: [chosen[0], chosen[1], chosen[2], chosen[3]],
+                correct,
+            });
+        }
+        StudyPlan {
+            training,
+            questions,
+        }
+    }
+}

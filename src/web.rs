@@ -1,0 +1,259 @@
+//! The study server's HTTP side: shared state, the route table, start-up and
+//! graceful shutdown. Handlers live in the submodules and stay thin: parse,
+//! call `study` or `store`, render.
+
+mod assets;
+mod entry;
+pub mod error;
+mod extract;
+mod participant;
+pub mod svg;
+mod templates;
+pub mod tokens;
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::{Arc, OnceLock};
+
+use anyhow::Context;
+use axum::extract::{DefaultBodyLimit, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::IntoResponse;
+use axum::routing::{get, post};
+use axum::{Json, Router, middleware};
+use sqlx::SqlitePool;
+use tower_http::set_header::SetResponseHeaderLayer;
+use tower_http::trace::TraceLayer;
+
+use crate::config::Config;
+use crate::driving::library::{Domain, PrecomputeSettings};
+use crate::study::plan::StudyPlan;
+use error::WebError;
+use tokens::Keys;
+
+/// Largest request body accepted (a form is well under 1 KiB).
+pub const BODY_LIMIT: usize = 16 * 1024;
+
+/// The pages may be framed by MTurk's worker sites only.
+pub const FRAME_ANCESTORS: &str = "frame-ancestors 'self' https://www.mturk.com https://worker.mturk.com https://workersandbox.mturk.com";
+
+/// What becomes available once start-up work is done.
+pub struct Ready {
+    pub domain: Arc<Domain>,
+    pub plan: StudyPlan,
+}
+
+pub struct Inner {
+    pub pool: SqlitePool,
+    pub config: Config,
+    pub keys: Keys,
+    ready: OnceLock<Ready>,
+}
+
+#[derive(Clone)]
+pub struct AppState(Arc<Inner>);
+
+impl std::ops::Deref for AppState {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.0
+    }
+}
+
+impl AppState {
+    pub fn ready(&self) -> Result<&Ready, WebError> {
+        self.0.ready.get().ok_or(WebError::NotReady)
+    }
+    pub fn is_ready(&self) -> bool {
+        self.0.ready.get().is_some()
+    }
+    /// Installs the domain and plan after checking the plan against them.
+    pub fn set_ready(&self, ready: Ready) -> anyhow::Result<()> {
+        ready
+            .plan
+            .validate(&ready.domain, &self.config.study.active_conditions)
+            .context("the study plan does not fit the domain")?;
+        self.0
+            .ready
+            .set(ready)
+            .map_err(|_| anyhow::anyhow!("the server was already ready"))
+    }
+}
+
+/// The route table.
+pub fn router(state: AppState) -> Router {
+    Router::new()
+        .route("/", get(entry::enter))
+        .route("/healthz", get(healthz))
+        .route("/readyz", get(readyz))
+        .route("/static/app.css", get(assets::css))
+        .route("/static/app.js", get(assets::js))
+        .route("/s/{token}", get(participant::show_current_step))
+        .route("/s/{token}/consent", post(participant::record_consent))
+        .route(
+            "/s/{token}/instructions",
+            post(participant::record_instructions_read),
+        )
+        .route(
+            "/s/{token}/training/{k}",
+            post(participant::record_training_viewed),
+        )
+        .route("/s/{token}/test/{k}", post(participant::record_test_answer))
+        .route(
+            "/s/{token}/control",
+            post(participant::record_control_answer),
+        )
+        .route(
+            "/s/{token}/about-you",
+            post(participant::record_demographics),
+        )
+        .fallback(error::not_found)
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .layer(middleware::from_fn(error::negotiate_errors))
+        .layer(SetResponseHeaderLayer::if_not_present(
+            header::CONTENT_SECURITY_POLICY,
+            HeaderValue::from_static(FRAME_ANCESTORS),
+        ))
+        .layer(SetResponseHeaderLayer::if_not_present(
+            header::REFERRER_POLICY,
+            // The session token is in the URL: never send it elsewhere.
+            HeaderValue::from_static("no-referrer"),
+        ))
+        .layer(SetResponseHeaderLayer::if_not_present(
+            header::X_CONTENT_TYPE_OPTIONS,
+            HeaderValue::from_static("nosniff"),
+        ))
+        .layer(SetResponseHeaderLayer::if_not_present(
+            header::CACHE_CONTROL,
+            HeaderValue::from_static("no-store"),
+        ))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn healthz() -> &'static str {
+    "ok"
+}
+
+async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
+    match state.ready() {
+        Ok(r) => (
+            StatusCode::OK,
+            Json(serde_json::json!({
+                "ready": true,
+                "environments": r.domain.env_ids.len(),
+                "hypotheses": r.domain.hypotheses.len(),
+                "questions": r.plan.questions.len(),
+            })),
+        ),
+        Err(_) => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Json(serde_json::json!({ "ready": false })),
+        ),
+    }
+}
+
+/// How the domain and plan are obtained.
+pub enum Preparation {
+    /// Already at hand (tests).
+    Given(Ready),
+    /// Precompute (from the cache when valid) in the background, then build
+    /// the plan with `plan`.
+    Precompute {
+        settings: PrecomputeSettings,
+        use_cache: bool,
+        plan: fn(&Domain) -> StudyPlan,
+    },
+}
+
+/// A bound, not yet running server: the same for production and tests.
+pub struct Application {
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    addr: SocketAddr,
+}
+
+impl Application {
+    /// Opens the database, binds the address, and starts the preparation
+    /// (in the background, so that `/healthz` answers at once).
+    pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
+        let pool = crate::store::connect(&config.db).await?;
+        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
+        let listener = tokio::net::TcpListener::bind(&config.bind)
+            .await
+            .with_context(|| format!("binding {}", config.bind))?;
+        let addr = listener.local_addr()?;
+        let state = AppState(Arc::new(Inner {
+            pool,
+            keys: Keys::new(&key),
+            config,
+            ready: OnceLock::new(),
+        }));
+        match preparation {
+            Preparation::Given(ready) => state.set_ready(ready)?,
+            Preparation::Precompute {
+                settings,
+                use_cache,
+                plan,
+            } => {
+                let state = state.clone();
+                tokio::spawn(async move {
+                    let dir = state.config.cache_dir.clone();
+                    let result = tokio::task::spawn_blocking(move || {
+                        let (domain, report) =
+                            crate::driving::cache::load_or_compute(&dir, &settings, use_cache);
+                        tracing::info!(
+                            cache_used = report.cache_used,
+                            seconds = report.seconds,
+                            environments = domain.env_ids.len(),
+                            "domain ready"
+                        );
+                        let plan = plan(&domain);
+                        Ready {
+                            domain: Arc::new(domain),
+                            plan,
+                        }
+                    })
+                    .await;
+                    match result
+                        .map_err(anyhow::Error::from)
+                        .and_then(|r| state.set_ready(r))
+                    {
+                        Ok(()) => tracing::info!("ready: serving the study"),
+                        Err(e) => tracing::error!("start-up failed, staying unready: {e:#}"),
+                    }
+                });
+            }
+        }
+        Ok(Application {
+            listener,
+            state,
+            addr,
+        })
+    }
+
+    pub fn address(&self) -> SocketAddr {
+        self.addr
+    }
+
+    pub fn state(&self) -> AppState {
+        self.state.clone()
+    }
+
+    /// Serves until `shutdown` resolves; in-flight requests finish, then the
+    /// database pool closes.
+    pub async fn run_until(
+        self,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let pool = self.state.pool.clone();
+        tracing::info!("listening on http://{}", self.addr);
+        axum::serve(self.listener, router(self.state))
+            .with_graceful_shutdown(shutdown)
+            .await
+            .context("serving HTTP")?;
+        pool.close().await;
+        tracing::info!("stopped; the database is closed");
+        Ok(())
+    }
+}

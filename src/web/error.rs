@@ -1,0 +1,219 @@
+//! The web layer's one error type. Every refusal is a 4xx page that says what
+//! is wrong and how to go on (JSON for clients that ask with `Accept:
+//! application/json`); causes of 5xx are logged and never shown.
+
+use axum::Json;
+use axum::extract::Request;
+use axum::extract::rejection::{FormRejection, PathRejection, QueryRejection};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{Html, IntoResponse, Response};
+use serde::Serialize;
+
+use super::templates::ErrorPage;
+
+#[derive(Debug, thiserror::Error)]
+pub enum WebError {
+    /// Missing or malformed request parameters.
+    #[error("{0}")]
+    BadRequest(String),
+    /// No participant has this session token.
+    #[error("this study link is not valid")]
+    UnknownParticipant,
+    #[error("there is no such page")]
+    NotFound,
+    /// A form that this server did not issue for this step.
+    #[error("this form was not issued for this step of your session")]
+    ForgedForm { resume: String },
+    /// A POST for a step that comes later than the participant's.
+    #[error("this step comes later in the study: steps are taken in order")]
+    OutOfOrder { resume: String },
+    /// A different answer to a step that was already answered.
+    #[error("this question was already answered, and a stored answer cannot be changed")]
+    AlreadyAnswered { resume: String },
+    /// A well-formed answer with a value that is not allowed.
+    #[error("{message}")]
+    InvalidAnswer { message: String, resume: String },
+    /// The worker already took part in this study.
+    #[error("you have already taken part in this study")]
+    RepeatWorker,
+    /// An axum extractor refused the request (status kept: 400, 413, 415, 422).
+    #[error("{message}")]
+    Rejected { status: StatusCode, message: String },
+    /// The domain and plan are still being prepared.
+    #[error("the study is starting up")]
+    NotReady,
+    #[error(transparent)]
+    Internal(#[from] anyhow::Error),
+}
+
+impl From<sqlx::Error> for WebError {
+    fn from(e: sqlx::Error) -> Self {
+        WebError::Internal(anyhow::Error::new(e).context("database"))
+    }
+}
+
+impl From<askama::Error> for WebError {
+    fn from(e: askama::Error) -> Self {
+        WebError::Internal(anyhow::Error::new(e).context("rendering a template"))
+    }
+}
+
+fn rejected(status: StatusCode, body: String) -> WebError {
+    // Never pass a 5xx of an extractor through as the user's fault.
+    let status = if status.is_client_error() {
+        status
+    } else {
+        StatusCode::BAD_REQUEST
+    };
+    WebError::Rejected {
+        status,
+        message: body,
+    }
+}
+
+impl From<FormRejection> for WebError {
+    fn from(r: FormRejection) -> Self {
+        rejected(r.status(), r.body_text())
+    }
+}
+impl From<QueryRejection> for WebError {
+    fn from(r: QueryRejection) -> Self {
+        rejected(r.status(), r.body_text())
+    }
+}
+impl From<PathRejection> for WebError {
+    fn from(r: PathRejection) -> Self {
+        rejected(r.status(), r.body_text())
+    }
+}
+
+/// The machine-readable form of an error, also attached to the HTML
+/// response so that [`negotiate_errors`] can answer JSON instead.
+#[derive(Debug, Clone, Serialize)]
+pub struct ErrorBody {
+    pub status: u16,
+    pub error: String,
+    pub how_to_continue: String,
+    pub resume: Option<String>,
+}
+
+impl WebError {
+    pub fn status(&self) -> StatusCode {
+        match self {
+            WebError::BadRequest(_) => StatusCode::BAD_REQUEST,
+            WebError::UnknownParticipant | WebError::NotFound => StatusCode::NOT_FOUND,
+            WebError::ForgedForm { .. } | WebError::RepeatWorker => StatusCode::FORBIDDEN,
+            WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
+            WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            WebError::Rejected { status, .. } => *status,
+            WebError::NotReady => StatusCode::SERVICE_UNAVAILABLE,
+            WebError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn resume(&self) -> Option<String> {
+        match self {
+            WebError::ForgedForm { resume }
+            | WebError::OutOfOrder { resume }
+            | WebError::AlreadyAnswered { resume }
+            | WebError::InvalidAnswer { resume, .. } => Some(resume.clone()),
+            _ => None,
+        }
+    }
+
+    fn how_to_continue(&self) -> &'static str {
+        match self {
+            WebError::BadRequest(_) | WebError::Rejected { .. } => {
+                "Open the study again from the link on Mechanical Turk or Prolific; if this keeps happening, contact the researchers."
+            }
+            WebError::UnknownParticipant | WebError::NotFound => {
+                "Open the study from the link on Mechanical Turk or Prolific: that link takes you to your own session."
+            }
+            WebError::ForgedForm { .. }
+            | WebError::OutOfOrder { .. }
+            | WebError::AlreadyAnswered { .. } => {
+                "Nothing was changed. Follow the link below to continue where you are in the study."
+            }
+            WebError::InvalidAnswer { .. } => {
+                "Nothing was stored. Go back to the question and choose one of the offered answers."
+            }
+            WebError::RepeatWorker => {
+                "Thank you for your interest! This study takes each person only once. Please return the task so that others can take it; you will not be penalised."
+            }
+            WebError::NotReady => "Please wait a minute and reload this page.",
+            WebError::Internal(_) => {
+                "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
+            }
+        }
+    }
+
+    fn body(&self) -> ErrorBody {
+        let error = match self {
+            WebError::Internal(_) => "internal error".to_string(),
+            e => e.to_string(),
+        };
+        ErrorBody {
+            status: self.status().as_u16(),
+            error,
+            how_to_continue: self.how_to_continue().to_string(),
+            resume: self.resume(),
+        }
+    }
+}
+
+impl IntoResponse for WebError {
+    fn into_response(self) -> Response {
+        if let WebError::Internal(e) = &self {
+            tracing::error!(error = ?e, "internal error");
+        } else {
+            tracing::info!(status = self.status().as_u16(), "refused: {self}");
+        }
+        let body = self.body();
+        let page = ErrorPage {
+            title: match self {
+                WebError::RepeatWorker => "Thank you",
+                _ => "This did not work",
+            },
+            body: &body,
+        };
+        let html = page.render_page();
+        let mut response = (self.status(), Html(html)).into_response();
+        if matches!(self, WebError::NotReady) {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("30"));
+        }
+        response.extensions_mut().insert(body);
+        response
+    }
+}
+
+/// Answers JSON instead of the error page when the client asks for JSON.
+pub async fn negotiate_errors(request: Request, next: Next) -> Response {
+    let wants_json = request
+        .headers()
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.contains("application/json"));
+    let response = next.run(request).await;
+    if !wants_json {
+        return response;
+    }
+    match response.extensions().get::<ErrorBody>().cloned() {
+        Some(body) => {
+            let status = response.status();
+            let mut json = (status, Json(body)).into_response();
+            if let Some(v) = response.headers().get(header::RETRY_AFTER) {
+                json.headers_mut().insert(header::RETRY_AFTER, v.clone());
+            }
+            json
+        }
+        None => response,
+    }
+}
+
+/// The fallback of the router: an unknown path.
+pub async fn not_found() -> WebError {
+    WebError::NotFound
+}

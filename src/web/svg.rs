@@ -1,0 +1,327 @@
+//! The animated SVG of one trajectory (paper Fig. 1), rendered from the
+//! domain's states: a three-lane road seen from above with forward to the
+//! right, the autonomous car yellow, the other car gray, the goal blue.
+//! Both cars move with their true positions and headings in real time by
+//! SMIL (no JavaScript); at the end each car leaves a trail of poses, more
+//! opaque later in time. The replay control is an SVG element whose click
+//! restarts the animation (SMIL `begin="….click"`).
+
+use std::fmt::Write;
+
+use crate::driving::dynamics::{H, States};
+use crate::driving::env::{Environment, Goal};
+use crate::driving::features::body_centre;
+use crate::driving::params::{CAR_LENGTH, CAR_WIDTH, DT, LANE_WIDTH, ROAD_HALF_WIDTH, STEPS};
+
+/// Margin above and below the road (units).
+const MARGIN: f64 = 2.0;
+/// Height of the strip under the road that holds the replay control.
+const CONTROLS: f64 = 11.0;
+/// Space kept ahead of and behind the autonomous car's path.
+const AHEAD: f64 = 16.0;
+/// Steps between two poses of a trail (0.5 s).
+const TRAIL_EVERY: usize = 5;
+
+const EGO_FILL: &str = "#f5c400";
+const OTHER_FILL: &str = "#9b9b9b";
+const GOAL_FILL: &str = "#2f6fde";
+
+/// Maps world coordinates (x right, y forward) to the scene's (u right =
+/// forward, v down = the car's right).
+struct View {
+    y_min: f64,
+    width: f64,
+}
+
+impl View {
+    fn of(states: &States) -> View {
+        let ys = states.iter().map(|s| body_centre(s).1);
+        let lo = ys.clone().fold(f64::INFINITY, f64::min);
+        let hi = ys.fold(f64::NEG_INFINITY, f64::max);
+        let y_min = lo - CAR_LENGTH / 2.0 - AHEAD / 2.0;
+        View {
+            y_min,
+            width: (hi + CAR_LENGTH / 2.0 + AHEAD) - y_min,
+        }
+    }
+    fn u(&self, y: f64) -> f64 {
+        y - self.y_min
+    }
+    fn v(&self, x: f64) -> f64 {
+        x + ROAD_HALF_WIDTH + MARGIN
+    }
+    fn height(&self) -> f64 {
+        2.0 * (ROAD_HALF_WIDTH + MARGIN) + CONTROLS
+    }
+}
+
+/// A pose in scene coordinates: centre and rotation in degrees (clockwise).
+#[derive(Clone, Copy)]
+struct Pose {
+    u: f64,
+    v: f64,
+    angle: f64,
+}
+
+fn ego_poses(view: &View, states: &States) -> Vec<Pose> {
+    states
+        .iter()
+        .map(|s| {
+            let (x, y) = body_centre(s);
+            Pose {
+                u: view.u(y),
+                v: view.v(x),
+                // World direction (cos h, sin h) is (dv, du) on screen.
+                angle: s[H].cos().atan2(s[H].sin()).to_degrees(),
+            }
+        })
+        .collect()
+}
+
+fn other_poses(view: &View, env: &Environment) -> Vec<Pose> {
+    let track = env.other_track();
+    (0..=STEPS)
+        .map(|t| Pose {
+            u: view.u(track.y[t]),
+            v: view.v(track.x[t]),
+            angle: 0.0,
+        })
+        .collect()
+}
+
+/// The SVG of `states` (the autonomous car's trajectory) in `env`. `id`
+/// must be unique on the page (it prefixes the element ids that SMIL uses).
+pub fn trajectory_svg(id: &str, env: &Environment, states: &States, label: &str) -> String {
+    let view = View::of(states);
+    let (w, h) = (view.width, view.height());
+    let ego = ego_poses(&view, states);
+    let other = other_poses(&view, env);
+    let dur = DT * STEPS as f64;
+    let mut s = String::with_capacity(16 * 1024);
+    let _ = write!(
+        s,
+        r#"<svg class="scene" id="{id}" viewBox="0 0 {w:.1} {h:.1}" preserveAspectRatio="xMidYMid meet" role="img" aria-label="{label}" xmlns="http://www.w3.org/2000/svg">"#
+    );
+    let _ = write!(s, "<title>{label}</title>");
+    let _ = write!(
+        s,
+        r#"<defs><clipPath id="{id}-clip"><rect x="0" y="0" width="{w:.1}" height="{road:.1}"/></clipPath></defs>"#,
+        road = 2.0 * (ROAD_HALF_WIDTH + MARGIN)
+    );
+    road(&mut s, &view);
+    goal(&mut s, &view, env.goal);
+    let _ = write!(s, r#"<g clip-path="url(#{id}-clip)">"#);
+    // Trails: hidden while the cars move, shown when the motion ends.
+    let _ = write!(
+        s,
+        r#"<g class="trails" opacity="0"><set attributeName="opacity" to="0" begin="{id}-play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}-play.end" fill="freeze"/>"#
+    );
+    for t in (0..=STEPS).step_by(TRAIL_EVERY) {
+        let alpha = 0.12 + 0.7 * t as f64 / STEPS as f64;
+        car_body(&mut s, other[t], OTHER_FILL, alpha);
+        car_body(&mut s, ego[t], EGO_FILL, alpha);
+    }
+    s.push_str("</g>");
+    animated_car(&mut s, id, "other", &other, OTHER_FILL, dur, false);
+    animated_car(&mut s, id, "ego", &ego, EGO_FILL, dur, true);
+    s.push_str("</g>");
+    replay_control(&mut s, id, &view);
+    s.push_str("</svg>");
+    s
+}
+
+fn road(s: &mut String, view: &View) {
+    let w = view.width;
+    let top = view.v(-ROAD_HALF_WIDTH);
+    let bottom = view.v(ROAD_HALF_WIDTH);
+    let _ = write!(
+        s,
+        r##"<rect x="0" y="0" width="{w:.1}" height="{h:.1}" fill="#6d9b58"/><rect x="0" y="{top:.1}" width="{w:.1}" height="{rh:.1}" fill="#4a4a4a"/>"##,
+        h = bottom + MARGIN,
+        rh = bottom - top
+    );
+    for edge in [top, bottom] {
+        let _ = write!(
+            s,
+            r##"<line x1="0" y1="{edge:.2}" x2="{w:.1}" y2="{edge:.2}" stroke="#ffffff" stroke-width="0.6"/>"##
+        );
+    }
+    for x in [-LANE_WIDTH / 2.0, LANE_WIDTH / 2.0] {
+        let v = view.v(x);
+        let _ = write!(
+            s,
+            r##"<line x1="0" y1="{v:.2}" x2="{w:.1}" y2="{v:.2}" stroke="#ffffff" stroke-width="0.5" stroke-dasharray="6 6" stroke-dashoffset="{off:.1}"/>"##,
+            off = view.y_min.rem_euclid(12.0)
+        );
+    }
+}
+
+fn goal(s: &mut String, view: &View, goal: Goal) {
+    let w = view.width;
+    match goal {
+        Goal::MergeRight => {
+            // The right lane, all along.
+            let v0 = view.v(LANE_WIDTH / 2.0);
+            let _ = write!(
+                s,
+                r#"<rect class="goal" x="0" y="{v0:.2}" width="{w:.1}" height="{lw:.1}" fill="{GOAL_FILL}" fill-opacity="0.35"/>"#,
+                lw = LANE_WIDTH
+            );
+            let _ = write!(
+                s,
+                r##"<text x="{tx:.1}" y="{ty:.1}" font-size="4" fill="#ffffff" text-anchor="end" font-family="sans-serif">goal: this lane</text>"##,
+                tx = w - 2.0,
+                ty = view.v(LANE_WIDTH) + 1.4
+            );
+        }
+        Goal::Forward => {
+            // Ahead: an arrow across the road at the far end.
+            let u = w - 7.0;
+            let (a, b) = (view.v(-LANE_WIDTH / 2.0), view.v(LANE_WIDTH / 2.0));
+            let mid = view.v(0.0);
+            let _ = write!(
+                s,
+                r#"<polygon class="goal" points="{u:.1},{a:.1} {tip:.1},{mid:.1} {u:.1},{b:.1}" fill="{GOAL_FILL}" fill-opacity="0.8"/>"#,
+                tip = w - 1.0
+            );
+            let _ = write!(
+                s,
+                r##"<text x="{tx:.1}" y="{ty:.1}" font-size="4" fill="#ffffff" text-anchor="end" font-family="sans-serif">goal: ahead</text>"##,
+                tx = u - 1.0,
+                ty = mid + 1.4
+            );
+        }
+    }
+}
+
+fn car_body(s: &mut String, p: Pose, fill: &str, opacity: f64) {
+    let _ = write!(
+        s,
+        r##"<rect x="{x:.2}" y="{y:.2}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.3" opacity="{opacity:.2}" transform="rotate({a:.2} {u:.2} {v:.2})"/>"##,
+        x = p.u - CAR_LENGTH / 2.0,
+        y = p.v - CAR_WIDTH / 2.0,
+        a = p.angle,
+        u = p.u,
+        v = p.v
+    );
+}
+
+fn animated_car(
+    s: &mut String,
+    id: &str,
+    which: &str,
+    poses: &[Pose],
+    fill: &str,
+    dur: f64,
+    leader: bool,
+) {
+    let n = poses.len() - 1;
+    let mut key_times = String::new();
+    let mut translate = String::new();
+    let mut rotate = String::new();
+    for (t, p) in poses.iter().enumerate() {
+        let sep = if t == 0 { "" } else { ";" };
+        let _ = write!(key_times, "{sep}{:.4}", t as f64 / n as f64);
+        let _ = write!(translate, "{sep}{:.2},{:.2}", p.u, p.v);
+        let _ = write!(rotate, "{sep}{:.2}", p.angle);
+    }
+    let first = poses[0];
+    // The leader's animation carries the id the others synchronise to; it
+    // starts on load and again on every click of the replay control.
+    let begin = if leader {
+        format!(r#"id="{id}-play" begin="0s;{id}-replay.click""#)
+    } else {
+        format!(r#"begin="0s;{id}-replay.click""#)
+    };
+    let _ = write!(
+        s,
+        r##"<g class="car {which}" transform="translate({u:.2},{v:.2}) rotate({a:.2})"><animateTransform attributeName="transform" type="translate" {begin} dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{translate}"/><animateTransform attributeName="transform" type="rotate" additive="sum" begin="0s;{id}-replay.click" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{rotate}"/><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        u = first.u,
+        v = first.v,
+        a = first.angle,
+        x = -CAR_LENGTH / 2.0,
+        y = -CAR_WIDTH / 2.0,
+        // A windshield towards the front shows the heading.
+        wx = CAR_LENGTH / 2.0 - 5.0,
+        wy = -CAR_WIDTH / 2.0 + 0.8,
+        ww = CAR_WIDTH - 1.6
+    );
+}
+
+fn replay_control(s: &mut String, id: &str, view: &View) {
+    let y = view.v(ROAD_HALF_WIDTH) + MARGIN + 1.5;
+    let _ = write!(
+        s,
+        r##"<g id="{id}-replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay" style="cursor:pointer"><rect x="1" y="{y:.1}" width="24" height="8" rx="2" fill="#ffffff" stroke="#555" stroke-width="0.4"/><text x="13" y="{ty:.1}" font-size="4.6" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
+        ty = y + 5.6
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::driving::dynamics::{controls_from_fn, rollout};
+
+    fn scene(goal: Goal) -> String {
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == goal && e.gap == 100.0 && e.lane == crate::driving::env::Lane::Right
+            })
+            .unwrap();
+        let states = rollout(&controls_from_fn(|k| {
+            if k < 5 { (-0.2, 0.0) } else { (0.0, 0.0) }
+        }));
+        trajectory_svg("q0", &env, &states, "option A")
+    }
+
+    #[test]
+    fn the_scene_animates_both_cars_with_keyframes_and_replays_on_click() {
+        let s = scene(Goal::MergeRight);
+        assert!(s.starts_with("<svg") && s.ends_with("</svg>"));
+        assert_eq!(s.matches("<animateTransform").count(), 4);
+        assert!(s.contains(r#"id="q0-play""#));
+        assert!(s.contains(r#"begin="0s;q0-replay.click""#));
+        assert!(s.contains(r#"id="q0-replay""#));
+        // 51 keyframes per animation.
+        let values = s
+            .split("values=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        assert_eq!(values.split(';').count(), STEPS + 1);
+        assert!(s.contains(EGO_FILL) && s.contains(OTHER_FILL) && s.contains(GOAL_FILL));
+        assert!(s.contains("viewBox"));
+    }
+
+    #[test]
+    fn trails_appear_at_the_end_more_opaque_later() {
+        let s = scene(Goal::Forward);
+        let trails = s.split(r#"<g class="trails""#).nth(1).unwrap();
+        assert!(trails.contains(r#"begin="q0-play.end""#));
+        let opacities: Vec<f64> = trails
+            .split("opacity=\"")
+            .skip(2) // the text before, and the group itself
+            .filter_map(|p| p.split('"').next()?.parse().ok())
+            .take(2 * (STEPS / TRAIL_EVERY + 1))
+            .collect();
+        assert_eq!(opacities.len(), 22);
+        assert!(opacities.windows(3).step_by(2).all(|w| w[0] <= w[2]));
+        assert!(opacities[0] < opacities[opacities.len() - 1]);
+    }
+
+    #[test]
+    fn a_right_turn_moves_the_car_down_the_screen_and_rotates_it_clockwise() {
+        let env = Environment::from_id(0).unwrap();
+        let states = rollout(&controls_from_fn(|k| {
+            if k < 5 { (-0.2, 0.0) } else { (0.0, 0.0) }
+        }));
+        let view = View::of(&states);
+        let poses = ego_poses(&view, &states);
+        assert!(poses[STEPS].v > poses[0].v + 1.0);
+        assert!(poses[10].angle > 0.0);
+        assert!(poses[0].angle.abs() < 1e-9);
+        let _ = env;
+    }
+}

@@ -1,0 +1,106 @@
+//! The askama templates (one per page, all extending `base.html`).
+
+use askama::Template;
+
+use super::error::ErrorBody;
+
+#[derive(Template)]
+#[template(path = "error.html")]
+pub struct ErrorPage<'a> {
+    pub title: &'a str,
+    pub body: &'a ErrorBody,
+}
+
+impl ErrorPage<'_> {
+    /// Renders, falling back to plain text: an error page must not fail.
+    pub fn render_page(&self) -> String {
+        self.render().unwrap_or_else(|e| {
+            tracing::error!("rendering the error page: {e}");
+            format!("{}: {}", self.body.error, self.body.how_to_continue)
+        })
+    }
+}
+
+#[derive(Template)]
+#[template(path = "landing.html")]
+pub struct LandingPage {
+    pub preview: bool,
+    pub debug: bool,
+}
+
+#[derive(Template)]
+#[template(path = "consent.html")]
+pub struct ConsentPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+}
+
+#[derive(Template)]
+#[template(path = "instructions.html")]
+pub struct InstructionsPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+}
+
+#[derive(Template)]
+#[template(path = "training.html")]
+pub struct TrainingPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+    pub number: usize,
+    pub total: usize,
+    pub goal: &'static str,
+    pub svg: String,
+}
+
+pub struct OptionView {
+    pub position: usize,
+    pub letter: char,
+    pub svg: String,
+}
+
+#[derive(Template)]
+#[template(path = "test.html")]
+pub struct TestPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+    pub number: usize,
+    pub total: usize,
+    pub goal: &'static str,
+    pub options: Vec<OptionView>,
+}
+
+#[derive(Template)]
+#[template(path = "control.html")]
+pub struct ControlPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+    pub choices: Vec<(&'static str, &'static str)>,
+}
+
+#[derive(Template)]
+#[template(path = "demographics.html")]
+pub struct DemographicsPage {
+    pub progress: u32,
+    pub action: String,
+    pub nonce: String,
+    pub genders: Vec<(&'static str, &'static str)>,
+}
+
+pub struct MturkSubmit {
+    pub submit_url: String,
+    pub assignment_id: String,
+}
+
+#[derive(Template)]
+#[template(path = "done.html")]
+pub struct DonePage {
+    pub code: String,
+    pub mturk: Option<MturkSubmit>,
+    pub prolific_url: Option<String>,
+}
