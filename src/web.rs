@@ -157,6 +157,8 @@ async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
 pub enum Preparation {
     /// Already at hand (tests).
     Given(Ready),
+    /// Someone else will call [`AppState::set_ready`] (tests of start-up).
+    Later,
     /// Precompute (from the cache when valid) in the background, then build
     /// the plan with `plan`.
     Precompute {
@@ -191,6 +193,7 @@ impl Application {
         }));
         match preparation {
             Preparation::Given(ready) => state.set_ready(ready)?,
+            Preparation::Later => {}
             Preparation::Precompute {
                 settings,
                 use_cache,

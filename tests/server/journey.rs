@@ -1,0 +1,288 @@
+//! Whole journeys, resumption, balance, immutability.
+
+use std::collections::BTreeMap;
+
+use exemplar::store;
+use exemplar::study::Condition;
+use reqwest::StatusCode;
+
+use crate::helpers::{answer_fields, page_form, spawn_app, spawn_app_with};
+
+#[tokio::test]
+async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_submit_form() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("WORKER1", "ASSIGN1", true).await;
+    let first = app.get(&path).await;
+    let csp = first.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert!(csp.contains("frame-ancestors") && csp.contains("https://workersandbox.mturk.com"));
+    assert_eq!(first.headers()["referrer-policy"], "no-referrer");
+    let done = app.complete_journey(&path).await;
+    assert!(done.contains(r#"action="https://workersandbox.mturk.com/mturk/externalSubmit""#));
+    assert!(done.contains(r#"name="assignmentId" value="ASSIGN1""#));
+
+    let p = app.participant(&path).await;
+    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("mturk", "sandbox"));
+    assert_eq!(p.status, "completed");
+    assert_eq!(p.control_passed, Some(true));
+    assert!(done.contains(&p.completion_code));
+    assert!(
+        p.worker_hash
+            .as_deref()
+            .is_some_and(|h| h.len() == 64 && h != "WORKER1")
+    );
+    let counts = app.counts().await;
+    assert_eq!(
+        counts.training_views as usize,
+        app.training_len(&p.condition)
+    );
+    assert_eq!(counts.test_answers, 6);
+    assert_eq!((counts.control_answers, counts.demographics), (1, 1));
+    // Every question once, in the participant's recorded order.
+    let answers = store::test_answers_of(&app.state.pool, p.id).await.unwrap();
+    let shown: Vec<usize> = answers.iter().map(|a| a.question_index as usize).collect();
+    assert_eq!(shown, p.question_order());
+    // Option 0 chosen each time: correct exactly where θ* was shown first.
+    let star = app.state.ready().ok().unwrap().domain.hypotheses.star as i64;
+    for a in &answers {
+        assert_eq!(a.correct, a.chosen_hypothesis == star);
+        let order: Vec<i64> = serde_json::from_str(&a.option_order).unwrap();
+        assert_eq!(order[0], a.chosen_hypothesis);
+        assert_eq!(a.confidence, 4);
+    }
+    let score = store::confidence_score_of(&app.state.pool, p.id)
+        .await
+        .unwrap();
+    let correct = answers.iter().filter(|a| a.correct).count() as i64;
+    assert_eq!(score, 4 * correct - 4 * (6 - correct));
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_live_mturk_worker_is_counted_as_live() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("WORKER2", "ASSIGN2", false).await;
+    let done = app.complete_journey(&path).await;
+    assert!(done.contains(r#"action="https://www.mturk.com/mturk/externalSubmit""#));
+    assert_eq!(app.participant(&path).await.mode, "live");
+}
+
+#[tokio::test]
+async fn a_prolific_participant_is_sent_back_with_the_completion_code() {
+    let app = spawn_app_with(|c| c.study.prolific_completion_code = "C0DE42".into(), true).await;
+    let path = app.enter_prolific("5f0c0ffee", "SESSION9").await;
+    let done = app.complete_journey(&path).await;
+    assert!(done.contains("https://app.prolific.com/submissions/complete?cc=C0DE42"));
+    let p = app.participant(&path).await;
+    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("prolific", "live"));
+    assert_eq!(p.prolific_session_id.as_deref(), Some("SESSION9"));
+}
+
+#[tokio::test]
+async fn a_direct_link_runs_in_debug_mode_and_is_counted_apart() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    let done = app.complete_journey(&path).await;
+    let p = app.participant(&path).await;
+    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("direct", "debug"));
+    assert!(done.contains(&p.completion_code));
+    assert!(!done.contains("externalSubmit"));
+    let live = store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+        .await
+        .unwrap();
+    assert!(live.is_empty());
+}
+
+#[tokio::test]
+async fn an_mturk_preview_shows_the_description_and_stores_nothing() {
+    let app = spawn_app().await;
+    let r = app
+        .get("/?assignmentId=ASSIGNMENT_ID_NOT_AVAILABLE&hitId=H1&turkSubmitTo=https%3A%2F%2Fwww.mturk.com")
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let html = r.text().await.unwrap();
+    assert!(html.contains("Accept the task to begin"));
+    assert_eq!(app.counts().await, Default::default());
+}
+
+#[tokio::test]
+async fn a_worker_who_already_took_part_is_turned_away_politely() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("REPEAT1", "A1", false).await;
+    app.complete_journey(&path).await;
+    let before = app.counts().await;
+    // Another assignment of the same worker, in live mode.
+    let r = app
+        .get("/?assignmentId=A2&hitId=H2&workerId=REPEAT1&turkSubmitTo=https%3A%2F%2Fwww.mturk.com")
+        .await;
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    let html = r.text().await.unwrap();
+    assert!(html.contains("already taken part"));
+    assert!(html.contains("Thank you"));
+    assert_eq!(app.counts().await, before);
+    // The same assignment reopened resumes, here at the completion page.
+    assert_eq!(app.enter_mturk("REPEAT1", "A1", false).await, path);
+    // A Prolific participant with a new session is refused too.
+    let p = app.enter_prolific("PID7", "S1").await;
+    let r = app
+        .get("/?PROLIFIC_PID=PID7&STUDY_ID=STUDY1&SESSION_ID=S2")
+        .await;
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    assert_eq!(app.enter_prolific("PID7", "S1").await, p);
+}
+
+#[tokio::test]
+async fn simultaneous_arrivals_stay_balanced_across_conditions() {
+    let app = std::sync::Arc::new(spawn_app().await);
+    let arrivals = 9 * 4 + 3;
+    let mut tasks = Vec::new();
+    for i in 0..arrivals {
+        let app = app.clone();
+        tasks.push(tokio::spawn(async move {
+            app.enter_mturk(&format!("W{i}"), &format!("A{i}"), false)
+                .await
+        }));
+    }
+    for t in tasks {
+        t.await.unwrap();
+    }
+    let counts: BTreeMap<String, i64> =
+        store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+            .await
+            .unwrap()
+            .into_iter()
+            .collect();
+    assert_eq!(counts.values().sum::<i64>(), arrivals as i64);
+    assert_eq!(counts.len(), Condition::ALL.len());
+    let (lo, hi) = (
+        counts.values().min().unwrap(),
+        counts.values().max().unwrap(),
+    );
+    assert!(hi - lo <= 1, "unbalanced: {counts:?}");
+}
+
+#[tokio::test]
+async fn only_active_conditions_are_assigned() {
+    let app = spawn_app_with(
+        |c| {
+            c.study.active_conditions = vec![Condition::CoverageRandom, Condition::CoverageNoise];
+        },
+        true,
+    )
+    .await;
+    for i in 0..4 {
+        app.enter_mturk(&format!("X{i}"), &format!("B{i}"), false)
+            .await;
+    }
+    let counts = store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+        .await
+        .unwrap();
+    let names: Vec<&str> = counts.iter().map(|(c, _)| c.as_str()).collect();
+    assert!(
+        names.iter().all(|n| n.starts_with("coverage-")),
+        "{names:?}"
+    );
+    assert_eq!(
+        counts.iter().map(|(_, n)| *n).collect::<Vec<_>>(),
+        vec![2, 2]
+    );
+}
+
+#[tokio::test]
+async fn a_reload_or_a_second_tab_resumes_at_the_same_step() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("RELOAD1", "R1", false).await;
+    app.answer_current_step(&path).await; // consent
+    app.answer_current_step(&path).await; // instructions
+    let a = app.page(&path).await;
+    let b = app.page(&path).await;
+    assert!(a.contains("Example 1 of"));
+    assert_eq!(page_form(&a).unwrap().action, page_form(&b).unwrap().action);
+    // Re-entering from the MTurk link lands in the same session.
+    assert_eq!(app.enter_mturk("RELOAD1", "R1", false).await, path);
+    assert_eq!(app.participant(&path).await.step, 2);
+    // The time the step was first shown is kept across reloads.
+    let shown: (i64,) =
+        sqlx::query_as("SELECT COUNT(*) FROM step_events WHERE participant_id = ? AND step = 2")
+            .bind(app.participant(&path).await.id)
+            .fetch_one(&app.state.pool)
+            .await
+            .unwrap();
+    assert_eq!(shown.0, 1);
+}
+
+#[tokio::test]
+async fn a_stored_answer_cannot_be_changed_and_a_double_submit_is_harmless() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("IMM1", "I1", false).await;
+    // Up to the first test question.
+    loop {
+        let html = app.page(&path).await;
+        if page_form(&html).unwrap().action.contains("/test/") {
+            break;
+        }
+        app.answer_current_step(&path).await;
+    }
+    let html = app.page(&path).await;
+    let form = page_form(&html).unwrap();
+    let answer = [
+        ("nonce", form.nonce.as_str()),
+        ("choice", "2"),
+        ("confidence", "3"),
+    ];
+    let r = app.post(&form.action, &answer).await;
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    let p = app.participant(&path).await;
+    let stored = store::test_answer_at(&app.state.pool, p.id, 0)
+        .await
+        .unwrap()
+        .unwrap();
+    let before = app.counts().await;
+    // The same answer again (a double click): harmless.
+    let r = app.post(&form.action, &answer).await;
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    // A different answer to the same question: refused, nothing changes.
+    let changed = [
+        ("nonce", form.nonce.as_str()),
+        ("choice", "1"),
+        ("confidence", "5"),
+    ];
+    let r = app.post(&form.action, &changed).await;
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    assert!(r.text().await.unwrap().contains("cannot be changed"));
+    assert_eq!(app.counts().await, before);
+    let again = store::test_answer_at(&app.state.pool, p.id, 0)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(again, stored);
+    // Even the database refuses an update.
+    let update = sqlx::query("UPDATE test_answers SET confidence = 1 WHERE participant_id = ?")
+        .bind(p.id)
+        .execute(&app.state.pool)
+        .await;
+    assert!(update.is_err());
+}
+
+#[tokio::test]
+async fn concurrent_double_submits_store_one_answer() {
+    let app = std::sync::Arc::new(spawn_app().await);
+    let path = app.enter_direct().await;
+    let html = app.page(&path).await;
+    let form = page_form(&html).unwrap();
+    let mut tasks = Vec::new();
+    for _ in 0..8 {
+        let (app, form) = (app.clone(), form.clone());
+        tasks.push(tokio::spawn(async move {
+            let mut body = vec![("nonce", form.nonce.as_str())];
+            body.extend(answer_fields(&form.action));
+            app.post(&form.action, &body).await.status()
+        }));
+    }
+    for t in tasks {
+        assert_eq!(t.await.unwrap(), StatusCode::SEE_OTHER);
+    }
+    assert_eq!(app.participant(&path).await.step, 1);
+}
