@@ -23,7 +23,7 @@ use axum::routing::{get, post};
 use axum::{Json, Router, middleware};
 use sqlx::SqlitePool;
 use tower_http::set_header::SetResponseHeaderLayer;
-use tower_http::trace::TraceLayer;
+use tower_http::trace::{DefaultOnFailure, TraceLayer};
 
 use crate::config::Config;
 use crate::driving::library::{Domain, PrecomputeSettings};
@@ -127,7 +127,12 @@ pub fn router(state: AppState) -> Router {
             header::CACHE_CONTROL,
             HeaderValue::from_static("no-store"),
         ))
-        .layer(TraceLayer::new_for_http())
+        // 5xx causes are logged by WebError itself; a 503 from /readyz
+        // during start-up is expected, not a failure worth an error line.
+        .layer(
+            TraceLayer::new_for_http()
+                .on_failure(DefaultOnFailure::new().level(tracing::Level::DEBUG)),
+        )
         .with_state(state)
 }
 

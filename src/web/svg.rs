@@ -16,9 +16,18 @@ use crate::driving::params::{CAR_LENGTH, CAR_WIDTH, DT, LANE_WIDTH, ROAD_HALF_WI
 /// Margin above and below the road (units).
 const MARGIN: f64 = 2.0;
 /// Height of the strip under the road that holds the replay control.
-const CONTROLS: f64 = 11.0;
+const CONTROLS: f64 = 8.0;
 /// Space kept ahead of and behind the autonomous car's path.
 const AHEAD: f64 = 16.0;
+/// Width of the camera window that follows the car while it moves (units):
+/// about 8 car lengths, so that on a phone a car is still ~40 px long.
+const CAMERA: f64 = 120.0;
+/// Where in the window the car sits (fraction from the left): it sees ahead.
+const CAMERA_AT: f64 = 0.35;
+/// Duration of the zoom-out to the whole scene at the end (s).
+const ZOOM_OUT: f64 = 0.8;
+/// Road drawn beyond the scene on both sides, for the camera's margins.
+const BEYOND: f64 = CAMERA;
 /// Steps between two poses of a trail (0.5 s).
 const TRAIL_EVERY: usize = 5;
 
@@ -50,8 +59,8 @@ impl View {
     fn v(&self, x: f64) -> f64 {
         x + ROAD_HALF_WIDTH + MARGIN
     }
-    fn height(&self) -> f64 {
-        2.0 * (ROAD_HALF_WIDTH + MARGIN) + CONTROLS
+    fn road_height(&self) -> f64 {
+        2.0 * (ROAD_HALF_WIDTH + MARGIN)
     }
 }
 
@@ -89,32 +98,40 @@ fn other_poses(view: &View, env: &Environment) -> Vec<Pose> {
         .collect()
 }
 
+/// `begin` list of everything that (re)starts with the motion. Ids use no
+/// '-' or '.', which SMIL's syncbase syntax would need escaped.
+fn motion_begin(id: &str) -> String {
+    format!("0s;{id}_replay.click")
+}
+
 /// The SVG of `states` (the autonomous car's trajectory) in `env`. `id`
-/// must be unique on the page (it prefixes the element ids that SMIL uses).
+/// must be unique on the page and made of letters, digits and '_' (it
+/// prefixes the element ids that SMIL uses).
+///
+/// Layout: an outer SVG of fixed size holds the replay control and a nested
+/// SVG, the camera, whose viewBox follows the autonomous car while it moves
+/// and then zooms out to the whole scene, where the trails appear.
 pub fn trajectory_svg(id: &str, env: &Environment, states: &States, label: &str) -> String {
+    debug_assert!(id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
     let view = View::of(states);
-    let (w, h) = (view.width, view.height());
+    let road_h = view.road_height();
+    let outer_h = road_h + CONTROLS;
     let ego = ego_poses(&view, states);
     let other = other_poses(&view, env);
     let dur = DT * STEPS as f64;
-    let mut s = String::with_capacity(16 * 1024);
+    let mut s = String::with_capacity(24 * 1024);
     let _ = write!(
         s,
-        r#"<svg class="scene" id="{id}" viewBox="0 0 {w:.1} {h:.1}" preserveAspectRatio="xMidYMid meet" role="img" aria-label="{label}" xmlns="http://www.w3.org/2000/svg">"#
+        r#"<svg class="scene" id="{id}" viewBox="0 0 {CAMERA} {outer_h:.1}" preserveAspectRatio="xMidYMid meet" role="img" aria-label="{label}" xmlns="http://www.w3.org/2000/svg">"#
     );
     let _ = write!(s, "<title>{label}</title>");
-    let _ = write!(
-        s,
-        r#"<defs><clipPath id="{id}-clip"><rect x="0" y="0" width="{w:.1}" height="{road:.1}"/></clipPath></defs>"#,
-        road = 2.0 * (ROAD_HALF_WIDTH + MARGIN)
-    );
+    camera(&mut s, id, &view, &ego, dur);
     road(&mut s, &view);
     goal(&mut s, &view, env.goal);
-    let _ = write!(s, r#"<g clip-path="url(#{id}-clip)">"#);
     // Trails: hidden while the cars move, shown when the motion ends.
     let _ = write!(
         s,
-        r#"<g class="trails" opacity="0"><set attributeName="opacity" to="0" begin="{id}-play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}-play.end" fill="freeze"/>"#
+        r#"<g class="trails" opacity="0"><set attributeName="opacity" to="0" begin="{id}_play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}_play.end" fill="freeze"/>"#
     );
     for t in (0..=STEPS).step_by(TRAIL_EVERY) {
         let alpha = 0.12 + 0.7 * t as f64 / STEPS as f64;
@@ -124,71 +141,83 @@ pub fn trajectory_svg(id: &str, env: &Environment, states: &States, label: &str)
     s.push_str("</g>");
     animated_car(&mut s, id, "other", &other, OTHER_FILL, dur, false);
     animated_car(&mut s, id, "ego", &ego, EGO_FILL, dur, true);
-    s.push_str("</g>");
-    replay_control(&mut s, id, &view);
+    s.push_str("</svg>");
+    controls(&mut s, id, road_h, env.goal);
     s.push_str("</svg>");
     s
 }
 
+/// The nested SVG whose viewBox is the camera.
+fn camera(s: &mut String, id: &str, view: &View, ego: &[Pose], dur: f64) {
+    let road_h = view.road_height();
+    let window = |p: &Pose| format!("{:.2} 0 {CAMERA} {road_h:.1}", p.u - CAMERA_AT * CAMERA);
+    let n = ego.len() - 1;
+    let key_times: Vec<String> = (0..=n)
+        .map(|t| format!("{:.4}", t as f64 / n as f64))
+        .collect();
+    let follow: Vec<String> = ego.iter().map(window).collect();
+    let whole = format!("0 0 {:.1} {road_h:.1}", view.width);
+    let _ = write!(
+        s,
+        r#"<svg class="camera" x="0" y="0" width="{CAMERA}" height="{road_h:.1}" viewBox="{first}" preserveAspectRatio="xMidYMid meet"><animate attributeName="viewBox" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{kt}" values="{vals}"/><animate class="zoom" attributeName="viewBox" begin="{id}_play.end" dur="{ZOOM_OUT}s" fill="freeze" values="{last};{whole}"/>"#,
+        first = follow[0],
+        begin = motion_begin(id),
+        kt = key_times.join(";"),
+        vals = follow.join(";"),
+        last = follow[n],
+    );
+}
+
 fn road(s: &mut String, view: &View) {
-    let w = view.width;
+    let (x0, w) = (-BEYOND, view.width + 2.0 * BEYOND);
     let top = view.v(-ROAD_HALF_WIDTH);
     let bottom = view.v(ROAD_HALF_WIDTH);
     let _ = write!(
         s,
-        r##"<rect x="0" y="0" width="{w:.1}" height="{h:.1}" fill="#6d9b58"/><rect x="0" y="{top:.1}" width="{w:.1}" height="{rh:.1}" fill="#4a4a4a"/>"##,
+        r##"<rect x="{x0:.1}" y="0" width="{w:.1}" height="{h:.1}" fill="#6d9b58"/><rect x="{x0:.1}" y="{top:.1}" width="{w:.1}" height="{rh:.1}" fill="#4a4a4a"/>"##,
         h = bottom + MARGIN,
         rh = bottom - top
     );
     for edge in [top, bottom] {
         let _ = write!(
             s,
-            r##"<line x1="0" y1="{edge:.2}" x2="{w:.1}" y2="{edge:.2}" stroke="#ffffff" stroke-width="0.6"/>"##
+            r##"<line x1="{x0:.1}" y1="{edge:.2}" x2="{x1:.1}" y2="{edge:.2}" stroke="#ffffff" stroke-width="0.6"/>"##,
+            x1 = x0 + w
         );
     }
     for x in [-LANE_WIDTH / 2.0, LANE_WIDTH / 2.0] {
         let v = view.v(x);
         let _ = write!(
             s,
-            r##"<line x1="0" y1="{v:.2}" x2="{w:.1}" y2="{v:.2}" stroke="#ffffff" stroke-width="0.5" stroke-dasharray="6 6" stroke-dashoffset="{off:.1}"/>"##,
-            off = view.y_min.rem_euclid(12.0)
+            r##"<line x1="{x0:.1}" y1="{v:.2}" x2="{x1:.1}" y2="{v:.2}" stroke="#ffffff" stroke-width="0.5" stroke-dasharray="6 6" stroke-dashoffset="{off:.1}"/>"##,
+            x1 = x0 + w,
+            off = (view.y_min - BEYOND).rem_euclid(12.0)
         );
     }
 }
 
 fn goal(s: &mut String, view: &View, goal: Goal) {
-    let w = view.width;
     match goal {
         Goal::MergeRight => {
             // The right lane, all along.
             let v0 = view.v(LANE_WIDTH / 2.0);
             let _ = write!(
                 s,
-                r#"<rect class="goal" x="0" y="{v0:.2}" width="{w:.1}" height="{lw:.1}" fill="{GOAL_FILL}" fill-opacity="0.35"/>"#,
-                lw = LANE_WIDTH
-            );
-            let _ = write!(
-                s,
-                r##"<text x="{tx:.1}" y="{ty:.1}" font-size="4" fill="#ffffff" text-anchor="end" font-family="sans-serif">goal: this lane</text>"##,
-                tx = w - 2.0,
-                ty = view.v(LANE_WIDTH) + 1.4
+                r#"<rect class="goal" x="{x0:.1}" y="{v0:.2}" width="{w:.1}" height="{LANE_WIDTH}" fill="{GOAL_FILL}" fill-opacity="0.35"/>"#,
+                x0 = -BEYOND,
+                w = view.width + 2.0 * BEYOND
             );
         }
         Goal::Forward => {
-            // Ahead: an arrow across the road at the far end.
+            // Ahead: an arrow across the centre lane at the far end.
+            let w = view.width;
             let u = w - 7.0;
             let (a, b) = (view.v(-LANE_WIDTH / 2.0), view.v(LANE_WIDTH / 2.0));
-            let mid = view.v(0.0);
             let _ = write!(
                 s,
                 r#"<polygon class="goal" points="{u:.1},{a:.1} {tip:.1},{mid:.1} {u:.1},{b:.1}" fill="{GOAL_FILL}" fill-opacity="0.8"/>"#,
-                tip = w - 1.0
-            );
-            let _ = write!(
-                s,
-                r##"<text x="{tx:.1}" y="{ty:.1}" font-size="4" fill="#ffffff" text-anchor="end" font-family="sans-serif">goal: ahead</text>"##,
-                tx = u - 1.0,
-                ty = mid + 1.4
+                tip = w - 1.0,
+                mid = view.v(0.0)
             );
         }
     }
@@ -226,16 +255,17 @@ fn animated_car(
         let _ = write!(rotate, "{sep}{:.2}", p.angle);
     }
     let first = poses[0];
-    // The leader's animation carries the id the others synchronise to; it
-    // starts on load and again on every click of the replay control.
-    let begin = if leader {
-        format!(r#"id="{id}-play" begin="0s;{id}-replay.click""#)
+    let begin = motion_begin(id);
+    // The leader's animation carries the id that the trails and the zoom
+    // synchronise to.
+    let play_id = if leader {
+        format!(r#"id="{id}_play" "#)
     } else {
-        format!(r#"begin="0s;{id}-replay.click""#)
+        String::new()
     };
     let _ = write!(
         s,
-        r##"<g class="car {which}" transform="translate({u:.2},{v:.2}) rotate({a:.2})"><animateTransform attributeName="transform" type="translate" {begin} dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{translate}"/><animateTransform attributeName="transform" type="rotate" additive="sum" begin="0s;{id}-replay.click" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{rotate}"/><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        r##"<g class="car {which}" transform="translate({u:.2},{v:.2}) rotate({a:.2})"><animateTransform {play_id}attributeName="transform" type="translate" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{translate}"/><animateTransform attributeName="transform" type="rotate" additive="sum" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{rotate}"/><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
         u = first.u,
         v = first.v,
         a = first.angle,
@@ -248,12 +278,23 @@ fn animated_car(
     );
 }
 
-fn replay_control(s: &mut String, id: &str, view: &View) {
-    let y = view.v(ROAD_HALF_WIDTH) + MARGIN + 1.5;
+/// The strip under the road: the replay control and the goal in words.
+fn controls(s: &mut String, id: &str, road_h: f64, goal: Goal) {
+    let y = road_h + 1.2;
     let _ = write!(
         s,
-        r##"<g id="{id}-replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay" style="cursor:pointer"><rect x="1" y="{y:.1}" width="24" height="8" rx="2" fill="#ffffff" stroke="#555" stroke-width="0.4"/><text x="13" y="{ty:.1}" font-size="4.6" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
-        ty = y + 5.6
+        r##"<g id="{id}_replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay" style="cursor:pointer"><rect x="1" y="{y:.1}" width="18" height="5.8" rx="1.5" fill="#ffffff" stroke="#555" stroke-width="0.3"/><text x="10" y="{ty:.1}" font-size="3.4" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
+        ty = y + 4.1
+    );
+    let text = match goal {
+        Goal::MergeRight => "goal: merge into the right lane (blue)",
+        Goal::Forward => "goal: drive forward (blue arrow)",
+    };
+    let _ = write!(
+        s,
+        r##"<text x="{x}" y="{ty:.1}" font-size="3.4" text-anchor="end" font-family="sans-serif" fill="{GOAL_FILL}">{text}</text>"##,
+        x = CAMERA - 1.0,
+        ty = y + 4.1
     );
 }
 
@@ -279,9 +320,12 @@ mod tests {
         let s = scene(Goal::MergeRight);
         assert!(s.starts_with("<svg") && s.ends_with("</svg>"));
         assert_eq!(s.matches("<animateTransform").count(), 4);
-        assert!(s.contains(r#"id="q0-play""#));
-        assert!(s.contains(r#"begin="0s;q0-replay.click""#));
-        assert!(s.contains(r#"id="q0-replay""#));
+        assert!(s.contains(r#"id="q0_play""#));
+        assert!(s.contains(r#"begin="0s;q0_replay.click""#));
+        assert!(s.contains(r#"id="q0_replay""#));
+        // The camera follows the car, then zooms out when it stops.
+        assert!(s.contains(r#"<animate attributeName="viewBox" begin="0s;q0_replay.click""#));
+        assert!(s.contains(r#"attributeName="viewBox" begin="q0_play.end""#));
         // 51 keyframes per animation.
         let values = s
             .split("values=\"")
@@ -299,7 +343,7 @@ mod tests {
     fn trails_appear_at_the_end_more_opaque_later() {
         let s = scene(Goal::Forward);
         let trails = s.split(r#"<g class="trails""#).nth(1).unwrap();
-        assert!(trails.contains(r#"begin="q0-play.end""#));
+        assert!(trails.contains(r#"begin="q0_play.end""#));
         let opacities: Vec<f64> = trails
             .split("opacity=\"")
             .skip(2) // the text before, and the group itself
