@@ -17,9 +17,26 @@ use std::time::Duration;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
+/// The database's two pools. SQLite has one writer at a time; with many
+/// writing connections, waiters sleep in SQLite's busy handler (in steps of
+/// up to 100 ms). One writing connection instead queues writers fairly in
+/// the async pool, while readers use WAL's concurrent snapshots.
+#[derive(Debug, Clone)]
+pub struct Pools {
+    pub read: SqlitePool,
+    pub write: SqlitePool,
+}
+
+impl Pools {
+    pub async fn close(&self) {
+        self.write.close().await;
+        self.read.close().await;
+    }
+}
+
 /// Opens (creating it and its directory on first run) the database in WAL
 /// mode and runs the embedded migrations.
-pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
+pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
     use anyhow::Context;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -31,16 +48,21 @@ pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
         .synchronous(SqliteSynchronous::Normal)
         .foreign_keys(true)
         .busy_timeout(Duration::from_secs(10));
-    let pool = SqlitePoolOptions::new()
-        .max_connections(8)
-        .connect_with(options)
+    let write = SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(options.clone())
         .await
         .with_context(|| format!("opening the database {}", path.display()))?;
     sqlx::migrate!()
-        .run(&pool)
+        .run(&write)
         .await
         .context("running the database migrations")?;
-    Ok(pool)
+    let read = SqlitePoolOptions::new()
+        .max_connections(8)
+        .connect_with(options.read_only(true))
+        .await
+        .with_context(|| format!("opening the database {} for reading", path.display()))?;
+    Ok(Pools { read, write })
 }
 
 /// Milliseconds since the Unix epoch.

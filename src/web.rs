@@ -11,6 +11,7 @@ pub mod svg;
 mod templates;
 pub mod tokens;
 
+use std::collections::HashMap;
 use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::{Arc, OnceLock};
@@ -26,6 +27,8 @@ use tower_http::set_header::SetResponseHeaderLayer;
 use tower_http::trace::{DefaultOnFailure, TraceLayer};
 
 use crate::config::Config;
+use crate::driving::dynamics::rollout;
+use crate::driving::env::Environment;
 use crate::driving::library::{Domain, PrecomputeSettings};
 use crate::study::plan::StudyPlan;
 use error::WebError;
@@ -41,10 +44,79 @@ pub const FRAME_ANCESTORS: &str = "frame-ancestors 'self' https://www.mturk.com 
 pub struct Ready {
     pub domain: Arc<Domain>,
     pub plan: StudyPlan,
+    /// Every scene the plan can show, rendered once: (element id,
+    /// environment id, hypothesis) → SVG.
+    scenes: HashMap<(String, usize, usize), String>,
+}
+
+impl Ready {
+    /// Renders every scene of the plan: each training example (θ*'s
+    /// trajectory), and each test option under each of the four letters.
+    pub fn new(domain: Arc<Domain>, plan: StudyPlan) -> Ready {
+        let mut ready = Ready {
+            domain,
+            plan,
+            scenes: HashMap::new(),
+        };
+        let star = ready.domain.hypotheses.star;
+        let mut wanted: Vec<(String, usize, usize)> = Vec::new();
+        for &e in ready.plan.training.values().flatten() {
+            wanted.push((TRAINING_SCENE.to_string(), e, star));
+        }
+        for q in &ready.plan.questions {
+            for &h in &q.options {
+                for letter in OPTION_LETTERS {
+                    wanted.push((option_scene_id(letter), q.environment_id, h));
+                }
+            }
+        }
+        let mut scenes = HashMap::new();
+        for key in wanted {
+            if let Ok(svg) = ready.render_scene(&key.0, key.1, key.2) {
+                scenes.insert(key, svg);
+            }
+        }
+        ready.scenes = scenes;
+        ready
+    }
+
+    /// The SVG of hypothesis `h`'s optimal trajectory in environment `env_id`.
+    pub fn scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
+        match self.scenes.get(&(id.to_string(), env_id, h)) {
+            Some(svg) => Ok(svg.clone()),
+            None => self.render_scene(id, env_id, h),
+        }
+    }
+
+    fn render_scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
+        let i = self
+            .domain
+            .index_of(env_id)
+            .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
+        let env = Environment::from_id(env_id)?;
+        let states = rollout(&self.domain.optimum(i, h).controls);
+        let label = match id.strip_prefix("option") {
+            Some(letter) => format!("option {letter}"),
+            None => "the self-driving car's trajectory".to_string(),
+        };
+        Ok(svg::trajectory_svg(id, &env, &states, &label))
+    }
+}
+
+/// Element id of the training scene.
+pub const TRAINING_SCENE: &str = "example";
+/// Letters of the four options, in the order shown.
+pub const OPTION_LETTERS: [char; 4] = ['A', 'B', 'C', 'D'];
+
+pub fn option_scene_id(letter: char) -> String {
+    format!("option{letter}")
 }
 
 pub struct Inner {
+    /// Readers (WAL snapshots, many connections).
     pub pool: SqlitePool,
+    /// The one writing connection (see `store::Pools`).
+    pub writer: SqlitePool,
     pub config: Config,
     pub keys: Keys,
     ready: OnceLock<Ready>,
@@ -63,6 +135,12 @@ impl std::ops::Deref for AppState {
 impl AppState {
     pub fn ready(&self) -> Result<&Ready, WebError> {
         self.0.ready.get().ok_or(WebError::NotReady)
+    }
+    pub fn pools(&self) -> crate::store::Pools {
+        crate::store::Pools {
+            read: self.pool.clone(),
+            write: self.writer.clone(),
+        }
     }
     pub fn is_ready(&self) -> bool {
         self.0.ready.get().is_some()
@@ -184,14 +262,15 @@ impl Application {
     /// Opens the database, binds the address, and starts the preparation
     /// (in the background, so that `/healthz` answers at once).
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
-        let pool = crate::store::connect(&config.db).await?;
+        let pools = crate::store::connect(&config.db).await?;
         let key = crate::config::load_or_create_key(&config.worker_key_path())?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
         let addr = listener.local_addr()?;
         let state = AppState(Arc::new(Inner {
-            pool,
+            pool: pools.read,
+            writer: pools.write,
             keys: Keys::new(&key),
             config,
             ready: OnceLock::new(),
@@ -217,10 +296,7 @@ impl Application {
                             "domain ready"
                         );
                         let plan = plan(&domain);
-                        Ready {
-                            domain: Arc::new(domain),
-                            plan,
-                        }
+                        Ready::new(Arc::new(domain), plan)
                     })
                     .await;
                     match result
@@ -254,13 +330,13 @@ impl Application {
         self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<()> {
-        let pool = self.state.pool.clone();
+        let pools = self.state.pools();
         tracing::info!("listening on http://{}", self.addr);
         axum::serve(self.listener, router(self.state))
             .with_graceful_shutdown(shutdown)
             .await
             .context("serving HTTP")?;
-        pool.close().await;
+        pools.close().await;
         tracing::info!("stopped; the database is closed");
         Ok(())
     }

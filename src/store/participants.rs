@@ -210,14 +210,25 @@ pub async fn assign_participant(
     Ok(Assignment::Created(p))
 }
 
-/// Records, once, when a step was first shown; returns that time.
+/// Records, once, when a step was first shown; returns that time. A reload
+/// only reads.
 pub async fn mark_step_shown(
-    pool: &SqlitePool,
+    pools: &super::Pools,
     participant_id: i64,
     step: u32,
     kind: &str,
     now_ms: i64,
 ) -> sqlx::Result<i64> {
+    let shown: Option<(i64,)> =
+        sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
+            .bind(participant_id)
+            .bind(step)
+            .fetch_optional(&pools.read)
+            .await?;
+    if let Some((t,)) = shown {
+        return Ok(t);
+    }
+    let pool = &pools.write;
     sqlx::query(
         "INSERT INTO step_events (participant_id, step, kind, shown_at) VALUES (?, ?, ?, ?)
          ON CONFLICT (participant_id, step) DO NOTHING",

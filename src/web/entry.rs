@@ -184,7 +184,7 @@ pub async fn enter(
         cutoff_ms: now - state.config.in_progress_cutoff().as_millis() as i64,
         now_ms: now,
     };
-    match store::assign_participant(&state.pool, &arrival, &balance).await? {
+    match store::assign_participant(&state.writer, &arrival, &balance).await? {
         Assignment::Created(p) => {
             tracing::info!(condition = %p.condition, mode = %p.mode, platform = %p.platform, "participant admitted");
             Ok(Redirect::to(&format!("/s/{}", p.token)).into_response())

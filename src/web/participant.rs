@@ -12,13 +12,11 @@ use askama::Template;
 
 use super::error::WebError;
 use super::extract::{Form, Path};
-use super::svg::trajectory_svg;
 use super::templates::{
     ConsentPage, ControlPage, DemographicsPage, DonePage, InstructionsPage, MturkSubmit,
     OptionView, TestPage, TrainingPage,
 };
 use super::{AppState, Ready};
-use crate::driving::dynamics::rollout;
 use crate::driving::env::{Environment, Goal};
 use crate::store::{self, Answer, Participant, Recorded};
 use crate::study::Condition;
@@ -99,15 +97,8 @@ impl<'a> Session<'a> {
         Ok((q, shown))
     }
 
-    /// The SVG of hypothesis `h`'s optimal trajectory in environment `env_id`.
-    fn scene(&self, id: &str, env_id: usize, h: usize, label: &str) -> Result<String, WebError> {
-        let domain = &self.ready.domain;
-        let i = domain
-            .index_of(env_id)
-            .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
-        let env = Environment::from_id(env_id).map_err(anyhow::Error::from)?;
-        let states = rollout(&domain.optimum(i, h).controls);
-        Ok(trajectory_svg(id, &env, &states, label))
+    fn scene(&self, id: &str, env_id: usize, h: usize) -> Result<String, WebError> {
+        Ok(self.ready.scene(id, env_id, h)?)
     }
 }
 
@@ -140,7 +131,7 @@ pub async fn show_current_step(
     let step = s.journey.step(number);
     if step != Step::Done {
         store::mark_step_shown(
-            &state.pool,
+            &state.pools(),
             s.p.id,
             number,
             step_kind(step),
@@ -174,7 +165,7 @@ pub async fn show_current_step(
                 number: k + 1,
                 total: s.journey.training,
                 goal: goal_text(env_id),
-                svg: s.scene("example", env_id, star, "the self-driving car's trajectory")?,
+                svg: s.scene(super::TRAINING_SCENE, env_id, star)?,
             }
             .render()?
         }
@@ -183,16 +174,11 @@ pub async fn show_current_step(
             let env_id = s.plan().questions[q].environment_id;
             let mut options = Vec::with_capacity(4);
             for (position, &h) in shown.iter().enumerate() {
-                let letter = (b'A' + position as u8) as char;
+                let letter = super::OPTION_LETTERS[position];
                 options.push(OptionView {
                     position,
                     letter,
-                    svg: s.scene(
-                        &format!("option{letter}"),
-                        env_id,
-                        h,
-                        &format!("option {letter}"),
-                    )?,
+                    svg: s.scene(&super::option_scene_id(letter), env_id, h)?,
                 });
             }
             TestPage {
@@ -283,8 +269,15 @@ async fn submit(
     })?;
     if number == current {
         let last = step == Step::Demographics;
-        match store::record_answer(&state.pool, s.p.id, number, &answer, last, store::now_ms())
-            .await?
+        match store::record_answer(
+            &state.writer,
+            s.p.id,
+            number,
+            &answer,
+            last,
+            store::now_ms(),
+        )
+        .await?
         {
             Recorded::Stored => return Ok(Redirect::to(&resume).into_response()),
             Recorded::StepMoved => {}

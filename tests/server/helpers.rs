@@ -37,7 +37,9 @@ pub fn domain() -> Arc<Domain> {
 pub async fn ready() -> Ready {
     let domain = tokio::task::spawn_blocking(domain).await.unwrap();
     let plan = StudyPlan::for_tests(&domain);
-    Ready { domain, plan }
+    tokio::task::spawn_blocking(move || Ready::new(domain, plan))
+        .await
+        .unwrap()
 }
 
 pub struct TestApp {

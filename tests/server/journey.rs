@@ -261,9 +261,10 @@ async fn a_stored_answer_cannot_be_changed_and_a_double_submit_is_harmless() {
     // Even the database refuses an update.
     let update = sqlx::query("UPDATE test_answers SET confidence = 1 WHERE participant_id = ?")
         .bind(p.id)
-        .execute(&app.state.pool)
+        .execute(&app.state.writer)
         .await;
-    assert!(update.is_err());
+    let message = update.unwrap_err().to_string();
+    assert!(message.contains("immutable"), "{message}");
 }
 
 #[tokio::test]
