@@ -186,6 +186,7 @@ pub fn router(state: AppState) -> Router {
             post(participant::record_demographics),
         )
         .fallback(error::not_found)
+        .method_not_allowed_fallback(error::wrong_method)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .layer(middleware::from_fn(error::negotiate_errors))
         .layer(SetResponseHeaderLayer::if_not_present(

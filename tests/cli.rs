@@ -44,7 +44,7 @@ fn hypothesis_index_out_of_range_is_refused_with_the_bound() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["precompute", "trajectory", "model"] {
+    for sub in ["precompute", "trajectory", "model", "serve"] {
         let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
             .args([sub, "--help"])
             .output()
@@ -52,4 +52,80 @@ fn every_subcommand_has_help() {
         assert!(out.status.success());
         assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"));
     }
+}
+
+/// `exemplar serve` answers /healthz at once (the precompute runs in the
+/// background, /readyz 503 meanwhile) and stops cleanly on SIGTERM, closing
+/// the database, even while the precompute is still running.
+#[test]
+fn serve_answers_healthz_during_start_up_and_stops_cleanly_on_sigterm() {
+    use std::io::{Read, Write};
+    use std::time::{Duration, Instant};
+
+    let dir = tempfile::tempdir().unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+        .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .arg("--db")
+        .arg(dir.path().join("db/exemplar.db"))
+        .arg("--cache-dir")
+        .arg(dir.path().join("cache"))
+        .env_remove("EXEMPLAR_CONFIG")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let get = |path: &str| -> Option<String> {
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+        s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+        write!(
+            s,
+            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .ok()?;
+        let mut out = String::new();
+        s.read_to_string(&mut out).ok()?;
+        Some(out)
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let health = loop {
+        if let Some(r) = get("/healthz") {
+            break r;
+        }
+        assert!(Instant::now() < deadline, "serve did not start");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(health.starts_with("HTTP/1.1 200"), "{health}");
+    let ready = get("/readyz").unwrap();
+    assert!(
+        ready.starts_with("HTTP/1.1 503"),
+        "the full precompute takes a while: {ready}"
+    );
+    assert!(dir.path().join("db/exemplar.db").exists());
+    assert!(dir.path().join("db/worker-id.key").exists());
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let code = loop {
+        if let Some(code) = child.try_wait().unwrap() {
+            break code;
+        }
+        assert!(Instant::now() < deadline, "serve did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut log = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut log)
+        .unwrap();
+    assert!(code.success(), "{code:?}: {log}");
+    assert!(log.contains("the database is closed"), "{log}");
 }

@@ -60,7 +60,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(async move {
+    let result = runtime.block_on(async move {
         let app = Application::build(
             config,
             Preparation::Precompute {
@@ -71,7 +71,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         )
         .await?;
         app.run_until(shutdown_signal()).await
-    })
+    });
+    // A precompute still running in the background must not hold the exit
+    // (its cache file is written atomically, so stopping it is safe).
+    runtime.shutdown_timeout(std::time::Duration::from_secs(2));
+    result
 }
 
 async fn shutdown_signal() {

@@ -22,6 +22,9 @@ pub enum WebError {
     UnknownParticipant,
     #[error("there is no such page")]
     NotFound,
+    /// A GET of an address that only takes a form, or the like.
+    #[error("this address does not take this kind of request")]
+    WrongMethod,
     /// A form that this server did not issue for this step.
     #[error("this form was not issued for this step of your session")]
     ForgedForm { resume: String },
@@ -103,6 +106,7 @@ impl WebError {
         match self {
             WebError::BadRequest(_) => StatusCode::BAD_REQUEST,
             WebError::UnknownParticipant | WebError::NotFound => StatusCode::NOT_FOUND,
+            WebError::WrongMethod => StatusCode::METHOD_NOT_ALLOWED,
             WebError::ForgedForm { .. } | WebError::RepeatWorker => StatusCode::FORBIDDEN,
             WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
@@ -127,7 +131,7 @@ impl WebError {
             WebError::BadRequest(_) | WebError::Rejected { .. } => {
                 "Open the study again from the link on Mechanical Turk or Prolific; if this keeps happening, contact the researchers."
             }
-            WebError::UnknownParticipant | WebError::NotFound => {
+            WebError::UnknownParticipant | WebError::NotFound | WebError::WrongMethod => {
                 "Open the study from the link on Mechanical Turk or Prolific: that link takes you to your own session."
             }
             WebError::ForgedForm { .. }
@@ -216,4 +220,9 @@ pub async fn negotiate_errors(request: Request, next: Next) -> Response {
 /// The fallback of the router: an unknown path.
 pub async fn not_found() -> WebError {
     WebError::NotFound
+}
+
+/// A known path with a method it does not take.
+pub async fn wrong_method() -> WebError {
+    WebError::WrongMethod
 }

@@ -103,6 +103,13 @@ async fn an_unknown_participant_or_page_is_a_404() {
     )
     .await;
     refused(&app, StatusCode::NOT_FOUND, c.get(app.url("/no/such/page"))).await;
+    let body = refused(
+        &app,
+        StatusCode::METHOD_NOT_ALLOWED,
+        c.get(app.url(&format!("/s/{}/consent", "a".repeat(32)))),
+    )
+    .await;
+    assert!(body.contains("does not take"));
 }
 
 #[tokio::test]
