@@ -285,6 +285,16 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_example_file_parses_to_the_defaults() {
+        let c = Config::from_toml(include_str!("../docs/study.example.toml")).unwrap();
+        let d = Config::default();
+        assert_eq!((c.bind, c.db, c.cache_dir), (d.bind, d.db, d.cache_dir));
+        assert_eq!(c.study.active_conditions, d.study.active_conditions);
+        assert_eq!(c.study.seed, d.study.seed);
+        assert_eq!(c.study.id, d.study.id);
+    }
+
+    #[test]
     fn unknown_keys_and_conditions_are_rejected() {
         assert!(Config::from_toml("bnd = \"x\"").is_err());
         assert!(Config::from_toml("[study]\nactive_conditions = [\"nope\"]").is_err());
