@@ -2,5 +2,9 @@
 //! *Enabling Robots to Communicate Reward Functions*.
 
 pub mod cli;
+pub mod config;
 pub mod driving;
+pub mod store;
+pub mod study;
 pub mod teaching;
+pub mod web;

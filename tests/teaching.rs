@@ -396,3 +396,22 @@ fn selection_is_reproducible_to_the_bit_and_the_seed_moves_the_random_draws() {
         other.condition(Condition::DetEuclid).environment_ids
     );
 }
+
+#[test]
+fn teachings_plan_becomes_a_study_plan_that_validates_against_the_domain() {
+    use exemplar::study::Condition as StudyCondition;
+    use exemplar::study::plan::StudyPlan;
+    let f = fixture();
+    let plan = StudyPlan::from_teaching(&f.plan);
+    plan.validate(&f.domain, &StudyCondition::ALL)
+        .expect("teaching's selection is a valid study plan");
+    for c in &f.plan.conditions {
+        let sc: StudyCondition = c.condition.name().parse().unwrap();
+        assert_eq!(plan.training_of(sc), c.environment_ids.as_slice());
+    }
+    assert_eq!(plan.questions.len(), 6);
+    for (q, tq) in plan.questions.iter().zip(&f.plan.questions) {
+        assert_eq!(q.environment_id, tq.env_id);
+        assert_eq!(q.options[q.correct], f.domain.hypotheses.star);
+    }
+}

@@ -5,6 +5,7 @@ mod evaluate;
 mod model;
 mod precompute;
 mod select;
+mod serve;
 mod trajectory;
 
 use std::path::PathBuf;
@@ -31,6 +32,8 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Print every model constant, Θ, θ*, the features and their normalisation.
     Model(model::ModelArgs),
+    /// Run the study server (participants' pages, /healthz, /readyz).
+    Serve(serve::ServeArgs),
     /// Select every condition's training sequence (greedy under each user
     /// model, with the τ/λ search, coverage and the random baselines) and
     /// the test questions.
@@ -73,6 +76,7 @@ pub fn main() -> ExitCode {
         Command::Precompute(a) => precompute::run(a),
         Command::Trajectory(a) => trajectory::run(a),
         Command::Model(a) => model::run(a),
+        Command::Serve(a) => serve::run(a),
         Command::Select(a) => select::run(a),
         Command::Evaluate(a) => evaluate::run(a),
     };
