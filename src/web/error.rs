@@ -143,7 +143,7 @@ impl WebError {
                 "Nothing was stored. Go back to the question and choose one of the offered answers."
             }
             WebError::RepeatWorker => {
-                "Thank you for your interest! This study takes each person only once. Please return the task so that others can take it; you will not be penalised."
+                "Thank you for your interest! This study takes each person only once. Please return the task so that others can take it."
             }
             WebError::NotReady => "Please wait a minute and reload this page.",
             WebError::Internal(_) => {
@@ -174,11 +174,15 @@ impl IntoResponse for WebError {
             tracing::info!(status = self.status().as_u16(), "refused: {self}");
         }
         let body = self.body();
+        let polite = matches!(self, WebError::RepeatWorker);
+        let mut message = body.error.clone();
+        if let Some(first) = message.get(..1) {
+            message.replace_range(..1, &first.to_uppercase());
+        }
         let page = ErrorPage {
-            title: match self {
-                WebError::RepeatWorker => "Thank you",
-                _ => "This did not work",
-            },
+            title: if polite { "Thank you" } else { "This did not work" },
+            message,
+            polite,
             body: &body,
         };
         let html = page.render_page();

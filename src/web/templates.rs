@@ -8,6 +8,10 @@ use super::error::ErrorBody;
 #[template(path = "error.html")]
 pub struct ErrorPage<'a> {
     pub title: &'a str,
+    /// The error, as a sentence.
+    pub message: String,
+    /// A refusal that is nobody's mistake (a repeat worker): no alarm colour.
+    pub polite: bool,
     pub body: &'a ErrorBody,
 }
 
