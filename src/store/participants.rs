@@ -69,6 +69,8 @@ pub enum Assignment {
     Created(Participant),
     /// This worker is already in the study (same study and mode).
     Existing(Participant),
+    /// Every active condition has its target of valid participants.
+    Full,
 }
 
 /// How balance is counted.
@@ -79,6 +81,9 @@ pub struct Balance<'a> {
     pub study_seed: u64,
     /// In-progress participants last active before this time (ms) no longer count.
     pub cutoff_ms: i64,
+    /// Valid participants wanted per condition; a condition that has them
+    /// takes no one else. None: no limit (debug mode).
+    pub target: Option<u32>,
     pub now_ms: i64,
 }
 
@@ -131,10 +136,35 @@ pub async fn balance_counts(
     .await
 }
 
+/// Participants per condition who completed and passed the control question.
+pub async fn valid_counts(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    mode: &str,
+) -> sqlx::Result<Vec<(String, i64)>> {
+    sqlx::query_as(
+        "SELECT condition, COUNT(*) FROM participants
+         WHERE study_id = ? AND mode = ? AND status = 'completed' AND control_passed = 1
+         GROUP BY condition",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(conn)
+    .await
+}
+
+fn count_in(counts: &[(String, i64)], c: Condition) -> i64 {
+    counts
+        .iter()
+        .find(|(name, _)| name == c.name())
+        .map_or(0, |(_, n)| *n)
+}
+
 /// Admits a participant: a returning worker gets their existing record; a
-/// new one is assigned the active condition with the fewest counted
-/// participants (ties at random, reproducibly from the study seed and the
-/// arrival number). All inside one write transaction.
+/// new one is assigned, among the active conditions still short of their
+/// target, the one with the fewest counted participants (ties at random,
+/// reproducibly from the study seed and the arrival number). All inside one
+/// write transaction.
 pub async fn assign_participant(
     pool: &SqlitePool,
     arrival: &Arrival,
@@ -153,25 +183,33 @@ pub async fn assign_participant(
             .bind(&arrival.study_id)
             .fetch_one(&mut *tx)
             .await?;
+    let open: Vec<Condition> = match balance.target {
+        None => balance.active.to_vec(),
+        Some(target) => {
+            let valid = valid_counts(&mut tx, &arrival.study_id, arrival.mode).await?;
+            balance
+                .active
+                .iter()
+                .copied()
+                .filter(|&c| count_in(&valid, c) < i64::from(target))
+                .collect()
+        }
+    };
+    if open.is_empty() {
+        tx.rollback().await?;
+        return Ok(Assignment::Full);
+    }
     let counts =
         balance_counts(&mut tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
-    let count_of = |c: Condition| {
-        counts
-            .iter()
-            .find(|(name, _)| name == c.name())
-            .map_or(0, |(_, n)| *n)
-    };
-    let fewest = balance
-        .active
+    let fewest = open
         .iter()
-        .map(|&c| count_of(c))
+        .map(|&c| count_in(&counts, c))
         .min()
         .unwrap_or(0);
-    let candidates: Vec<Condition> = balance
-        .active
+    let candidates: Vec<Condition> = open
         .iter()
         .copied()
-        .filter(|&c| count_of(c) == fewest)
+        .filter(|&c| count_in(&counts, c) == fewest)
         .collect();
     let arrival_number = arrivals as u64;
     let mut rng = ChaCha8Rng::seed_from_u64(balance.study_seed ^ arrival_number.rotate_left(17));

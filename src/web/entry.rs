@@ -183,12 +183,15 @@ pub async fn enter(
         study_seed: state.config.study.seed,
         cutoff_ms: now - state.config.in_progress_cutoff().as_millis() as i64,
         now_ms: now,
+        // Debug sessions never fill the study, nor are refused when it is full.
+        target: (arrival.mode != "debug").then_some(state.config.study.target_per_condition),
     };
     match store::assign_participant(&state.writer, &arrival, &balance).await? {
         Assignment::Created(p) => {
             tracing::info!(condition = %p.condition, mode = %p.mode, platform = %p.platform, "participant admitted");
             Ok(Redirect::to(&format!("/s/{}", p.token)).into_response())
         }
+        Assignment::Full => Err(WebError::StudyFull),
         Assignment::Existing(p) => {
             // The same assignment (MTurk) or session (Prolific) resumes; any
             // other is a second participation.

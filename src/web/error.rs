@@ -40,6 +40,9 @@ pub enum WebError {
     /// The worker already took part in this study.
     #[error("you have already taken part in this study")]
     RepeatWorker,
+    /// Every condition has the participants it needs.
+    #[error("this study has all the participants it needs")]
+    StudyFull,
     /// An axum extractor refused the request (status kept: 400, 413, 415, 422).
     #[error("{message}")]
     Rejected { status: StatusCode, message: String },
@@ -107,7 +110,9 @@ impl WebError {
             WebError::BadRequest(_) => StatusCode::BAD_REQUEST,
             WebError::UnknownParticipant | WebError::NotFound => StatusCode::NOT_FOUND,
             WebError::WrongMethod => StatusCode::METHOD_NOT_ALLOWED,
-            WebError::ForgedForm { .. } | WebError::RepeatWorker => StatusCode::FORBIDDEN,
+            WebError::ForgedForm { .. } | WebError::RepeatWorker | WebError::StudyFull => {
+                StatusCode::FORBIDDEN
+            }
             WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
@@ -145,6 +150,9 @@ impl WebError {
             WebError::RepeatWorker => {
                 "Thank you for your interest! This study takes each person only once. Please return the task so that others can take it."
             }
+            WebError::StudyFull => {
+                "Thank you for your interest! All places are taken. Please return the task so that others can find theirs."
+            }
             WebError::NotReady => "Please wait a minute and reload this page.",
             WebError::Internal(_) => {
                 "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
@@ -174,13 +182,17 @@ impl IntoResponse for WebError {
             tracing::info!(status = self.status().as_u16(), "refused: {self}");
         }
         let body = self.body();
-        let polite = matches!(self, WebError::RepeatWorker);
+        let polite = matches!(self, WebError::RepeatWorker | WebError::StudyFull);
         let mut message = body.error.clone();
         if let Some(first) = message.get(..1) {
             message.replace_range(..1, &first.to_uppercase());
         }
         let page = ErrorPage {
-            title: if polite { "Thank you" } else { "This did not work" },
+            title: if polite {
+                "Thank you"
+            } else {
+                "This did not work"
+            },
             message,
             polite,
             body: &body,

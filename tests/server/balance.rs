@@ -29,13 +29,14 @@ async fn admit(pools: &store::Pools, i: usize, now_ms: i64, cutoff_ms: i64) -> P
         study_seed: 1,
         cutoff_ms,
         now_ms,
+        target: None,
     };
     match store::assign_participant(&pools.write, &arrival(i), &balance)
         .await
         .unwrap()
     {
         Assignment::Created(p) => p,
-        Assignment::Existing(_) => panic!("new worker {i} found existing"),
+        other => panic!("new worker {i}: {other:?}"),
     }
 }
 
@@ -82,6 +83,7 @@ async fn expired_in_progress_and_invalid_completed_participants_stop_counting() 
             study_seed: 1,
             cutoff_ms: 0,
             now_ms: now,
+            target: None,
         },
     )
     .await

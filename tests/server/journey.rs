@@ -287,3 +287,39 @@ async fn concurrent_double_submits_store_one_answer() {
     }
     assert_eq!(app.participant(&path).await.step, 1);
 }
+
+#[tokio::test]
+async fn a_condition_with_its_target_of_valid_participants_takes_no_more() {
+    let app = spawn_app_with(
+        |c| {
+            c.study.active_conditions = vec![Condition::Exact, Condition::Random];
+            c.study.target_per_condition = 1;
+        },
+        true,
+    )
+    .await;
+    let first = app.enter_mturk("FULL1", "F1", false).await;
+    app.complete_journey(&first).await;
+    let second = app.enter_mturk("FULL2", "F2", false).await;
+    app.complete_journey(&second).await;
+    let (a, b) = (
+        app.participant(&first).await,
+        app.participant(&second).await,
+    );
+    assert_ne!(a.condition, b.condition);
+    let before = app.counts().await;
+    let r = app
+        .get("/?assignmentId=F3&hitId=H&workerId=FULL3&turkSubmitTo=https%3A%2F%2Fwww.mturk.com")
+        .await;
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    assert!(
+        r.text()
+            .await
+            .unwrap()
+            .contains("all the participants it needs")
+    );
+    assert_eq!(app.counts().await, before);
+    // Sandbox and debug sessions are counted apart and still admitted.
+    app.enter_mturk("FULL3", "F3", true).await;
+    app.enter_direct().await;
+}
