@@ -24,8 +24,11 @@ pub struct TrajectoryArgs {
     /// Any weight vector `a,b,c,d,e` (solved by multi-start if not in Θ).
     #[arg(long, allow_hyphen_values = true)]
     pub theta: Option<String>,
-    #[arg(long)]
+    #[arg(long, conflicts_with = "svg")]
     pub json: bool,
+    /// Print the animated SVG scene that the study server shows.
+    #[arg(long)]
+    pub svg: bool,
     #[command(flatten)]
     pub domain: DomainArgs,
 }
@@ -129,7 +132,13 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         strategy: strategy::strategy_of(class, env.goal, &states, &track).name(),
         source,
     };
-    if args.json {
+    if args.svg {
+        let label = format!("environment {} trajectory", env.id);
+        println!(
+            "{}",
+            crate::web::svg::trajectory_svg("scene", &env, &states, &label)
+        );
+    } else if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
