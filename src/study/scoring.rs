@@ -1,5 +1,8 @@
 //! Scoring of answers (paper §6.1) and helpful environments (§6.2).
 
+use crate::driving::library::Domain;
+use crate::driving::strategy::Strategy;
+
 /// The confidence score of one answer: +confidence when correct, −confidence
 /// when wrong.
 pub fn confidence_score(correct: bool, confidence: u8) -> i32 {
@@ -20,9 +23,59 @@ pub fn helpful_environments(in_strategy: usize, in_opposite: usize) -> i64 {
     }
 }
 
+/// The opposite strategy of the same class (merge ahead ↔ merge behind, …).
+pub fn opposite(s: Strategy) -> Strategy {
+    let [a, b] = s.class().strategies();
+    if s == a { b } else { a }
+}
+
+/// Helpful environments for a test question whose correct answer takes
+/// strategy `answer`, given the strategies of the training examples shown.
+pub fn helpful_for(answer: Strategy, shown: &[Strategy]) -> i64 {
+    let x = shown.iter().filter(|&&s| s == answer).count();
+    let y = shown.iter().filter(|&&s| s == opposite(answer)).count();
+    helpful_environments(x, y)
+}
+
+/// θ*'s strategy in each environment (None for one not in the domain).
+pub fn theta_star_strategies(domain: &Domain, env_ids: &[usize]) -> Vec<Option<Strategy>> {
+    let star = domain.hypotheses.star;
+    env_ids
+        .iter()
+        .map(|&e| domain.index_of(e).map(|i| domain.optimum(i, star).strategy))
+        .collect()
+}
+
+/// A participant's helpful environments for one test question: the training
+/// environments they saw and the question's environment.
+pub fn helpful_environments_of(
+    domain: &Domain,
+    training: &[usize],
+    question_env: usize,
+) -> Option<i64> {
+    let shown: Vec<Strategy> = theta_star_strategies(domain, training)
+        .into_iter()
+        .flatten()
+        .collect();
+    let answer = theta_star_strategies(domain, &[question_env])[0]?;
+    Some(helpful_for(answer, &shown))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn helpful_environments_count_examples_of_the_answer_strategy_first() {
+        use Strategy::*;
+        assert_eq!(opposite(MergeAhead), MergeBehind);
+        assert_eq!(opposite(TailgateYield), TailgateSpeedUp);
+        let shown = [MergeBehind, MergeBehind, BrakeFollow, OtherMerge];
+        assert_eq!(helpful_for(MergeAhead, &shown), -2);
+        assert_eq!(helpful_for(MergeBehind, &shown), 2);
+        assert_eq!(helpful_for(BrakePass, &shown), -1);
+        assert_eq!(helpful_for(TailgateYield, &shown), 0);
+    }
 
     #[test]
     fn wrong_and_confident_scores_worst() {

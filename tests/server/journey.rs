@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 
 use exemplar::store;
 use exemplar::study::Condition;
+use exemplar::study::scoring::helpful_environments_of;
 use reqwest::StatusCode;
 
 use crate::helpers::{answer_fields, page_form, spawn_app, spawn_app_with};
