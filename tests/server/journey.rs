@@ -53,6 +53,28 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
         assert_eq!(order[0], a.chosen_hypothesis);
         assert_eq!(a.confidence, 4);
     }
+    // Helpful environments (§6.2) derive from what was shown, per question.
+    let ready = app.state.ready().ok().unwrap();
+    let training = ready.plan.training_of(p.condition().unwrap());
+    let shown: Vec<i64> = sqlx::query_as::<_, (i64,)>(
+        "SELECT environment_id FROM training_views WHERE participant_id = ? ORDER BY position",
+    )
+    .bind(p.id)
+    .fetch_all(&app.state.pool)
+    .await
+    .unwrap()
+    .into_iter()
+    .map(|(e,)| e)
+    .collect();
+    assert_eq!(
+        shown,
+        training.iter().map(|&e| e as i64).collect::<Vec<_>>()
+    );
+    for a in &answers {
+        let h =
+            helpful_environments_of(&ready.domain, training, a.environment_id as usize).unwrap();
+        assert!(h.unsigned_abs() as usize <= training.len());
+    }
     let score = store::confidence_score_of(&app.state.pool, p.id)
         .await
         .unwrap();
