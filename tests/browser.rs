@@ -199,7 +199,19 @@ async fn a_person_takes_the_whole_journey_in_chromium_and_the_animation_plays_an
         if h1.starts_with("Example") {
             click(&c, "button[type=submit]").await;
         } else if h1.starts_with("Question") {
-            click(&c, "label.option").await;
+            if h1.starts_with("Question 1 ") {
+                // Replaying an option does not choose it.
+                click(&c, "#optionC_replay").await;
+                let chosen = c
+                    .execute(
+                        "return document.querySelector('input[name=choice]:checked') !== null;",
+                        vec![],
+                    )
+                    .await
+                    .unwrap();
+                assert_eq!(chosen, json!(false), "a replay chose an option");
+            }
+            click(&c, ".option label.choice").await;
             click(&c, "input[name=confidence][value='3']").await;
             click(&c, "button[type=submit]").await;
         } else if h1 == "One more question" {
