@@ -237,6 +237,9 @@ async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
     }
 }
 
+/// Builds the study plan from the domain, in the start-up thread.
+pub type PlanBuilder = Box<dyn FnOnce(&Domain) -> anyhow::Result<StudyPlan> + Send>;
+
 /// How the domain and plan are obtained.
 pub enum Preparation {
     /// Already at hand (tests).
@@ -244,11 +247,11 @@ pub enum Preparation {
     /// Someone else will call [`AppState::set_ready`] (tests of start-up).
     Later,
     /// Precompute (from the cache when valid) in the background, then build
-    /// the plan with `plan`.
+    /// the plan with `plan` (teaching's selection connects here).
     Precompute {
         settings: PrecomputeSettings,
         use_cache: bool,
-        plan: fn(&Domain) -> StudyPlan,
+        plan: PlanBuilder,
     },
 }
 
@@ -296,12 +299,13 @@ impl Application {
                             environments = domain.env_ids.len(),
                             "domain ready"
                         );
-                        let plan = plan(&domain);
-                        Ready::new(Arc::new(domain), plan)
+                        let plan = plan(&domain).context("building the study plan")?;
+                        anyhow::Ok(Ready::new(Arc::new(domain), plan))
                     })
                     .await;
                     match result
                         .map_err(anyhow::Error::from)
+                        .and_then(|r| r)
                         .and_then(|r| state.set_ready(r))
                     {
                         Ok(()) => tracing::info!("ready: serving the study"),

@@ -36,11 +36,15 @@ pub struct ServeArgs {
 
 /// The plan served until teaching's selection is connected: deterministic,
 /// built from the domain, and logged loudly as a stand-in.
-fn stand_in_plan(domain: &Domain) -> StudyPlan {
+fn stand_in_plan(domain: &Domain) -> anyhow::Result<StudyPlan> {
     tracing::warn!(
         "the teaching selection is not connected yet: serving the deterministic stand-in plan (StudyPlan::for_tests)"
     );
-    StudyPlan::for_tests(domain)
+    anyhow::ensure!(
+        domain.env_ids.len() >= 12,
+        "the stand-in plan needs at least 12 environments (use a smaller --every)"
+    );
+    Ok(StudyPlan::for_tests(domain))
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
@@ -66,7 +70,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             Preparation::Precompute {
                 settings,
                 use_cache: !args.no_cache,
-                plan: stand_in_plan,
+                plan: Box::new(stand_in_plan),
             },
         )
         .await?;

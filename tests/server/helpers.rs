@@ -19,18 +19,7 @@ static DOMAIN: OnceLock<Arc<Domain>> = OnceLock::new();
 /// 81-hypothesis Θ: seconds to compute.
 pub fn domain() -> Arc<Domain> {
     DOMAIN
-        .get_or_init(|| {
-            let settings = PrecomputeSettings {
-                theta_half_width: 1,
-                environments: Some(
-                    (0..N_ENVIRONMENTS)
-                        .step_by(N_ENVIRONMENTS / 24 + 1)
-                        .collect(),
-                ),
-                ..Default::default()
-            };
-            Arc::new(precompute(&settings))
-        })
+        .get_or_init(|| Arc::new(precompute(&reduced_settings())))
         .clone()
 }
 
@@ -59,6 +48,31 @@ pub async fn spawn_app() -> TestApp {
 /// `configure` adjusts the configuration; `prepared` false leaves the server
 /// unready until the test calls `state.set_ready`.
 pub async fn spawn_app_with(configure: impl FnOnce(&mut Config), prepared: bool) -> TestApp {
+    let preparation = if prepared {
+        Preparation::Given(ready().await)
+    } else {
+        Preparation::Later
+    };
+    spawn_app_preparing(configure, preparation).await
+}
+
+/// The reduced grid of [`domain`], as precompute settings.
+pub fn reduced_settings() -> PrecomputeSettings {
+    PrecomputeSettings {
+        theta_half_width: 1,
+        environments: Some(
+            (0..N_ENVIRONMENTS)
+                .step_by(N_ENVIRONMENTS / 24 + 1)
+                .collect(),
+        ),
+        ..Default::default()
+    }
+}
+
+pub async fn spawn_app_preparing(
+    configure: impl FnOnce(&mut Config),
+    preparation: Preparation,
+) -> TestApp {
     let dir = tempfile::tempdir().unwrap();
     let mut config = Config {
         bind: "127.0.0.1:0".into(),
@@ -67,11 +81,6 @@ pub async fn spawn_app_with(configure: impl FnOnce(&mut Config), prepared: bool)
         ..Config::default()
     };
     configure(&mut config);
-    let preparation = if prepared {
-        Preparation::Given(ready().await)
-    } else {
-        Preparation::Later
-    };
     let app = Application::build(config.clone(), preparation)
         .await
         .unwrap();

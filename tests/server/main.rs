@@ -5,3 +5,4 @@ mod balance;
 mod helpers;
 mod journey;
 mod refusals;
+mod startup;

@@ -1,0 +1,73 @@
+//! Start-up: the precompute and the plan run in the background while
+//! `/healthz` answers; `/readyz` turns 200 only when both succeeded.
+
+use std::time::{Duration, Instant};
+
+use exemplar::study::plan::StudyPlan;
+use exemplar::web::Preparation;
+use reqwest::StatusCode;
+
+use crate::helpers::{TestApp, reduced_settings, spawn_app_preparing};
+
+async fn wait_for_ready(app: &TestApp, limit: Duration) -> bool {
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if app.get("/readyz").await.status() == StatusCode::OK {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    false
+}
+
+#[tokio::test]
+async fn the_background_precompute_turns_readyz_200_while_healthz_answers_throughout() {
+    let app = spawn_app_preparing(
+        |_| {},
+        Preparation::Precompute {
+            settings: reduced_settings(),
+            use_cache: true,
+            plan: Box::new(|domain| Ok(StudyPlan::for_tests(domain))),
+        },
+    )
+    .await;
+    assert_eq!(app.get("/healthz").await.status(), StatusCode::OK);
+    assert!(wait_for_ready(&app, Duration::from_secs(300)).await);
+    let v: serde_json::Value = app.get("/readyz").await.json().await.unwrap();
+    assert_eq!(v["environments"], 24);
+    assert!(
+        app.config.cache_dir.join("domain.bin").exists(),
+        "the cache is written"
+    );
+    let path = app.enter_direct().await;
+    assert!(app.page(&path).await.contains("Consent"));
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_plan_that_cannot_be_built_leaves_the_server_unready() {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let app = spawn_app_preparing(
+        |_| {},
+        Preparation::Precompute {
+            settings: reduced_settings(),
+            use_cache: true,
+            plan: Box::new(move |_| {
+                let _ = tx.send(());
+                anyhow::bail!("no selection")
+            }),
+        },
+    )
+    .await;
+    tokio::time::timeout(Duration::from_secs(300), rx)
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(!wait_for_ready(&app, Duration::from_millis(500)).await);
+    assert_eq!(app.get("/healthz").await.status(), StatusCode::OK);
+    assert_eq!(
+        app.get("/?direct=1").await.status(),
+        StatusCode::SERVICE_UNAVAILABLE
+    );
+    assert_eq!(app.counts().await, Default::default());
+}
