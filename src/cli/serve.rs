@@ -36,8 +36,11 @@ pub struct ServeArgs {
 
 /// The plan served: teaching's selection of every condition's training
 /// sequence and of the test questions, with the default teaching
-/// configuration (seed 1), reproducible to the bit.
-fn teaching_plan(domain: &Domain) -> StudyPlan {
+/// configuration (seed 1), reproducible to the bit. On a reduced grid where
+/// teaching cannot select (e.g. no test environment of some strategy), the
+/// deterministic stand-in plan, with a warning, so the journey can still be
+/// tried.
+fn teaching_plan(domain: &Domain) -> anyhow::Result<StudyPlan> {
     let config = crate::teaching::TeachingConfig::default();
     match crate::teaching::plan(domain, &config) {
         Ok(plan) => {
@@ -48,16 +51,17 @@ fn teaching_plan(domain: &Domain) -> StudyPlan {
                     c.environment_ids
                 );
             }
-            StudyPlan::from_teaching(&plan)
+            Ok(StudyPlan::from_teaching(&plan))
         }
         Err(e) => {
-            // A reduced grid can lack what teaching needs (e.g. a test
-            // environment of every strategy): say so, and serve the
-            // deterministic stand-in so the journey can still be tried.
             tracing::warn!(
                 "teaching could not select a plan on this domain ({e}); serving the deterministic stand-in plan (StudyPlan::for_tests)"
             );
-            StudyPlan::for_tests(domain)
+            anyhow::ensure!(
+                domain.env_ids.len() >= 12,
+                "the stand-in plan needs at least 12 environments (use a smaller --every)"
+            );
+            Ok(StudyPlan::for_tests(domain))
         }
     }
 }
@@ -86,7 +90,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             Preparation::Precompute {
                 settings,
                 use_cache: !args.no_cache,
-                plan: teaching_plan,
+                plan: Box::new(teaching_plan),
             },
         )
         .await?;

@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 
 use exemplar::store;
 use exemplar::study::Condition;
+use exemplar::study::scoring::helpful_environments_of;
 use reqwest::StatusCode;
 
 use crate::helpers::{answer_fields, page_form, spawn_app, spawn_app_with};
@@ -51,6 +52,28 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
         let order: Vec<i64> = serde_json::from_str(&a.option_order).unwrap();
         assert_eq!(order[0], a.chosen_hypothesis);
         assert_eq!(a.confidence, 4);
+    }
+    // Helpful environments (§6.2) derive from what was shown, per question.
+    let ready = app.state.ready().ok().unwrap();
+    let training = ready.plan.training_of(p.condition().unwrap());
+    let shown: Vec<i64> = sqlx::query_as::<_, (i64,)>(
+        "SELECT environment_id FROM training_views WHERE participant_id = ? ORDER BY position",
+    )
+    .bind(p.id)
+    .fetch_all(&app.state.pool)
+    .await
+    .unwrap()
+    .into_iter()
+    .map(|(e,)| e)
+    .collect();
+    assert_eq!(
+        shown,
+        training.iter().map(|&e| e as i64).collect::<Vec<_>>()
+    );
+    for a in &answers {
+        let h =
+            helpful_environments_of(&ready.domain, training, a.environment_id as usize).unwrap();
+        assert!(h.unsigned_abs() as usize <= training.len());
     }
     let score = store::confidence_score_of(&app.state.pool, p.id)
         .await
@@ -286,4 +309,40 @@ async fn concurrent_double_submits_store_one_answer() {
         assert_eq!(t.await.unwrap(), StatusCode::SEE_OTHER);
     }
     assert_eq!(app.participant(&path).await.step, 1);
+}
+
+#[tokio::test]
+async fn a_condition_with_its_target_of_valid_participants_takes_no_more() {
+    let app = spawn_app_with(
+        |c| {
+            c.study.active_conditions = vec![Condition::Exact, Condition::Random];
+            c.study.target_per_condition = 1;
+        },
+        true,
+    )
+    .await;
+    let first = app.enter_mturk("FULL1", "F1", false).await;
+    app.complete_journey(&first).await;
+    let second = app.enter_mturk("FULL2", "F2", false).await;
+    app.complete_journey(&second).await;
+    let (a, b) = (
+        app.participant(&first).await,
+        app.participant(&second).await,
+    );
+    assert_ne!(a.condition, b.condition);
+    let before = app.counts().await;
+    let r = app
+        .get("/?assignmentId=F3&hitId=H&workerId=FULL3&turkSubmitTo=https%3A%2F%2Fwww.mturk.com")
+        .await;
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    assert!(
+        r.text()
+            .await
+            .unwrap()
+            .contains("all the participants it needs")
+    );
+    assert_eq!(app.counts().await, before);
+    // Sandbox and debug sessions are counted apart and still admitted.
+    app.enter_mturk("FULL3", "F3", true).await;
+    app.enter_direct().await;
 }
