@@ -419,8 +419,7 @@ fn teachings_plan_becomes_a_study_plan_that_validates_against_the_domain() {
     plan.validate(&f.domain, &StudyCondition::ALL)
         .expect("teaching's selection is a valid study plan");
     for c in &f.plan.conditions {
-        let sc: StudyCondition = c.condition.name().parse().unwrap();
-        assert_eq!(plan.training_of(sc), c.environment_ids.as_slice());
+        assert_eq!(plan.training_of(c.condition), c.environment_ids.as_slice());
     }
     assert_eq!(plan.questions.len(), 6);
     for (q, tq) in plan.questions.iter().zip(&f.plan.questions) {

@@ -95,14 +95,7 @@ impl StudyPlan {
         let training = plan
             .conditions
             .iter()
-            .map(|c| {
-                let condition: Condition = c
-                    .condition
-                    .name()
-                    .parse()
-                    .expect("teaching and study name the nine conditions alike");
-                (condition, c.environment_ids.clone())
-            })
+            .map(|c| (c.condition, c.environment_ids.clone()))
             .collect();
         let questions = plan
             .questions

@@ -37,7 +37,9 @@ pub use select::{ConditionSelection, StopReason};
 
 /// The nine conditions of the study (DESIGN §5), in the order of the
 /// paper's Table 2 followed by its second study.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Condition {
     Exact,
