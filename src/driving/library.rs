@@ -1078,18 +1078,6 @@ pub fn select_optima(
     }
 }
 
-/// Features and reward of the optimum, normalised.
-pub fn describe(domain: &Domain, i: usize, h: usize) -> (Optimum, Features, f64) {
-    let env = Environment::from_id(domain.env_ids[i]).expect("valid");
-    let o = domain.optimum(i, h);
-    let n = domain.normalization.normalize(env.goal, &o.raw);
-    let r = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
-    (o, n, r)
-}
-
-pub fn rollout_of(o: &Optimum) -> States {
-    dynamics::rollout(&o.controls)
-}
 
 /// Checks of θ*'s optimum over every environment of a domain.
 #[derive(Debug, Clone, Default, Serialize)]
