@@ -1078,7 +1078,6 @@ pub fn select_optima(
     }
 }
 
-
 /// Checks of θ*'s optimum over every environment of a domain.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Validation {
