@@ -10,7 +10,7 @@ use exemplar::driving::dynamics;
 use exemplar::driving::env::{Environment, Goal, Lane};
 use exemplar::driving::features::Problem;
 use exemplar::driving::library::{
-    self, Envelope, PrecomputeSettings, design_indices, specific_candidates,
+    self, Envelope, PrecomputeSettings, Refinement, design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::{self, Lateral, SolverSettings};
 
@@ -64,8 +64,7 @@ fn benches(c: &mut Criterion) {
                 hyps,
                 norm,
                 &design,
-                settings.refine_per_environment,
-                settings.refine_iterations,
+                Refinement::of(&settings),
                 &solver,
             );
             library::select_optima(

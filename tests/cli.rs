@@ -36,6 +36,20 @@ fn theta_of_wrong_length_or_not_finite_is_refused() {
 }
 
 #[test]
+fn refinement_gain_out_of_range_or_not_a_number_is_refused_with_the_value() {
+    for (bad, says) in [
+        ("1.5", "out of range"),
+        ("-0.1", "out of range"),
+        ("lots", "not a number"),
+    ] {
+        let arg = format!("--refine-min-gain={bad}");
+        let (code, err) = exemplar(&["precompute", &arg]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains(bad) && err.contains(says), "{bad}: {err}");
+    }
+}
+
+#[test]
 fn hypothesis_index_out_of_range_is_refused_with_the_bound() {
     let (code, err) = exemplar(&["trajectory", "--env", "0", "--hypothesis", "2401"]);
     assert_eq!(code, 2, "{err}");

@@ -52,16 +52,39 @@ pub struct DomainArgs {
     /// Compute only every K-th environment (a reduced grid for quick runs; 1 = all).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub every: u32,
-    /// Interacting hypotheses solved individually per environment (the
-    /// precompute's main accuracy/speed trade-off).
+    /// At most this many interacting hypotheses solved individually per
+    /// environment (the precompute's main accuracy/speed trade-off).
     #[arg(long)]
     pub refine: Option<usize>,
     /// iLQR iterations of each refinement solve.
     #[arg(long)]
     pub refine_iterations: Option<usize>,
+    /// Stop refining an environment after this many consecutive solves
+    /// that each gained less than --refine-min-gain.
+    #[arg(long)]
+    pub refine_patience: Option<usize>,
+    /// Relative reward gain below which a refinement solve counts as
+    /// finding nothing new (e.g. 0.003).
+    #[arg(long, value_parser = parse_min_gain)]
+    pub refine_min_gain: Option<f64>,
+    /// Rounds of midpoint blends between neighbouring hypotheses'
+    /// candidates (0 = none).
+    #[arg(long)]
+    pub blend_rounds: Option<usize>,
     /// Recompute even if a valid cache exists (the cache is then rewritten).
     #[arg(long)]
     pub no_cache: bool,
+}
+
+fn parse_min_gain(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number (e.g. 0.003)"))?;
+    if v.is_finite() && (0.0..1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{s} is out of range: a relative gain in [0, 1)"))
+    }
 }
 
 /// An error caused by the user's input: exit code 2.

@@ -45,6 +45,15 @@ pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
     if let Some(r) = args.refine {
         s.refine_per_environment = r;
     }
+    if let Some(r) = args.refine_patience {
+        s.refine_patience = r;
+    }
+    if let Some(g) = args.refine_min_gain {
+        s.refine_min_gain = g;
+    }
+    if let Some(b) = args.blend_rounds {
+        s.blend_rounds = b;
+    }
     if args.every > 1 {
         s.environments = Some(
             (0..crate::driving::env::N_ENVIRONMENTS)

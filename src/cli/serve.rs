@@ -79,6 +79,9 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         every: config.every,
         refine: None,
         refine_iterations: None,
+        refine_patience: None,
+        refine_min_gain: None,
+        blend_rounds: None,
         no_cache: args.no_cache,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()

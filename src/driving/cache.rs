@@ -19,7 +19,7 @@ use super::strategy::{EnvClass, Strategy};
 const MAGIC: &[u8; 8] = b"EXEMPLAR";
 const FORMAT_VERSION: u32 = 1;
 /// Bump whenever the precompute's algorithm changes its results.
-pub const ALGORITHM_VERSION: u32 = 6;
+pub const ALGORITHM_VERSION: u32 = 7;
 pub const FILE_NAME: &str = "domain.bin";
 
 /// The cache key of a precompute.
@@ -148,7 +148,14 @@ impl<'a> Reader<'a> {
 }
 
 fn encode(domain: &Domain) -> Vec<u8> {
-    let mut w = Writer(Vec::with_capacity(64 << 20));
+    // Sized up front (an upper bound): growing by doubling would briefly
+    // hold twice the payload, which is most of the precompute's peak.
+    let per_env: usize = domain
+        .libraries
+        .iter()
+        .map(|l| 16 + l.candidates.len() * (3 + 4 * N_VARS + 8 * N_FEATURES) + 3 * l.best.len())
+        .sum();
+    let mut w = Writer(Vec::with_capacity((64 << 20) + per_env));
     for g in 0..2 {
         for k in 0..N_FEATURES {
             w.f64(domain.normalization.min[g][k]);

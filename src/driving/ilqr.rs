@@ -74,7 +74,7 @@ fn u_at(u: &Controls, t: usize) -> [f64; 2] {
 /// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
 #[cfg(test)]
 fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
-    state_cost_with(p, t, s, s[H].sin_cos(), derivs)
+    state_cost_with(p, t, s, dynamics::heading_sin_cos(s[H]), derivs)
 }
 
 /// [`state_cost`] with the heading's (sin, cos) already known.
@@ -271,11 +271,27 @@ fn step_jacobians_cached(c: &StepCache) -> (M5, M52) {
     (fx, fu)
 }
 
-/// The step's Jacobians in sparse form: f_x = I + N, with N's eight
-/// nonzeros and f_u's eight, as (row, column, value).
+/// The step's Jacobians in sparse form: f_x = I + N, where N has eight
+/// nonzeros (rows x, y, h), and f_u, whose s and v rows are dt·e₀ and
+/// dt·e₁ and whose x, y, h rows are dense. The pattern is fixed, so the
+/// products below are written out with constant indices.
 struct SparseJacobians {
-    n: [(usize, usize, f64); 8],
-    fu: [(usize, usize, f64); 8],
+    /// N: (x, h), (x, v), (x, s), (y, h), (y, v), (y, s), (h, v), (h, s).
+    xh: f64,
+    xv: f64,
+    xs: f64,
+    yh: f64,
+    yv: f64,
+    ys: f64,
+    hv: f64,
+    hs: f64,
+    /// f_u's rows x, y, h: (ω, a).
+    xw: f64,
+    xa: f64,
+    yw: f64,
+    ya: f64,
+    hw: f64,
+    ha: f64,
 }
 
 fn sparse_jacobians(c: &StepCache) -> SparseJacobians {
@@ -286,75 +302,114 @@ fn sparse_jacobians(c: &StepCache) -> SparseJacobians {
     let (xv, xh) = (DT * cos_h, -DT * v * sin_h);
     let (yv, yh) = (DT * sin_h, DT * v * cos_h);
     SparseJacobians {
-        n: [
-            (H, V, dh_dv),
-            (H, S, dh_ds),
-            (X, H, xh),
-            (X, V, xv + xh * dh_dv),
-            (X, S, xh * dh_ds),
-            (Y, H, yh),
-            (Y, V, yv + yh * dh_dv),
-            (Y, S, yh * dh_ds),
-        ],
-        fu: [
-            (S, 0, DT),
-            (V, 1, DT),
-            (H, 0, dh_ds * DT),
-            (H, 1, dh_dv * DT),
-            (X, 0, xh * dh_ds * DT),
-            (X, 1, (xv + xh * dh_dv) * DT),
-            (Y, 0, yh * dh_ds * DT),
-            (Y, 1, (yv + yh * dh_dv) * DT),
-        ],
+        xh,
+        xv: xv + xh * dh_dv,
+        xs: xh * dh_ds,
+        yh,
+        yv: yv + yh * dh_dv,
+        ys: yh * dh_ds,
+        hv: dh_dv,
+        hs: dh_ds,
+        xw: xh * dh_ds * DT,
+        xa: (xv + xh * dh_dv) * DT,
+        yw: yh * dh_ds * DT,
+        ya: (yv + yh * dh_dv) * DT,
+        hw: dh_ds * DT,
+        ha: dh_dv * DT,
+    }
+}
+
+impl SparseJacobians {
+    /// f_xᵀ w for a 5-vector w (also a row of M times f_x).
+    #[inline(always)]
+    fn fx_t(&self, w: [f64; 5]) -> [f64; 5] {
+        [
+            w[X],
+            w[Y],
+            w[H] + self.xh * w[X] + self.yh * w[Y],
+            w[V] + self.xv * w[X] + self.yv * w[Y] + self.hv * w[H],
+            w[S] + self.xs * w[X] + self.ys * w[Y] + self.hs * w[H],
+        ]
+    }
+
+    /// f_uᵀ w for a 5-vector w.
+    #[inline(always)]
+    fn fu_t(&self, w: [f64; 5]) -> [f64; 2] {
+        [
+            self.xw * w[X] + self.yw * w[Y] + self.hw * w[H] + DT * w[S],
+            self.xa * w[X] + self.ya * w[Y] + self.ha * w[H] + DT * w[V],
+        ]
     }
 }
 
 /// The products of the backward pass, exploiting the sparsity:
 /// (f_xᵀ v, f_uᵀ v, f_xᵀ V f_x, f_uᵀ V f_u, f_uᵀ V f_x).
 fn sparse_products(j: &SparseJacobians, vx: &V5, vxx: &M5) -> (V5, V2, M5, M2, M25) {
-    let mut fx_v = *vx;
-    for &(r, c, val) in &j.n {
-        fx_v[c] += val * vx[r];
-    }
-    let mut fu_v = V2::zeros();
-    for &(r, a, val) in &j.fu {
-        fu_v[a] += val * vx[r];
-    }
-    // A = V f_x = V + V N.
-    let mut a_m = *vxx;
-    for &(r, c, val) in &j.n {
-        for i in 0..5 {
-            a_m[(i, c)] += vxx[(i, r)] * val;
-        }
-    }
-    // f_xᵀ A = A + Nᵀ A.
-    let mut q_xx = a_m;
-    for &(r, c, val) in &j.n {
-        for k in 0..5 {
-            q_xx[(c, k)] += val * a_m[(r, k)];
-        }
-    }
-    // B = f_uᵀ V.
-    let mut b = M25::zeros();
-    for &(r, a, val) in &j.fu {
-        for k in 0..5 {
-            b[(a, k)] += val * vxx[(r, k)];
-        }
-    }
-    let mut q_uu = M2::zeros();
-    for &(r, c, val) in &j.fu {
-        for a in 0..2 {
-            q_uu[(a, c)] += b[(a, r)] * val;
-        }
-    }
-    // B f_x = B + B N.
-    let mut q_ux = b;
-    for &(r, c, val) in &j.n {
-        for a in 0..2 {
-            q_ux[(a, c)] += b[(a, r)] * val;
-        }
-    }
-    (fx_v, fu_v, q_xx, q_uu, q_ux)
+    let col =
+        |m: &M5, c: usize| -> [f64; 5] { [m[(0, c)], m[(1, c)], m[(2, c)], m[(3, c)], m[(4, c)]] };
+    let v: [[f64; 5]; 5] = [
+        col(vxx, 0),
+        col(vxx, 1),
+        col(vxx, 2),
+        col(vxx, 3),
+        col(vxx, 4),
+    ];
+    let fx_v = j.fx_t([vx[0], vx[1], vx[2], vx[3], vx[4]]);
+    let fu_v = j.fu_t([vx[0], vx[1], vx[2], vx[3], vx[4]]);
+    // Rows of V f_x are f_xᵀ applied to the rows of V; V is symmetric, so
+    // its rows are its columns. (V f_x)'s columns then give f_xᵀ V f_x.
+    let a_rows: [[f64; 5]; 5] = [
+        j.fx_t(v[0]),
+        j.fx_t(v[1]),
+        j.fx_t(v[2]),
+        j.fx_t(v[3]),
+        j.fx_t(v[4]),
+    ];
+    let a_col = |c: usize| {
+        [
+            a_rows[0][c],
+            a_rows[1][c],
+            a_rows[2][c],
+            a_rows[3][c],
+            a_rows[4][c],
+        ]
+    };
+    let q_cols = [
+        j.fx_t(a_col(0)),
+        j.fx_t(a_col(1)),
+        j.fx_t(a_col(2)),
+        j.fx_t(a_col(3)),
+        j.fx_t(a_col(4)),
+    ];
+    let q_xx = M5::from_fn(|r, c| q_cols[c][r]);
+    // B = f_uᵀ V: its column c is f_uᵀ (column c of V).
+    let b_cols: [[f64; 2]; 5] = [
+        j.fu_t(v[0]),
+        j.fu_t(v[1]),
+        j.fu_t(v[2]),
+        j.fu_t(v[3]),
+        j.fu_t(v[4]),
+    ];
+    let b_row = |a: usize| {
+        [
+            b_cols[0][a],
+            b_cols[1][a],
+            b_cols[2][a],
+            b_cols[3][a],
+            b_cols[4][a],
+        ]
+    };
+    let (b0, b1) = (b_row(0), b_row(1));
+    // B f_u and B f_x, row by row.
+    let (u0, u1) = (j.fu_t(b0), j.fu_t(b1));
+    let (x0, x1) = (j.fx_t(b0), j.fx_t(b1));
+    (
+        V5::from(fx_v),
+        V2::from(fu_v),
+        q_xx,
+        M2::new(u0[0], u0[1], u1[0], u1[1]),
+        M25::from_fn(|r, c| if r == 0 { x0[c] } else { x1[c] }),
+    )
 }
 
 /// Rolls out and returns states and the total cost.
@@ -571,6 +626,11 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                 }
             }
         };
+        // Converged when even the full step promises (almost) nothing: the
+        // line search would only try ever shorter steps in vain.
+        if -(expected.0 + expected.1) < settings.tolerance * (1.0 + cost.abs()) {
+            break;
+        }
         // Forward pass with a line search.
         let mut accepted = false;
         // Start one step above the last accepted step length.

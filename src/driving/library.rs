@@ -49,11 +49,20 @@ pub struct PrecomputeSettings {
     /// Exponents of the coarse sub-grid of goal-only optima added to every
     /// interacting environment's library.
     pub coarse_exponents: Vec<i32>,
-    /// Interacting hypotheses per environment solved individually (chosen
-    /// by farthest-point sampling in exponent space).
+    /// At most this many interacting hypotheses per environment solved
+    /// individually (chosen by farthest-point sampling in exponent space).
     pub refine_per_environment: usize,
     /// iLQR iterations of each refinement solve (warm-started).
     pub refine_iterations: usize,
+    /// The refinement of an environment stops early once this many
+    /// consecutive solves have each raised their hypothesis's reward by
+    /// less than `refine_min_gain` (relative) over its best candidate: the
+    /// library already serves that environment's hypotheses.
+    pub refine_patience: usize,
+    pub refine_min_gain: f64,
+    /// Rounds of midpoint blends between the candidates of neighbouring
+    /// hypotheses (see [`specific_candidates`]); 0 = none.
+    pub blend_rounds: usize,
 }
 
 impl Default for PrecomputeSettings {
@@ -74,6 +83,9 @@ impl Default for PrecomputeSettings {
             coarse_exponents: vec![-3, 0, 3],
             refine_per_environment: 128,
             refine_iterations: 30,
+            refine_patience: 16,
+            refine_min_gain: 3e-3,
+            blend_rounds: 2,
         }
     }
 }
@@ -97,7 +109,10 @@ pub struct Candidate {
 
 type MotionKey = (i64, usize, i64, i64, i64);
 /// (environment index, candidates with their raw features, solves, discarded).
-type SpecificResult = (usize, Vec<(Controls, Features)>, usize, usize);
+/// A candidate optimized in one environment: its controls (at f32
+/// precision, which is how they were rounded and are stored) and raw features.
+pub type SpecificCandidate = ([f32; N_VARS], Features);
+type SpecificResult = (usize, Vec<SpecificCandidate>, usize, usize);
 
 /// Marks "the optimum is θ's own goal-only optimum c0(θ)".
 pub const OWN_GOAL_ONLY: u16 = u16::MAX;
@@ -484,10 +499,9 @@ pub fn specific_candidates(
     hyps: &Hypotheses,
     norm: &Normalization,
     design: &[usize],
-    refine: usize,
-    refine_iterations: usize,
+    refine: Refinement,
     settings: &SolverSettings,
-) -> (Vec<(Controls, Features)>, usize, usize) {
+) -> (Vec<SpecificCandidate>, usize, usize) {
     let goal_only_star = &goal_only_controls[hyps.star];
     let track = env.other_track();
     let star = hyps.theta_star();
@@ -621,6 +635,9 @@ pub fn specific_candidates(
         best: [Option<(f64, usize)>; 2],
         own: (f64, usize),
         far: i64,
+        /// The gain observed at the nearest hypothesis solved so far (1
+        /// before any): where solving paid, the sampling is denser.
+        near_gain: f64,
     }
     let update = |best: &mut [Option<(f64, usize)>; 2], r: f64, k: usize, sl: usize| {
         if best[sl].is_none_or(|(br, _)| r > br) {
@@ -648,6 +665,7 @@ pub fn specific_candidates(
                     .map(|&o| distance(h, o))
                     .min()
                     .unwrap_or(i64::MAX),
+                near_gain: 1.0,
             };
             for (k, (_, f)) in out.iter().enumerate() {
                 update(&mut e.best, norm.reward(env.goal, theta, f), k, slot[k]);
@@ -656,15 +674,22 @@ pub fn specific_candidates(
         })
         .collect();
     let refine_warm = SolverSettings {
-        max_iterations: refine_iterations,
+        max_iterations: refine.iterations,
         tolerance: 1e-8,
     };
-    for _ in 0..refine {
+    let mut quiet = 0;
+    for _ in 0..refine.max_hypotheses {
+        if quiet >= refine.patience {
+            break;
+        }
         let Some(pick) = entries
             .iter()
             .enumerate()
             .filter(|(_, e)| e.far > 0)
-            .max_by_key(|(i, e)| (e.far, std::cmp::Reverse(*i)))
+            .max_by(|(i, a), (j, b)| {
+                let score = |e: &Entry| e.far as f64 * (e.near_gain + refine.min_gain);
+                score(a).total_cmp(&score(b)).then(j.cmp(i))
+            })
             .map(|(i, _)| i)
         else {
             break;
@@ -679,6 +704,14 @@ pub fn specific_candidates(
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
         let own = entries[pick].own;
+        let best_of = |e: &Entry| {
+            e.best
+                .iter()
+                .flatten()
+                .map(|b| b.0)
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        let before = best_of(&entries[pick]);
         for sl in 0..2 {
             let start = match entries[pick].best[sl] {
                 Some((r, k)) if own.1 != sl || r >= own.0 => out[k].0,
@@ -698,13 +731,167 @@ pub fn specific_candidates(
             slot.push(strategy_slot(&out[k].0));
             let f = out[k].1;
             for e in entries.iter_mut() {
-                e.far = e.far.min(distance(e.h, h));
                 let r = norm.reward(env.goal, &hyps.thetas[e.h], &f);
                 update(&mut e.best, r, k, slot[k]);
             }
         }
+        let after = best_of(&entries[pick]);
+        let gain = if before.is_finite() {
+            ((after - before) / after.abs().max(1e-12)).max(0.0)
+        } else {
+            1.0
+        };
+        for e in entries.iter_mut() {
+            let d = distance(e.h, h);
+            if d < e.far {
+                e.far = d;
+                e.near_gain = gain;
+            } else if d == e.far {
+                e.near_gain = e.near_gain.max(gain);
+            }
+        }
+        if gain < refine.min_gain {
+            quiet += 1;
+        } else {
+            quiet = 0;
+        }
     }
+    // Blends: where neighbouring hypotheses (one exponent step apart) take
+    // different candidates of the same strategy, the optimum of the
+    // hypotheses between them lies between those trajectories. The midpoint
+    // of their controls is a candidate too, kept where some hypothesis
+    // prefers it to every other candidate: a rollout instead of a solve.
+    // At the end only the blends still preferred somewhere stay.
+    let solved = out.len();
+    let mut index = vec![usize::MAX; hyps.len()];
+    for (j, e) in entries.iter().enumerate() {
+        index[e.h] = j;
+    }
+    let weights: Vec<Features> = entries.iter().map(|e| hyps.thetas[e.h]).collect();
+    let mut rewards: Vec<f64> = Vec::with_capacity(entries.len());
+    for _ in 0..refine.blend_rounds {
+        // (candidate a, candidate b, the entries that proposed them).
+        let mut pairs: Vec<(usize, usize, usize, usize)> = Vec::new();
+        for (i, e) in entries.iter().enumerate() {
+            let c = coords(e.h);
+            for k in 0..4 {
+                if c[k] + 1 >= n as i64 {
+                    continue;
+                }
+                let mut nc = c;
+                nc[k] += 1;
+                let hn = nc.iter().fold(0, |acc, &x| acc * n + x as usize);
+                let j = index[hn];
+                let Some(other) = entries.get(j) else {
+                    continue;
+                };
+                for sl in 0..2 {
+                    if let (Some((_, a)), Some((_, b))) = (e.best[sl], other.best[sl])
+                        && a != b
+                    {
+                        pairs.push((a.min(b), a.max(b), i, j));
+                    }
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup_by_key(|p| (p.0, p.1));
+        let mut added = 0;
+        for (a, b, i, j) in pairs {
+            let mut u = [0.0; N_VARS];
+            for (k, v) in u.iter_mut().enumerate() {
+                *v = 0.5 * (out[a].0[k] + out[b].0[k]);
+            }
+            let u = round_controls(&u);
+            let states = dynamics::rollout(&u);
+            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+                continue;
+            }
+            let f = features::raw_features(env.goal, &states, &track);
+            let nf = norm.normalize(env.goal, &f);
+            // The two hypotheses that proposed it first (cheap); it rarely
+            // wins elsewhere when it wins for neither.
+            let beats = |e: usize| {
+                let r = dot(&weights[e], &nf);
+                entries[e].best.iter().flatten().all(|&(br, _)| r > br)
+            };
+            if !(beats(i) || beats(j)) {
+                continue;
+            }
+            rewards.clear();
+            rewards.extend(weights.iter().map(|w| dot(w, &nf)));
+            let wins = entries
+                .iter()
+                .zip(&rewards)
+                .any(|(e, &r)| e.best.iter().flatten().all(|&(br, _)| r > br));
+            if !wins {
+                continue;
+            }
+            let sl = usize::from(
+                strategy::strategy_of(class, env.goal, &states, &track) != class.strategies()[0],
+            );
+            let k = out.len();
+            for (e, &r) in entries.iter_mut().zip(&rewards) {
+                update(&mut e.best, r, k, sl);
+            }
+            out.push((u, f));
+            slot.push(sl);
+            added += 1;
+        }
+        if added == 0 {
+            break;
+        }
+    }
+    // Drop the blends that lost to later ones everywhere.
+    let mut wanted = vec![false; out.len()];
+    for e in &entries {
+        let best = e.best.iter().flatten().max_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some(&(_, k)) = best {
+            wanted[k] = true;
+        }
+    }
+    let out = out
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| *k < solved || wanted[*k])
+        .map(|(_, (u, f))| (u.map(|v| v as f32), f))
+        .collect();
     (out, solves, discarded)
+}
+
+fn dot(a: &Features, b: &Features) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// How hard [`specific_candidates`] refines one environment.
+#[derive(Debug, Clone, Copy)]
+pub struct Refinement {
+    pub max_hypotheses: usize,
+    pub iterations: usize,
+    pub patience: usize,
+    pub min_gain: f64,
+    pub blend_rounds: usize,
+}
+
+impl Refinement {
+    pub fn of(settings: &PrecomputeSettings) -> Self {
+        Refinement {
+            max_hypotheses: settings.refine_per_environment,
+            iterations: settings.refine_iterations,
+            patience: settings.refine_patience,
+            min_gain: settings.refine_min_gain,
+            blend_rounds: settings.blend_rounds,
+        }
+    }
+
+    /// No refinement at all.
+    pub fn none() -> Self {
+        Refinement {
+            max_hypotheses: 0,
+            blend_rounds: 0,
+            ..Refinement::of(&PrecomputeSettings::default())
+        }
+    }
 }
 
 /// Runs the whole precompute.
@@ -806,7 +993,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     let run_specific = |ids: &[usize],
                         norm: &Normalization,
                         goal_only: &[GoalOnlyLibrary],
-                        refine: usize,
+                        refine: Refinement,
                         what: &'static str| {
         let pb = progress_bar(ids.len() as u64, what);
         let plain = PlainProgress {
@@ -830,7 +1017,6 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                     norm,
                     &design,
                     refine,
-                    settings.refine_iterations,
                     &solver,
                 );
                 pb.inc(1);
@@ -845,7 +1031,13 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     };
     // The pilot skips the refinement: the extremes that set the
     // normalisation come from the strategy seeds and the axis hypotheses.
-    let pilot_out = run_specific(&pilot, &norm, &goal_only, 0, "pilot candidates");
+    let pilot_out = run_specific(
+        &pilot,
+        &norm,
+        &goal_only,
+        Refinement::none(),
+        "pilot candidates",
+    );
     stats.pilot_solves = pilot_out.iter().map(|p| p.2).sum();
     let pilot_extra: Vec<(Goal, Features)> = pilot_out
         .iter()
@@ -856,10 +1048,10 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         &todo,
         &norm,
         &goal_only,
-        settings.refine_per_environment,
+        Refinement::of(settings),
         "specific candidates",
     );
-    let mut specific: HashMap<usize, (Vec<(Controls, Features)>, usize)> = HashMap::new();
+    let mut specific: HashMap<usize, (Vec<SpecificCandidate>, usize)> = HashMap::new();
     for (i, c, solves, discarded) in computed {
         stats.specific_solves += solves;
         stats.discarded_infeasible += discarded;
@@ -977,7 +1169,7 @@ pub fn select_optima(
     goal_only: &GoalOnlyLibrary,
     goal_only_states: &[States],
     envelope: &Envelope,
-    specific: &[(Controls, Features)],
+    specific: &[SpecificCandidate],
     coarse: &[usize],
     star: usize,
     solves: u32,
@@ -1009,9 +1201,14 @@ pub fn select_optima(
     let mut candidates: Vec<Candidate> = specific
         .iter()
         .map(|(u, f)| Candidate {
-            source: Source::Specific(u.map(|v| v as f32)),
+            source: Source::Specific(*u),
             raw: *f,
-            strategy: strategy::strategy_of(class, goal, &dynamics::rollout(u), &track),
+            strategy: strategy::strategy_of(
+                class,
+                goal,
+                &dynamics::rollout(&u.map(|v| v as f64)),
+                &track,
+            ),
         })
         .collect();
     let goal_only_raw = |j: usize| {
