@@ -173,6 +173,41 @@ fn exact_irl_row_is_one_for_every_sequence_but_the_mostly_goal_only_random_one()
     }
 }
 
+/// Why the random column of the exact row is not 1: every hypothesis that
+/// exact IRL still keeps after the random sequence differs from θ* only in
+/// how much it weighs the distance to the other car against the rest
+/// (exponents (c, c, c, c): the same as θ = (−64·2^−c, θ*₁..₄) up to
+/// scale). The random draws are mostly *other* environments, where no
+/// trajectory comes near the other car, so nothing tells those apart.
+#[test]
+fn exact_irl_keeps_only_distance_rescalings_of_theta_star_after_the_random_sequence() {
+    let f = fixture();
+    let t = &f.table;
+    let ids = &f.plan.condition(Condition::Random).environment_ids;
+    let kept: Vec<usize> = (0..t.hypotheses())
+        .filter(|&h| {
+            ids.iter().all(|&id| {
+                let i = t.index_of(id).expect("a grid environment");
+                t.reward_row(t.profile_of(i))[h] == 0.0
+            })
+        })
+        .collect();
+    let exponents = &f.domain.hypotheses.exponents;
+    let n = exponents.len();
+    let coords = |h: usize| [h / (n * n * n), (h / (n * n)) % n, (h / n) % n, h % n];
+    for &h in &kept {
+        let c = coords(h);
+        assert!(
+            c.iter().all(|&x| x == c[0]),
+            "θ{h} (exponents {:?}) is kept but is not a distance rescaling",
+            c.map(|x| exponents[x])
+        );
+    }
+    assert!(kept.contains(&f.domain.hypotheses.star));
+    let p = p(f, ModelKind::Exact, Condition::Random);
+    assert_eq!(p, 1.0 / kept.len() as f64, "P = 1/|kept| under exact IRL");
+}
+
 #[test]
 fn each_models_own_sequence_scores_highest_or_tied_in_its_row() {
     let f = fixture();
@@ -193,14 +228,14 @@ fn each_models_own_sequence_scores_highest_or_tied_in_its_row() {
 }
 
 /// The paper's Table 2 has the random sequence among the lowest of every
-/// noisy row. On our domain that holds for some rows only (under
-/// probabilistic reward-based noise, random's 8 mostly goal-only examples
-/// beat the short exact, deterministic-reward and deterministic-Euclidean
-/// sequences; see docs/teaching.md), so what is checked is the part that
-/// holds in every row: random scores below the row model's own sequence and
-/// is never the best sequence of the first study.
+/// noisy row (tied with exact IRL's one-example sequence in most). Here
+/// "among the lowest" is checked as: in every noisy row, random scores
+/// below the row model's own sequence and no higher than the median of the
+/// first study's seven sequences. (It is the lowest or second lowest in
+/// each row on this grid; on the full grid it is third lowest in two rows,
+/// behind exact's and one other short sequence: docs/teaching.md.)
 #[test]
-fn random_sequence_scores_below_each_models_own_sequence_and_is_never_the_best() {
+fn random_sequence_is_in_the_lower_half_of_every_noisy_row_and_below_its_own() {
     let f = fixture();
     for m in ModelKind::ALL
         .into_iter()
@@ -216,11 +251,14 @@ fn random_sequence_scores_below_each_models_own_sequence_and_is_never_the_best()
             random < own,
             "{m}: random {random} is not below its own sequence {own}"
         );
-        let best = first_study()
-            .into_iter()
-            .map(|c| p(f, m, c))
-            .fold(f64::NEG_INFINITY, f64::max);
-        assert!(random < best, "{m}: random {random} is the best sequence");
+        let mut row: Vec<f64> = first_study().into_iter().map(|c| p(f, m, c)).collect();
+        assert_eq!(row.len(), 7);
+        row.sort_by(f64::total_cmp);
+        assert!(
+            random <= row[3],
+            "{m}: random {random} is above the row's median {} ({row:?})",
+            row[3]
+        );
     }
 }
 
