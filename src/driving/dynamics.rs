@@ -38,83 +38,13 @@ pub struct StepCache {
     pub sin_h: f64,
 }
 
-/// sin and cos of a small argument |d| ≤ 0.8 by their Taylor series to
-/// degree 19/18 (truncation below 2·10⁻¹⁹, under half an ulp of the result),
-/// evaluated by Horner's rule in d² with the coefficients folded at compile
-/// time (a chain of divisions would cost more than libm).
-#[inline]
-fn small_sin_cos(d: f64) -> (f64, f64) {
-    // (−1)ᵏ/(2k+1)! and (−1)ᵏ/(2k)! for k = 1..=9.
-    const SIN: [f64; 9] = {
-        let mut c = [0.0; 9];
-        let mut f = 1.0; // (2k+1)!
-        let mut k = 1;
-        while k <= 9 {
-            f *= (2 * k) as f64 * (2 * k + 1) as f64;
-            c[k - 1] = if k % 2 == 1 { -1.0 / f } else { 1.0 / f };
-            k += 1;
-        }
-        c
-    };
-    const COS: [f64; 9] = {
-        let mut c = [0.0; 9];
-        let mut f = 1.0; // (2k)!
-        let mut k = 1;
-        while k <= 9 {
-            f *= (2 * k - 1) as f64 * (2 * k) as f64;
-            c[k - 1] = if k % 2 == 1 { -1.0 / f } else { 1.0 / f };
-            k += 1;
-        }
-        c
-    };
-    let z = d * d;
-    let mut ps = SIN[8];
-    let mut pc = COS[8];
-    for k in (0..8).rev() {
-        ps = ps * z + SIN[k];
-        pc = pc * z + COS[k];
-    }
-    (d + d * z * ps, 1.0 + z * pc)
-}
-
-/// π/2 in two parts (Cody–Waite): `FRAC_PI_2` and the rest.
-const HALF_PI_HI: f64 = std::f64::consts::FRAC_PI_2;
-const HALF_PI_LO: f64 = 6.123_233_995_736_766e-17;
-
-/// (sin h, cos h). The car's heading stays near π/2 (driving up the road),
-/// where this reduces to a short series about π/2; elsewhere it is libm's.
-/// Agrees with libm to within a few ulps (tested); the precompute spends a
-/// quarter of its time here, and this is about three times faster.
-#[inline]
-pub fn heading_sin_cos(h: f64) -> (f64, f64) {
-    let d = (h - HALF_PI_HI) - HALF_PI_LO;
-    if d.abs() <= 0.8 {
-        let (sd, cd) = small_sin_cos(d);
-        (cd, -sd)
-    } else {
-        h.sin_cos()
-    }
-}
-
-/// tan of the steering angle, which stays within ±0.2 rad (plus what the
-/// penalty allows): the series quotient near 0, libm's elsewhere.
-#[inline]
-pub fn steer_tan(s: f64) -> f64 {
-    if s.abs() <= 0.8 {
-        let (sn, cs) = small_sin_cos(s);
-        sn / cs
-    } else {
-        s.tan()
-    }
-}
-
 #[inline]
 pub fn step(s: &State, omega: f64, accel: f64) -> (State, StepCache) {
     let steer = s[S] + DT * omega;
     let v = s[V] + DT * accel;
-    let tan_s = steer_tan(steer);
+    let tan_s = steer.tan();
     let h = s[H] + DT * v * tan_s / WHEELBASE;
-    let (sin_h, cos_h) = heading_sin_cos(h);
+    let (sin_h, cos_h) = h.sin_cos();
     let x = s[X] + DT * v * cos_h;
     let y = s[Y] + DT * v * sin_h;
     (
@@ -131,16 +61,6 @@ pub fn step(s: &State, omega: f64, accel: f64) -> (State, StepCache) {
 /// Given the gradient `a` of the cost with respect to the state after a
 /// step, returns the gradient with respect to the state before it and the
 /// gradient with respect to the step's (ω, a).
-#[inline]
-pub fn step_adjoint(a: &State, c: &StepCache) -> (State, [f64; 2]) {
-    let v = c.v_new;
-    let gh = a[H] - a[X] * DT * v * c.sin_h + a[Y] * DT * v * c.cos_h;
-    let gv = a[V] + a[X] * DT * c.cos_h + a[Y] * DT * c.sin_h + gh * DT * c.tan_s / WHEELBASE;
-    let gs = a[S] + gh * DT * v * (1.0 + c.tan_s * c.tan_s) / WHEELBASE;
-    ([a[X], a[Y], gh, gv, gs], [gs * DT, gv * DT])
-}
-
-/// Rolls the controls out from the initial state.
 pub fn rollout(u: &Controls) -> States {
     let mut states = [[0.0; 5]; STEPS + 1];
     states[0] = initial_state();
@@ -174,29 +94,6 @@ pub fn controls_from_fn(f: impl Fn(usize) -> (f64, f64)) -> Controls {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_trigonometry_agrees_with_libm() {
-        // Relative to the size of the result, within a few ulps.
-        let mut worst: f64 = 0.0;
-        for i in -20_000..=20_000 {
-            let h = START_HEADING + i as f64 * 1e-4 + 1e-7;
-            let (s, c) = heading_sin_cos(h);
-            let (sl, cl) = h.sin_cos();
-            worst = worst.max((s - sl).abs() / (1e-300 + sl.abs()));
-            worst = worst.max((c - cl).abs() / (1e-300 + cl.abs()));
-            let a = i as f64 * 4e-5;
-            let t = steer_tan(a);
-            worst = worst.max((t - a.tan()).abs() / (1e-300 + a.tan().abs()));
-        }
-        assert!(worst < 8.0 * f64::EPSILON, "worst relative error {worst:e}");
-        // Far from the series' range the libm path is taken.
-        assert_eq!(heading_sin_cos(-1.0), (-1.0f64).sin_cos());
-        assert_eq!(steer_tan(1.2), 1.2f64.tan());
-        // Exactly at π/2, cos is the tiny true value, not 0 or its negative.
-        let (_, c) = heading_sin_cos(START_HEADING);
-        assert_eq!(c, START_HEADING.cos());
-    }
 
     #[test]
     fn zero_controls_drive_straight_at_constant_speed() {

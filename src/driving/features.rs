@@ -5,11 +5,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{self, Controls, H, S, State, States, StepCache, V, X, Y};
+use super::dynamics::{Controls, H, S, State, States, V, X, Y};
 use super::env::{Goal, OtherTrack, body_offset};
 use super::params::{
-    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, N_VARS,
-    PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+    DISTANCE_CUTOFF, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, ROAD_LIMIT,
+    SIGMA_ACROSS, SIGMA_ALONG, STEPS,
 };
 
 pub type Features = [f64; N_FEATURES];
@@ -208,136 +208,22 @@ pub const LANE_KEEP_LIMIT: f64 = LANE_WIDTH / 2.0 - 1.0;
 
 impl Problem<'_> {
     /// The optimizer's cost (negative reward with smoothed turning, plus
-    /// penalties) and its gradient with respect to the physical controls.
+    /// penalties) and its gradient with respect to the controls: the
+    /// solver's own stage costs ([`super::ilqr`]) and their adjoint.
     pub fn cost_and_gradient(&self, u: &Controls, grad: &mut Controls) -> f64 {
-        let mut states = [[0.0; 5]; STEPS + 1];
-        let mut caches = [StepCache::default(); STEPS];
-        states[0] = dynamics::initial_state();
-        for t in 0..STEPS {
-            let k = dynamics::segment_of(t);
-            let (s, c) = dynamics::step(&states[t], u[2 * k], u[2 * k + 1]);
-            states[t + 1] = s;
-            caches[t] = c;
-        }
-        let s0 = states[0];
-        let w = &self.weights;
-        let d = body_offset();
-        let mut cost = 0.0;
-        // Direct gradient of the cost with respect to each state.
-        let mut gs = [[0.0; 5]; STEPS + 1];
-        *grad = [0.0; N_VARS];
-        let mut g = 1.0;
-        for t in 0..STEPS {
-            let n = states[t + 1];
-            let gsn = &mut gs[t + 1];
-            // Acceleration squared: (v_{t+1} − v_t)² = (dt·a)², a control cost.
-            let k = dynamics::segment_of(t);
-            let a = u[2 * k + 1];
-            cost -= w[ACCELERATION] * g * DT * DT * a * a;
-            grad[2 * k + 1] -= w[ACCELERATION] * g * 2.0 * DT * DT * a;
-            // Speed deviation.
-            let dev = n[V] - s0[V];
-            cost -= w[SPEED_DEVIATION] * g * dev * dev;
-            gsn[V] -= w[SPEED_DEVIATION] * g * 2.0 * dev;
-            // Turning, smoothed at the kink.
-            let dh = n[H] - s0[H];
-            let r = (dh * dh + TURN_SMOOTHING * TURN_SMOOTHING).sqrt();
-            cost -= w[TURNING] * g * (r - TURN_SMOOTHING);
-            gsn[H] -= w[TURNING] * g * dh / r;
-            // Goal.
-            match self.goal {
-                Goal::MergeRight => {
-                    let short = (s0[X] + LANE_WIDTH) - n[X];
-                    if short > 0.0 {
-                        cost -= w[GOAL] * g * short * short;
-                        gsn[X] += w[GOAL] * g * 2.0 * short;
-                    }
-                }
-                Goal::Forward => {
-                    cost += w[GOAL] * g * (n[Y] - states[t][Y]);
-                    gsn[Y] += w[GOAL] * g;
-                    if t > 0 {
-                        gs[t][Y] -= w[GOAL] * g;
-                    }
-                }
-            }
-            let gsn = &mut gs[t + 1];
-            let (sin_h, cos_h) = (caches[t].sin_h, caches[t].cos_h);
-            let cx = n[X] + d * cos_h;
-            let cy = n[Y] + d * sin_h;
-            // Distance to the other car.
-            if let Some(o) = self.other {
-                let dx = cx - o.x[t + 1];
-                let dy = cy - o.y[t + 1];
-                let (gauss, slope) = gaussian_and_slope(dx, dy);
-                if gauss > 0.0 {
-                    cost -= w[DISTANCE] * g * gauss;
-                    let c = -w[DISTANCE] * g * slope;
-                    let gcx = c * dx / (SIGMA_ACROSS * SIGMA_ACROSS);
-                    let gcy = c * dy / (SIGMA_ALONG * SIGMA_ALONG);
-                    gsn[X] += gcx;
-                    gsn[Y] += gcy;
-                    gsn[H] += -gcx * d * sin_h + gcy * d * cos_h;
-                }
-            }
-            // Hard constraints as exterior penalties.
-            if self.keep_lane {
-                let over = cx.abs() - LANE_KEEP_LIMIT;
-                if over > 0.0 {
-                    cost += PENALTY_WEIGHT * over * over;
-                    let gcx = PENALTY_WEIGHT * 2.0 * over * cx.signum();
-                    gsn[X] += gcx;
-                    gsn[H] += -gcx * d * sin_h;
-                }
-            }
-            let over = cx.abs() - ROAD_LIMIT;
-            if over > 0.0 {
-                cost += PENALTY_WEIGHT * over * over;
-                let gcx = PENALTY_WEIGHT * 2.0 * over * cx.signum();
-                gsn[X] += gcx;
-                gsn[H] += -gcx * d * sin_h;
-            }
-            let over = n[S].abs() - MAX_STEER;
-            if over > 0.0 {
-                cost += PENALTY_WEIGHT * over * over;
-                gsn[S] += PENALTY_WEIGHT * 2.0 * over * n[S].signum();
-            }
-            if n[V] < MIN_SPEED {
-                let e = MIN_SPEED - n[V];
-                cost += PENALTY_WEIGHT * e * e;
-                gsn[V] -= PENALTY_WEIGHT * 2.0 * e;
-            } else if n[V] > MAX_SPEED {
-                let e = n[V] - MAX_SPEED;
-                cost += PENALTY_WEIGHT * e * e;
-                gsn[V] += PENALTY_WEIGHT * 2.0 * e;
-            }
-            g *= GAMMA;
-        }
-        // Adjoint sweep.
-        let mut adj = [0.0; 5];
-        for t in (0..STEPS).rev() {
-            for i in 0..5 {
-                adj[i] += gs[t + 1][i];
-            }
-            let (prev, gu) = dynamics::step_adjoint(&adj, &caches[t]);
-            let k = dynamics::segment_of(t);
-            grad[2 * k] += gu[0];
-            grad[2 * k + 1] += gu[1];
-            adj = prev;
-        }
-        cost
+        super::ilqr::cost_and_gradient(self, u, grad)
     }
 
     pub fn cost(&self, u: &Controls) -> f64 {
-        let mut g = [0.0; N_VARS];
-        self.cost_and_gradient(u, &mut g)
+        super::ilqr::total_cost(self, u)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::driving::dynamics::controls_from_fn;
+    use crate::driving::dynamics::{self, controls_from_fn};
+    use crate::driving::params::{N_VARS, TURN_SMOOTHING};
     use crate::driving::env::Environment;
     use crate::driving::params::THETA_STAR;
 

@@ -2,10 +2,11 @@
 //! trajectory problem: per-step controls, exact first derivatives of the
 //! dynamics, exact first and second derivatives of every stage cost, a box
 //! QP for the control bounds in the backward pass, and a line search with
-//! Levenberg–Marquardt regularisation. The costs are those of
-//! [`Problem::cost_and_gradient`] (the negative reward with smoothed
-//! turning, plus exterior penalties for the state constraints), so the two
-//! agree to rounding; a test checks it.
+//! Levenberg–Marquardt regularisation. The stage costs here are the one
+//! definition of the optimizer's objective (the negative reward with
+//! smoothed turning, plus exterior penalties for the state constraints);
+//! [`Problem::cost`] and [`Problem::cost_and_gradient`] call into them, and
+//! tests check them against the exact features and finite differences.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -74,7 +75,7 @@ fn u_at(u: &Controls, t: usize) -> [f64; 2] {
 /// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
 #[cfg(test)]
 fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
-    state_cost_with(p, t, s, dynamics::heading_sin_cos(s[H]), derivs)
+    state_cost_with(p, t, s, s[H].sin_cos(), derivs)
 }
 
 /// [`state_cost`] with the heading's (sin, cos) already known.
@@ -431,9 +432,48 @@ fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], Caches, f64) 
     (states, caches, cost)
 }
 
-/// The problem's total cost (the same as [`Problem::cost`]).
+/// The problem's total cost: the negative reward with smoothed turning,
+/// plus the constraint penalties ([`Problem::cost`]).
 pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
     rollout_cost(p, u).2
+}
+
+/// The total cost and its gradient with respect to every control, by the
+/// first-order half of the backward pass (the adjoint of the rollout):
+/// the same stage costs and Jacobians the solver uses.
+pub fn cost_and_gradient(p: &Problem, u: &Controls, grad: &mut Controls) -> f64 {
+    let (states, caches, cost) = rollout_cost(p, u);
+    let (mut vx, mut lxx) = (V5::zeros(), M5::zeros());
+    let last = &caches[STEPS - 1];
+    state_cost_with(
+        p,
+        STEPS,
+        &states[STEPS],
+        (last.sin_h, last.cos_h),
+        Some((&mut vx, &mut lxx)),
+    );
+    for t in (0..STEPS).rev() {
+        let jac = sparse_jacobians(&caches[t]);
+        let (_, lu, _) = control_cost(p, t, u_at(u, t));
+        let w = [vx[0], vx[1], vx[2], vx[3], vx[4]];
+        let gu = jac.fu_t(w);
+        let k = dynamics::segment_of(t);
+        grad[2 * k] = lu[0] + gu[0];
+        grad[2 * k + 1] = lu[1] + gu[1];
+        let mut lx = V5::zeros();
+        if t > 0 {
+            let c = &caches[t - 1];
+            state_cost_with(
+                p,
+                t,
+                &states[t],
+                (c.sin_h, c.cos_h),
+                Some((&mut lx, &mut lxx)),
+            );
+        }
+        vx = lx + V5::from(jac.fx_t(w));
+    }
+    cost
 }
 
 /// Minimises 0.5 dᵀQd + qᵀd over lo ≤ d ≤ hi for 2-D d, exactly, by
@@ -702,31 +742,6 @@ mod tests {
     use super::*;
     use crate::driving::env::{Environment, Lane};
     use crate::driving::optimize::{Lateral, seed};
-
-    #[test]
-    fn stage_costs_sum_to_the_adjoint_problems_cost() {
-        let env = Environment::all()
-            .find(|e| {
-                e.goal == Goal::Forward
-                    && e.gap == 100.0
-                    && e.lane == Lane::Center
-                    && e.initial_speed == 20.0
-            })
-            .unwrap();
-        let track = env.other_track();
-        for goal in Goal::ALL {
-            let p = Problem {
-                goal,
-                weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
-                other: Some(&track),
-                keep_lane: false,
-            };
-            let u = seed(Lateral::Left, -3.0, 1);
-            let a = total_cost(&p, &u);
-            let b = p.cost(&u);
-            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
-        }
-    }
 
     #[test]
     fn stage_cost_derivatives_match_finite_differences() {

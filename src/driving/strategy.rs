@@ -172,7 +172,7 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
     use super::params::{CAR_LENGTH, CAR_WIDTH};
     let overlap = |cx: f64, cy: f64, h: f64, ox: f64, oy: f64| {
         // Separating-axis test of two rectangles.
-        let (s, c) = super::dynamics::heading_sin_cos(h);
+        let (s, c) = h.sin_cos();
         let axes = [(c, s), (-s, c), (1.0, 0.0), (0.0, 1.0)];
         let ours = [(c, s, CAR_LENGTH / 2.0), (-s, c, CAR_WIDTH / 2.0)];
         let theirs = [(0.0, 1.0, CAR_LENGTH / 2.0), (1.0, 0.0, CAR_WIDTH / 2.0)];
