@@ -223,9 +223,9 @@ impl Problem<'_> {
 mod tests {
     use super::*;
     use crate::driving::dynamics::{self, controls_from_fn};
-    use crate::driving::params::{N_VARS, TURN_SMOOTHING};
     use crate::driving::env::Environment;
     use crate::driving::params::THETA_STAR;
+    use crate::driving::params::{N_VARS, TURN_SMOOTHING};
 
     /// A right lane change with a varying acceleration: stays on the road.
     fn wiggly_controls() -> Controls {
