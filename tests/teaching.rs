@@ -338,9 +338,16 @@ fn greedy_sequences_raise_p_at_every_example_and_stay_within_ten() {
     }
 }
 
+/// The paper's rule on the real search rows: among the values whose shown
+/// sequence raises P by at least 0.1, the one with the most unique
+/// environments (ties: higher final P, then the smaller value); when none
+/// does — which the data decide, and happens for det-reward on the full
+/// grid — the largest rise, flagged as unqualified. Every value's row is
+/// recomputed from its own greedy run.
 #[test]
-fn chosen_tau_and_lambda_meet_the_rise_criterion_with_the_most_environments() {
+fn chosen_tau_and_lambda_follow_the_rise_rule_or_are_flagged() {
     let f = fixture();
+    let mut qualified_somewhere = 0;
     for c in [
         Condition::DetReward,
         Condition::DetEuclid,
@@ -348,20 +355,56 @@ fn chosen_tau_and_lambda_meet_the_rise_criterion_with_the_most_environments() {
         Condition::ProbEuclid,
     ] {
         let s = f.plan.condition(c);
-        assert_eq!(s.parameter_qualified, Some(true), "{c}");
+        assert_eq!(s.search.len(), 11, "{c}: the grid 1e-5..1e5");
+        for r in &s.search {
+            assert_eq!(
+                r.qualified,
+                r.unique_environments > 0 && r.rise >= 0.1 - 1e-12,
+                "{c}: row {r:?}"
+            );
+        }
         let chosen = s.model.unwrap().parameter().unwrap();
         let row = s.search.iter().find(|r| r.value == chosen).unwrap();
-        assert!(row.rise >= 0.1 - 1e-12);
-        assert_eq!(row.unique_environments, s.environment_ids.len());
-        let most = s
-            .search
-            .iter()
-            .filter(|r| r.qualified)
-            .map(|r| r.unique_environments)
-            .max()
-            .unwrap();
-        assert_eq!(row.unique_environments, most, "{c}");
+        assert_eq!(row.unique_environments, s.environment_ids.len(), "{c}");
+        let any = s.search.iter().any(|r| r.qualified);
+        assert_eq!(s.parameter_qualified, Some(any), "{c}");
+        if any {
+            qualified_somewhere += 1;
+            assert!(row.qualified, "{c}");
+            let most = s
+                .search
+                .iter()
+                .filter(|r| r.qualified)
+                .map(|r| r.unique_environments)
+                .max()
+                .unwrap();
+            assert_eq!(row.unique_environments, most, "{c}");
+            for r in s
+                .search
+                .iter()
+                .filter(|r| r.qualified && r.unique_environments == most)
+            {
+                assert!(
+                    row.final_p >= r.final_p,
+                    "{c}: a tie at {most} environments goes to the higher P"
+                );
+            }
+        } else {
+            let largest = s
+                .search
+                .iter()
+                .map(|r| r.rise)
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(
+                row.rise, largest,
+                "{c}: the fallback takes the largest rise"
+            );
+        }
     }
+    assert!(
+        qualified_somewhere >= 2,
+        "the rule must be exercised, not only its fallback"
+    );
 }
 
 #[test]
