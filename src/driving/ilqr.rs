@@ -346,60 +346,19 @@ impl SparseJacobians {
 /// The products of the backward pass, exploiting the sparsity:
 /// (f_xᵀ v, f_uᵀ v, f_xᵀ V f_x, f_uᵀ V f_u, f_uᵀ V f_x).
 fn sparse_products(j: &SparseJacobians, vx: &V5, vxx: &M5) -> (V5, V2, M5, M2, M25) {
-    let col =
-        |m: &M5, c: usize| -> [f64; 5] { [m[(0, c)], m[(1, c)], m[(2, c)], m[(3, c)], m[(4, c)]] };
-    let v: [[f64; 5]; 5] = [
-        col(vxx, 0),
-        col(vxx, 1),
-        col(vxx, 2),
-        col(vxx, 3),
-        col(vxx, 4),
-    ];
-    let fx_v = j.fx_t([vx[0], vx[1], vx[2], vx[3], vx[4]]);
-    let fu_v = j.fu_t([vx[0], vx[1], vx[2], vx[3], vx[4]]);
-    // Rows of V f_x are f_xᵀ applied to the rows of V; V is symmetric, so
-    // its rows are its columns. (V f_x)'s columns then give f_xᵀ V f_x.
-    let a_rows: [[f64; 5]; 5] = [
-        j.fx_t(v[0]),
-        j.fx_t(v[1]),
-        j.fx_t(v[2]),
-        j.fx_t(v[3]),
-        j.fx_t(v[4]),
-    ];
-    let a_col = |c: usize| {
-        [
-            a_rows[0][c],
-            a_rows[1][c],
-            a_rows[2][c],
-            a_rows[3][c],
-            a_rows[4][c],
-        ]
-    };
-    let q_cols = [
-        j.fx_t(a_col(0)),
-        j.fx_t(a_col(1)),
-        j.fx_t(a_col(2)),
-        j.fx_t(a_col(3)),
-        j.fx_t(a_col(4)),
-    ];
+    use std::array::from_fn;
+    // V's columns (V is symmetric, so they are also its rows).
+    let v: [[f64; 5]; 5] = from_fn(|c| from_fn(|r| vxx[(r, c)]));
+    let fx_v = j.fx_t(from_fn(|i| vx[i]));
+    let fu_v = j.fu_t(from_fn(|i| vx[i]));
+    // Row r of V f_x is f_xᵀ applied to row r of V; the columns of V f_x,
+    // each through f_xᵀ again, are the columns of f_xᵀ V f_x.
+    let a_rows: [[f64; 5]; 5] = from_fn(|r| j.fx_t(v[r]));
+    let q_cols: [[f64; 5]; 5] = from_fn(|c| j.fx_t(from_fn(|r| a_rows[r][c])));
     let q_xx = M5::from_fn(|r, c| q_cols[c][r]);
     // B = f_uᵀ V: its column c is f_uᵀ (column c of V).
-    let b_cols: [[f64; 2]; 5] = [
-        j.fu_t(v[0]),
-        j.fu_t(v[1]),
-        j.fu_t(v[2]),
-        j.fu_t(v[3]),
-        j.fu_t(v[4]),
-    ];
-    let b_row = |a: usize| {
-        [
-            b_cols[0][a],
-            b_cols[1][a],
-            b_cols[2][a],
-            b_cols[3][a],
-            b_cols[4][a],
-        ]
-    };
+    let b_cols: [[f64; 2]; 5] = from_fn(|c| j.fu_t(v[c]));
+    let b_row = |a: usize| -> [f64; 5] { from_fn(|c| b_cols[c][a]) };
     let (b0, b1) = (b_row(0), b_row(1));
     // B f_u and B f_x, row by row.
     let (u0, u1) = (j.fu_t(b0), j.fu_t(b1));
