@@ -82,7 +82,7 @@ impl Default for PrecomputeSettings {
             design,
             coarse_exponents: vec![-3, 0, 3],
             refine_per_environment: 128,
-            refine_iterations: 30,
+            refine_iterations: 20,
             refine_patience: 16,
             refine_min_gain: 3e-3,
             blend_rounds: 2,
