@@ -391,6 +391,28 @@ fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], Caches, f64) 
     (states, caches, cost)
 }
 
+/// Gradient and Hessian of the cost of the state after step t − 1 (zero
+/// for t = 0, the fixed initial state), from a rollout's states and caches.
+fn state_derivatives(
+    p: &Problem,
+    t: usize,
+    states: &[State; STEPS + 1],
+    caches: &Caches,
+) -> (V5, M5) {
+    let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
+    if t > 0 {
+        let c = &caches[t - 1];
+        state_cost_with(
+            p,
+            t,
+            &states[t],
+            (c.sin_h, c.cos_h),
+            Some((&mut lx, &mut lxx)),
+        );
+    }
+    (lx, lxx)
+}
+
 /// The problem's total cost: the negative reward with smoothed turning,
 /// plus the constraint penalties ([`Problem::cost`]).
 pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
@@ -402,15 +424,7 @@ pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
 /// the same stage costs and Jacobians the solver uses.
 pub fn cost_and_gradient(p: &Problem, u: &Controls, grad: &mut Controls) -> f64 {
     let (states, caches, cost) = rollout_cost(p, u);
-    let (mut vx, mut lxx) = (V5::zeros(), M5::zeros());
-    let last = &caches[STEPS - 1];
-    state_cost_with(
-        p,
-        STEPS,
-        &states[STEPS],
-        (last.sin_h, last.cos_h),
-        Some((&mut vx, &mut lxx)),
-    );
+    let mut vx = state_derivatives(p, STEPS, &states, &caches).0;
     for t in (0..STEPS).rev() {
         let jac = sparse_jacobians(&caches[t]);
         let (_, lu, _) = control_cost(p, t, u_at(u, t));
@@ -419,17 +433,7 @@ pub fn cost_and_gradient(p: &Problem, u: &Controls, grad: &mut Controls) -> f64 
         let k = dynamics::segment_of(t);
         grad[2 * k] = lu[0] + gu[0];
         grad[2 * k + 1] = lu[1] + gu[1];
-        let mut lx = V5::zeros();
-        if t > 0 {
-            let c = &caches[t - 1];
-            state_cost_with(
-                p,
-                t,
-                &states[t],
-                (c.sin_h, c.cos_h),
-                Some((&mut lx, &mut lxx)),
-            );
-        }
+        let lx = state_derivatives(p, t, &states, &caches).0;
         vx = lx + V5::from(jac.fx_t(w));
     }
     cost
@@ -493,32 +497,13 @@ fn backward(
     k_ff: &mut [V2; STEPS],
     k_fb: &mut [M25; STEPS],
 ) -> Option<(f64, f64)> {
-    let mut vx = V5::zeros();
-    let mut vxx = M5::zeros();
-    let last = &caches[STEPS - 1];
-    state_cost_with(
-        p,
-        STEPS,
-        &states[STEPS],
-        (last.sin_h, last.cos_h),
-        Some((&mut vx, &mut vxx)),
-    );
+    let (mut vx, mut vxx) = state_derivatives(p, STEPS, states, caches);
     let mut expected = (0.0, 0.0);
     for t in (0..STEPS).rev() {
         let ut = u_at(u, t);
         let jac = sparse_jacobians(&caches[t]);
         let (_, lu, luu) = control_cost(p, t, ut);
-        let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
-        if t > 0 {
-            let c = &caches[t - 1];
-            state_cost_with(
-                p,
-                t,
-                &states[t],
-                (c.sin_h, c.cos_h),
-                Some((&mut lx, &mut lxx)),
-            );
-        }
+        let (lx, lxx) = state_derivatives(p, t, states, caches);
         let (fx_v, fu_v, fx_vxx_fx, fu_vxx_fu, fu_vxx_fx) = sparse_products(&jac, &vx, &vxx);
         let qx = lx + fx_v;
         let qu = lu + fu_v;

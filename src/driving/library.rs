@@ -767,7 +767,6 @@ pub fn specific_candidates(
     for (j, e) in entries.iter().enumerate() {
         index[e.h] = j;
     }
-    let weights: Vec<Features> = entries.iter().map(|e| hyps.thetas[e.h]).collect();
     let mut rewards: Vec<f64> = Vec::with_capacity(entries.len());
     for _ in 0..refine.blend_rounds {
         // (candidate a, candidate b, the entries that proposed them).
@@ -812,14 +811,14 @@ pub fn specific_candidates(
             // The two hypotheses that proposed it first (cheap); it rarely
             // wins elsewhere when it wins for neither.
             let beats = |e: usize| {
-                let r = dot(&weights[e], &nf);
+                let r = dot(&hyps.thetas[entries[e].h], &nf);
                 entries[e].best.iter().flatten().all(|&(br, _)| r > br)
             };
             if !(beats(i) || beats(j)) {
                 continue;
             }
             rewards.clear();
-            rewards.extend(weights.iter().map(|w| dot(w, &nf)));
+            rewards.extend(entries.iter().map(|e| dot(&hyps.thetas[e.h], &nf)));
             let wins = entries
                 .iter()
                 .zip(&rewards)
