@@ -567,21 +567,33 @@ pub fn specific_candidates(
             locals.push(u);
         }
     }
-    // Every candidate with the hypothesis it was optimized for.
-    let mut out: Vec<(Controls, Features)> = Vec::new();
+    // The hypothesis each candidate was optimized for.
     let mut origin: Vec<usize> = Vec::new();
     let mut discarded = 0;
-    let mut keep =
-        |u: Controls, h: usize, out: &mut Vec<(Controls, Features)>, origin: &mut Vec<usize>| {
-            let states = dynamics::rollout(&u);
-            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
-                discarded += 1;
-                return false;
-            }
-            out.push((u, features::raw_features(env.goal, &states, &track)));
-            origin.push(h);
-            true
-        };
+    // Per candidate, its strategy slot: 0 for the class's first strategy,
+    // 1 for the other (a homotopy class the optimizer will not leave).
+    let slot_of = |states: &States| -> usize {
+        usize::from(strategy::strategy_of(class, env.goal, states, &track) != class.strategies()[0])
+    };
+    // (controls, raw features, strategy slot) of every candidate.
+    let mut out: Vec<(Controls, Features, usize)> = Vec::new();
+    let mut keep = |u: Controls,
+                    h: usize,
+                    out: &mut Vec<(Controls, Features, usize)>,
+                    origin: &mut Vec<usize>| {
+        let states = dynamics::rollout(&u);
+        if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+            discarded += 1;
+            return false;
+        }
+        out.push((
+            u,
+            features::raw_features(env.goal, &states, &track),
+            slot_of(&states),
+        ));
+        origin.push(h);
+        true
+    };
     for &u in &locals {
         keep(u, hyps.star, &mut out, &mut origin);
     }
@@ -622,14 +634,9 @@ pub fn specific_candidates(
         let (x, y) = (coords(a), coords(b));
         (0..4).map(|k| (x[k] - y[k]).abs()).sum()
     };
-    // Per hypothesis, the best start of each strategy (a homotopy class
-    // the optimizer will not leave): refinement solves from each, so a
-    // strategy that only some hypotheses prefer is not lost.
-    let strategy_slot = |u: &Controls| -> usize {
-        let s = strategy::strategy_of(class, env.goal, &dynamics::rollout(u), &track);
-        usize::from(s != class.strategies()[0])
-    };
-    let mut slot: Vec<usize> = out.iter().map(|(u, _)| strategy_slot(u)).collect();
+    // Per hypothesis, the best start of each strategy slot: refinement
+    // solves from each, so a strategy that only some hypotheses prefer is
+    // not lost.
     struct Entry {
         h: usize,
         best: [Option<(f64, usize)>; 2],
@@ -658,7 +665,7 @@ pub fn specific_candidates(
                         theta,
                         &features::raw_features(env.goal, own, &track),
                     ),
-                    strategy_slot(&goal_only_controls[h]),
+                    slot_of(own),
                 ),
                 far: origin
                     .iter()
@@ -667,8 +674,8 @@ pub fn specific_candidates(
                     .unwrap_or(i64::MAX),
                 near_gain: 1.0,
             };
-            for (k, (_, f)) in out.iter().enumerate() {
-                update(&mut e.best, norm.reward(env.goal, theta, f), k, slot[k]);
+            for (k, (_, f, sl)) in out.iter().enumerate() {
+                update(&mut e.best, norm.reward(env.goal, theta, f), k, *sl);
             }
             e
         })
@@ -728,11 +735,11 @@ pub fn specific_candidates(
                 continue;
             }
             let k = out.len() - 1;
-            slot.push(strategy_slot(&out[k].0));
-            let f = out[k].1;
+            // The solve may have changed strategy: file it under its own.
+            let (f, its_slot) = (out[k].1, out[k].2);
             for e in entries.iter_mut() {
                 let r = norm.reward(env.goal, &hyps.thetas[e.h], &f);
-                update(&mut e.best, r, k, slot[k]);
+                update(&mut e.best, r, k, its_slot);
             }
         }
         let after = best_of(&entries[pick]);
@@ -826,15 +833,12 @@ pub fn specific_candidates(
             if !wins {
                 continue;
             }
-            let sl = usize::from(
-                strategy::strategy_of(class, env.goal, &states, &track) != class.strategies()[0],
-            );
+            let sl = slot_of(&states);
             let k = out.len();
             for (e, &r) in entries.iter_mut().zip(&rewards) {
                 update(&mut e.best, r, k, sl);
             }
-            out.push((u, f));
-            slot.push(sl);
+            out.push((u, f, sl));
             added += 1;
         }
         if added == 0 {
@@ -853,7 +857,7 @@ pub fn specific_candidates(
         .into_iter()
         .enumerate()
         .filter(|(k, _)| *k < solved || wanted[*k])
-        .map(|(_, (u, f))| (u.map(|v| v as f32), f))
+        .map(|(_, (u, f, _))| (u.map(|v| v as f32), f))
         .collect();
     (out, solves, discarded)
 }
