@@ -6,11 +6,10 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use exemplar::driving::dynamics;
 use exemplar::driving::env::{Environment, Goal, Lane};
 use exemplar::driving::features::Problem;
 use exemplar::driving::library::{
-    self, Envelope, PrecomputeSettings, Refinement, design_indices, specific_candidates,
+    self, GoalOnlyTrajectories, PrecomputeSettings, Refinement, design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::{self, Lateral, SolverSettings};
 
@@ -50,8 +49,7 @@ fn benches(c: &mut Criterion) {
     });
 
     let goal_only = &domain.goal_only[env.goal.index()];
-    let states: Vec<_> = goal_only.controls.iter().map(dynamics::rollout).collect();
-    let envelope = Envelope::of(&states);
+    let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(hyps, &settings);
     let mut group = c.benchmark_group("precompute_inner_loop");
     group.sample_size(10);
@@ -60,7 +58,7 @@ fn benches(c: &mut Criterion) {
             let (spec, solves, _) = specific_candidates(
                 &env,
                 &goal_only.controls,
-                &states,
+                &trajectories,
                 hyps,
                 norm,
                 &design,
@@ -72,8 +70,7 @@ fn benches(c: &mut Criterion) {
                 hyps,
                 norm,
                 goal_only,
-                &states,
-                &envelope,
+                &trajectories,
                 &spec,
                 &[],
                 hyps.star,

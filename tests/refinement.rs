@@ -7,8 +7,8 @@ use exemplar::driving::dynamics;
 use exemplar::driving::env::{Environment, Goal, Lane};
 use exemplar::driving::features::{self, Features};
 use exemplar::driving::library::{
-    self, Domain, PrecomputeSettings, Refinement, SpecificCandidate, design_indices,
-    specific_candidates,
+    self, Domain, GoalOnlyTrajectories, PrecomputeSettings, Refinement, SpecificCandidate,
+    design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::SolverSettings;
 use exemplar::driving::params::FEASIBILITY_TOLERANCE;
@@ -47,12 +47,12 @@ fn fixture() -> Fixture {
 
 fn run(f: &Fixture, refine: Refinement) -> (Vec<SpecificCandidate>, usize) {
     let goal_only = &f.domain.goal_only[f.env.goal.index()];
-    let states: Vec<_> = goal_only.controls.iter().map(dynamics::rollout).collect();
+    let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(&f.domain.hypotheses, &f.settings);
     let (c, solves, _) = specific_candidates(
         &f.env,
         &goal_only.controls,
-        &states,
+        &trajectories,
         &f.domain.hypotheses,
         &f.domain.normalization,
         &design,

@@ -79,12 +79,25 @@ pub fn own_features(goal: Goal, states: &States) -> Features {
     f
 }
 
+/// The body centre of every state of a trajectory.
+pub type Centres = [(f64, f64); STEPS + 1];
+
+pub fn body_centres(states: &States) -> Centres {
+    std::array::from_fn(|t| body_centre(&states[t]))
+}
+
 /// The distance feature against the other car's track.
 pub fn distance_feature(states: &States, other: &OtherTrack) -> f64 {
+    distance_of_centres(&body_centres(states), other)
+}
+
+/// [`distance_feature`] from the trajectory's body centres (the same
+/// arithmetic, for trajectories whose centres are kept).
+pub fn distance_of_centres(centres: &Centres, other: &OtherTrack) -> f64 {
     let mut total = 0.0;
     let mut g = 1.0;
     for t in 0..STEPS {
-        let (cx, cy) = body_centre(&states[t + 1]);
+        let (cx, cy) = centres[t + 1];
         total += g * gaussian(cx - other.x[t + 1], cy - other.y[t + 1]);
         g *= GAMMA;
     }

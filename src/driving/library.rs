@@ -29,7 +29,7 @@ use serde::Serialize;
 
 use super::dynamics::{self, Controls, States, round_controls};
 use super::env::{Environment, Goal, N_ENVIRONMENTS};
-use super::features::{self, Features, Normalization, Problem};
+use super::features::{self, Centres, Features, Normalization, Problem};
 use super::hypotheses::Hypotheses;
 use super::optimize::{self, SolverSettings};
 use super::params::{FEASIBILITY_TOLERANCE, N_FEATURES, N_VARS};
@@ -495,7 +495,7 @@ fn exponent_index(hyps: &Hypotheses, e: [i32; 4]) -> Option<usize> {
 pub fn specific_candidates(
     env: &Environment,
     goal_only_controls: &[Controls],
-    goal_only_states: &[States],
+    goal_only: &GoalOnlyTrajectories,
     hyps: &Hypotheses,
     norm: &Normalization,
     design: &[usize],
@@ -503,6 +503,7 @@ pub fn specific_candidates(
     settings: &SolverSettings,
 ) -> (Vec<SpecificCandidate>, usize, usize) {
     let goal_only_star = &goal_only_controls[hyps.star];
+    let goal_only_states = &goal_only.states;
     let track = env.other_track();
     let star = hyps.theta_star();
     let p_star = Problem {
@@ -651,8 +652,14 @@ pub fn specific_candidates(
             best[sl] = Some((r, k));
         }
     };
+    // Rewards are dot products with normalised features (as
+    // `Normalization::reward` computes them), each candidate normalised once.
+    let normed: Vec<Features> = out
+        .iter()
+        .map(|(_, f, _)| norm.normalize(env.goal, f))
+        .collect();
     let mut entries: Vec<Entry> = (0..hyps.len())
-        .filter(|&h| strategy::first_interaction(&goal_only_states[h], &track).is_some())
+        .filter(|&h| strategy::first_interaction_of(&goal_only.centres[h], &track).is_some())
         .map(|h| {
             let theta = &hyps.thetas[h];
             let own = &goal_only_states[h];
@@ -674,8 +681,8 @@ pub fn specific_candidates(
                     .unwrap_or(i64::MAX),
                 near_gain: 1.0,
             };
-            for (k, (_, f, sl)) in out.iter().enumerate() {
-                update(&mut e.best, norm.reward(env.goal, theta, f), k, *sl);
+            for (k, ((_, _, sl), nf)) in out.iter().zip(&normed).enumerate() {
+                update(&mut e.best, dot(theta, nf), k, *sl);
             }
             e
         })
@@ -736,9 +743,9 @@ pub fn specific_candidates(
             }
             let k = out.len() - 1;
             // The solve may have changed strategy: file it under its own.
-            let (f, its_slot) = (out[k].1, out[k].2);
+            let (nf, its_slot) = (norm.normalize(env.goal, &out[k].1), out[k].2);
             for e in entries.iter_mut() {
-                let r = norm.reward(env.goal, &hyps.thetas[e.h], &f);
+                let r = dot(&hyps.thetas[e.h], &nf);
                 update(&mut e.best, r, k, its_slot);
             }
         }
@@ -962,19 +969,13 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
 
     // 2. Specific candidates where some goal-only optimum interacts.
     let t1 = Instant::now();
-    let goal_only_states: Vec<Vec<States>> = goal_only
-        .iter()
-        .map(|l| l.controls.iter().map(dynamics::rollout).collect())
-        .collect();
+    let trajectories: Vec<GoalOnlyTrajectories> =
+        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
     let interacting: Vec<bool> = envs
         .par_iter()
-        .map(|e| {
-            let track = e.other_track();
-            goal_only_states[e.goal.index()]
-                .iter()
-                .any(|s| strategy::first_interaction(s, &track).is_some())
-        })
+        .map(|e| trajectories[e.goal.index()].any_interacts(&e.other_track()))
         .collect();
+    drop(trajectories);
     stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
     let design = design_indices(&hyps, settings);
     // Physically identical environments (twins) share their candidates.
@@ -1004,10 +1005,8 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
             total: ids.len(),
             done: 0.into(),
         };
-        let states_by_goal: Vec<Vec<States>> = goal_only
-            .iter()
-            .map(|l| l.controls.iter().map(dynamics::rollout).collect())
-            .collect();
+        let trajectories: Vec<GoalOnlyTrajectories> =
+            goal_only.iter().map(GoalOnlyTrajectories::of).collect();
         let out: Vec<SpecificResult> = ids
             .par_iter()
             .map(|&i| {
@@ -1015,7 +1014,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                 let (c, solves, discarded) = specific_candidates(
                     &envs[i],
                     &goal_only[g].controls,
-                    &states_by_goal[g],
+                    &trajectories[g],
                     &hyps,
                     norm,
                     &design,
@@ -1073,11 +1072,8 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     let t_refit = Instant::now();
     refit(&mut goal_only, &extra, &mut norm, &mut stats);
     stats.seconds_goal_only += t_refit.elapsed().as_secs_f64();
-    let goal_only_states: Vec<Vec<States>> = goal_only
-        .iter()
-        .map(|l| l.controls.iter().map(dynamics::rollout).collect())
-        .collect();
-    let envelopes: Vec<Envelope> = goal_only_states.iter().map(|s| Envelope::of(s)).collect();
+    let trajectories: Vec<GoalOnlyTrajectories> =
+        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
     let coarse: Vec<usize> = {
         let ex = &settings.coarse_exponents;
         let mut v = Vec::new();
@@ -1105,8 +1101,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                 &hyps,
                 &norm,
                 &goal_only[env.goal.index()],
-                &goal_only_states[env.goal.index()],
-                &envelopes[env.goal.index()],
+                &trajectories[env.goal.index()],
                 spec.map(|(c, _)| c.as_slice()).unwrap_or(&[]),
                 &coarse,
                 star,
@@ -1134,13 +1129,13 @@ pub struct Envelope {
 }
 
 impl Envelope {
-    pub fn of(trajectories: &[States]) -> Self {
+    pub fn of(centres: &[Centres]) -> Self {
         let n = super::params::STEPS + 1;
         let mut lo = vec![(f64::INFINITY, f64::INFINITY); n];
         let mut hi = vec![(f64::NEG_INFINITY, f64::NEG_INFINITY); n];
-        for s in trajectories {
+        for c in centres {
             for t in 0..n {
-                let (x, y) = features::body_centre(&s[t]);
+                let (x, y) = c[t];
                 lo[t] = (lo[t].0.min(x), lo[t].1.min(y));
                 hi[t] = (hi[t].0.max(x), hi[t].1.max(y));
             }
@@ -1164,14 +1159,44 @@ impl Envelope {
     }
 }
 
+/// A goal's goal-only optima rolled out once: their states, body centres
+/// and the envelope of those, shared by every environment of the goal.
+pub struct GoalOnlyTrajectories {
+    pub states: Vec<States>,
+    pub centres: Vec<Centres>,
+    pub envelope: Envelope,
+}
+
+impl GoalOnlyTrajectories {
+    pub fn of(library: &GoalOnlyLibrary) -> Self {
+        let states: Vec<States> = library.controls.iter().map(dynamics::rollout).collect();
+        let centres: Vec<Centres> = states.iter().map(features::body_centres).collect();
+        let envelope = Envelope::of(&centres);
+        GoalOnlyTrajectories {
+            states,
+            centres,
+            envelope,
+        }
+    }
+
+    /// Whether some goal-only optimum enters the other car's field
+    /// (the environment is then "interacting").
+    pub fn any_interacts(&self, track: &super::env::OtherTrack) -> bool {
+        !self.envelope.clear_of(track)
+            && self
+                .centres
+                .iter()
+                .any(|c| strategy::first_interaction_of(c, track).is_some())
+    }
+}
+
 /// Step 3 for one environment.
 pub fn select_optima(
     env: &Environment,
     hyps: &Hypotheses,
     norm: &Normalization,
     goal_only: &GoalOnlyLibrary,
-    goal_only_states: &[States],
-    envelope: &Envelope,
+    trajectories: &GoalOnlyTrajectories,
     specific: &[SpecificCandidate],
     coarse: &[usize],
     star: usize,
@@ -1179,16 +1204,18 @@ pub fn select_optima(
 ) -> EnvLibrary {
     let track = env.other_track();
     let goal = env.goal;
+    let goal_only_states = &trajectories.states;
     let class = strategy::classify_environment(goal, &goal_only_states[star], &track);
     // Distance feature of each goal-only optimum in this environment, skipped
     // (exactly 0) when the other car stays outside the envelope of all of
     // them widened by the Gaussian's support.
-    let dist: Vec<f64> = if envelope.clear_of(&track) {
+    let dist: Vec<f64> = if trajectories.envelope.clear_of(&track) {
         vec![0.0; goal_only_states.len()]
     } else {
-        goal_only_states
+        trajectories
+            .centres
             .iter()
-            .map(|s| features::distance_feature(s, &track))
+            .map(|c| features::distance_of_centres(c, &track))
             .collect()
     };
     let all_own = dist.iter().all(|&d| d == 0.0);
@@ -1219,8 +1246,17 @@ pub fn select_optima(
         f[features::DISTANCE] = dist[j];
         f
     };
+    // Each candidate normalised once; a reward is then a dot product (the
+    // same arithmetic as `Normalization::reward`).
+    let normed: Vec<Features> = candidates
+        .iter()
+        .map(|c| norm.normalize(goal, &c.raw))
+        .collect();
+    let coarse_normed: Vec<Features> = coarse
+        .iter()
+        .map(|&j| norm.normalize(goal, &goal_only_raw(j)))
+        .collect();
     let mut index_of_goal_only: HashMap<usize, u16> = HashMap::new();
-    let n_specific = candidates.len();
     let mut best = Vec::with_capacity(hyps.len());
     let mut strat = Vec::with_capacity(hyps.len());
     for (h, theta) in hyps.thetas.iter().enumerate() {
@@ -1229,15 +1265,15 @@ pub fn select_optima(
         if dist[h] > 0.0 {
             let mut best_r = own_reward;
             let mut best_c: Result<usize, usize> = Err(h); // Ok: specific, Err: goal-only
-            for (k, c) in candidates[..n_specific].iter().enumerate() {
-                let r = norm.reward(goal, theta, &c.raw);
+            for (k, nf) in normed.iter().enumerate() {
+                let r = dot(theta, nf);
                 if r > best_r {
                     best_r = r;
                     best_c = Ok(k);
                 }
             }
-            for &j in coarse {
-                let r = norm.reward(goal, theta, &goal_only_raw(j));
+            for (&j, nf) in coarse.iter().zip(&coarse_normed) {
+                let r = dot(theta, nf);
                 if r > best_r {
                     best_r = r;
                     best_c = Err(j);

@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use super::dynamics::States;
 use super::env::{Goal, OtherTrack};
-use super::features::{body_centre, gaussian};
+use super::features::{self, Centres, body_centre, gaussian};
 use super::params::{LANE_WIDTH, STEPS};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
@@ -104,8 +104,13 @@ impl Strategy {
 /// The first step at which the trajectory enters the other car's distance
 /// field, if any.
 pub fn first_interaction(states: &States, other: &OtherTrack) -> Option<usize> {
+    first_interaction_of(&features::body_centres(states), other)
+}
+
+/// [`first_interaction`] from the trajectory's body centres.
+pub fn first_interaction_of(centres: &Centres, other: &OtherTrack) -> Option<usize> {
     (1..=STEPS).find(|&t| {
-        let (cx, cy) = body_centre(&states[t]);
+        let (cx, cy) = centres[t];
         gaussian(cx - other.x[t], cy - other.y[t]) > 0.0
     })
 }
