@@ -48,6 +48,12 @@ fn benches(c: &mut Criterion) {
         b.iter(|| optimize::solve(black_box(&problem), black_box(&start), &solver))
     });
 
+    // One rollout with its cost: the line search's unit of work.
+    let lane_change = optimize::seed(Lateral::Right, -6.0, 2);
+    c.bench_function("rollout_and_cost", |b| {
+        b.iter(|| black_box(&problem).cost(black_box(&lane_change)))
+    });
+
     let goal_only = &domain.goal_only[env.goal.index()];
     let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(hyps, &settings);

@@ -48,6 +48,12 @@ pub struct IlqrSettings {
     pub max_iterations: usize,
     /// Stop when an iteration improves the cost by less than this, relatively.
     pub tolerance: f64,
+    /// A cost the solve is meant to beat. From the third iteration on, the
+    /// solve is abandoned once it could not get below this within
+    /// `max_iterations` at the average pace of its iterations so far (a
+    /// converging solve slows down, so the projection is optimistic and
+    /// abandons only hopeless solves).
+    pub target: Option<f64>,
 }
 
 impl Default for IlqrSettings {
@@ -55,6 +61,7 @@ impl Default for IlqrSettings {
         IlqrSettings {
             max_iterations: 100,
             tolerance: 1e-10,
+            target: None,
         }
     }
 }
@@ -65,6 +72,8 @@ pub struct IlqrSolution {
     pub cost: f64,
     pub iterations: usize,
     pub rollouts: usize,
+    /// Stopped early because it could not have reached its target.
+    pub abandoned: bool,
 }
 
 fn u_at(u: &Controls, t: usize) -> [f64; 2] {
@@ -585,6 +594,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
         *v = v.clamp(LO[i % 2], HI[i % 2]);
     }
     let (mut states, mut caches, mut cost) = rollout_cost(p, &u);
+    let start_cost = cost;
     let mut rollouts = 1;
     let mut lambda = 1e-6;
     let mut iterations = 0;
@@ -592,6 +602,21 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
     let mut k_ff = [V2::zeros(); STEPS];
     let mut k_fb = [M25::zeros(); STEPS];
     while iterations < settings.max_iterations {
+        if let Some(target) = settings.target
+            && iterations >= 3
+            && cost > target
+        {
+            let pace = (start_cost - cost) / iterations as f64;
+            if cost - pace * (settings.max_iterations - iterations) as f64 > target {
+                return IlqrSolution {
+                    controls: u,
+                    cost,
+                    iterations,
+                    rollouts,
+                    abandoned: true,
+                };
+            }
+        }
         iterations += 1;
         // Backward pass, raising the regularisation until it succeeds.
         let expected = loop {
@@ -605,6 +630,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                             cost,
                             iterations,
                             rollouts,
+                            abandoned: false,
                         };
                     }
                 }
@@ -651,7 +677,15 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                 states = sn;
                 caches = cn_caches;
                 cost = cn;
-                lambda = (lambda / 3.0).max(1e-9);
+                // A full or half step: trust the model more. A step of a
+                // tenth or less: the model overreached, so regularise more
+                // (lowering λ there, as before, made the next step overreach
+                // again: 20 % more rollouts for the same iterations).
+                lambda = if ai < 3 {
+                    (lambda / 3.0).max(1e-9)
+                } else {
+                    (lambda * 3.0).max(1e-6)
+                };
                 accepted = true;
                 last_alpha = ai;
                 if done {
@@ -660,6 +694,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
                         cost,
                         iterations,
                         rollouts,
+                        abandoned: false,
                     };
                 }
                 break;
@@ -678,6 +713,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
         cost,
         iterations,
         rollouts,
+        abandoned: false,
     }
 }
 

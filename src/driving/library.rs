@@ -601,6 +601,7 @@ pub fn specific_candidates(
     let warm = SolverSettings {
         max_iterations: 20,
         tolerance: 1e-8,
+        target: None,
     };
     for &h in design {
         if h == hyps.star {
@@ -612,10 +613,35 @@ pub fn specific_candidates(
             other: Some(&track),
             keep_lane: false,
         };
-        for &l in &locals {
-            let sol = optimize::solve(&p, &l, &warm);
+        // The locals best-first under this hypothesis. The first of each
+        // strategy slot is solved in full; a later one is abandoned once it
+        // cannot beat the best solve of its slot so far.
+        let mut order: Vec<(f64, usize, usize)> = locals
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (p.cost(l), i, slot_of(&dynamics::rollout(l))))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best_of_slot: [Option<f64>; 2] = [None, None];
+        for (_, i, sl) in order {
+            let sol = optimize::solve(
+                &p,
+                &locals[i],
+                &SolverSettings {
+                    target: best_of_slot[sl],
+                    ..warm
+                },
+            );
             solves += 1;
-            keep(round_controls(&sol.controls), h, &mut out, &mut origin);
+            if sol.abandoned {
+                continue;
+            }
+            if keep(round_controls(&sol.controls), h, &mut out, &mut origin) {
+                let its = out[out.len() - 1].2;
+                if best_of_slot[its].is_none_or(|c| sol.cost < c) {
+                    best_of_slot[its] = Some(sol.cost);
+                }
+            }
         }
     }
     // Refinement over the hypotheses whose goal-only optimum enters the
@@ -631,8 +657,9 @@ pub fn specific_candidates(
             (h % n) as i64,
         ]
     };
+    let all_coords: Vec<[i64; 4]> = (0..hyps.len()).map(coords).collect();
     let distance = |a: usize, b: usize| -> i64 {
-        let (x, y) = (coords(a), coords(b));
+        let (x, y) = (&all_coords[a], &all_coords[b]);
         (0..4).map(|k| (x[k] - y[k]).abs()).sum()
     };
     // Per hypothesis, the best start of each strategy slot: refinement
@@ -662,17 +689,22 @@ pub fn specific_candidates(
         .filter(|&h| strategy::first_interaction_of(&goal_only.centres[h], &track).is_some())
         .map(|h| {
             let theta = &hyps.thetas[h];
-            let own = &goal_only_states[h];
+            // Its goal-only optimum's features here, from what is kept of it.
+            let mut own = goal_only.own[h];
+            own[features::DISTANCE] = features::distance_of_centres(&goal_only.centres[h], &track);
             let mut e = Entry {
                 h,
                 best: [None, None],
                 own: (
-                    norm.reward(
-                        env.goal,
-                        theta,
-                        &features::raw_features(env.goal, own, &track),
+                    norm.reward(env.goal, theta, &own),
+                    usize::from(
+                        strategy::strategy_of_centres(
+                            class,
+                            env.goal,
+                            &goal_only.centres[h],
+                            &track,
+                        ) != class.strategies()[0],
                     ),
-                    slot_of(own),
                 ),
                 far: origin
                     .iter()
@@ -690,6 +722,7 @@ pub fn specific_candidates(
     let refine_warm = SolverSettings {
         max_iterations: refine.iterations,
         tolerance: 1e-8,
+        target: None,
     };
     let mut quiet = 0;
     for _ in 0..refine.max_hypotheses {
@@ -732,12 +765,35 @@ pub fn specific_candidates(
                 _ if own.1 == sl => goal_only_controls[h],
                 _ => continue,
             };
+
+            // A start that is not the hypothesis's best so far is solved
+            // to beat that best, and abandoned when it cannot.
+            let best_k = entries[pick]
+                .best
+                .iter()
+                .flatten()
+                .max_by(|x, y| x.0.total_cmp(&y.0))
+                .map(|b| b.1);
+            let target = match best_k {
+                Some(k) if out[k].0 != start => Some(p.cost(&out[k].0)),
+                _ => None,
+            };
             let p = Problem {
                 keep_lane: in_lane_class && sl == 0,
                 ..p.clone()
             };
-            let sol = optimize::solve(&p, &start, &refine_warm);
+            let sol = optimize::solve(
+                &p,
+                &start,
+                &SolverSettings {
+                    target,
+                    ..refine_warm
+                },
+            );
             solves += 1;
+            if sol.abandoned {
+                continue;
+            }
             if !keep(round_controls(&sol.controls), h, &mut out, &mut origin) {
                 continue;
             }
@@ -1162,6 +1218,9 @@ impl Envelope {
 /// A goal's goal-only optima rolled out once: their states, body centres
 /// and the envelope of those, shared by every environment of the goal.
 pub struct GoalOnlyTrajectories {
+    /// The features that do not depend on the environment (as in
+    /// [`GoalOnlyLibrary::own`]).
+    pub own: Vec<Features>,
     pub states: Vec<States>,
     pub centres: Vec<Centres>,
     pub envelope: Envelope,
@@ -1173,6 +1232,7 @@ impl GoalOnlyTrajectories {
         let centres: Vec<Centres> = states.iter().map(features::body_centres).collect();
         let envelope = Envelope::of(&centres);
         GoalOnlyTrajectories {
+            own: library.own.clone(),
             states,
             centres,
             envelope,
@@ -1256,29 +1316,51 @@ pub fn select_optima(
         .iter()
         .map(|&j| norm.normalize(goal, &goal_only_raw(j)))
         .collect();
+    // The hypotheses whose goal-only optimum enters the other car's field
+    // here take the best of it, the specific candidates and the coarse
+    // sub-grid. Scanned candidate by candidate over all of them, θ held in
+    // columns: the same comparisons, in the same order, per hypothesis as
+    // scanning the candidates hypothesis by hypothesis, in a loop that
+    // vectorises.
+    let active: Vec<usize> = (0..hyps.len()).filter(|&h| dist[h] > 0.0).collect();
+    let columns: [Vec<f64>; N_FEATURES] =
+        std::array::from_fn(|f| active.iter().map(|&h| hyps.thetas[h][f]).collect());
+    let mut best_r: Vec<f64> = active
+        .iter()
+        .map(|&h| norm.reward(goal, &hyps.thetas[h], &goal_only_raw(h)))
+        .collect();
+    // Per active hypothesis: its own goal-only optimum (u32::MAX), a specific
+    // candidate k, or coarse entry m (at normed.len() + m).
+    let mut best_at: Vec<u32> = vec![u32::MAX; active.len()];
+    for (c, nf) in normed.iter().chain(&coarse_normed).enumerate() {
+        let [t0, t1, t2, t3, t4] = &columns;
+        for i in 0..active.len() {
+            let r = t0[i] * nf[0] + t1[i] * nf[1] + t2[i] * nf[2] + t3[i] * nf[3] + t4[i] * nf[4];
+            if r > best_r[i] {
+                best_r[i] = r;
+                best_at[i] = c as u32;
+            }
+        }
+    }
+    let mut next_active = 0;
     let mut index_of_goal_only: HashMap<usize, u16> = HashMap::new();
     let mut best = Vec::with_capacity(hyps.len());
     let mut strat = Vec::with_capacity(hyps.len());
-    for (h, theta) in hyps.thetas.iter().enumerate() {
+    for h in 0..hyps.len() {
         let mut pick: Option<(f64, usize)> = None; // (reward, goal-only index)
-        let own_reward = norm.reward(goal, theta, &goal_only_raw(h));
         if dist[h] > 0.0 {
-            let mut best_r = own_reward;
-            let mut best_c: Result<usize, usize> = Err(h); // Ok: specific, Err: goal-only
-            for (k, nf) in normed.iter().enumerate() {
-                let r = dot(theta, nf);
-                if r > best_r {
-                    best_r = r;
-                    best_c = Ok(k);
-                }
-            }
-            for (&j, nf) in coarse.iter().zip(&coarse_normed) {
-                let r = dot(theta, nf);
-                if r > best_r {
-                    best_r = r;
-                    best_c = Err(j);
-                }
-            }
+            let i = next_active;
+            next_active += 1;
+            let c = best_at[i] as usize;
+            // Ok: specific, Err: goal-only.
+            let best_c: Result<usize, usize> = if best_at[i] == u32::MAX {
+                Err(h)
+            } else if c < normed.len() {
+                Ok(c)
+            } else {
+                Err(coarse[c - normed.len()])
+            };
+            let best_r = best_r[i];
             match best_c {
                 Ok(k) => {
                     best.push(k as u16);
@@ -1289,7 +1371,7 @@ pub fn select_optima(
             }
         }
         let j = pick.map(|p| p.1).unwrap_or(h);
-        let s = strategy::strategy_of(class, goal, &goal_only_states[j], &track);
+        let s = strategy::strategy_of_centres(class, goal, &trajectories.centres[j], &track);
         if j == h && dist[h] == 0.0 {
             best.push(OWN_GOAL_ONLY);
         } else {

@@ -135,14 +135,20 @@ pub fn classify_environment(goal: Goal, goal_only: &States, other: &OtherTrack) 
 
 /// h(ξ): the strategy of a trajectory in an environment of the given class.
 pub fn strategy_of(class: EnvClass, goal: Goal, states: &States, other: &OtherTrack) -> Strategy {
-    let left_lane = || {
-        states
-            .iter()
-            .any(|s| body_centre(s).0.abs() >= LANE_WIDTH / 2.0)
-    };
+    strategy_of_centres(class, goal, &features::body_centres(states), other)
+}
+
+/// [`strategy_of`] from the trajectory's body centres.
+pub fn strategy_of_centres(
+    class: EnvClass,
+    goal: Goal,
+    centres: &Centres,
+    other: &OtherTrack,
+) -> Strategy {
+    let left_lane = || centres.iter().any(|c| c.0.abs() >= LANE_WIDTH / 2.0);
     match class {
         EnvClass::Merging => {
-            let (_, cy) = body_centre(&states[STEPS]);
+            let (_, cy) = centres[STEPS];
             if cy > other.y[STEPS] {
                 Strategy::MergeAhead
             } else {
