@@ -724,6 +724,8 @@ pub fn specific_candidates(
         tolerance: 1e-8,
         target: None,
     };
+    let columns = ThetaColumns::of(entries.iter().map(|e| &hyps.thetas[e.h]));
+    let mut rewards: Vec<f64> = Vec::with_capacity(entries.len());
     let mut quiet = 0;
     for _ in 0..refine.max_hypotheses {
         if quiet >= refine.patience {
@@ -800,8 +802,8 @@ pub fn specific_candidates(
             let k = out.len() - 1;
             // The solve may have changed strategy: file it under its own.
             let (nf, its_slot) = (norm.normalize(env.goal, &out[k].1), out[k].2);
-            for e in entries.iter_mut() {
-                let r = dot(&hyps.thetas[e.h], &nf);
+            columns.rewards_into(&nf, &mut rewards);
+            for (e, &r) in entries.iter_mut().zip(&rewards) {
                 update(&mut e.best, r, k, its_slot);
             }
         }
@@ -837,7 +839,6 @@ pub fn specific_candidates(
     for (j, e) in entries.iter().enumerate() {
         index[e.h] = j;
     }
-    let mut rewards: Vec<f64> = Vec::with_capacity(entries.len());
     for _ in 0..refine.blend_rounds {
         // (candidate a, candidate b, the entries that proposed them).
         let mut pairs: Vec<(usize, usize, usize, usize)> = Vec::new();
@@ -887,8 +888,7 @@ pub fn specific_candidates(
             if !(beats(i) || beats(j)) {
                 continue;
             }
-            rewards.clear();
-            rewards.extend(entries.iter().map(|e| dot(&hyps.thetas[e.h], &nf)));
+            columns.rewards_into(&nf, &mut rewards);
             let wins = entries
                 .iter()
                 .zip(&rewards)
@@ -927,6 +927,29 @@ pub fn specific_candidates(
 
 fn dot(a: &Features, b: &Features) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// A list of hypotheses' θ held in columns, to take one candidate's reward
+/// under all of them in a loop that vectorises. Each reward is summed in
+/// the order of [`dot`] (so compares the same; only a zero's sign can
+/// differ).
+struct ThetaColumns([Vec<f64>; N_FEATURES]);
+
+impl ThetaColumns {
+    fn of<'a>(thetas: impl Iterator<Item = &'a Features> + Clone) -> Self {
+        ThetaColumns(std::array::from_fn(|f| {
+            thetas.clone().map(|t| t[f]).collect()
+        }))
+    }
+
+    /// The reward of normalised features `nf` under each hypothesis, into `out`.
+    fn rewards_into(&self, nf: &Features, out: &mut Vec<f64>) {
+        let [t0, t1, t2, t3, t4] = &self.0;
+        out.clear();
+        out.extend((0..t0.len()).map(|i| {
+            t0[i] * nf[0] + t1[i] * nf[1] + t2[i] * nf[2] + t3[i] * nf[3] + t4[i] * nf[4]
+        }));
+    }
 }
 
 /// How hard [`specific_candidates`] refines one environment.
@@ -1323,8 +1346,8 @@ pub fn select_optima(
     // scanning the candidates hypothesis by hypothesis, in a loop that
     // vectorises.
     let active: Vec<usize> = (0..hyps.len()).filter(|&h| dist[h] > 0.0).collect();
-    let columns: [Vec<f64>; N_FEATURES] =
-        std::array::from_fn(|f| active.iter().map(|&h| hyps.thetas[h][f]).collect());
+    let columns = ThetaColumns::of(active.iter().map(|&h| &hyps.thetas[h]));
+    let mut rewards = Vec::with_capacity(active.len());
     let mut best_r: Vec<f64> = active
         .iter()
         .map(|&h| norm.reward(goal, &hyps.thetas[h], &goal_only_raw(h)))
@@ -1333,12 +1356,11 @@ pub fn select_optima(
     // candidate k, or coarse entry m (at normed.len() + m).
     let mut best_at: Vec<u32> = vec![u32::MAX; active.len()];
     for (c, nf) in normed.iter().chain(&coarse_normed).enumerate() {
-        let [t0, t1, t2, t3, t4] = &columns;
-        for i in 0..active.len() {
-            let r = t0[i] * nf[0] + t1[i] * nf[1] + t2[i] * nf[2] + t3[i] * nf[3] + t4[i] * nf[4];
-            if r > best_r[i] {
-                best_r[i] = r;
-                best_at[i] = c as u32;
+        columns.rewards_into(nf, &mut rewards);
+        for ((b, at), &r) in best_r.iter_mut().zip(best_at.iter_mut()).zip(&rewards) {
+            if r > *b {
+                *b = r;
+                *at = c as u32;
             }
         }
     }
