@@ -88,6 +88,7 @@ fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5
 }
 
 /// [`state_cost`] with the heading's (sin, cos) already known.
+#[inline(always)]
 fn state_cost_with(
     p: &Problem,
     t: usize,
