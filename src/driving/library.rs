@@ -946,9 +946,16 @@ impl ThetaColumns {
     fn rewards_into(&self, nf: &Features, out: &mut Vec<f64>) {
         let [t0, t1, t2, t3, t4] = &self.0;
         out.clear();
-        out.extend((0..t0.len()).map(|i| {
-            t0[i] * nf[0] + t1[i] * nf[1] + t2[i] * nf[2] + t3[i] * nf[3] + t4[i] * nf[4]
-        }));
+        out.extend(
+            t0.iter()
+                .zip(t1)
+                .zip(t2)
+                .zip(t3)
+                .zip(t4)
+                .map(|((((a, b), c), d), e)| {
+                    a * nf[0] + b * nf[1] + c * nf[2] + d * nf[3] + e * nf[4]
+                }),
+        );
     }
 }
 
