@@ -355,6 +355,7 @@ impl SparseJacobians {
 
 /// The products of the backward pass, exploiting the sparsity:
 /// (f_xᵀ v, f_uᵀ v, f_xᵀ V f_x, f_uᵀ V f_u, f_uᵀ V f_x).
+#[inline(always)]
 fn sparse_products(j: &SparseJacobians, vx: &V5, vxx: &M5) -> (V5, V2, M5, M2, M25) {
     use std::array::from_fn;
     // V's columns (V is symmetric, so they are also its rows).
@@ -403,6 +404,7 @@ fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], Caches, f64) 
 
 /// Gradient and Hessian of the cost of the state after step t − 1 (zero
 /// for t = 0, the fixed initial state), from a rollout's states and caches.
+#[inline(always)]
 fn state_derivatives(
     p: &Problem,
     t: usize,
@@ -833,5 +835,56 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_solve_that_cannot_reach_its_target_is_abandoned_and_one_that_can_is_not() {
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == Goal::MergeRight
+                    && e.gap == 100.0
+                    && e.lane == Lane::Right
+                    && e.initial_speed == 20.0
+            })
+            .unwrap();
+        let track = env.other_track();
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+            other: Some(&track),
+            keep_lane: false,
+        };
+        let start = seed(Lateral::Keep, 0.0, 0);
+        let settings = IlqrSettings {
+            max_iterations: 20,
+            tolerance: 1e-8,
+            target: None,
+        };
+        let free = solve(&p, &start, &settings);
+        assert!(!free.abandoned);
+        assert!(free.iterations > 3, "{} iterations", free.iterations);
+        // Far below anything reachable: given up at the first check.
+        let hopeless = solve(
+            &p,
+            &start,
+            &IlqrSettings {
+                target: Some(free.cost - 1e3 * (1.0 + free.cost.abs())),
+                ..settings
+            },
+        );
+        assert!(hopeless.abandoned);
+        assert_eq!(hopeless.iterations, 3);
+        // A target the free solve beats: never abandoned, the same solve.
+        let reachable = solve(
+            &p,
+            &start,
+            &IlqrSettings {
+                target: Some(free.cost + 1e-6 * (1.0 + free.cost.abs())),
+                ..settings
+            },
+        );
+        assert!(!reachable.abandoned);
+        assert_eq!(reachable.controls, free.controls);
+        assert_eq!(reachable.iterations, free.iterations);
     }
 }
