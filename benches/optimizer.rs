@@ -63,7 +63,7 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let (spec, solves, _) = specific_candidates(
                 &env,
-                &goal_only.controls,
+                goal_only,
                 &trajectories,
                 hyps,
                 norm,

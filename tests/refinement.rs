@@ -51,7 +51,7 @@ fn run(f: &Fixture, refine: Refinement) -> (Vec<SpecificCandidate>, usize) {
     let design = design_indices(&f.domain.hypotheses, &f.settings);
     let (c, solves, _) = specific_candidates(
         &f.env,
-        &goal_only.controls,
+        goal_only,
         &trajectories,
         &f.domain.hypotheses,
         &f.domain.normalization,

@@ -494,7 +494,7 @@ fn exponent_index(hyps: &Hypotheses, e: [i32; 4]) -> Option<usize> {
 /// controls of every feasible local optimum.
 pub fn specific_candidates(
     env: &Environment,
-    goal_only_controls: &[Controls],
+    library: &GoalOnlyLibrary,
     goal_only: &GoalOnlyTrajectories,
     hyps: &Hypotheses,
     norm: &Normalization,
@@ -502,6 +502,7 @@ pub fn specific_candidates(
     refine: Refinement,
     settings: &SolverSettings,
 ) -> (Vec<SpecificCandidate>, usize, usize) {
+    let goal_only_controls = &library.controls;
     let goal_only_star = &goal_only_controls[hyps.star];
     let goal_only_states = &goal_only.states;
     let track = env.other_track();
@@ -573,9 +574,13 @@ pub fn specific_candidates(
     let mut discarded = 0;
     // Per candidate, its strategy slot: 0 for the class's first strategy,
     // 1 for the other (a homotopy class the optimizer will not leave).
-    let slot_of = |states: &States| -> usize {
-        usize::from(strategy::strategy_of(class, env.goal, states, &track) != class.strategies()[0])
+    let slot_of_centres = |centres: &Centres| -> usize {
+        usize::from(
+            strategy::strategy_of_centres(class, env.goal, centres, &track)
+                != class.strategies()[0],
+        )
     };
+    let slot_of = |states: &States| slot_of_centres(&features::body_centres(states));
     // (controls, raw features, strategy slot) of every candidate.
     let mut out: Vec<(Controls, Features, usize)> = Vec::new();
     let mut keep = |u: Controls,
@@ -603,6 +608,10 @@ pub fn specific_candidates(
         tolerance: 1e-8,
         target: None,
     };
+    let local_slots: Vec<usize> = locals
+        .iter()
+        .map(|l| slot_of(&dynamics::rollout(l)))
+        .collect();
     for &h in design {
         if h == hyps.star {
             continue;
@@ -618,8 +627,9 @@ pub fn specific_candidates(
         // cannot beat the best solve of its slot so far.
         let mut order: Vec<(f64, usize, usize)> = locals
             .iter()
+            .zip(&local_slots)
             .enumerate()
-            .map(|(i, l)| (p.cost(l), i, slot_of(&dynamics::rollout(l))))
+            .map(|(i, (l, &sl))| (p.cost(l), i, sl))
             .collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut best_of_slot: [Option<f64>; 2] = [None, None];
@@ -674,6 +684,16 @@ pub fn specific_candidates(
         /// before any): where solving paid, the sampling is denser.
         near_gain: f64,
     }
+    impl Entry {
+        /// Its best candidate so far over both slots: (reward, index).
+        fn top(&self) -> Option<(f64, usize)> {
+            self.best
+                .iter()
+                .flatten()
+                .copied()
+                .max_by(|x, y| x.0.total_cmp(&y.0))
+        }
+    }
     let update = |best: &mut [Option<(f64, usize)>; 2], r: f64, k: usize, sl: usize| {
         if best[sl].is_none_or(|(br, _)| r > br) {
             best[sl] = Some((r, k));
@@ -690,21 +710,14 @@ pub fn specific_candidates(
         .map(|h| {
             let theta = &hyps.thetas[h];
             // Its goal-only optimum's features here, from what is kept of it.
-            let mut own = goal_only.own[h];
+            let mut own = library.own[h];
             own[features::DISTANCE] = features::distance_of_centres(&goal_only.centres[h], &track);
             let mut e = Entry {
                 h,
                 best: [None, None],
                 own: (
                     norm.reward(env.goal, theta, &own),
-                    usize::from(
-                        strategy::strategy_of_centres(
-                            class,
-                            env.goal,
-                            &goal_only.centres[h],
-                            &track,
-                        ) != class.strategies()[0],
-                    ),
+                    slot_of_centres(&goal_only.centres[h]),
                 ),
                 far: origin
                     .iter()
@@ -753,13 +766,7 @@ pub fn specific_candidates(
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
         let own = entries[pick].own;
-        let best_of = |e: &Entry| {
-            e.best
-                .iter()
-                .flatten()
-                .map(|b| b.0)
-                .fold(f64::NEG_INFINITY, f64::max)
-        };
+        let best_of = |e: &Entry| e.top().map_or(f64::NEG_INFINITY, |b| b.0);
         let before = best_of(&entries[pick]);
         for sl in 0..2 {
             let start = match entries[pick].best[sl] {
@@ -767,17 +774,10 @@ pub fn specific_candidates(
                 _ if own.1 == sl => goal_only_controls[h],
                 _ => continue,
             };
-
             // A start that is not the hypothesis's best so far is solved
             // to beat that best, and abandoned when it cannot.
-            let best_k = entries[pick]
-                .best
-                .iter()
-                .flatten()
-                .max_by(|x, y| x.0.total_cmp(&y.0))
-                .map(|b| b.1);
-            let target = match best_k {
-                Some(k) if out[k].0 != start => Some(p.cost(&out[k].0)),
+            let target = match entries[pick].top() {
+                Some((_, k)) if out[k].0 != start => Some(p.cost(&out[k].0)),
                 _ => None,
             };
             let p = Problem {
@@ -843,7 +843,7 @@ pub fn specific_candidates(
         // (candidate a, candidate b, the entries that proposed them).
         let mut pairs: Vec<(usize, usize, usize, usize)> = Vec::new();
         for (i, e) in entries.iter().enumerate() {
-            let c = coords(e.h);
+            let c = all_coords[e.h];
             for k in 0..4 {
                 if c[k] + 1 >= n as i64 {
                     continue;
@@ -911,8 +911,7 @@ pub fn specific_candidates(
     // Drop the blends that lost to later ones everywhere.
     let mut wanted = vec![false; out.len()];
     for e in &entries {
-        let best = e.best.iter().flatten().max_by(|x, y| x.0.total_cmp(&y.0));
-        if let Some(&(_, k)) = best {
+        if let Some((_, k)) = e.top() {
             wanted[k] = true;
         }
     }
@@ -1061,7 +1060,6 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         .par_iter()
         .map(|e| trajectories[e.goal.index()].any_interacts(&e.other_track()))
         .collect();
-    drop(trajectories);
     stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
     let design = design_indices(&hyps, settings);
     // Physically identical environments (twins) share their candidates.
@@ -1083,6 +1081,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     let run_specific = |ids: &[usize],
                         norm: &Normalization,
                         goal_only: &[GoalOnlyLibrary],
+                        trajectories: &[GoalOnlyTrajectories],
                         refine: Refinement,
                         what: &'static str| {
         let pb = progress_bar(ids.len() as u64, what);
@@ -1091,15 +1090,13 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
             total: ids.len(),
             done: 0.into(),
         };
-        let trajectories: Vec<GoalOnlyTrajectories> =
-            goal_only.iter().map(GoalOnlyTrajectories::of).collect();
         let out: Vec<SpecificResult> = ids
             .par_iter()
             .map(|&i| {
                 let g = envs[i].goal.index();
                 let (c, solves, discarded) = specific_candidates(
                     &envs[i],
-                    &goal_only[g].controls,
+                    &goal_only[g],
                     &trajectories[g],
                     &hyps,
                     norm,
@@ -1123,6 +1120,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         &pilot,
         &norm,
         &goal_only,
+        &trajectories,
         Refinement::none(),
         "pilot candidates",
     );
@@ -1132,10 +1130,13 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         .flat_map(|(i, c, _, _)| c.iter().map(|(_, f)| (envs[*i].goal, *f)))
         .collect();
     refit(&mut goal_only, &pilot_extra, &mut norm, &mut stats);
+    let trajectories: Vec<GoalOnlyTrajectories> =
+        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
     let computed = run_specific(
         &todo,
         &norm,
         &goal_only,
+        &trajectories,
         Refinement::of(settings),
         "specific candidates",
     );
@@ -1248,9 +1249,6 @@ impl Envelope {
 /// A goal's goal-only optima rolled out once: their states, body centres
 /// and the envelope of those, shared by every environment of the goal.
 pub struct GoalOnlyTrajectories {
-    /// The features that do not depend on the environment (as in
-    /// [`GoalOnlyLibrary::own`]).
-    pub own: Vec<Features>,
     pub states: Vec<States>,
     pub centres: Vec<Centres>,
     pub envelope: Envelope,
@@ -1262,7 +1260,6 @@ impl GoalOnlyTrajectories {
         let centres: Vec<Centres> = states.iter().map(features::body_centres).collect();
         let envelope = Envelope::of(&centres);
         GoalOnlyTrajectories {
-            own: library.own.clone(),
             states,
             centres,
             envelope,
