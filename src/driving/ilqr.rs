@@ -726,23 +726,33 @@ mod tests {
     use crate::driving::env::{Environment, Lane};
     use crate::driving::optimize::{Lateral, seed};
 
-    #[test]
-    fn stage_cost_derivatives_match_finite_differences() {
-        let env = Environment::all()
+    /// A merge with the other car in the target lane, 100 units ahead at
+    /// 20 units/s: the distance term is active along a right lane change.
+    fn merge_track() -> crate::driving::env::OtherTrack {
+        Environment::all()
             .find(|e| {
                 e.goal == Goal::MergeRight
                     && e.gap == 100.0
                     && e.lane == Lane::Right
                     && e.initial_speed == 20.0
             })
-            .unwrap();
-        let track = env.other_track();
-        let p = Problem {
+            .unwrap()
+            .other_track()
+    }
+
+    fn merge_problem(track: &crate::driving::env::OtherTrack) -> Problem<'_> {
+        Problem {
             goal: Goal::MergeRight,
             weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
-            other: Some(&track),
+            other: Some(track),
             keep_lane: false,
-        };
+        }
+    }
+
+    #[test]
+    fn stage_cost_derivatives_match_finite_differences() {
+        let track = merge_track();
+        let p = merge_problem(&track);
         let states = dynamics::rollout(&seed(Lateral::Right, 0.0, 0));
         let mut checked_gaussian = false;
         for t in 1..=STEPS {
@@ -839,21 +849,8 @@ mod tests {
 
     #[test]
     fn a_solve_that_cannot_reach_its_target_is_abandoned_and_one_that_can_is_not() {
-        let env = Environment::all()
-            .find(|e| {
-                e.goal == Goal::MergeRight
-                    && e.gap == 100.0
-                    && e.lane == Lane::Right
-                    && e.initial_speed == 20.0
-            })
-            .unwrap();
-        let track = env.other_track();
-        let p = Problem {
-            goal: Goal::MergeRight,
-            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
-            other: Some(&track),
-            keep_lane: false,
-        };
+        let track = merge_track();
+        let p = merge_problem(&track);
         let start = seed(Lateral::Keep, 0.0, 0);
         let settings = IlqrSettings {
             max_iterations: 20,
