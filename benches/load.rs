@@ -112,14 +112,18 @@ fn main() {
         let mut completed = 0;
         for p in &paths {
             let p = app.participant(p).await;
-            completed += usize::from(p.status == "completed");
+            completed += usize::from(p.status == exemplar::study::Status::Completed);
         }
-        let per_condition: BTreeMap<String, i64> =
-            exemplar::store::condition_counts(&app.state.pool, &app.config.study.id, "live")
-                .await
-                .unwrap()
-                .into_iter()
-                .collect();
+        let per_condition: BTreeMap<exemplar::study::Condition, i64> =
+            exemplar::store::condition_counts(
+                &app.state.pool,
+                &app.config.study.id,
+                exemplar::study::Mode::Live,
+            )
+            .await
+            .unwrap()
+            .into_iter()
+            .collect();
         let spread =
             per_condition.values().max().unwrap_or(&0) - per_condition.values().min().unwrap_or(&0);
         let Latencies { pages, saves } = std::mem::take(&mut *lat.lock().await);

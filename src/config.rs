@@ -25,12 +25,40 @@ pub struct Config {
     /// (random, mode 0600) on first run. Default: `worker-id.key` beside the
     /// database.
     pub worker_key_file: Option<PathBuf>,
-    /// Bearer token of the admin pages; None disables them.
-    #[serde(skip)]
-    pub admin_token: Option<String>,
+    /// The experimenter's side: credentials and sessions.
+    pub admin: AdminConfig,
     /// Compute only every K-th environment (1 = the full grid).
     pub every: u32,
     pub study: StudyConfig,
+}
+
+/// The admin pages' credentials and browser sessions.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AdminConfig {
+    /// The admin token (also `EXEMPLAR_ADMIN_TOKEN`, which wins). When
+    /// neither is set, one is generated on first start, printed once in
+    /// the log, and only its SHA-256 kept in `token_file`.
+    pub token: Option<String>,
+    /// Where a generated token's hash is kept; default:
+    /// `admin-token.sha256` beside the database.
+    pub token_file: Option<PathBuf>,
+    /// A browser session (the login cookie) expires this long after login.
+    pub session_minutes: u64,
+    /// Mark the session cookie `Secure` (set when the server is reached
+    /// over HTTPS, e.g. behind a TLS reverse proxy).
+    pub secure_cookie: bool,
+}
+
+impl Default for AdminConfig {
+    fn default() -> Self {
+        AdminConfig {
+            token: None,
+            token_file: None,
+            session_minutes: 8 * 60,
+            secure_cookie: false,
+        }
+    }
 }
 
 /// What the study itself is: which conditions run, how many participants
@@ -61,7 +89,7 @@ impl Default for Config {
             db: PathBuf::from("./data/exemplar.db"),
             cache_dir: PathBuf::from("./data/cache"),
             worker_key_file: None,
-            admin_token: None,
+            admin: AdminConfig::default(),
             every: 1,
             study: StudyConfig::default(),
         }
@@ -145,7 +173,10 @@ impl Config {
             self.worker_key_file = Some(v.into());
         }
         if let Some(v) = get("EXEMPLAR_ADMIN_TOKEN").filter(|v| !v.is_empty()) {
-            self.admin_token = Some(v);
+            self.admin.token = Some(v);
+        }
+        if let Some(v) = get("EXEMPLAR_ADMIN_SECURE_COOKIE") {
+            self.admin.secure_cookie = matches!(v.as_str(), "1" | "true" | "yes");
         }
         if let Some(v) = get("EXEMPLAR_STUDY_ID") {
             self.study.id = v;
@@ -180,6 +211,16 @@ impl Config {
         );
         anyhow::ensure!(self.every >= 1, "every must be at least 1");
         anyhow::ensure!(!self.study.id.is_empty(), "the study id must not be empty");
+        if let Some(t) = &self.admin.token {
+            anyhow::ensure!(
+                t.len() >= 16,
+                "the admin token must be at least 16 characters long (it guards every answer)"
+            );
+        }
+        anyhow::ensure!(
+            self.admin.session_minutes >= 1,
+            "admin.session_minutes must be at least 1"
+        );
         Ok(())
     }
 
@@ -189,6 +230,15 @@ impl Config {
                 .parent()
                 .map(|p| p.join("worker-id.key"))
                 .unwrap_or_else(|| PathBuf::from("worker-id.key"))
+        })
+    }
+
+    pub fn admin_token_path(&self) -> PathBuf {
+        self.admin.token_file.clone().unwrap_or_else(|| {
+            self.db
+                .parent()
+                .map(|p| p.join("admin-token.sha256"))
+                .unwrap_or_else(|| PathBuf::from("admin-token.sha256"))
         })
     }
 
@@ -227,18 +277,39 @@ pub fn load_or_create_key(path: &Path) -> anyhow::Result<Vec<u8>> {
     }
 }
 
-fn write_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+/// Writes a private file (mode 0600) atomically: a temporary file in the
+/// same directory, synced, then renamed over `path`, so that a crash leaves
+/// either no file or the whole one, never a truncated one.
+pub fn write_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let mut options = std::fs::OpenOptions::new();
-    options.write(true).create_new(true);
+    options.write(true).create(true).truncate(true);
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt;
         options.mode(0o600);
     }
-    let mut f = options.open(path)?;
-    f.write_all(bytes)?;
-    f.sync_all()
+    let result = (|| {
+        let mut f = options.open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        // The rename itself is durable once the directory is synced.
+        std::fs::File::open(dir)?.sync_all()
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 #[cfg(test)]
@@ -270,13 +341,13 @@ mod tests {
         );
         c.apply_env(|k| match k {
             "EXEMPLAR_BIND" => Some("127.0.0.1:9".into()),
-            "EXEMPLAR_ADMIN_TOKEN" => Some("secret".into()),
+            "EXEMPLAR_ADMIN_TOKEN" => Some("a-secret-of-some-length".into()),
             "EXEMPLAR_CONDITIONS" => Some("coverage-random, coverage-noise".into()),
             _ => None,
         })
         .unwrap();
         assert_eq!(c.bind, "127.0.0.1:9");
-        assert_eq!(c.admin_token.as_deref(), Some("secret"));
+        assert_eq!(c.admin.token.as_deref(), Some("a-secret-of-some-length"));
         assert_eq!(
             c.study.active_conditions,
             vec![Condition::CoverageRandom, Condition::CoverageNoise]

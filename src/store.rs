@@ -4,9 +4,12 @@
 //! `BEGIN IMMEDIATE` transaction, which takes SQLite's single write lock up
 //! front so that read-then-write cannot race.
 
+mod admin;
 mod answers;
 mod participants;
+mod types;
 
+pub use admin::*;
 pub use answers::*;
 pub use participants::*;
 
@@ -63,6 +66,36 @@ pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
         .await
         .with_context(|| format!("opening the database {} for reading", path.display()))?;
     Ok(Pools { read, write })
+}
+
+/// Opens an existing database for reading only (no migrations, no writes):
+/// for offline exports, also while a server is using it (WAL readers see a
+/// consistent snapshot per transaction).
+pub async fn open_read_only(path: &Path) -> anyhow::Result<SqlitePool> {
+    use anyhow::Context;
+    anyhow::ensure!(
+        path.is_file(),
+        "there is no database at {} (give the server's --db file)",
+        path.display()
+    );
+    let options = SqliteConnectOptions::from_str("sqlite://")?
+        .filename(path)
+        .read_only(true)
+        .busy_timeout(Duration::from_secs(10));
+    SqlitePoolOptions::new()
+        .max_connections(2)
+        .connect_with(options)
+        .await
+        .with_context(|| format!("opening the database {} for reading", path.display()))
+}
+
+/// The study ids present in a database.
+pub async fn study_ids(pool: &SqlitePool) -> sqlx::Result<Vec<String>> {
+    let rows: Vec<(String,)> =
+        sqlx::query_as("SELECT DISTINCT study_id FROM participants ORDER BY study_id")
+            .fetch_all(pool)
+            .await?;
+    Ok(rows.into_iter().map(|(s,)| s).collect())
 }
 
 /// Milliseconds since the Unix epoch.

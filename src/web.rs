@@ -2,6 +2,7 @@
 //! graceful shutdown. Handlers live in the submodules and stay thin: parse,
 //! call `study` or `store`, render.
 
+pub mod admin;
 mod assets;
 mod entry;
 pub mod error;
@@ -31,6 +32,7 @@ use crate::driving::dynamics::rollout;
 use crate::driving::env::Environment;
 use crate::driving::library::{Domain, PrecomputeSettings};
 use crate::study::plan::StudyPlan;
+use crate::study::snapshot::PlanSnapshot;
 use error::WebError;
 use tokens::Keys;
 
@@ -44,6 +46,10 @@ pub const FRAME_ANCESTORS: &str = "frame-ancestors 'self' https://www.mturk.com 
 pub struct Ready {
     pub domain: Arc<Domain>,
     pub plan: StudyPlan,
+    /// The plan written down for the data (stored at installation).
+    pub snapshot: PlanSnapshot,
+    /// Its id in `plan_snapshots` (set when installed).
+    pub plan_id: i64,
     /// Every scene the plan can show, rendered once: (element id,
     /// environment id, hypothesis) → SVG.
     scenes: HashMap<(String, usize, usize), String>,
@@ -53,9 +59,21 @@ impl Ready {
     /// Renders every scene of the plan: each training example (θ*'s
     /// trajectory), and each test option under each of the four letters.
     pub fn new(domain: Arc<Domain>, plan: StudyPlan) -> Ready {
+        Ready::with_domain_key(domain, plan, None)
+    }
+
+    /// As [`Ready::new`], recording the domain's cache key in the snapshot.
+    pub fn with_domain_key(
+        domain: Arc<Domain>,
+        plan: StudyPlan,
+        domain_key: Option<String>,
+    ) -> Ready {
+        let snapshot = PlanSnapshot::new(&domain, &plan, domain_key);
         let mut ready = Ready {
             domain,
             plan,
+            snapshot,
+            plan_id: 0,
             scenes: HashMap::new(),
         };
         let star = ready.domain.hypotheses.star;
@@ -72,8 +90,11 @@ impl Ready {
         }
         let mut scenes = HashMap::new();
         for key in wanted {
-            if let Ok(svg) = ready.render_scene(&key.0, key.1, key.2) {
-                scenes.insert(key, svg);
+            match ready.render_scene(&key.0, key.1, key.2) {
+                Ok(svg) => {
+                    scenes.insert(key, svg);
+                }
+                Err(e) => tracing::error!("rendering scene {key:?} at start-up: {e:#}"),
             }
         }
         ready.scenes = scenes;
@@ -88,7 +109,9 @@ impl Ready {
         }
     }
 
-    fn render_scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
+    /// Renders hypothesis `h`'s optimum in environment `env_id` afresh, as
+    /// element `id` (ids must be unique on a page: the replay refers to them).
+    pub fn render_scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
         let i = self
             .domain
             .index_of(env_id)
@@ -119,6 +142,8 @@ pub struct Inner {
     pub writer: SqlitePool,
     pub config: Config,
     pub keys: Keys,
+    /// The admin side's credentials, sessions' settings and login limiter.
+    pub admin: admin::AdminAuth,
     ready: OnceLock<Ready>,
 }
 
@@ -145,12 +170,18 @@ impl AppState {
     pub fn is_ready(&self) -> bool {
         self.0.ready.get().is_some()
     }
-    /// Installs the domain and plan after checking the plan against them.
-    pub fn set_ready(&self, ready: Ready) -> anyhow::Result<()> {
+    /// Installs the domain and plan after checking the plan against them;
+    /// the plan's snapshot is stored first, so that every participant
+    /// assigned under it can point at it.
+    pub async fn set_ready(&self, mut ready: Ready) -> anyhow::Result<()> {
         ready
             .plan
             .validate(&ready.domain, &self.config.study.active_conditions)
             .context("the study plan does not fit the domain")?;
+        ready.plan_id =
+            crate::store::save_plan_snapshot(&self.writer, &ready.snapshot, crate::store::now_ms())
+                .await
+                .context("storing the plan snapshot")?;
         self.0
             .ready
             .set(ready)
@@ -185,6 +216,9 @@ pub fn router(state: AppState) -> Router {
             "/s/{token}/about-you",
             post(participant::record_demographics),
         )
+        .nest("/admin", admin::router(state.clone()))
+        .route("/static/admin.css", get(assets::admin_css))
+        .route("/static/admin.js", get(assets::admin_js))
         .fallback(error::not_found)
         .method_not_allowed_fallback(error::wrong_method)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
@@ -268,6 +302,7 @@ impl Application {
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
         let pools = crate::store::connect(&config.db).await?;
         let key = crate::config::load_or_create_key(&config.worker_key_path())?;
+        let admin = admin::AdminAuth::from_config(&config)?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
@@ -276,11 +311,12 @@ impl Application {
             pool: pools.read,
             writer: pools.write,
             keys: Keys::new(&key),
+            admin,
             config,
             ready: OnceLock::new(),
         }));
         match preparation {
-            Preparation::Given(ready) => state.set_ready(ready)?,
+            Preparation::Given(ready) => state.set_ready(ready).await?,
             Preparation::Later => {}
             Preparation::Precompute {
                 settings,
@@ -291,6 +327,7 @@ impl Application {
                 tokio::spawn(async move {
                     let dir = state.config.cache_dir.clone();
                     let result = tokio::task::spawn_blocking(move || {
+                        let domain_key = hex::encode(crate::driving::cache::key(&settings));
                         let (domain, report) =
                             crate::driving::cache::load_or_compute(&dir, &settings, use_cache);
                         tracing::info!(
@@ -300,14 +337,18 @@ impl Application {
                             "domain ready"
                         );
                         let plan = plan(&domain).context("building the study plan")?;
-                        anyhow::Ok(Ready::new(Arc::new(domain), plan))
+                        anyhow::Ok(Ready::with_domain_key(
+                            Arc::new(domain),
+                            plan,
+                            Some(domain_key),
+                        ))
                     })
                     .await;
-                    match result
-                        .map_err(anyhow::Error::from)
-                        .and_then(|r| r)
-                        .and_then(|r| state.set_ready(r))
-                    {
+                    let installed = match result.map_err(anyhow::Error::from).and_then(|r| r) {
+                        Ok(ready) => state.set_ready(ready).await,
+                        Err(e) => Err(e),
+                    };
+                    match installed {
                         Ok(()) => tracing::info!("ready: serving the study"),
                         Err(e) => tracing::error!("start-up failed, staying unready: {e:#}"),
                     }
@@ -337,7 +378,9 @@ impl Application {
     ) -> anyhow::Result<()> {
         let pools = self.state.pools();
         tracing::info!("listening on http://{}", self.addr);
-        axum::serve(self.listener, router(self.state))
+        // The peer's address reaches the handlers (the admin login limiter).
+        let app = router(self.state).into_make_service_with_connect_info::<SocketAddr>();
+        axum::serve(self.listener, app)
             .with_graceful_shutdown(shutdown)
             .await
             .context("serving HTTP")?;

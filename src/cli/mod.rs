@@ -2,6 +2,7 @@
 //! that come from bad input exit with code 2 and name the bad value.
 
 mod evaluate;
+mod export;
 mod model;
 mod precompute;
 mod select;
@@ -41,6 +42,9 @@ enum Command {
     /// Evaluate every condition's sequence under every user model (Table 2)
     /// and count examples per strategy (Fig. 2).
     Evaluate(evaluate::EvaluateArgs),
+    /// Write the admin exports (CSV files, codebook, study.json, bundle.zip)
+    /// from the database file, read-only (also while the server runs).
+    Export(export::ExportArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -102,6 +106,7 @@ pub fn main() -> ExitCode {
         Command::Serve(a) => serve::run(a),
         Command::Select(a) => select::run(a),
         Command::Evaluate(a) => evaluate::run(a),
+        Command::Export(a) => export::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

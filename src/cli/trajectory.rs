@@ -1,12 +1,12 @@
 //! `exemplar trajectory`: one optimal trajectory in full.
 
 use clap::Args;
-use serde::Serialize;
 
 use super::{DomainArgs, UsageError};
-use crate::driving::dynamics::{self, State};
+use crate::driving::describe::TrajectoryDescription;
+use crate::driving::dynamics;
 use crate::driving::env::Environment;
-use crate::driving::features::{self, Features, Problem};
+use crate::driving::features::Problem;
 use crate::driving::hypotheses::parse_theta;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{DT, FEATURE_NAMES};
@@ -31,26 +31,6 @@ pub struct TrajectoryArgs {
     pub svg: bool,
     #[command(flatten)]
     pub domain: DomainArgs,
-}
-
-#[derive(Serialize)]
-struct Output {
-    environment: Environment,
-    class: &'static str,
-    hypothesis: Option<usize>,
-    theta: Features,
-    /// `[steering rate, acceleration]` per 0.5 s segment.
-    controls: Vec<[f64; 2]>,
-    dt: f64,
-    /// `[x, y, heading, speed, steering angle]` at every step.
-    states: Vec<State>,
-    other_car: Vec<[f64; 2]>,
-    raw_features: Features,
-    normalized_features: Features,
-    feature_names: [&'static str; 5],
-    reward: f64,
-    strategy: &'static str,
-    source: &'static str,
 }
 
 pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
@@ -110,28 +90,11 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         }
     };
     let states = dynamics::rollout(&controls);
-    let raw = features::raw_features(env.goal, &states, &track);
-    let out = Output {
-        environment: env,
-        class: class.name(),
-        hypothesis,
-        theta,
-        controls: controls.chunks(2).map(|c| [c[0], c[1]]).collect(),
-        dt: DT,
-        states: states.to_vec(),
-        other_car: track
-            .x
-            .iter()
-            .zip(&track.y)
-            .map(|(x, y)| [*x, *y])
-            .collect(),
-        raw_features: raw,
-        normalized_features: domain.normalization.normalize(env.goal, &raw),
-        feature_names: FEATURE_NAMES,
-        reward: domain.reward(env.goal, &theta, &raw),
-        strategy: strategy::strategy_of(class, env.goal, &states, &track).name(),
-        source,
-    };
+    let strategy = strategy::strategy_of(class, env.goal, &states, &track).name();
+    let out = TrajectoryDescription::new(
+        &domain, &env, hypothesis, theta, &controls, strategy, source,
+    );
+    let raw = out.raw_features;
     if args.svg {
         let label = format!("environment {} trajectory", env.id);
         println!(

@@ -4,6 +4,7 @@
 //! Pure: no I/O except the cache module.
 
 pub mod cache;
+pub mod describe;
 pub mod dynamics;
 pub mod env;
 pub mod features;

@@ -255,15 +255,3 @@ pub async fn demographics_of(
         .fetch_optional(pool)
         .await
 }
-
-/// The sum of a participant's confidence scores (paper §6.1).
-pub async fn confidence_score_of(pool: &SqlitePool, participant_id: i64) -> sqlx::Result<i64> {
-    let (s,): (i64,) = sqlx::query_as(
-        "SELECT COALESCE(SUM(CASE WHEN correct THEN confidence ELSE -confidence END), 0)
-         FROM test_answers WHERE participant_id = ?",
-    )
-    .bind(participant_id)
-    .fetch_one(pool)
-    .await?;
-    Ok(s)
-}

@@ -5,8 +5,8 @@ use rand::seq::IndexedRandom;
 use rand_chacha::ChaCha8Rng;
 use sqlx::{FromRow, SqliteConnection, SqlitePool};
 
-use crate::study::Condition;
 use crate::study::journey::{participant_seed, question_order};
+use crate::study::{Condition, Mode, Platform, Status};
 
 /// A participant as stored.
 #[derive(Debug, Clone, FromRow, PartialEq)]
@@ -14,32 +14,33 @@ pub struct Participant {
     pub id: i64,
     pub study_id: String,
     pub token: String,
-    pub platform: String,
-    pub mode: String,
+    pub platform: Platform,
+    pub mode: Mode,
     pub worker_hash: Option<String>,
     pub assignment_id: Option<String>,
     pub hit_id: Option<String>,
     pub turk_submit_to: Option<String>,
     pub prolific_study_id: Option<String>,
     pub prolific_session_id: Option<String>,
-    pub condition: String,
+    pub condition: Condition,
     pub seed: i64,
     pub question_order: String,
-    pub status: String,
+    pub status: Status,
     pub step: i64,
     pub control_passed: Option<bool>,
     pub completion_code: String,
     pub created_at: i64,
     pub last_active_at: i64,
     pub completed_at: Option<i64>,
+    /// The plan snapshot they were assigned under (None before migration 2).
+    pub plan_id: Option<i64>,
 }
 
 impl Participant {
-    pub fn condition(&self) -> Option<Condition> {
-        self.condition.parse().ok()
-    }
-    pub fn question_order(&self) -> Vec<usize> {
-        serde_json::from_str(&self.question_order).unwrap_or_default()
+    /// The order in which they see the plan's questions. A stored order that
+    /// does not parse is an error, not an empty order.
+    pub fn question_order(&self) -> Result<Vec<usize>, serde_json::Error> {
+        serde_json::from_str(&self.question_order)
     }
     pub fn seed(&self) -> u64 {
         self.seed as u64
@@ -50,8 +51,8 @@ impl Participant {
 #[derive(Debug, Clone)]
 pub struct Arrival {
     pub study_id: String,
-    pub platform: &'static str,
-    pub mode: &'static str,
+    pub platform: Platform,
+    pub mode: Mode,
     pub worker_hash: Option<String>,
     pub assignment_id: Option<String>,
     pub hit_id: Option<String>,
@@ -60,6 +61,8 @@ pub struct Arrival {
     pub prolific_session_id: Option<String>,
     pub token: String,
     pub completion_code: String,
+    /// The plan snapshot being served.
+    pub plan_id: Option<i64>,
 }
 
 /// The outcome of an arrival.
@@ -71,6 +74,8 @@ pub enum Assignment {
     Existing(Participant),
     /// Every active condition has its target of valid participants.
     Full,
+    /// The experimenter paused arrivals (returning participants continue).
+    Paused,
 }
 
 /// How balance is counted.
@@ -100,7 +105,7 @@ pub async fn participant_by_token(
 async fn participant_by_worker(
     conn: &mut SqliteConnection,
     study_id: &str,
-    mode: &str,
+    mode: Mode,
     worker_hash: &str,
 ) -> sqlx::Result<Option<Participant>> {
     sqlx::query_as::<_, Participant>(
@@ -114,19 +119,21 @@ async fn participant_by_worker(
 }
 
 /// Participants per condition who count for the balance: completed and
-/// valid (passed the control question), or in progress and active since the
-/// cutoff. Counted per study and mode (sandbox, live and debug apart).
+/// valid (passed the control question, not excluded by hand), or in
+/// progress, not excluded, and active since the cutoff. Counted per study
+/// and mode (sandbox, live and debug apart).
 pub async fn balance_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
-    mode: &str,
+    mode: Mode,
     cutoff_ms: i64,
-) -> sqlx::Result<Vec<(String, i64)>> {
+) -> sqlx::Result<Vec<(Condition, i64)>> {
     sqlx::query_as(
         "SELECT condition, COUNT(*) FROM participants
          WHERE study_id = ? AND mode = ?
            AND ((status = 'completed' AND control_passed = 1)
              OR (status = 'in_progress' AND last_active_at >= ?))
+           AND id NOT IN (SELECT participant_id FROM exclusions)
          GROUP BY condition",
     )
     .bind(study_id)
@@ -136,15 +143,17 @@ pub async fn balance_counts(
     .await
 }
 
-/// Participants per condition who completed and passed the control question.
+/// Participants per condition who completed, passed the control question
+/// and were not excluded by hand.
 pub async fn valid_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
-    mode: &str,
-) -> sqlx::Result<Vec<(String, i64)>> {
+    mode: Mode,
+) -> sqlx::Result<Vec<(Condition, i64)>> {
     sqlx::query_as(
         "SELECT condition, COUNT(*) FROM participants
          WHERE study_id = ? AND mode = ? AND status = 'completed' AND control_passed = 1
+           AND id NOT IN (SELECT participant_id FROM exclusions)
          GROUP BY condition",
     )
     .bind(study_id)
@@ -153,10 +162,10 @@ pub async fn valid_counts(
     .await
 }
 
-fn count_in(counts: &[(String, i64)], c: Condition) -> i64 {
+fn count_in(counts: &[(Condition, i64)], c: Condition) -> i64 {
     counts
         .iter()
-        .find(|(name, _)| name == c.name())
+        .find(|(name, _)| *name == c)
         .map_or(0, |(_, n)| *n)
 }
 
@@ -177,6 +186,10 @@ pub async fn assign_participant(
     {
         tx.rollback().await?;
         return Ok(Assignment::Existing(p));
+    }
+    if super::is_paused(&mut tx, &arrival.study_id).await? {
+        tx.rollback().await?;
+        return Ok(Assignment::Paused);
     }
     let (arrivals,): (i64,) =
         sqlx::query_as("SELECT COUNT(*) FROM participants WHERE study_id = ?")
@@ -213,17 +226,18 @@ pub async fn assign_participant(
         .collect();
     let arrival_number = arrivals as u64;
     let mut rng = ChaCha8Rng::seed_from_u64(balance.study_seed ^ arrival_number.rotate_left(17));
+    // `open` is not empty, so neither is `candidates`.
     let condition = *candidates
         .choose(&mut rng)
-        .ok_or_else(|| sqlx::Error::Protocol("no active condition".into()))?;
+        .expect("the least-filled open conditions are not empty");
     let seed = participant_seed(balance.study_seed, arrival_number);
     let order = serde_json::to_string(&question_order(seed, balance.questions))
         .expect("a list of numbers serialises");
     let p = sqlx::query_as::<_, Participant>(
         "INSERT INTO participants (study_id, token, platform, mode, worker_hash, assignment_id,
              hit_id, turk_submit_to, prolific_study_id, prolific_session_id, condition, seed,
-             question_order, completion_code, created_at, last_active_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+             question_order, completion_code, created_at, last_active_at, plan_id)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
          RETURNING *",
     )
     .bind(&arrival.study_id)
@@ -236,12 +250,13 @@ pub async fn assign_participant(
     .bind(&arrival.turk_submit_to)
     .bind(&arrival.prolific_study_id)
     .bind(&arrival.prolific_session_id)
-    .bind(condition.name())
+    .bind(condition)
     .bind(seed as i64)
     .bind(order)
     .bind(&arrival.completion_code)
     .bind(balance.now_ms)
     .bind(balance.now_ms)
+    .bind(arrival.plan_id)
     .fetch_one(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -290,8 +305,8 @@ pub async fn mark_step_shown(
 pub async fn condition_counts(
     pool: &SqlitePool,
     study_id: &str,
-    mode: &str,
-) -> sqlx::Result<Vec<(String, i64)>> {
+    mode: Mode,
+) -> sqlx::Result<Vec<(Condition, i64)>> {
     sqlx::query_as(
         "SELECT condition, COUNT(*) FROM participants WHERE study_id = ? AND mode = ?
          GROUP BY condition ORDER BY condition",

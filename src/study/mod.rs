@@ -2,13 +2,17 @@
 //! shows, the journey of one participant through the steps, and scoring.
 //! Pure: no HTTP, no SQL.
 
+pub mod analysis;
 pub mod journey;
+pub mod kinds;
 pub mod plan;
 pub mod scoring;
+pub mod snapshot;
 
 /// The nine conditions of DESIGN §5: the teaching layer's, shared so that a
 /// condition means one thing from selection to the database.
 pub use crate::teaching::{Condition, UnknownCondition};
+pub use kinds::{Mode, Platform, Status, UnknownValue};
 
 #[cfg(test)]
 mod tests {

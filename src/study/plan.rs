@@ -28,6 +28,10 @@ pub struct StudyPlan {
     /// Training environment ids of each condition, in selection order.
     pub training: BTreeMap<Condition, Vec<usize>>,
     pub questions: Vec<TestQuestion>,
+    /// How teaching selected it (each condition's P after every example,
+    /// the τ/λ search, why selection stopped; the user models), as
+    /// `exemplar select --json` prints it. None for the stand-in plan.
+    pub selection: Option<serde_json::Value>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -109,6 +113,12 @@ impl StudyPlan {
         StudyPlan {
             training,
             questions,
+            selection: Some(serde_json::json!({
+                "config": plan.config,
+                "target": plan.target,
+                "models": plan.models,
+                "conditions": plan.conditions,
+            })),
         }
     }
 
@@ -171,6 +181,7 @@ impl StudyPlan {
         StudyPlan {
             training,
             questions,
+            selection: None,
         }
     }
 }

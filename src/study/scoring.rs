@@ -1,4 +1,6 @@
-//! Scoring of answers (paper §6.1) and helpful environments (§6.2).
+//! Scoring of answers (paper §6.1) and helpful environments (§6.2): the one
+//! definition of each, used by the dashboard, the API, the analysis and the
+//! exports.
 
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
@@ -10,6 +12,37 @@ pub fn confidence_score(correct: bool, confidence: u8) -> i32 {
         i32::from(confidence)
     } else {
         -i32::from(confidence)
+    }
+}
+
+/// A participant's score over the answers they gave: the total confidence
+/// score (points, −5·n … 5·n; −30 … 30 over the six questions) and the
+/// accuracy (share of correct answers, 0 … 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct ParticipantScore {
+    pub answered: usize,
+    pub correct: usize,
+    /// Sum of the answers' confidence scores (points).
+    pub total: i32,
+}
+
+impl ParticipantScore {
+    /// Scores answers given as (correct, confidence 1–5).
+    pub fn of(answers: impl IntoIterator<Item = (bool, u8)>) -> ParticipantScore {
+        answers
+            .into_iter()
+            .fold(ParticipantScore::default(), |s, (correct, confidence)| {
+                ParticipantScore {
+                    answered: s.answered + 1,
+                    correct: s.correct + usize::from(correct),
+                    total: s.total + confidence_score(correct, confidence),
+                }
+            })
+    }
+
+    /// Correct answers over answers given (None before the first answer).
+    pub fn accuracy(&self) -> Option<f64> {
+        (self.answered > 0).then(|| self.correct as f64 / self.answered as f64)
     }
 }
 
@@ -75,6 +108,17 @@ mod tests {
         assert_eq!(helpful_for(MergeBehind, &shown), 2);
         assert_eq!(helpful_for(BrakePass, &shown), -1);
         assert_eq!(helpful_for(TailgateYield, &shown), 0);
+    }
+
+    #[test]
+    fn a_participant_scores_the_sum_of_their_answers_and_the_share_correct() {
+        let s = ParticipantScore::of([(true, 5), (false, 2), (true, 1), (false, 5)]);
+        assert_eq!((s.answered, s.correct, s.total), (4, 2, 5 - 2 + 1 - 5));
+        assert_eq!(s.accuracy(), Some(0.5));
+        let best = ParticipantScore::of([(true, 5); 6]);
+        let worst = ParticipantScore::of([(false, 5); 6]);
+        assert_eq!((best.total, worst.total), (30, -30));
+        assert_eq!(ParticipantScore::default().accuracy(), None);
     }
 
     #[test]

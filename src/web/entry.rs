@@ -14,6 +14,7 @@ use super::extract::Query;
 use super::templates::LandingPage;
 use super::tokens::{new_completion_code, new_session_token};
 use crate::store::{self, Arrival, Assignment, Balance};
+use crate::study::{Mode, Platform};
 
 /// MTurk's assignment id while a worker previews the HIT.
 pub const PREVIEW_ASSIGNMENT: &str = "ASSIGNMENT_ID_NOT_AVAILABLE";
@@ -128,6 +129,7 @@ pub async fn enter(
         prolific_session_id: None,
         token: new_session_token(),
         completion_code: new_completion_code(),
+        plan_id: None,
     };
     let arrival = match entry {
         Entry::Landing => {
@@ -157,25 +159,32 @@ pub async fn enter(
             turk_submit_to,
             sandbox,
         } => Arrival {
-            worker_hash: Some(state.keys.worker_hash("mturk", &worker_id)),
+            worker_hash: Some(state.keys.worker_hash(Platform::Mturk.name(), &worker_id)),
             assignment_id: Some(assignment_id),
             hit_id: Some(hit_id),
             turk_submit_to: Some(turk_submit_to),
-            ..base("mturk", if sandbox { "sandbox" } else { "live" })
+            ..base(
+                Platform::Mturk,
+                if sandbox { Mode::Sandbox } else { Mode::Live },
+            )
         },
         Entry::Prolific {
             pid,
             study_id,
             session_id,
         } => Arrival {
-            worker_hash: Some(state.keys.worker_hash("prolific", &pid)),
+            worker_hash: Some(state.keys.worker_hash(Platform::Prolific.name(), &pid)),
             prolific_study_id: Some(study_id),
             prolific_session_id: Some(session_id),
-            ..base("prolific", "live")
+            ..base(Platform::Prolific, Mode::Live)
         },
-        Entry::Direct => base("direct", "debug"),
+        Entry::Direct => base(Platform::Direct, Mode::Debug),
     };
     let ready = state.ready()?;
+    let arrival = Arrival {
+        plan_id: Some(ready.plan_id),
+        ..arrival
+    };
     let now = store::now_ms();
     let balance = Balance {
         active: &state.config.study.active_conditions,
@@ -184,7 +193,7 @@ pub async fn enter(
         cutoff_ms: now - state.config.in_progress_cutoff().as_millis() as i64,
         now_ms: now,
         // Debug sessions never fill the study, nor are refused when it is full.
-        target: (arrival.mode != "debug").then_some(state.config.study.target_per_condition),
+        target: (arrival.mode != Mode::Debug).then_some(state.config.study.target_per_condition),
     };
     match store::assign_participant(&state.writer, &arrival, &balance).await? {
         Assignment::Created(p) => {
@@ -192,13 +201,14 @@ pub async fn enter(
             Ok(Redirect::to(&format!("/s/{}", p.token)).into_response())
         }
         Assignment::Full => Err(WebError::StudyFull),
+        Assignment::Paused => Err(WebError::Paused),
         Assignment::Existing(p) => {
             // The same assignment (MTurk) or session (Prolific) resumes; any
             // other is a second participation.
             let same = match arrival.platform {
-                "mturk" => p.assignment_id == arrival.assignment_id,
-                "prolific" => p.prolific_session_id == arrival.prolific_session_id,
-                _ => false,
+                Platform::Mturk => p.assignment_id == arrival.assignment_id,
+                Platform::Prolific => p.prolific_session_id == arrival.prolific_session_id,
+                Platform::Direct => false,
             };
             if same {
                 Ok(Redirect::to(&format!("/s/{}", p.token)).into_response())

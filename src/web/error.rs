@@ -43,9 +43,28 @@ pub enum WebError {
     /// Every condition has the participants it needs.
     #[error("this study has all the participants it needs")]
     StudyFull,
+    /// The experimenter paused arrivals.
+    #[error("this study is not accepting participants right now")]
+    Paused,
     /// An axum extractor refused the request (status kept: 400, 413, 415, 422).
     #[error("{message}")]
     Rejected { status: StatusCode, message: String },
+    /// An admin route without a valid token or session (no hint of which
+    /// part was wrong).
+    #[error("authentication required")]
+    Unauthorized,
+    /// An admin form without this session's CSRF token.
+    #[error("this form is stale or was not issued by this server")]
+    CsrfRejected,
+    /// Too many failed logins from this address.
+    #[error("too many failed attempts; try again in {retry_after_secs} seconds")]
+    TooManyAttempts { retry_after_secs: u64 },
+    /// An admin request with a bad value (named in the message).
+    #[error("{0}")]
+    AdminInvalid(String),
+    /// An admin request for something that does not exist.
+    #[error("{0}")]
+    AdminNotFound(String),
     /// The domain and plan are still being prepared.
     #[error("the study is starting up")]
     NotReady,
@@ -107,7 +126,11 @@ pub struct ErrorBody {
 impl WebError {
     pub fn status(&self) -> StatusCode {
         match self {
-            WebError::BadRequest(_) => StatusCode::BAD_REQUEST,
+            WebError::BadRequest(_) | WebError::AdminInvalid(_) => StatusCode::BAD_REQUEST,
+            WebError::Unauthorized => StatusCode::UNAUTHORIZED,
+            WebError::CsrfRejected => StatusCode::FORBIDDEN,
+            WebError::TooManyAttempts { .. } => StatusCode::TOO_MANY_REQUESTS,
+            WebError::AdminNotFound(_) => StatusCode::NOT_FOUND,
             WebError::UnknownParticipant | WebError::NotFound => StatusCode::NOT_FOUND,
             WebError::WrongMethod => StatusCode::METHOD_NOT_ALLOWED,
             WebError::ForgedForm { .. } | WebError::RepeatWorker | WebError::StudyFull => {
@@ -116,7 +139,7 @@ impl WebError {
             WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
-            WebError::NotReady => StatusCode::SERVICE_UNAVAILABLE,
+            WebError::NotReady | WebError::Paused => StatusCode::SERVICE_UNAVAILABLE,
             WebError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -153,6 +176,20 @@ impl WebError {
             WebError::StudyFull => {
                 "Thank you for your interest! All places are taken. Please return the task so that others can find theirs."
             }
+            WebError::Paused => {
+                "Thank you for your interest! The researchers have paused the study for now. Please try again later, or return the task."
+            }
+            WebError::Unauthorized => {
+                "Log in at /admin/login, or send the header Authorization: Bearer <token>."
+            }
+            WebError::CsrfRejected => {
+                "Nothing was changed. Reload the page and submit the form again."
+            }
+            WebError::TooManyAttempts { .. } => "Nothing was changed. Wait, then try again.",
+            WebError::AdminInvalid(_) => {
+                "Nothing was changed. Correct the value named above and try again."
+            }
+            WebError::AdminNotFound(_) => "Nothing was changed. Check the id and try again.",
             WebError::NotReady => "Please wait a minute and reload this page.",
             WebError::Internal(_) => {
                 "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
@@ -182,7 +219,10 @@ impl IntoResponse for WebError {
             tracing::info!(status = self.status().as_u16(), "refused: {self}");
         }
         let body = self.body();
-        let polite = matches!(self, WebError::RepeatWorker | WebError::StudyFull);
+        let polite = matches!(
+            self,
+            WebError::RepeatWorker | WebError::StudyFull | WebError::Paused
+        );
         let mut message = body.error.clone();
         if let Some(first) = message.get(..1) {
             message.replace_range(..1, &first.to_uppercase());
@@ -199,10 +239,23 @@ impl IntoResponse for WebError {
         };
         let html = page.render_page();
         let mut response = (self.status(), Html(html)).into_response();
-        if matches!(self, WebError::NotReady) {
-            response
-                .headers_mut()
-                .insert(header::RETRY_AFTER, HeaderValue::from_static("30"));
+        match &self {
+            WebError::NotReady => {
+                response
+                    .headers_mut()
+                    .insert(header::RETRY_AFTER, HeaderValue::from_static("30"));
+            }
+            WebError::TooManyAttempts { retry_after_secs } => {
+                if let Ok(v) = HeaderValue::from_str(&retry_after_secs.to_string()) {
+                    response.headers_mut().insert(header::RETRY_AFTER, v);
+                }
+            }
+            WebError::Unauthorized => {
+                response
+                    .headers_mut()
+                    .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+            }
+            _ => {}
         }
         response.extensions_mut().insert(body);
         response

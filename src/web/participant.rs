@@ -19,11 +19,11 @@ use super::templates::{
 use super::{AppState, Ready};
 use crate::driving::env::{Environment, Goal};
 use crate::store::{self, Answer, Participant, Recorded};
-use crate::study::Condition;
 use crate::study::journey::{
     CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step, option_order,
 };
 use crate::study::plan::StudyPlan;
+use crate::study::{Condition, Platform};
 
 /// A participant with what their journey looks like.
 struct Session<'a> {
@@ -42,13 +42,7 @@ impl<'a> Session<'a> {
         let p = store::participant_by_token(&state.pool, token)
             .await?
             .ok_or(WebError::UnknownParticipant)?;
-        let condition = p.condition().ok_or_else(|| {
-            anyhow::anyhow!(
-                "participant {} has an unknown condition {:?}",
-                p.id,
-                p.condition
-            )
-        })?;
+        let condition = p.condition;
         let journey = Journey {
             training: ready.plan.training_of(condition).len(),
             questions: ready.plan.questions.len(),
@@ -88,7 +82,12 @@ impl<'a> Session<'a> {
     /// The plan's question shown at position k, with its options in the
     /// order this participant sees them (hypothesis index per position).
     fn question_at(&self, k: usize) -> Result<(usize, [usize; 4]), WebError> {
-        let order = self.p.question_order();
+        let order = self.p.question_order().map_err(|e| {
+            anyhow::anyhow!(
+                "participant {}'s stored question order does not parse: {e}",
+                self.p.id
+            )
+        })?;
         let q = *order
             .get(k)
             .ok_or_else(|| anyhow::anyhow!("participant {} has no question {k}", self.p.id))?;
@@ -212,8 +211,8 @@ pub async fn show_current_step(
 }
 
 fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
-    let page = match p.platform.as_str() {
-        "mturk" => DonePage {
+    let page = match p.platform {
+        Platform::Mturk => DonePage {
             code: p.completion_code.clone(),
             mturk: Some(MturkSubmit {
                 submit_url: format!(
@@ -226,7 +225,7 @@ fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
             }),
             prolific_url: None,
         },
-        "prolific" => {
+        Platform::Prolific => {
             let code = state.config.study.prolific_completion_code.clone();
             DonePage {
                 prolific_url: Some(format!(
@@ -236,7 +235,7 @@ fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
                 mturk: None,
             }
         }
-        _ => DonePage {
+        Platform::Direct => DonePage {
             code: p.completion_code.clone(),
             mturk: None,
             prolific_url: None,

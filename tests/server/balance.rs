@@ -3,13 +3,13 @@
 //! ones only until the cutoff after their last answer.
 
 use exemplar::store::{self, Arrival, Assignment, Balance, Participant};
-use exemplar::study::Condition;
+use exemplar::study::{Condition, Mode, Platform};
 
 fn arrival(i: usize) -> Arrival {
     Arrival {
         study_id: "s".into(),
-        platform: "mturk",
-        mode: "live",
+        platform: Platform::Mturk,
+        mode: Mode::Live,
         worker_hash: Some(format!("hash{i}")),
         assignment_id: Some(format!("A{i}")),
         hit_id: Some("H".into()),
@@ -18,6 +18,7 @@ fn arrival(i: usize) -> Arrival {
         prolific_session_id: None,
         token: format!("{i:032x}"),
         completion_code: "CODE".into(),
+        plan_id: None,
     }
 }
 
@@ -40,8 +41,12 @@ async fn admit(pools: &store::Pools, i: usize, now_ms: i64, cutoff_ms: i64) -> P
     }
 }
 
-fn other(c: &str) -> &'static str {
-    if c == "exact" { "random" } else { "exact" }
+fn other(c: Condition) -> Condition {
+    if c == Condition::Exact {
+        Condition::Random
+    } else {
+        Condition::Exact
+    }
 }
 
 #[tokio::test]
@@ -52,7 +57,7 @@ async fn expired_in_progress_and_invalid_completed_participants_stop_counting() 
     // An in-progress participant holds a slot: the next goes elsewhere.
     let p0 = admit(&pools, 0, 0, 0).await;
     let p1 = admit(&pools, 1, minute, 0).await;
-    assert_eq!(p1.condition, other(&p0.condition));
+    assert_eq!(p1.condition, other(p0.condition));
     // p0 completes and passes the control question; p1 goes quiet.
     sqlx::query("UPDATE participants SET status = 'completed', control_passed = 1 WHERE id = ?")
         .bind(p0.id)

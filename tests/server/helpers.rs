@@ -15,6 +15,9 @@ use tokio::sync::oneshot;
 
 static DOMAIN: OnceLock<Arc<Domain>> = OnceLock::new();
 
+/// The admin token of test servers.
+pub const ADMIN_TOKEN: &str = "test-admin-token-0123456789";
+
 /// 24 environments spread over the grid (both goals, every lane), with the
 /// 81-hypothesis Θ: seconds to compute.
 pub fn domain() -> Arc<Domain> {
@@ -80,6 +83,7 @@ pub async fn spawn_app_preparing(
         cache_dir: dir.path().join("cache"),
         ..Config::default()
     };
+    config.admin.token = Some(ADMIN_TOKEN.into());
     configure(&mut config);
     let app = Application::build(config.clone(), preparation)
         .await
@@ -139,6 +143,16 @@ impl TestApp {
         self.client
             .post(self.url(path))
             .form(form)
+            .send()
+            .await
+            .unwrap()
+    }
+
+    /// A GET with the admin bearer token.
+    pub async fn admin_get(&self, path: &str) -> reqwest::Response {
+        self.client
+            .get(self.url(path))
+            .bearer_auth(ADMIN_TOKEN)
             .send()
             .await
             .unwrap()

@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 
 use exemplar::store;
-use exemplar::study::Condition;
-use exemplar::study::scoring::helpful_environments_of;
+use exemplar::study::scoring::{ParticipantScore, helpful_environments_of};
+use exemplar::study::{Condition, Mode, Platform, Status};
 use reqwest::StatusCode;
 
 use crate::helpers::{answer_fields, page_form, spawn_app, spawn_app_with};
@@ -25,8 +25,8 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
     assert!(done.contains(r#"name="assignmentId" value="ASSIGN1""#));
 
     let p = app.participant(&path).await;
-    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("mturk", "sandbox"));
-    assert_eq!(p.status, "completed");
+    assert_eq!((p.platform, p.mode), (Platform::Mturk, Mode::Sandbox));
+    assert_eq!(p.status, Status::Completed);
     assert_eq!(p.control_passed, Some(true));
     assert!(done.contains(&p.completion_code));
     assert!(
@@ -37,14 +37,14 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
     let counts = app.counts().await;
     assert_eq!(
         counts.training_views as usize,
-        app.training_len(&p.condition)
+        app.training_len(p.condition.name())
     );
     assert_eq!(counts.test_answers, 6);
     assert_eq!((counts.control_answers, counts.demographics), (1, 1));
     // Every question once, in the participant's recorded order.
     let answers = store::test_answers_of(&app.state.pool, p.id).await.unwrap();
     let shown: Vec<usize> = answers.iter().map(|a| a.question_index as usize).collect();
-    assert_eq!(shown, p.question_order());
+    assert_eq!(shown, p.question_order().unwrap());
     // Option 0 chosen each time: correct exactly where θ* was shown first.
     let star = app.state.ready().ok().unwrap().domain.hypotheses.star as i64;
     for a in &answers {
@@ -55,7 +55,7 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
     }
     // Helpful environments (§6.2) derive from what was shown, per question.
     let ready = app.state.ready().ok().unwrap();
-    let training = ready.plan.training_of(p.condition().unwrap());
+    let training = ready.plan.training_of(p.condition);
     let shown: Vec<i64> = sqlx::query_as::<_, (i64,)>(
         "SELECT environment_id FROM training_views WHERE participant_id = ? ORDER BY position",
     )
@@ -75,9 +75,12 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
             helpful_environments_of(&ready.domain, training, a.environment_id as usize).unwrap();
         assert!(h.unsigned_abs() as usize <= training.len());
     }
-    let score = store::confidence_score_of(&app.state.pool, p.id)
-        .await
-        .unwrap();
+    let score = ParticipantScore::of(
+        answers
+            .iter()
+            .map(|a| (a.correct, u8::try_from(a.confidence).unwrap())),
+    )
+    .total as i64;
     let correct = answers.iter().filter(|a| a.correct).count() as i64;
     assert_eq!(score, 4 * correct - 4 * (6 - correct));
     app.stop().await;
@@ -89,7 +92,7 @@ async fn a_live_mturk_worker_is_counted_as_live() {
     let path = app.enter_mturk("WORKER2", "ASSIGN2", false).await;
     let done = app.complete_journey(&path).await;
     assert!(done.contains(r#"action="https://www.mturk.com/mturk/externalSubmit""#));
-    assert_eq!(app.participant(&path).await.mode, "live");
+    assert_eq!(app.participant(&path).await.mode, Mode::Live);
 }
 
 #[tokio::test]
@@ -99,7 +102,7 @@ async fn a_prolific_participant_is_sent_back_with_the_completion_code() {
     let done = app.complete_journey(&path).await;
     assert!(done.contains("https://app.prolific.com/submissions/complete?cc=C0DE42"));
     let p = app.participant(&path).await;
-    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("prolific", "live"));
+    assert_eq!((p.platform, p.mode), (Platform::Prolific, Mode::Live));
     assert_eq!(p.prolific_session_id.as_deref(), Some("SESSION9"));
 }
 
@@ -109,10 +112,10 @@ async fn a_direct_link_runs_in_debug_mode_and_is_counted_apart() {
     let path = app.enter_direct().await;
     let done = app.complete_journey(&path).await;
     let p = app.participant(&path).await;
-    assert_eq!((p.platform.as_str(), p.mode.as_str()), ("direct", "debug"));
+    assert_eq!((p.platform, p.mode), (Platform::Direct, Mode::Debug));
     assert!(done.contains(&p.completion_code));
     assert!(!done.contains("externalSubmit"));
-    let live = store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+    let live = store::condition_counts(&app.state.pool, &app.config.study.id, Mode::Live)
         .await
         .unwrap();
     assert!(live.is_empty());
@@ -171,8 +174,8 @@ async fn simultaneous_arrivals_stay_balanced_across_conditions() {
     for t in tasks {
         t.await.unwrap();
     }
-    let counts: BTreeMap<String, i64> =
-        store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+    let counts: BTreeMap<Condition, i64> =
+        store::condition_counts(&app.state.pool, &app.config.study.id, Mode::Live)
             .await
             .unwrap()
             .into_iter()
@@ -199,10 +202,10 @@ async fn only_active_conditions_are_assigned() {
         app.enter_mturk(&format!("X{i}"), &format!("B{i}"), false)
             .await;
     }
-    let counts = store::condition_counts(&app.state.pool, &app.config.study.id, "live")
+    let counts = store::condition_counts(&app.state.pool, &app.config.study.id, Mode::Live)
         .await
         .unwrap();
-    let names: Vec<&str> = counts.iter().map(|(c, _)| c.as_str()).collect();
+    let names: Vec<&str> = counts.iter().map(|(c, _)| c.name()).collect();
     assert!(
         names.iter().all(|n| n.starts_with("coverage-")),
         "{names:?}"

@@ -1,6 +1,8 @@
 //! Integration tests of the study server: each drives a real server on a
 //! port of 127.0.0.1 with a fresh database and a reduced domain.
 
+mod admin;
+mod admin_exports;
 mod balance;
 mod helpers;
 mod journey;

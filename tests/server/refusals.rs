@@ -321,7 +321,10 @@ async fn readyz_is_503_until_the_domain_and_plan_are_ready_while_healthz_answers
     assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
     assert!(r.headers().contains_key("retry-after"));
     assert_eq!(app.counts().await, Default::default());
-    app.state.set_ready(crate::helpers::ready().await).unwrap();
+    app.state
+        .set_ready(crate::helpers::ready().await)
+        .await
+        .unwrap();
     assert_eq!(app.get("/readyz").await.status(), StatusCode::OK);
     assert_eq!(app.get("/?direct=1").await.status(), StatusCode::SEE_OTHER);
     app.stop().await;

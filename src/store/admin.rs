@@ -1,0 +1,689 @@
+//! The experimenter's queries: plan snapshots, pausing, exclusions, admin
+//! sessions, the audit log, and what the dashboard and the participant page
+//! read. Scores are not computed here: `study::scoring` is their one
+//! definition, applied to the answers these queries return.
+
+use sqlx::{FromRow, SqliteConnection, SqlitePool};
+
+use crate::study::snapshot::PlanSnapshot;
+use crate::study::{Condition, Mode, Platform, Status};
+
+/// Stores a plan snapshot once (by its hash); returns its id.
+pub async fn save_plan_snapshot(
+    pool: &SqlitePool,
+    snapshot: &PlanSnapshot,
+    now_ms: i64,
+) -> sqlx::Result<i64> {
+    let hash = snapshot.hash();
+    sqlx::query(
+        "INSERT INTO plan_snapshots (hash, snapshot, created_at) VALUES (?, ?, ?)
+         ON CONFLICT (hash) DO NOTHING",
+    )
+    .bind(&hash)
+    .bind(snapshot.to_json())
+    .bind(now_ms)
+    .execute(pool)
+    .await?;
+    let (id,): (i64,) = sqlx::query_as("SELECT id FROM plan_snapshots WHERE hash = ?")
+        .bind(&hash)
+        .fetch_one(pool)
+        .await?;
+    Ok(id)
+}
+
+/// Every stored plan snapshot, by id.
+pub async fn plan_snapshots(pool: &SqlitePool) -> anyhow::Result<Vec<(i64, PlanSnapshot)>> {
+    let rows: Vec<(i64, String)> =
+        sqlx::query_as("SELECT id, snapshot FROM plan_snapshots ORDER BY id")
+            .fetch_all(pool)
+            .await?;
+    rows.into_iter()
+        .map(|(id, json)| {
+            let s: PlanSnapshot = serde_json::from_str(&json).map_err(|e| {
+                anyhow::anyhow!("the stored plan snapshot {id} does not parse: {e}")
+            })?;
+            Ok((id, s))
+        })
+        .collect()
+}
+
+pub(super) async fn is_paused(conn: &mut SqliteConnection, study_id: &str) -> sqlx::Result<bool> {
+    let row: Option<(bool,)> = sqlx::query_as("SELECT paused FROM study_state WHERE study_id = ?")
+        .bind(study_id)
+        .fetch_optional(conn)
+        .await?;
+    Ok(row.is_some_and(|(p,)| p))
+}
+
+/// Whether arrivals are paused.
+pub async fn arrivals_paused(pool: &SqlitePool, study_id: &str) -> sqlx::Result<bool> {
+    let mut conn = pool.acquire().await?;
+    is_paused(&mut conn, study_id).await
+}
+
+/// Who did an admin action, for the audit log.
+#[derive(Debug, Clone)]
+pub struct Actor(pub String);
+
+/// An admin action, as the audit log names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AuditAction {
+    Login,
+    Logout,
+    Pause,
+    Resume,
+    Exclude,
+    Include,
+}
+
+impl AuditAction {
+    pub fn name(self) -> &'static str {
+        match self {
+            AuditAction::Login => "login",
+            AuditAction::Logout => "logout",
+            AuditAction::Pause => "pause",
+            AuditAction::Resume => "resume",
+            AuditAction::Exclude => "exclude",
+            AuditAction::Include => "include",
+        }
+    }
+}
+
+async fn audit(
+    conn: &mut SqliteConnection,
+    actor: &Actor,
+    action: AuditAction,
+    study_id: &str,
+    participant_id: Option<i64>,
+    reason: &str,
+    now_ms: i64,
+) -> sqlx::Result<()> {
+    sqlx::query(
+        "INSERT INTO audit_log (at, actor, action, study_id, participant_id, reason)
+         VALUES (?, ?, ?, ?, ?, ?)",
+    )
+    .bind(now_ms)
+    .bind(&actor.0)
+    .bind(action.name())
+    .bind(study_id)
+    .bind(participant_id)
+    .bind(reason)
+    .execute(conn)
+    .await?;
+    Ok(())
+}
+
+/// Records a login or logout.
+pub async fn audit_session(
+    pool: &SqlitePool,
+    actor: &Actor,
+    action: AuditAction,
+    study_id: &str,
+    now_ms: i64,
+) -> sqlx::Result<()> {
+    let mut conn = pool.acquire().await?;
+    audit(&mut conn, actor, action, study_id, None, "", now_ms).await
+}
+
+/// Pauses or resumes arrivals, with the audit entry, in one transaction.
+/// Returns false (and writes nothing) if it already was so.
+pub async fn set_paused(
+    pool: &SqlitePool,
+    study_id: &str,
+    paused: bool,
+    actor: &Actor,
+    reason: &str,
+    now_ms: i64,
+) -> sqlx::Result<bool> {
+    let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+    if is_paused(&mut tx, study_id).await? == paused {
+        tx.rollback().await?;
+        return Ok(false);
+    }
+    sqlx::query(
+        "INSERT INTO study_state (study_id, paused, changed_at) VALUES (?1, ?2, ?3)
+         ON CONFLICT (study_id) DO UPDATE SET paused = ?2, changed_at = ?3",
+    )
+    .bind(study_id)
+    .bind(paused)
+    .bind(now_ms)
+    .execute(&mut *tx)
+    .await?;
+    let action = if paused {
+        AuditAction::Pause
+    } else {
+        AuditAction::Resume
+    };
+    audit(&mut tx, actor, action, study_id, None, reason, now_ms).await?;
+    tx.commit().await?;
+    Ok(true)
+}
+
+/// The outcome of excluding or re-including.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExclusionChange {
+    Changed,
+    /// It already was so: nothing written.
+    Unchanged,
+    UnknownParticipant,
+}
+
+/// Excludes (`exclude`) or re-includes a participant by hand, with the
+/// audit entry, in one transaction. Answers are not touched.
+pub async fn set_excluded(
+    pool: &SqlitePool,
+    study_id: &str,
+    participant_id: i64,
+    exclude: bool,
+    actor: &Actor,
+    reason: &str,
+    now_ms: i64,
+) -> sqlx::Result<ExclusionChange> {
+    let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+    let exists: Option<(i64,)> =
+        sqlx::query_as("SELECT id FROM participants WHERE id = ? AND study_id = ?")
+            .bind(participant_id)
+            .bind(study_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+    if exists.is_none() {
+        tx.rollback().await?;
+        return Ok(ExclusionChange::UnknownParticipant);
+    }
+    let changed = if exclude {
+        sqlx::query(
+            "INSERT INTO exclusions (participant_id, reason, excluded_at) VALUES (?, ?, ?)
+             ON CONFLICT (participant_id) DO NOTHING",
+        )
+        .bind(participant_id)
+        .bind(reason)
+        .bind(now_ms)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected()
+    } else {
+        sqlx::query("DELETE FROM exclusions WHERE participant_id = ?")
+            .bind(participant_id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+    };
+    if changed == 0 {
+        tx.rollback().await?;
+        return Ok(ExclusionChange::Unchanged);
+    }
+    let action = if exclude {
+        AuditAction::Exclude
+    } else {
+        AuditAction::Include
+    };
+    audit(
+        &mut tx,
+        actor,
+        action,
+        study_id,
+        Some(participant_id),
+        reason,
+        now_ms,
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(ExclusionChange::Changed)
+}
+
+/// An entry of the audit log.
+#[derive(Debug, Clone, FromRow, serde::Serialize)]
+pub struct AuditEntry {
+    pub id: i64,
+    pub at: i64,
+    pub actor: String,
+    pub action: String,
+    pub participant_id: Option<i64>,
+    pub reason: String,
+}
+
+/// The latest audit entries (of one participant, or of the study).
+pub async fn audit_entries(
+    pool: &SqlitePool,
+    study_id: &str,
+    participant_id: Option<i64>,
+    limit: i64,
+) -> sqlx::Result<Vec<AuditEntry>> {
+    sqlx::query_as::<_, AuditEntry>(
+        "SELECT id, at, actor, action, participant_id, reason FROM audit_log
+         WHERE study_id = ?1 AND (?2 IS NULL OR participant_id = ?2)
+         ORDER BY id DESC LIMIT ?3",
+    )
+    .bind(study_id)
+    .bind(participant_id)
+    .bind(limit)
+    .fetch_all(pool)
+    .await
+}
+
+/// Stores a new admin session (the secret's hash and its CSRF token).
+pub async fn create_admin_session(
+    pool: &SqlitePool,
+    secret_hash: &str,
+    csrf_token: &str,
+    now_ms: i64,
+    expires_at: i64,
+) -> sqlx::Result<()> {
+    // Expired sessions go when a new one comes.
+    sqlx::query("DELETE FROM admin_sessions WHERE expires_at <= ?")
+        .bind(now_ms)
+        .execute(pool)
+        .await?;
+    sqlx::query(
+        "INSERT INTO admin_sessions (secret_hash, csrf_token, created_at, expires_at)
+         VALUES (?, ?, ?, ?)",
+    )
+    .bind(secret_hash)
+    .bind(csrf_token)
+    .bind(now_ms)
+    .bind(expires_at)
+    .execute(pool)
+    .await?;
+    Ok(())
+}
+
+/// The CSRF token of an unexpired session.
+pub async fn admin_session(
+    pool: &SqlitePool,
+    secret_hash: &str,
+    now_ms: i64,
+) -> sqlx::Result<Option<String>> {
+    let row: Option<(String,)> = sqlx::query_as(
+        "SELECT csrf_token FROM admin_sessions WHERE secret_hash = ? AND expires_at > ?",
+    )
+    .bind(secret_hash)
+    .bind(now_ms)
+    .fetch_optional(pool)
+    .await?;
+    Ok(row.map(|(c,)| c))
+}
+
+pub async fn delete_admin_session(pool: &SqlitePool, secret_hash: &str) -> sqlx::Result<()> {
+    sqlx::query("DELETE FROM admin_sessions WHERE secret_hash = ?")
+        .bind(secret_hash)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// Participants of one (mode, condition) by where they are. The categories
+/// overlap as the dashboard shows them: `completed` = `valid` + the
+/// completed ones among `excluded`.
+#[derive(Debug, Clone, FromRow, serde::Serialize, PartialEq, Eq)]
+pub struct ConditionCounts {
+    pub mode: Mode,
+    pub condition: Condition,
+    /// Every participant ever assigned.
+    pub assigned: i64,
+    /// In progress, not excluded, active within the cutoff.
+    pub in_progress: i64,
+    pub completed: i64,
+    /// Completed, passed the control question, not excluded by hand.
+    pub valid: i64,
+    /// Failed the control question or excluded by hand.
+    pub excluded: i64,
+    /// In progress but inactive past the cutoff (expired or returned), not
+    /// excluded.
+    pub expired: i64,
+}
+
+pub async fn dashboard_counts(
+    pool: &SqlitePool,
+    study_id: &str,
+    cutoff_ms: i64,
+) -> sqlx::Result<Vec<ConditionCounts>> {
+    sqlx::query_as::<_, ConditionCounts>(
+        "SELECT p.mode, p.condition, COUNT(*) AS assigned,
+            COALESCE(SUM(p.status = 'in_progress' AND p.last_active_at >= ?2
+                AND e.participant_id IS NULL), 0) AS in_progress,
+            COALESCE(SUM(p.status = 'completed'), 0) AS completed,
+            COALESCE(SUM(p.status = 'completed' AND p.control_passed = 1
+                AND e.participant_id IS NULL), 0) AS valid,
+            COALESCE(SUM(p.control_passed = 0 OR e.participant_id IS NOT NULL), 0) AS excluded,
+            COALESCE(SUM(p.status = 'in_progress' AND p.last_active_at < ?2
+                AND e.participant_id IS NULL AND COALESCE(p.control_passed, 1) = 1), 0) AS expired
+         FROM participants p LEFT JOIN exclusions e ON e.participant_id = p.id
+         WHERE p.study_id = ?1
+         GROUP BY p.mode, p.condition",
+    )
+    .bind(study_id)
+    .bind(cutoff_ms)
+    .fetch_all(pool)
+    .await
+}
+
+/// Which participants a list shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ListStatus {
+    InProgress,
+    Completed,
+    Valid,
+    Excluded,
+    Expired,
+}
+
+impl ListStatus {
+    pub const ALL: [ListStatus; 5] = [
+        ListStatus::InProgress,
+        ListStatus::Completed,
+        ListStatus::Valid,
+        ListStatus::Excluded,
+        ListStatus::Expired,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            ListStatus::InProgress => "in_progress",
+            ListStatus::Completed => "completed",
+            ListStatus::Valid => "valid",
+            ListStatus::Excluded => "excluded",
+            ListStatus::Expired => "expired",
+        }
+    }
+    /// The SQL condition (on `p` and `e` of [`participant_rows`]).
+    fn sql(self) -> &'static str {
+        match self {
+            ListStatus::InProgress => {
+                "p.status = 'in_progress' AND p.last_active_at >= ?5 AND e.participant_id IS NULL"
+            }
+            ListStatus::Completed => "p.status = 'completed'",
+            ListStatus::Valid => {
+                "p.status = 'completed' AND p.control_passed = 1 AND e.participant_id IS NULL"
+            }
+            ListStatus::Excluded => "(p.control_passed = 0 OR e.participant_id IS NOT NULL)",
+            ListStatus::Expired => {
+                "p.status = 'in_progress' AND p.last_active_at < ?5 AND e.participant_id IS NULL"
+            }
+        }
+    }
+}
+
+/// A filter of the participant list and the exports.
+#[derive(Debug, Clone, Default)]
+pub struct ParticipantFilter {
+    pub mode: Option<Mode>,
+    pub condition: Option<Condition>,
+    pub status: Option<ListStatus>,
+    /// Leave out the excluded (failed control or by hand).
+    pub valid_only: bool,
+    /// In-progress participants inactive before this time (ms) are expired.
+    pub cutoff_ms: i64,
+}
+
+/// One participant as the list, the page and `participants.csv` show them:
+/// the stored record with its training aggregates and exclusion.
+#[derive(Debug, Clone, FromRow, serde::Serialize, PartialEq)]
+pub struct ParticipantRow {
+    pub id: i64,
+    pub platform: Platform,
+    pub mode: Mode,
+    pub condition: Condition,
+    pub status: Status,
+    pub step: i64,
+    pub worker_hash: Option<String>,
+    pub assignment_id: Option<String>,
+    pub hit_id: Option<String>,
+    pub prolific_study_id: Option<String>,
+    pub prolific_session_id: Option<String>,
+    pub plan_id: Option<i64>,
+    pub control_passed: Option<bool>,
+    pub control_choice: Option<String>,
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub exclusion_reason: Option<String>,
+    pub created_at: i64,
+    pub last_active_at: i64,
+    pub completed_at: Option<i64>,
+    /// Training examples seen, their total time on page (ms) and replays.
+    pub training_seen: i64,
+    pub training_ms: i64,
+    pub replays: i64,
+}
+
+const PARTICIPANT_ROW_SELECT: &str =
+    "SELECT p.id, p.platform, p.mode, p.condition, p.status, p.step,
+        p.worker_hash, p.assignment_id, p.hit_id, p.prolific_study_id, p.prolific_session_id,
+        p.plan_id, p.control_passed, c.choice AS control_choice, d.age, d.gender,
+        e.reason AS exclusion_reason, p.created_at, p.last_active_at, p.completed_at,
+        COALESCE(t.seen, 0) AS training_seen, COALESCE(t.ms, 0) AS training_ms,
+        COALESCE(t.replays, 0) AS replays
+     FROM participants p
+     LEFT JOIN exclusions e ON e.participant_id = p.id
+     LEFT JOIN control_answers c ON c.participant_id = p.id
+     LEFT JOIN demographics d ON d.participant_id = p.id
+     LEFT JOIN (SELECT participant_id, COUNT(*) AS seen, SUM(finished_at - shown_at) AS ms,
+                       SUM(replays) AS replays
+                FROM training_views GROUP BY participant_id) t ON t.participant_id = p.id
+     WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.condition = ?3)
+       AND (?4 = 0 OR (COALESCE(p.control_passed, 1) = 1 AND e.participant_id IS NULL))";
+
+fn participant_rows_sql(filter: &ParticipantFilter, tail: &str) -> String {
+    let status = filter
+        .status
+        .map(|s| format!(" AND {}", s.sql()))
+        .unwrap_or_default();
+    format!("{PARTICIPANT_ROW_SELECT}{status} {tail}")
+}
+
+/// A page of the participant list (newest activity first) and the number of
+/// participants the filter matches.
+pub async fn participant_page(
+    pool: &SqlitePool,
+    study_id: &str,
+    filter: &ParticipantFilter,
+    offset: i64,
+    limit: i64,
+) -> sqlx::Result<(Vec<ParticipantRow>, i64)> {
+    let sql = participant_rows_sql(
+        filter,
+        "ORDER BY p.last_active_at DESC, p.id DESC LIMIT ?6 OFFSET ?7",
+    );
+    let rows = sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(sql))
+        .bind(study_id)
+        .bind(filter.mode)
+        .bind(filter.condition)
+        .bind(filter.valid_only)
+        .bind(filter.cutoff_ms)
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(pool)
+        .await?;
+    let count_sql = format!(
+        "SELECT COUNT(*) FROM ({})",
+        participant_rows_sql(filter, "")
+    );
+    let (total,): (i64,) = sqlx::query_as(sqlx::AssertSqlSafe(count_sql))
+        .bind(study_id)
+        .bind(filter.mode)
+        .bind(filter.condition)
+        .bind(filter.valid_only)
+        .bind(filter.cutoff_ms)
+        .fetch_one(pool)
+        .await?;
+    Ok((rows, total))
+}
+
+/// Every participant the filter matches, in id order (the exports).
+pub fn participant_rows_sql_ordered(filter: &ParticipantFilter) -> String {
+    participant_rows_sql(filter, "ORDER BY p.id")
+}
+
+/// One participant's row.
+pub async fn participant_row(
+    pool: &SqlitePool,
+    study_id: &str,
+    participant_id: i64,
+) -> sqlx::Result<Option<ParticipantRow>> {
+    let sql = format!("{PARTICIPANT_ROW_SELECT} AND p.id = ?6");
+    sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(sql))
+        .bind(study_id)
+        .bind(None::<Mode>)
+        .bind(None::<Condition>)
+        .bind(false)
+        .bind(0_i64)
+        .bind(participant_id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// A test answer with its participant's attributes, as the analysis,
+/// the participant page and `responses.csv` read it.
+#[derive(Debug, Clone, FromRow, serde::Serialize, PartialEq)]
+pub struct ResponseRow {
+    pub participant_id: i64,
+    pub mode: Mode,
+    pub condition: Condition,
+    pub plan_id: Option<i64>,
+    /// Completed, passed the control question, not excluded.
+    pub valid: bool,
+    pub position: i64,
+    pub question_index: i64,
+    pub environment_id: i64,
+    pub option_order: String,
+    pub choice_position: i64,
+    pub chosen_hypothesis: i64,
+    pub correct: bool,
+    pub confidence: i64,
+    pub shown_at: i64,
+    pub answered_at: i64,
+}
+
+pub const RESPONSE_ROW_SELECT: &str = "SELECT a.participant_id, p.mode, p.condition, p.plan_id,
+        (p.status = 'completed' AND COALESCE(p.control_passed, 0) = 1
+            AND e.participant_id IS NULL) AS valid,
+        a.position, a.question_index, a.environment_id, a.option_order, a.choice_position,
+        a.chosen_hypothesis, a.correct, a.confidence, a.shown_at, a.answered_at
+     FROM test_answers a JOIN participants p ON p.id = a.participant_id
+     LEFT JOIN exclusions e ON e.participant_id = p.id
+     WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
+
+/// Test answers of a study (one mode, or all; one participant, or all), by
+/// participant and position.
+pub async fn response_rows(
+    pool: &SqlitePool,
+    study_id: &str,
+    mode: Option<Mode>,
+    participant_id: Option<i64>,
+) -> sqlx::Result<Vec<ResponseRow>> {
+    let sql = format!("{RESPONSE_ROW_SELECT} ORDER BY a.participant_id, a.position");
+    sqlx::query_as::<_, ResponseRow>(sqlx::AssertSqlSafe(sql))
+        .bind(study_id)
+        .bind(mode)
+        .bind(participant_id)
+        .fetch_all(pool)
+        .await
+}
+
+/// A training example as shown to a participant.
+#[derive(Debug, Clone, FromRow, serde::Serialize, PartialEq)]
+pub struct TrainingRow {
+    pub participant_id: i64,
+    pub mode: Mode,
+    pub condition: Condition,
+    pub plan_id: Option<i64>,
+    pub position: i64,
+    pub environment_id: i64,
+    pub shown_at: i64,
+    pub finished_at: i64,
+    pub replays: i64,
+}
+
+pub const TRAINING_ROW_SELECT: &str = "SELECT t.participant_id, p.mode, p.condition, p.plan_id,
+        t.position, t.environment_id, t.shown_at, t.finished_at, t.replays
+     FROM training_views t JOIN participants p ON p.id = t.participant_id
+     WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
+
+pub async fn training_rows(
+    pool: &SqlitePool,
+    study_id: &str,
+    mode: Option<Mode>,
+    participant_id: Option<i64>,
+) -> sqlx::Result<Vec<TrainingRow>> {
+    let sql = format!("{TRAINING_ROW_SELECT} ORDER BY t.participant_id, t.position");
+    sqlx::query_as::<_, TrainingRow>(sqlx::AssertSqlSafe(sql))
+        .bind(study_id)
+        .bind(mode)
+        .bind(participant_id)
+        .fetch_all(pool)
+        .await
+}
+
+/// One step of a participant's journey: when it was shown and answered.
+#[derive(Debug, Clone, FromRow, serde::Serialize, PartialEq)]
+pub struct StepEventRow {
+    pub step: i64,
+    pub kind: String,
+    pub shown_at: i64,
+    pub answered_at: Option<i64>,
+}
+
+pub async fn step_events_of(
+    pool: &SqlitePool,
+    participant_id: i64,
+) -> sqlx::Result<Vec<StepEventRow>> {
+    sqlx::query_as::<_, StepEventRow>(
+        "SELECT step, kind, shown_at, answered_at FROM step_events
+         WHERE participant_id = ? ORDER BY step",
+    )
+    .bind(participant_id)
+    .fetch_all(pool)
+    .await
+}
+
+/// Arrival and completion times (ms) of one mode, for the plot over time.
+pub async fn arrival_times(
+    pool: &SqlitePool,
+    study_id: &str,
+    mode: Mode,
+) -> sqlx::Result<(Vec<i64>, Vec<i64>)> {
+    let rows: Vec<(i64, Option<i64>)> = sqlx::query_as(
+        "SELECT created_at, completed_at FROM participants WHERE study_id = ? AND mode = ?
+         ORDER BY created_at",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(pool)
+    .await?;
+    let arrivals = rows.iter().map(|r| r.0).collect();
+    let mut completions: Vec<i64> = rows.iter().filter_map(|r| r.1).collect();
+    completions.sort_unstable();
+    Ok((arrivals, completions))
+}
+
+/// A valid participant's answer, as the analysis reads it.
+#[derive(Debug, Clone, FromRow, PartialEq)]
+pub struct ValidAnswer {
+    pub participant_id: i64,
+    pub condition: Condition,
+    pub plan_id: Option<i64>,
+    pub question_index: i64,
+    pub correct: bool,
+    pub confidence: i64,
+}
+
+/// The answers of the valid participants of one mode (completed, passed the
+/// control question, not excluded by hand), by participant.
+pub async fn valid_answers(
+    pool: &SqlitePool,
+    study_id: &str,
+    mode: Mode,
+) -> sqlx::Result<Vec<ValidAnswer>> {
+    sqlx::query_as::<_, ValidAnswer>(
+        "SELECT a.participant_id, p.condition, p.plan_id, a.question_index, a.correct,
+                a.confidence
+         FROM test_answers a JOIN participants p ON p.id = a.participant_id
+         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)
+         ORDER BY a.participant_id, a.position",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(pool)
+    .await
+}

@@ -1,0 +1,496 @@
+//! `GET /admin`: counts per condition (live, sandbox and debug apart), the
+//! live analysis, the participant list, and the actions (pause/resume
+//! arrivals, exclude/re-include a participant); `GET /admin/api/stats`:
+//! every number of the page as JSON (the page's script refreshes from it).
+
+use std::collections::HashMap;
+
+use axum::Extension;
+use axum::Json;
+use axum::extract::State;
+use axum::response::{Html, IntoResponse, Redirect, Response};
+use serde::{Deserialize, Serialize};
+
+use askama::Template;
+
+use super::super::AppState;
+use super::super::error::WebError;
+use super::super::extract::{Form, Path, Query};
+use super::analysis_view::{self, AnalysisView};
+use super::auth::Identity;
+use super::iso_time;
+use crate::store::{
+    self, ConditionCounts, ExclusionChange, ListStatus, ParticipantFilter, ParticipantRow,
+};
+use crate::study::{Condition, Mode};
+
+/// Participants per page of the list.
+pub const PAGE_SIZE: i64 = 50;
+
+/// The list's filters, as given in the query string.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ListQuery {
+    pub mode: Mode,
+    pub condition: Option<Condition>,
+    pub status: Option<ListStatus>,
+    pub page: i64,
+}
+
+impl ListQuery {
+    /// Parses `mode`, `condition`, `status` and `page`; a bad value is a 400
+    /// naming it and the allowed values.
+    pub fn parse(params: &HashMap<String, String>) -> Result<ListQuery, WebError> {
+        let get = |k: &str| params.get(k).map(|s| s.trim()).filter(|s| !s.is_empty());
+        let mode = match get("mode") {
+            None => Mode::Live,
+            Some(m) => m
+                .parse::<Mode>()
+                .map_err(|e| WebError::AdminInvalid(format!("mode: {e}")))?,
+        };
+        let condition = get("condition")
+            .map(|c| {
+                c.parse::<Condition>().map_err(|_| {
+                    WebError::AdminInvalid(format!(
+                        "condition: {c:?} is not a condition (one of: {})",
+                        Condition::ALL.map(|c| c.name()).join(", ")
+                    ))
+                })
+            })
+            .transpose()?;
+        let status = get("status")
+            .map(|s| {
+                ListStatus::ALL
+                    .into_iter()
+                    .find(|l| l.name() == s)
+                    .ok_or_else(|| {
+                        WebError::AdminInvalid(format!(
+                            "status: {s:?} is not a status (one of: {})",
+                            ListStatus::ALL.map(|l| l.name()).join(", ")
+                        ))
+                    })
+            })
+            .transpose()?;
+        let page = match get("page") {
+            None => 1,
+            Some(p) => p.parse::<i64>().ok().filter(|&p| p >= 1).ok_or_else(|| {
+                WebError::AdminInvalid(format!("page: {p:?} is not a page number (1, 2, …)"))
+            })?,
+        };
+        Ok(ListQuery {
+            mode,
+            condition,
+            status,
+            page,
+        })
+    }
+
+    /// The query string of this filter on another page.
+    pub fn href(&self, page: i64) -> String {
+        let mut q = format!("/admin?mode={}", self.mode);
+        if let Some(c) = self.condition {
+            q.push_str(&format!("&condition={c}"));
+        }
+        if let Some(s) = self.status {
+            q.push_str(&format!("&status={}", s.name()));
+        }
+        q.push_str(&format!("&page={page}#participants"));
+        q
+    }
+}
+
+/// One condition's counts in one mode, with its target.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConditionLine {
+    pub condition: Condition,
+    pub active: bool,
+    /// Valid participants wanted (live and sandbox; debug has none).
+    pub target: Option<u32>,
+    pub counts: ConditionCounts,
+}
+
+/// Every number of the dashboard.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stats {
+    pub study_id: String,
+    pub generated_at: String,
+    pub paused: bool,
+    pub ready: bool,
+    /// Minutes of inactivity after which an in-progress participant counts
+    /// as expired.
+    pub in_progress_cutoff_minutes: u64,
+    /// Per mode (live, sandbox, debug), per condition.
+    pub modes: Vec<ModeStats>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ModeStats {
+    pub mode: Mode,
+    pub conditions: Vec<ConditionLine>,
+    pub totals: ConditionTotals,
+    /// The live analysis of the valid participants (None before the
+    /// domain is ready).
+    pub analysis: Option<AnalysisView>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ConditionTotals {
+    pub assigned: i64,
+    pub in_progress: i64,
+    pub completed: i64,
+    pub valid: i64,
+    pub excluded: i64,
+    pub expired: i64,
+}
+
+fn cutoff_ms(state: &AppState) -> i64 {
+    store::now_ms() - state.config.in_progress_cutoff().as_millis() as i64
+}
+
+/// Gathers the dashboard's numbers.
+pub async fn gather_stats(state: &AppState) -> Result<Stats, WebError> {
+    let study = &state.config.study;
+    let counts = store::dashboard_counts(&state.pool, &study.id, cutoff_ms(state)).await?;
+    let paused = store::arrivals_paused(&state.pool, &study.id).await?;
+    let mut modes = Vec::new();
+    for &mode in Mode::ALL {
+        let mut conditions: Vec<Condition> = study.active_conditions.clone();
+        for c in counts.iter().filter(|c| c.mode == mode) {
+            if !conditions.contains(&c.condition) {
+                conditions.push(c.condition);
+            }
+        }
+        let mut totals = ConditionTotals::default();
+        let lines: Vec<ConditionLine> = conditions
+            .into_iter()
+            .map(|condition| {
+                let counts = counts
+                    .iter()
+                    .find(|c| c.mode == mode && c.condition == condition)
+                    .cloned()
+                    .unwrap_or(ConditionCounts {
+                        mode,
+                        condition,
+                        assigned: 0,
+                        in_progress: 0,
+                        completed: 0,
+                        valid: 0,
+                        excluded: 0,
+                        expired: 0,
+                    });
+                totals.assigned += counts.assigned;
+                totals.in_progress += counts.in_progress;
+                totals.completed += counts.completed;
+                totals.valid += counts.valid;
+                totals.excluded += counts.excluded;
+                totals.expired += counts.expired;
+                ConditionLine {
+                    condition,
+                    active: study.active_conditions.contains(&condition),
+                    target: (mode != Mode::Debug).then_some(study.target_per_condition),
+                    counts,
+                }
+            })
+            .collect();
+        let analysis = match state.ready() {
+            Ok(_) => Some(analysis_view::analysis_for(state, mode).await?),
+            Err(_) => None,
+        };
+        modes.push(ModeStats {
+            mode,
+            conditions: lines,
+            totals,
+            analysis,
+        });
+    }
+    Ok(Stats {
+        study_id: study.id.clone(),
+        generated_at: iso_time(store::now_ms()),
+        paused,
+        ready: state.is_ready(),
+        in_progress_cutoff_minutes: study.in_progress_cutoff_minutes,
+        modes,
+    })
+}
+
+/// `GET /admin/api/stats`.
+pub async fn stats_json(State(state): State<AppState>) -> Result<Json<Stats>, WebError> {
+    Ok(Json(gather_stats(&state).await?))
+}
+
+/// A participant as the list shows them.
+pub struct ListRow {
+    pub row: ParticipantRow,
+    pub created: String,
+    pub last_active: String,
+    /// Seconds per training example seen (None before the first).
+    pub seconds_per_example: Option<String>,
+    pub score: Option<i32>,
+    pub excluded: bool,
+}
+
+#[derive(Template)]
+#[template(path = "admin/dashboard.html")]
+struct DashboardPage {
+    stats: Stats,
+    csrf: String,
+    query: ListQuery,
+    rows: Vec<ListRow>,
+    total: i64,
+    pages: i64,
+    prev: Option<String>,
+    next: Option<String>,
+    conditions: Vec<&'static str>,
+    statuses: Vec<&'static str>,
+    modes: Vec<&'static str>,
+    audit: Vec<(String, store::AuditEntry)>,
+}
+
+impl DashboardPage {
+    fn mode_selected(&self, m: &str) -> bool {
+        self.query.mode.name() == m
+    }
+    fn condition_selected(&self, c: &str) -> bool {
+        self.query.condition.is_some_and(|q| q.name() == c)
+    }
+    fn status_selected(&self, s: &str) -> bool {
+        self.query.status.is_some_and(|q| q.name() == s)
+    }
+}
+
+/// The list's rows with their scores (one query for the page's answers).
+async fn list_rows(state: &AppState, rows: Vec<ParticipantRow>) -> Result<Vec<ListRow>, WebError> {
+    let study = &state.config.study.id;
+    let mut out = Vec::with_capacity(rows.len());
+    for row in rows {
+        let answers = store::response_rows(&state.pool, study, None, Some(row.id)).await?;
+        let score = (!answers.is_empty()).then(|| analysis_view::score_of(&answers).total);
+        let seconds_per_example = (row.training_seen > 0).then(|| {
+            format!(
+                "{:.1}",
+                row.training_ms as f64 / 1000.0 / row.training_seen as f64
+            )
+        });
+        out.push(ListRow {
+            created: iso_time(row.created_at),
+            last_active: iso_time(row.last_active_at),
+            seconds_per_example,
+            score,
+            excluded: row.exclusion_reason.is_some() || row.control_passed == Some(false),
+            row,
+        });
+    }
+    Ok(out)
+}
+
+/// `GET /admin`: the dashboard (works without JavaScript; a script
+/// refreshes its numbers every few seconds).
+pub async fn show_dashboard(
+    State(state): State<AppState>,
+    Extension(identity): Extension<Identity>,
+    Query(params): Query<HashMap<String, String>>,
+) -> Result<Response, WebError> {
+    let query = ListQuery::parse(&params)?;
+    let stats = gather_stats(&state).await?;
+    let filter = ParticipantFilter {
+        mode: Some(query.mode),
+        condition: query.condition,
+        status: query.status,
+        valid_only: false,
+        cutoff_ms: cutoff_ms(&state),
+    };
+    let (rows, total) = store::participant_page(
+        &state.pool,
+        &state.config.study.id,
+        &filter,
+        (query.page - 1) * PAGE_SIZE,
+        PAGE_SIZE,
+    )
+    .await?;
+    let pages = ((total + PAGE_SIZE - 1) / PAGE_SIZE).max(1);
+    let rows = list_rows(&state, rows).await?;
+    let audit = store::audit_entries(&state.pool, &state.config.study.id, None, 10)
+        .await?
+        .into_iter()
+        .map(|e| (iso_time(e.at), e))
+        .collect();
+    let page = DashboardPage {
+        stats,
+        csrf: identity.form_token(),
+        prev: (query.page > 1).then(|| query.href(query.page - 1)),
+        next: (query.page < pages).then(|| query.href(query.page + 1)),
+        query,
+        rows,
+        total,
+        pages,
+        conditions: Condition::ALL.map(|c| c.name()).to_vec(),
+        statuses: ListStatus::ALL.map(|s| s.name()).to_vec(),
+        modes: Mode::ALL.iter().map(|m| m.name()).collect(),
+        audit,
+    };
+    Ok(Html(page.render()?).into_response())
+}
+
+/// An action's form: the CSRF token and the reason.
+#[derive(Debug, Deserialize)]
+pub struct ActionForm {
+    #[serde(default)]
+    pub csrf: String,
+    #[serde(default)]
+    pub reason: String,
+}
+
+fn reason_of(form: &ActionForm, required: bool) -> Result<String, WebError> {
+    let reason = form.reason.trim().to_string();
+    if reason.chars().count() > 500 {
+        return Err(WebError::AdminInvalid(
+            "reason: at most 500 characters".into(),
+        ));
+    }
+    if required && reason.is_empty() {
+        return Err(WebError::AdminInvalid(
+            "reason: say why (it is kept in the audit log)".into(),
+        ));
+    }
+    Ok(reason)
+}
+
+async fn set_paused(
+    state: &AppState,
+    identity: &Identity,
+    form: &ActionForm,
+    paused: bool,
+) -> Result<Response, WebError> {
+    identity.check_csrf(&form.csrf)?;
+    let reason = reason_of(form, false)?;
+    store::set_paused(
+        &state.writer,
+        &state.config.study.id,
+        paused,
+        &identity.actor,
+        &reason,
+        store::now_ms(),
+    )
+    .await?;
+    tracing::info!(paused, actor = %identity.actor.0, "arrivals {}", if paused { "paused" } else { "resumed" });
+    Ok(Redirect::to("/admin").into_response())
+}
+
+/// `POST /admin/pause`: new arrivals get a polite "not now" page;
+/// participants already in the study continue.
+pub async fn pause_arrivals(
+    State(state): State<AppState>,
+    Extension(identity): Extension<Identity>,
+    Form(form): Form<ActionForm>,
+) -> Result<Response, WebError> {
+    set_paused(&state, &identity, &form, true).await
+}
+
+/// `POST /admin/resume`.
+pub async fn resume_arrivals(
+    State(state): State<AppState>,
+    Extension(identity): Extension<Identity>,
+    Form(form): Form<ActionForm>,
+) -> Result<Response, WebError> {
+    set_paused(&state, &identity, &form, false).await
+}
+
+/// Parses a participant id from the path (a 404 names a bad one).
+pub fn participant_id(raw: &str) -> Result<i64, WebError> {
+    raw.parse::<i64>()
+        .ok()
+        .filter(|&id| id > 0)
+        .ok_or_else(|| WebError::AdminNotFound(format!("there is no participant {raw:?}")))
+}
+
+async fn set_excluded(
+    state: &AppState,
+    identity: &Identity,
+    raw_id: &str,
+    form: &ActionForm,
+    exclude: bool,
+) -> Result<Response, WebError> {
+    identity.check_csrf(&form.csrf)?;
+    let id = participant_id(raw_id)?;
+    let reason = reason_of(form, exclude)?;
+    match store::set_excluded(
+        &state.writer,
+        &state.config.study.id,
+        id,
+        exclude,
+        &identity.actor,
+        &reason,
+        store::now_ms(),
+    )
+    .await?
+    {
+        ExclusionChange::UnknownParticipant => Err(WebError::AdminNotFound(format!(
+            "there is no participant {id}"
+        ))),
+        ExclusionChange::Changed | ExclusionChange::Unchanged => {
+            Ok(Redirect::to(&format!("/admin/participants/{id}")).into_response())
+        }
+    }
+}
+
+/// `POST /admin/participants/{id}/exclude` (a reason is required).
+pub async fn exclude_participant(
+    State(state): State<AppState>,
+    Extension(identity): Extension<Identity>,
+    Path(id): Path<String>,
+    Form(form): Form<ActionForm>,
+) -> Result<Response, WebError> {
+    set_excluded(&state, &identity, &id, &form, true).await
+}
+
+/// `POST /admin/participants/{id}/include`: undoes a hand exclusion.
+pub async fn include_participant(
+    State(state): State<AppState>,
+    Extension(identity): Extension<Identity>,
+    Path(id): Path<String>,
+    Form(form): Form<ActionForm>,
+) -> Result<Response, WebError> {
+    set_excluded(&state, &identity, &id, &form, false).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(pairs: &[(&str, &str)]) -> HashMap<String, String> {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
+    }
+
+    #[test]
+    fn the_list_defaults_to_live_and_names_a_bad_filter() {
+        let q = ListQuery::parse(&params(&[])).unwrap();
+        assert_eq!(
+            (q.mode, q.condition, q.status, q.page),
+            (Mode::Live, None, None, 1)
+        );
+        let q = ListQuery::parse(&params(&[
+            ("mode", "debug"),
+            ("condition", "det-euclid"),
+            ("status", "expired"),
+            ("page", "3"),
+        ]))
+        .unwrap();
+        assert_eq!(q.condition, Some(Condition::DetEuclid));
+        assert_eq!(
+            q.href(4),
+            "/admin?mode=debug&condition=det-euclid&status=expired&page=4#participants"
+        );
+        for (k, v) in [
+            ("mode", "prod"),
+            ("condition", "noise"),
+            ("status", "gone"),
+            ("page", "0"),
+        ] {
+            let e = ListQuery::parse(&params(&[(k, v)])).unwrap_err();
+            assert!(matches!(e, WebError::AdminInvalid(_)));
+            assert!(e.to_string().starts_with(k), "{e}");
+        }
+    }
+}
