@@ -1,10 +1,12 @@
 //! The study (DESIGN §5): its conditions, the plan of what each condition
-//! shows, the journey of one participant through the steps, and scoring.
+//! shows, the journey of one participant through the steps, scoring, and
+//! the statistics of the live analysis.
 //! Pure: no HTTP, no SQL.
 
 pub mod journey;
 pub mod plan;
 pub mod scoring;
+pub mod stats;
 
 /// The nine conditions of DESIGN §5: the teaching layer's, shared so that a
 /// condition means one thing from selection to the database.
