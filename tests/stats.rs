@@ -368,8 +368,9 @@ fn noncentral_t_matches_scipy_nct() {
         let n = name(&case);
         let (t, df, nc) = (num(&case, "t"), num(&case, "df"), num(&case, "nc"));
         let want = &case["expected"];
-        let cdf = stats::noncentral_t_cdf(t, df, nc);
+        let cdf = stats::noncentral_t_cdf(t, df, nc).unwrap();
         check.close_or_tiny(n, "cdf", cdf, num(want, "cdf"));
-        check.close_or_tiny(n, "sf", stats::noncentral_t_sf(t, df, nc), num(want, "sf"));
+        let sf = stats::noncentral_t_sf(t, df, nc).unwrap();
+        check.close_or_tiny(n, "sf", sf, num(want, "sf"));
     }
 }

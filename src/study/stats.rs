@@ -66,7 +66,8 @@ pub enum NotComputable {
     PowerNotReached { max_n: f64 },
 }
 
-type Result<T> = std::result::Result<T, NotComputable>;
+/// A statistic, or why it cannot be computed.
+pub type Result<T> = std::result::Result<T, NotComputable>;
 
 /// A closed interval `[lower, upper]`, in the unit of the statistic.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -581,23 +582,58 @@ pub fn pearson(x: &[f64], y: &[f64]) -> Result<Pearson> {
 /// about 1e-14 absolute, which is all the power needs. Meant for
 /// |nc| ≤ [`MAX_NONCENTRALITY`] (at most 50 000 terms each side of the mode
 /// are summed, which covers the Poisson weights to 70 standard deviations
-/// there).
-pub fn noncentral_t_sf(t: f64, df: f64, nc: f64) -> f64 {
-    if t < 0.0 {
-        return 1.0 - noncentral_t_sf(-t, df, -nc);
-    }
-    let one_minus_x = df / (t * t + df);
-    poisson_beta_series(nc, |a| beta_reg(df / 2.0, a, one_minus_x))
+/// there); refuses df ≤ 0, a NaN t, or a larger |nc|.
+pub fn noncentral_t_sf(t: f64, df: f64, nc: f64) -> Result<f64> {
+    check_noncentral_t(t, df, nc)?;
+    Ok(nct_sf(t, df, nc))
 }
 
 /// P(T ≤ t) for the noncentral t; see [`noncentral_t_sf`]. For t ≥ 0 this
 /// is 1 − P(T > t): the direct series would need Φ(−nc), and `statrs` 0.19's
 /// `erfc` is off by up to ~1e-10 relative, which the complement avoids.
-pub fn noncentral_t_cdf(t: f64, df: f64, nc: f64) -> f64 {
+pub fn noncentral_t_cdf(t: f64, df: f64, nc: f64) -> Result<f64> {
+    check_noncentral_t(t, df, nc)?;
+    Ok(nct_cdf(t, df, nc))
+}
+
+fn check_noncentral_t(t: f64, df: f64, nc: f64) -> Result<()> {
+    if t.is_nan() {
+        return Err(NotComputable::OutOfRange {
+            name: "t",
+            value: t,
+            allowed: "[−∞, ∞]",
+        });
+    }
+    if !(df > 0.0 && df.is_finite()) {
+        return Err(NotComputable::OutOfRange {
+            name: "df",
+            value: df,
+            allowed: "(0, ∞)",
+        });
+    }
+    if nc.is_nan() || nc.abs() > MAX_NONCENTRALITY {
+        return Err(NotComputable::OutOfRange {
+            name: "noncentrality",
+            value: nc,
+            allowed: "[−1000, 1000]",
+        });
+    }
+    Ok(())
+}
+
+fn nct_sf(t: f64, df: f64, nc: f64) -> f64 {
     if t < 0.0 {
-        noncentral_t_sf(-t, df, -nc)
+        return 1.0 - nct_sf(-t, df, -nc);
+    }
+    let one_minus_x = df / (t * t + df);
+    poisson_beta_series(nc, |a| beta_reg(df / 2.0, a, one_minus_x))
+}
+
+fn nct_cdf(t: f64, df: f64, nc: f64) -> f64 {
+    if t < 0.0 {
+        nct_sf(-t, df, -nc)
     } else {
-        1.0 - noncentral_t_sf(t, df, nc)
+        1.0 - nct_sf(t, df, nc)
     }
 }
 
@@ -690,7 +726,7 @@ fn power_unchecked(n: f64, d: f64, alpha: f64) -> f64 {
     let crit = StudentsT::new(0.0, 1.0, df)
         .expect("df > 0")
         .inverse_cdf(1.0 - alpha / 2.0);
-    noncentral_t_sf(crit, df, nc) + noncentral_t_cdf(-crit, df, nc)
+    nct_sf(crit, df, nc) + nct_cdf(-crit, df, nc)
 }
 
 fn check_alpha(alpha: f64) -> Result<()> {
@@ -976,22 +1012,30 @@ mod tests {
     fn noncentral_t_with_zero_noncentrality_is_students_t() {
         let t = StudentsT::new(0.0, 1.0, 7.5).unwrap();
         for x in [-3.0, -0.5, 0.0, 0.7, 2.5] {
-            assert!(close(noncentral_t_cdf(x, 7.5, 0.0), t.cdf(x), 1e-14), "{x}");
-            assert!(close(noncentral_t_sf(x, 7.5, 0.0), t.sf(x), 1e-14), "{x}");
+            let cdf = noncentral_t_cdf(x, 7.5, 0.0).unwrap();
+            assert!(close(cdf, t.cdf(x), 1e-14), "{x}");
+            let sf = noncentral_t_sf(x, 7.5, 0.0).unwrap();
+            assert!(close(sf, t.sf(x), 1e-14), "{x}");
         }
     }
 
     #[test]
-    fn noncentral_t_cdf_and_sf_add_to_one() {
-        for (x, df, nc) in [
-            (1.0, 10.0, 2.0),
-            (-1.5, 3.0, 0.5),
-            (4.0, 40.0, 6.0),
-            (0.3, 2.0, -1.0),
+    fn noncentral_t_at_zero_is_the_normal_cdf_of_minus_nc() {
+        // P(T ≤ 0) = P(Z + δ ≤ 0) = Φ(−δ) whatever the df: the Poisson
+        // weights of the series must add up to Φ(δ).
+        for (nc, phi_minus_nc) in [
+            (1.0, 0.158_655_253_931_457_05),
+            (2.5, 0.006_209_665_325_776_132),
+            (-2.5, 0.993_790_334_674_224),
         ] {
-            let sum = noncentral_t_cdf(x, df, nc) + noncentral_t_sf(x, df, nc);
-            assert!((sum - 1.0).abs() < 1e-14, "{x} {df} {nc}: {sum}");
+            for df in [3.0, 50.0] {
+                let cdf = noncentral_t_cdf(0.0, df, nc).unwrap();
+                assert!(close(cdf, phi_minus_nc, 1e-12), "{nc} {df}: {cdf}");
+            }
         }
+        assert!(noncentral_t_sf(1.0, 0.0, 1.0).is_err());
+        assert!(noncentral_t_cdf(f64::NAN, 3.0, 1.0).is_err());
+        assert!(noncentral_t_cdf(1.0, 3.0, 2000.0).is_err());
     }
 
     #[test]
