@@ -312,13 +312,17 @@ fn planner_matches_statsmodels_solve_power() {
     let (mut worst_vs_solve_power, mut worst_vs_root) = (0.0_f64, 0.0_f64);
     for case in fixture("planner") {
         let n = name(&case);
-        let want = &case["expected"];
-        let plan = stats::sample_size(
+        let got = stats::sample_size(
             num(&case, "effect_size"),
             num(&case, "alpha"),
             num(&case, "power"),
-        )
-        .unwrap_or_else(|e| panic!("{n}: {e}"));
+        );
+        if refused(&case) {
+            assert!(got.is_err(), "{n}: should be not computable, got {got:?}");
+            continue;
+        }
+        let want = &case["expected"];
+        let plan = got.unwrap_or_else(|e| panic!("{n}: {e}"));
         let solve_power = num(want, "n_exact");
         worst_vs_solve_power = worst_vs_solve_power.max((plan.n_exact - solve_power).abs());
         worst_vs_root = worst_vs_root.max((plan.n_exact / num(want, "root") - 1.0).abs());

@@ -30,7 +30,7 @@ pub const CONFIDENCE_LEVEL: f64 = 0.95;
 pub enum NotComputable {
     #[error("needs at least {needed} observations, has {got}")]
     TooFewObservations { needed: usize, got: usize },
-    #[error("all observations are equal (zero variance)")]
+    #[error("zero variance: the values do not vary")]
     ZeroVariance,
     #[error("needs at least 2 groups, has {got}")]
     TooFewGroups { got: usize },
