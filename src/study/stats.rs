@@ -10,8 +10,8 @@
 //! the planner, which `statrs` does not have (see [`noncentral_t_sf`]).
 //!
 //! Units: every statistic is in the unit of its input (for the study a
-//! confidence score in points, −5…5 per answer, or an accuracy as a
-//! fraction), except the dimensionless ones (t, F, r, d, p, power) and
+//! confidence score in points, −5…5 per answer or −30…30 per participant,
+//! or an accuracy as a fraction correct), except the dimensionless ones (t, F, r, d, p, power) and
 //! degrees of freedom and sample sizes (counts). A degenerate input never
 //! yields NaN: it yields [`NotComputable`] with the reason, for the page.
 
@@ -38,7 +38,7 @@ pub enum NotComputable {
     TooFewLevels { factor: &'static str, got: usize },
     #[error("group {index} has no observations")]
     EmptyGroup { index: usize },
-    #[error("no residual degrees of freedom: every group has a single observation")]
+    #[error("no residual degrees of freedom: each group or cell has a single observation")]
     NoResidualDf,
     #[error("no variation within groups (residual sum of squares is zero)")]
     ZeroResidual,
