@@ -7,6 +7,7 @@ mod entry;
 pub mod error;
 mod extract;
 mod participant;
+pub mod plots;
 pub mod svg;
 mod templates;
 pub mod tokens;
