@@ -192,10 +192,7 @@ fn no_data(title: &str, height: u32, what: &str) -> String {
     render(height, &format!("{title}: no data yet"), what, |root| {
         let (w, h) = (WIDTH as i32, height as i32);
         self::title(root, title)?;
-        root.draw(&Rectangle::new(
-            [(24, 48), (w - 24, h - 24)],
-            NOTE.filled(),
-        ))?;
+        root.draw(&Rectangle::new([(24, 48), (w - 24, h - 24)], NOTE.filled()))?;
         root.draw(&Text::new(
             "No data yet",
             (w / 2, h / 2 + 6),
@@ -319,7 +316,8 @@ fn draw_marker(root: &Area, marker: Marker, (x, y): (i32, i32)) -> Drawn {
 }
 
 /// A diamond of 14 px around `at`, outlined in ink.
-type Diamond<'a, C> = ComposedElement<C, SVGBackend<'a>, Polygon<(i32, i32)>, PathElement<(i32, i32)>>;
+type Diamond<'a, C> =
+    ComposedElement<C, SVGBackend<'a>, Polygon<(i32, i32)>, PathElement<(i32, i32)>>;
 
 fn diamond<'a, C>(at: C, fill: RGBColor) -> Diamond<'a, C> {
     EmptyElement::at(at)
@@ -393,7 +391,9 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
     let lines = labels.iter().map(Vec::len).max().unwrap_or(1) as u32;
     let bottom = 10 + lines * 16 + 16 + 30;
     let height = TOP + 300 + bottom + 24;
-    let any_missing = points.iter().any(|p| plottable(p.mean) && ci_of(p).is_none());
+    let any_missing = points
+        .iter()
+        .any(|p| plottable(p.mean) && ci_of(p).is_none());
 
     render(
         height,
@@ -493,7 +493,11 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
                     let (vx, vy) = chart.backend_coord(&(x, bottom_end));
                     (vx, vy + 6)
                 };
-                let v = if p.mean >= 0.0 { VPos::Bottom } else { VPos::Top };
+                let v = if p.mean >= 0.0 {
+                    VPos::Bottom
+                } else {
+                    VPos::Top
+                };
                 root.draw(&Text::new(
                     value,
                     (vx, vy),
@@ -625,7 +629,10 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
                         None => (PAPER, GREY, "\u{2013}".to_string()),
                     };
                     root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
-                    root.draw(&Rectangle::new([(x0, y0), (x1, y1)], BORDER.stroke_width(1)))?;
+                    root.draw(&Rectangle::new(
+                        [(x0, y0), (x1, y1)],
+                        BORDER.stroke_width(1),
+                    ))?;
                     root.draw(&Text::new(
                         text,
                         (x + cell_w / 2, y + cell_h / 2),
@@ -649,7 +656,10 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
             };
             for c in steps {
                 let (fill, ink) = shade(c);
-                root.draw(&Rectangle::new([(x, ly - 11), (x + 26, ly + 11)], fill.filled()))?;
+                root.draw(&Rectangle::new(
+                    [(x, ly - 11), (x + 26, ly + 11)],
+                    fill.filled(),
+                ))?;
                 root.draw(&Rectangle::new(
                     [(x, ly - 11), (x + 26, ly + 11)],
                     BORDER.stroke_width(1),
@@ -657,7 +667,11 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
                 root.draw(&Text::new(
                     c.to_string(),
                     (x + 13, ly),
-                    anchored(font(12.0, if c == 0 { GREY } else { ink }), HPos::Center, VPos::Center),
+                    anchored(
+                        font(12.0, if c == 0 { GREY } else { ink }),
+                        HPos::Center,
+                        VPos::Center,
+                    ),
                 ))?;
                 x += 30;
             }
@@ -731,7 +745,9 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
 
     render(
         480,
-        &format!("{TITLE}: one dot per answer, diamonds for the mean of each condition and question"),
+        &format!(
+            "{TITLE}: one dot per answer, diamonds for the mean of each condition and question"
+        ),
         &desc,
         |root| {
             title(root, TITLE)?;
@@ -739,7 +755,10 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                 root,
                 (88, LEGEND_Y),
                 &[
-                    (Marker::Dot(BLUE), format!("answer (n = {}, jittered)", answers.len())),
+                    (
+                        Marker::Dot(BLUE),
+                        format!("answer (n = {}, jittered)", answers.len()),
+                    ),
                     (
                         Marker::Diamond(GOLD),
                         format!("mean of a condition × question (n = {})", means.len()),
@@ -999,7 +1018,10 @@ mod tests {
         vec![
             ("confidence", confidence_by_condition(&conditions())),
             ("strategy", strategy_grid(&rows(), &STRATEGIES)),
-            ("helpful", helpful_vs_score(&answers, &[(1.5, 2.0), (-0.5, -1.25)])),
+            (
+                "helpful",
+                helpful_vs_score(&answers, &[(1.5, 2.0), (-0.5, -1.25)]),
+            ),
             (
                 "arrivals",
                 arrivals_over_time(&[T0, T0 + 60_000, T0 + 600_000], &[T0 + 900_000]),
@@ -1016,7 +1038,10 @@ mod tests {
     /// usable inline and standalone, scalable, accessible, with no
     /// non-finite number written anywhere.
     fn check_plot(name: &str, svg: &str) -> Vec<String> {
-        assert!(svg.starts_with("<svg "), "{name}: no XML prolog, <svg first");
+        assert!(
+            svg.starts_with("<svg "),
+            "{name}: no XML prolog, <svg first"
+        );
         assert!(!svg.contains("<?xml"), "{name}");
         assert!(!svg.contains("NaN"), "{name}: NaN in the output");
         let doc = roxmltree::Document::parse(svg)
@@ -1126,7 +1151,11 @@ mod tests {
         assert!(texts.contains(&"coverage-".to_string()), "{texts:?}");
         assert!(texts.contains(&"14.3".to_string()));
         assert!(texts.contains(&"\u{2212}2.5".to_string()), "{texts:?}");
-        for t in ["Confidence score by condition", "Mean confidence score (points)", "Condition"] {
+        for t in [
+            "Confidence score by condition",
+            "Mean confidence score (points)",
+            "Condition",
+        ] {
             assert!(texts.contains(&t.to_string()), "{t}");
         }
         assert!(svg.contains("coverage-random: mean 8.9 points, 95 % CI 5 to 12.8, n = 29."));
@@ -1178,9 +1207,16 @@ mod tests {
         assert!(texts.contains(&"no mean".to_string()));
         assert_eq!(texts.iter().filter(|t| *t == "no mean").count(), 2);
         assert!(shows(&texts, "nan") && shows(&texts, "huge"));
-        let svg = helpful_vs_score(&[(1, 2)], &[(f64::NAN, 1.0), (2.0, f64::INFINITY), (1.0, 1.0)]);
+        let svg = helpful_vs_score(
+            &[(1, 2)],
+            &[(f64::NAN, 1.0), (2.0, f64::INFINITY), (1.0, 1.0)],
+        );
         check_plot("nan helpful", &svg);
-        assert_eq!(svg.matches("<polygon").count(), 1 + 1, "one cell mean + legend");
+        assert_eq!(
+            svg.matches("<polygon").count(),
+            1 + 1,
+            "one cell mean + legend"
+        );
         let extreme = helpful_vs_score(&[(i64::MIN, 0), (i64::MAX, 5), (0, 1)], &[]);
         check_plot("extreme helpful", &extreme);
         let extreme = arrivals_over_time(&[i64::MIN, 0, i64::MAX], &[i64::MAX]);
@@ -1319,17 +1355,30 @@ mod tests {
 
     #[test]
     fn cumulative_steps_rise_to_the_total_and_stay_small() {
-        let times: Vec<i64> = (0..10_000).rev().map(|i| T0 + i * 7_919 % 86_400_000).collect();
+        let times: Vec<i64> = (0..10_000)
+            .rev()
+            .map(|i| T0 + i * 7_919 % 86_400_000)
+            .collect();
         let span = 86_400_000i128;
         let line = steps(&times, T0, span, 3_600_000.0, 24.0);
         assert_eq!(line.last(), Some(&(24.0, 10_000.0)));
-        assert!(line.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1));
+        assert!(
+            line.windows(2)
+                .all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1)
+        );
         assert!(line.len() <= 2 * 2001 + 2, "{}", line.len());
         // Few events: one step each, at its time.
         let line = steps(&[T0 + 60_000, T0], T0, 60_000, 60_000.0, 1.0);
         assert_eq!(
             line,
-            vec![(0.0, 0.0), (0.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, 2.0), (1.0, 2.0)]
+            vec![
+                (0.0, 0.0),
+                (0.0, 0.0),
+                (0.0, 1.0),
+                (1.0, 1.0),
+                (1.0, 2.0),
+                (1.0, 2.0)
+            ]
         );
     }
 
@@ -1351,8 +1400,14 @@ mod tests {
         assert_eq!(number(-2.5), "\u{2212}2.5");
         assert_eq!(number(10.0), "10");
         assert_eq!(number(0.125), "0.13");
-        assert_eq!(integer_ticks(-3, 9, 12), (-3..=9).map(f64::from).collect::<Vec<_>>());
-        assert_eq!(integer_ticks(0, 100, 12), (0..=100).step_by(10).map(f64::from).collect::<Vec<_>>());
+        assert_eq!(
+            integer_ticks(-3, 9, 12),
+            (-3..=9).map(f64::from).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            integer_ticks(0, 100, 12),
+            (0..=100).step_by(10).map(f64::from).collect::<Vec<_>>()
+        );
         assert!(integer_ticks(i64::MIN, i64::MAX, 12).len() <= 14);
     }
 }
