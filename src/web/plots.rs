@@ -336,9 +336,9 @@ fn legend(root: &Area, (x, y): (i32, i32), items: &[(Marker, String)]) -> Drawn 
         root.draw(&Text::new(
             text.clone(),
             (x + 26, y),
-            anchored(font(14.0, INK), HPos::Left, VPos::Center),
+            anchored(font(12.0, INK), HPos::Left, VPos::Center),
         ))?;
-        x += 26 + text_width(text, 14.0) as i32 + 28;
+        x += 26 + text_width(text, 12.0) as i32 + 28;
     }
     Ok(())
 }
@@ -697,9 +697,15 @@ fn jitter(index: usize, salt: u64) -> f64 {
 /// the distance between two integers, so neighbours stay apart.
 const JITTER: f64 = 0.3;
 
+/// Dots drawn at one (helpful, score) value at most: past this many the
+/// jittered cloud is solid anyway, and 10,000 participants' 60,000 answers
+/// would otherwise make a 6 MB page.
+const MAX_DOTS_PER_VALUE: usize = 40;
+
 /// Helpful environments of an answer (x, count) against its confidence score
-/// (y, points): one jittered dot per answer, and the per-(condition,
-/// question) cell means as diamonds.
+/// (y, points): one jittered dot per answer (at most
+/// [`MAX_DOTS_PER_VALUE`] at one value, the first ones given), and the
+/// per-(condition, question) cell means as diamonds.
 pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> String {
     const TITLE: &str = "Helpful environments and confidence score";
     let means: Vec<(f64, f64)> = cell_means
@@ -715,6 +721,24 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
         .map(|(i, &(x, y))| (i, x as f64, y as f64))
         .filter(|&(_, x, y)| plottable(x) && plottable(y))
         .collect();
+    let mut at_value: std::collections::BTreeMap<(i64, i64), usize> = Default::default();
+    let drawn: Vec<(usize, f64, f64)> = answers
+        .iter()
+        .copied()
+        .filter(|&(i, _, _)| {
+            let seen = at_value.entry(points[i]).or_default();
+            *seen += 1;
+            *seen <= MAX_DOTS_PER_VALUE
+        })
+        .collect();
+    let answer_legend = if drawn.len() < answers.len() {
+        format!(
+            "answer (n = {}, jittered, \u{2264} {MAX_DOTS_PER_VALUE} shown per value)",
+            answers.len()
+        )
+    } else {
+        format!("answer (n = {}, jittered)", answers.len())
+    };
     if answers.is_empty() && means.is_empty() {
         return no_data(
             TITLE,
@@ -755,13 +779,10 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                 root,
                 (88, LEGEND_Y),
                 &[
-                    (
-                        Marker::Dot(BLUE),
-                        format!("answer (n = {}, jittered)", answers.len()),
-                    ),
+                    (Marker::Dot(BLUE), answer_legend),
                     (
                         Marker::Diamond(GOLD),
-                        format!("mean of a condition × question (n = {})", means.len()),
+                        format!("mean per condition × question (n = {})", means.len()),
                     ),
                 ],
             )?;
@@ -810,7 +831,7 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                 (rx - 6, ry + 4),
                 anchored(font(12.0, MUTED), HPos::Right, VPos::Top),
             ))?;
-            chart.draw_series(answers.iter().map(|&(i, x, y)| {
+            chart.draw_series(drawn.iter().map(|&(i, x, y)| {
                 let at = (x + JITTER * jitter(i, 0), y + JITTER * jitter(i, 1));
                 Circle::new(at, 3, BLUE.mix(0.45).filled())
             }))?;
@@ -1297,6 +1318,24 @@ mod tests {
     }
 
     #[test]
+    fn many_answers_at_one_value_are_capped_but_counted() {
+        let mut answers = vec![(1, 2); MAX_DOTS_PER_VALUE + 50];
+        answers.push((0, -1));
+        let svg = helpful_vs_score(&answers, &[]);
+        let texts = check_plot("capped", &svg);
+        assert_eq!(
+            svg.matches("<circle").count(),
+            MAX_DOTS_PER_VALUE + 1 + 1,
+            "capped value + the other + legend"
+        );
+        let legend = format!(
+            "answer (n = {}, jittered, \u{2264} {MAX_DOTS_PER_VALUE} shown per value)",
+            MAX_DOTS_PER_VALUE + 51
+        );
+        assert!(texts.contains(&legend), "{texts:?}");
+    }
+
+    #[test]
     fn helpful_plot_has_both_markers_and_its_axes() {
         let svg = helpful_vs_score(&[(0, 3), (2, -4), (2, -4)], &[(1.0, 0.5)]);
         let texts = check_plot("helpful", &svg);
@@ -1306,7 +1345,7 @@ mod tests {
             "Helpful environments of the answer (count)",
             "Confidence score of the answer (points)",
             "answer (n = 3, jittered)",
-            "mean of a condition × question (n = 1)",
+            "mean per condition × question (n = 1)",
         ] {
             assert!(texts.contains(&t.to_string()), "{t} in {texts:?}");
         }
