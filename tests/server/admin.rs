@@ -585,3 +585,107 @@ async fn the_apis_describe_the_model_the_conditions_and_any_trajectory() {
     assert_eq!(r.status(), StatusCode::NOT_FOUND);
     app.stop().await;
 }
+
+#[tokio::test]
+async fn the_live_analysis_summarises_the_valid_participants_and_shows_its_plots() {
+    let app = spawn_app().await;
+    for i in 0..12 {
+        let p = app
+            .enter_mturk(&format!("W-AN{i}"), &format!("A-AN{i}"), false)
+            .await;
+        app.complete_journey(&p).await;
+    }
+    let stats: serde_json::Value = app
+        .admin_get("/admin/api/stats")
+        .await
+        .json()
+        .await
+        .unwrap();
+    let live = stats["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["mode"] == "live")
+        .unwrap();
+    let analysis = &live["analysis"];
+    assert_eq!(analysis["participants"], 12);
+    assert_eq!(analysis["answers"], 72);
+    // Each condition's mean is the mean of its participants' totals.
+    let rows = store::response_rows(
+        &app.state.pool,
+        &app.config.study.id,
+        Some(exemplar::study::Mode::Live),
+        None,
+    )
+    .await
+    .unwrap();
+    for c in analysis["conditions"].as_array().unwrap() {
+        let name = c["condition"].as_str().unwrap();
+        let mut totals: std::collections::BTreeMap<i64, i64> = Default::default();
+        for r in rows.iter().filter(|r| r.condition.name() == name) {
+            *totals.entry(r.participant_id).or_default() += if r.correct {
+                r.confidence
+            } else {
+                -r.confidence
+            };
+        }
+        assert_eq!(c["n"].as_u64().unwrap() as usize, totals.len(), "{name}");
+        if !totals.is_empty() {
+            let mean = totals.values().sum::<i64>() as f64 / totals.len() as f64;
+            assert!(
+                (c["score"]["mean"].as_f64().unwrap() - mean).abs() < 1e-12,
+                "{name}"
+            );
+        } else {
+            assert!(c["score"]["mean"]["not_computable"].is_string());
+        }
+    }
+    assert_eq!(analysis["comparisons"].as_array().unwrap().len(), 4);
+    assert!(
+        analysis["caution"]
+            .as_str()
+            .unwrap()
+            .contains("inflates the false-positive rate")
+    );
+    assert_eq!(analysis["planner"]["sample_size"]["n_per_group"], 64);
+
+    let html = app
+        .admin_get("/admin?effect=0.8&power=0.9")
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(html.contains("id=\"peeking\""));
+    assert!(html.contains("id=\"per-condition\""));
+    assert!(
+        html.matches("class=\"plot\"").count() >= 4,
+        "the four plots inline"
+    );
+    assert!(html.contains("class=\"plot\""));
+    assert!(
+        html.contains("<strong>34</strong> valid participants per condition"),
+        "d = 0.8, power 0.9"
+    );
+    for bad in [
+        "/admin?effect=0",
+        "/admin?alpha=0.7",
+        "/admin?power=2",
+        "/admin/api/stats?effect=abc",
+    ] {
+        let r = app.admin_get(bad).await;
+        assert_eq!(r.status(), StatusCode::BAD_REQUEST, "{bad}");
+    }
+    for plot in ["confidence", "strategies", "helpful", "arrivals"] {
+        let r = app
+            .admin_get(&format!("/admin/plots/{plot}.svg?mode=live"))
+            .await;
+        assert_eq!(r.status(), StatusCode::OK, "{plot}");
+        assert_eq!(r.headers()["content-type"], "image/svg+xml");
+        assert!(r.text().await.unwrap().starts_with("<svg"));
+    }
+    assert_eq!(
+        app.admin_get("/admin/plots/pie.svg").await.status(),
+        StatusCode::NOT_FOUND
+    );
+    app.stop().await;
+}

@@ -16,12 +16,14 @@ use askama::Template;
 use super::super::AppState;
 use super::super::error::WebError;
 use super::super::extract::{Form, Path, Query};
-use super::analysis_view::{self, AnalysisView};
+use super::analysis_view::{self, AnalysisView, Plots};
 use super::auth::Identity;
 use super::iso_time;
 use crate::store::{
     self, ConditionCounts, ExclusionChange, ListStatus, ParticipantFilter, ParticipantRow,
 };
+use crate::study::analysis::{Computed, PlannerInput, TwoWay};
+use crate::study::stats::Interval;
 use crate::study::{Condition, Mode};
 
 /// Participants per page of the list.
@@ -146,8 +148,8 @@ fn cutoff_ms(state: &AppState) -> i64 {
     store::now_ms() - state.config.in_progress_cutoff().as_millis() as i64
 }
 
-/// Gathers the dashboard's numbers.
-pub async fn gather_stats(state: &AppState) -> Result<Stats, WebError> {
+/// Gathers the dashboard's numbers (the analysis's planner with `planner`).
+pub async fn gather_stats(state: &AppState, planner: PlannerInput) -> Result<Stats, WebError> {
     let study = &state.config.study;
     let counts = store::dashboard_counts(&state.pool, &study.id, cutoff_ms(state)).await?;
     let paused = store::arrivals_paused(&state.pool, &study.id).await?;
@@ -192,7 +194,7 @@ pub async fn gather_stats(state: &AppState) -> Result<Stats, WebError> {
             })
             .collect();
         let analysis = match state.ready() {
-            Ok(_) => Some(analysis_view::analysis_for(state, mode).await?),
+            Ok(_) => Some(analysis_view::analysis_for(state, mode, planner).await?),
             Err(_) => None,
         };
         modes.push(ModeStats {
@@ -212,9 +214,13 @@ pub async fn gather_stats(state: &AppState) -> Result<Stats, WebError> {
     })
 }
 
-/// `GET /admin/api/stats`.
-pub async fn stats_json(State(state): State<AppState>) -> Result<Json<Stats>, WebError> {
-    Ok(Json(gather_stats(&state).await?))
+/// `GET /admin/api/stats` (planner: `?effect=0.5&alpha=0.05&power=0.8`).
+pub async fn stats_json(
+    State(state): State<AppState>,
+    Query(params): Query<HashMap<String, String>>,
+) -> Result<Json<Stats>, WebError> {
+    let planner = analysis_view::planner_input(&params)?;
+    Ok(Json(gather_stats(&state, planner).await?))
 }
 
 /// A participant as the list shows them.
@@ -243,9 +249,86 @@ struct DashboardPage {
     statuses: Vec<&'static str>,
     modes: Vec<&'static str>,
     audit: Vec<(String, store::AuditEntry)>,
+    /// The analysis and plots of the list's mode.
+    selected: Option<AnalysisView>,
+    plots: Option<Plots>,
+}
+
+/// One line of an ANOVA table, formatted.
+pub struct AnovaLine {
+    pub source: String,
+    pub sum_sq: String,
+    pub df: usize,
+    pub f: String,
+    pub p: String,
+}
+
+/// A p-value as the page shows it.
+pub fn fmt_p(p: f64) -> String {
+    if p < 1e-4 {
+        "< 0.0001".into()
+    } else {
+        format!("{p:.4}")
+    }
+}
+
+fn fmt_num(c: &Computed<f64>, digits: usize) -> String {
+    match c {
+        Computed::Value(v) => format!("{v:.digits$}"),
+        Computed::NotComputable { .. } => "—".into(),
+    }
+}
+
+fn fmt_interval(c: &Computed<Interval>, digits: usize) -> String {
+    match c {
+        Computed::Value(i) => format!("[{:.digits$}, {:.digits$}]", i.lower, i.upper),
+        Computed::NotComputable { not_computable } => format!("not computable: {not_computable}"),
+    }
+}
+
+fn anova_lines(t: &TwoWay) -> Result<Vec<AnovaLine>, String> {
+    let a = t
+        .anova
+        .value()
+        .ok_or_else(|| t.anova.reason().unwrap_or_default().to_string())?;
+    let term = |source: String, term: &crate::study::stats::AnovaTerm| AnovaLine {
+        source,
+        sum_sq: format!("{:.3}", term.sum_sq),
+        df: term.df,
+        f: term
+            .test
+            .as_ref()
+            .map(|f| format!("{:.3}", f.f))
+            .unwrap_or_else(|e| format!("not computable: {e}")),
+        p: term.test.as_ref().map(|f| fmt_p(f.p)).unwrap_or_default(),
+    };
+    Ok(vec![
+        term(t.factor_a.to_string(), &a.a),
+        term(t.factor_b.to_string(), &a.b),
+        term(format!("{} × {}", t.factor_a, t.factor_b), &a.interaction),
+        AnovaLine {
+            source: "residual".into(),
+            sum_sq: format!("{:.3}", a.residual.sum_sq),
+            df: a.residual.df,
+            f: String::new(),
+            p: String::new(),
+        },
+    ])
 }
 
 impl DashboardPage {
+    fn num(&self, c: &Computed<f64>, digits: usize) -> String {
+        fmt_num(c, digits)
+    }
+    fn interval(&self, c: &Computed<Interval>, digits: usize) -> String {
+        fmt_interval(c, digits)
+    }
+    fn p(&self, p: &f64) -> String {
+        fmt_p(*p)
+    }
+    fn anova(&self, t: &TwoWay) -> Result<Vec<AnovaLine>, String> {
+        anova_lines(t)
+    }
     fn mode_selected(&self, m: &str) -> bool {
         self.query.mode.name() == m
     }
@@ -290,7 +373,17 @@ pub async fn show_dashboard(
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
     let query = ListQuery::parse(&params)?;
-    let stats = gather_stats(&state).await?;
+    let planner = analysis_view::planner_input(&params)?;
+    let stats = gather_stats(&state, planner).await?;
+    let selected = stats
+        .modes
+        .iter()
+        .find(|m| m.mode == query.mode)
+        .and_then(|m| m.analysis.clone());
+    let plots = match &selected {
+        Some(a) => Some(analysis_view::plots_for(&state, query.mode, &a.analysis).await?),
+        None => None,
+    };
     let filter = ParticipantFilter {
         mode: Some(query.mode),
         condition: query.condition,
@@ -326,6 +419,8 @@ pub async fn show_dashboard(
         statuses: ListStatus::ALL.map(|s| s.name()).to_vec(),
         modes: Mode::ALL.iter().map(|m| m.name()).collect(),
         audit,
+        selected,
+        plots,
     };
     Ok(Html(page.render()?).into_response())
 }
