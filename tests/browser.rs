@@ -3,7 +3,10 @@
 //! appear at the end) and that the replay control restarts it.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs
-//! them). Set EXEMPLAR_SKIP_BROWSER=1 to skip on a machine without them.
+//! them). Where they are missing the tests are compiled as ignored (see
+//! `build.rs`), so `cargo test` reports them as skipped with the reason;
+//! under CI=true they run and fail without the tools.
+//! EXEMPLAR_SKIP_BROWSER=1 skips them on purpose.
 
 #[path = "server/helpers.rs"]
 #[allow(dead_code)]
@@ -118,14 +121,19 @@ async fn click(c: &Client, css: &str) {
         .unwrap_or_else(|e| panic!("clicking {css}: {e}"));
 }
 
+fn driver() -> Driver {
+    start_driver().expect(
+        "chromedriver did not start: install Debian's chromium and chromium-driver, or set EXEMPLAR_SKIP_BROWSER=1",
+    )
+}
+
 #[tokio::test]
+#[cfg_attr(
+    no_browser,
+    ignore = "needs Debian's chromium and chromium-driver, not installed here (or EXEMPLAR_SKIP_BROWSER=1)"
+)]
 async fn a_person_takes_the_whole_journey_in_chromium_and_the_animation_plays_and_replays() {
-    if std::env::var("EXEMPLAR_SKIP_BROWSER").is_ok_and(|v| v == "1") {
-        eprintln!("skipped: EXEMPLAR_SKIP_BROWSER=1");
-        return;
-    }
-    let driver = start_driver()
-        .expect("chromedriver did not start: install chromium and chromium-driver, or set EXEMPLAR_SKIP_BROWSER=1");
+    let driver = driver();
     let app = helpers::spawn_app().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(&driver, profile.path()).await;
@@ -273,5 +281,124 @@ async fn a_person_takes_the_whole_journey_in_chromium_and_the_animation_plays_an
             .await
             .unwrap();
     assert_eq!(replays, 1, "the replay of the first example is stored");
+    app.stop().await;
+}
+
+#[tokio::test]
+#[cfg_attr(
+    no_browser,
+    ignore = "needs Debian's chromium and chromium-driver, not installed here (or EXEMPLAR_SKIP_BROWSER=1)"
+)]
+async fn an_experimenter_logs_in_reads_the_dashboard_opens_a_participant_and_pauses_the_study() {
+    let driver = driver();
+    let app = helpers::spawn_app().await;
+    let path = app.enter_mturk("W-ADMIN-1", "A-ADMIN-1", false).await;
+    app.complete_journey(&path).await;
+    let p = app.participant(&path).await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&driver, profile.path()).await;
+
+    // Without a session: refused, with the way to log in.
+    c.goto(&app.url("/admin")).await.unwrap();
+    let body = c
+        .find(Locator::Css("body"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(body.contains("Authentication required"), "{body}");
+
+    c.goto(&app.url("/admin/login")).await.unwrap();
+    c.find(Locator::Css("input[name=token]"))
+        .await
+        .unwrap()
+        .send_keys(helpers::ADMIN_TOKEN)
+        .await
+        .unwrap();
+    click(&c, "form.login button[type=submit]").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("table.counts"))
+        .await
+        .unwrap();
+    let completed = c
+        .find(Locator::Css("[data-stat='live.total.completed']"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(completed, "1");
+    // The page's script refreshes the numbers from /admin/api/stats: a
+    // second participant shows up without a reload.
+    let second = app.enter_mturk("W-ADMIN-2", "A-ADMIN-2", false).await;
+    app.answer_current_step(&second).await;
+    let deadline = Instant::now() + Duration::from_secs(15);
+    loop {
+        let assigned = c
+            .find(Locator::Css("[data-stat='live.total.assigned']"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        if assigned == "2" {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the dashboard did not refresh: {assigned}"
+        );
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+
+    // Open the participant: their scenes and answers.
+    click(&c, &format!("a[href='/admin/participants/{}']", p.id)).await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("section.question"))
+        .await
+        .unwrap();
+    let scenes = c.find_all(Locator::Css("svg.scene")).await.unwrap().len();
+    assert_eq!(scenes, app.training_len(p.condition.name()) + 24);
+    let chosen = c
+        .find_all(Locator::Css(".option.chosen"))
+        .await
+        .unwrap()
+        .len();
+    assert_eq!(chosen, 6);
+
+    // Back to the dashboard, pause arrivals with a reason.
+    c.goto(&app.url("/admin")).await.unwrap();
+    c.find(Locator::Css("#pause-form input[name=reason]"))
+        .await
+        .unwrap()
+        .send_keys("pilot check")
+        .await
+        .unwrap();
+    click(&c, "#pause-button").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("strong.paused"))
+        .await
+        .unwrap();
+    c.close().await.unwrap();
+    assert!(
+        exemplar::store::arrivals_paused(&app.state.pool, &app.config.study.id)
+            .await
+            .unwrap()
+    );
+    let (actor, reason): (String, String) =
+        sqlx::query_as("SELECT actor, reason FROM audit_log WHERE action = 'pause'")
+            .fetch_one(&app.state.pool)
+            .await
+            .unwrap();
+    assert!(actor.starts_with("session:"));
+    assert_eq!(reason, "pilot check");
+    let r = app
+        .get("/?assignmentId=A3&hitId=H&workerId=W3&turkSubmitTo=https%3A%2F%2Fwww.mturk.com")
+        .await;
+    assert_eq!(r.status(), reqwest::StatusCode::SERVICE_UNAVAILABLE);
     app.stop().await;
 }

@@ -372,8 +372,8 @@ async fn excluding_by_hand_is_audited_keeps_the_answers_and_leaves_the_balance()
         .json()
         .await
         .unwrap();
-    let live = &stats["modes"][1];
-    assert_eq!(live["mode"], "live");
+    let live = &stats["modes"][0];
+    assert_eq!(live["mode"], "live", "live comes first");
     assert_eq!(live["totals"]["valid"], 1);
 
     let r = post(

@@ -154,7 +154,8 @@ pub async fn gather_stats(state: &AppState, planner: PlannerInput) -> Result<Sta
     let counts = store::dashboard_counts(&state.pool, &study.id, cutoff_ms(state)).await?;
     let paused = store::arrivals_paused(&state.pool, &study.id).await?;
     let mut modes = Vec::new();
-    for &mode in Mode::ALL {
+    // Live first: it is what the experimenter watches.
+    for mode in [Mode::Live, Mode::Sandbox, Mode::Debug] {
         let mut conditions: Vec<Condition> = study.active_conditions.clone();
         for c in counts.iter().filter(|c| c.mode == mode) {
             if !conditions.contains(&c.condition) {
