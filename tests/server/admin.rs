@@ -114,9 +114,13 @@ async fn every_admin_route_refuses_without_the_token_and_says_nothing_of_why() {
         }
     }
     assert!(walked >= 18);
-    // Unknown admin paths too: no hint of what exists.
+    // Unknown admin paths too: no hint of what exists. Never framed.
     let r = app.get("/admin/no/such/page").await;
     assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    assert_eq!(
+        r.headers()["content-security-policy"],
+        "frame-ancestors 'none'"
+    );
     // A wrong bearer token, or another scheme, on a few routes.
     for path in ["/admin", "/admin/api/stats", "/admin/export/responses.csv"] {
         for value in [

@@ -210,6 +210,24 @@ pub const OPEN_PATHS: [&str; 1] = ["/login"];
 pub async fn require_admin(
     State(state): State<AppState>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let mut response = match authenticate(&state, peer, request, next).await {
+        Ok(r) => r,
+        Err(e) => e.into_response(),
+    };
+    // The admin pages, refusals included, are never framed, by anyone.
+    response.headers_mut().insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static("frame-ancestors 'none'"),
+    );
+    response
+}
+
+async fn authenticate(
+    state: &AppState,
+    peer: SocketAddr,
     mut request: Request,
     next: Next,
 ) -> Result<Response, WebError> {
@@ -246,13 +264,7 @@ pub async fn require_admin(
         return Err(WebError::Unauthorized);
     };
     request.extensions_mut().insert(identity);
-    let mut response = next.run(request).await;
-    // The admin pages are never framed, by anyone.
-    response.headers_mut().insert(
-        header::CONTENT_SECURITY_POLICY,
-        HeaderValue::from_static("frame-ancestors 'none'"),
-    );
-    Ok(response)
+    Ok(next.run(request).await)
 }
 
 #[derive(Template)]
