@@ -392,7 +392,7 @@ async fn excluding_by_hand_is_audited_keeps_the_answers_and_leaves_the_balance()
         .json()
         .await
         .unwrap();
-    let live = &stats["modes"][1];
+    let live = &stats["modes"][0];
     assert_eq!(
         (
             live["totals"]["valid"].clone(),
