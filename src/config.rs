@@ -27,9 +27,35 @@ pub struct Config {
     pub worker_key_file: Option<PathBuf>,
     /// The experimenter's side: credentials and sessions.
     pub admin: AdminConfig,
+    /// Connection and request limits.
+    pub server: ServerConfig,
     /// Compute only every K-th environment (1 = the full grid).
     pub every: u32,
     pub study: StudyConfig,
+}
+
+/// How long the server waits for clients, and how much it takes at once.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServerConfig {
+    /// A connection must send a request's whole header within this long
+    /// (also the idle keep-alive timeout: a connection that sends nothing
+    /// for this long is closed).
+    pub header_read_timeout_secs: u64,
+    /// A request must be answered within this long (408 otherwise).
+    pub request_timeout_secs: u64,
+    /// Requests handled at once; more wait their turn.
+    pub max_concurrent_requests: usize,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            header_read_timeout_secs: 10,
+            request_timeout_secs: 30,
+            max_concurrent_requests: 512,
+        }
+    }
 }
 
 /// The admin pages' credentials and browser sessions.
@@ -80,6 +106,11 @@ pub struct StudyConfig {
     pub seed: u64,
     /// Prolific's completion code for this study (shown and used in the redirect).
     pub prolific_completion_code: String,
+    /// Whether `/?direct=1` starts a debug session. Handy to try the study;
+    /// switch it off for a live study (`direct_links = false`, or
+    /// `EXEMPLAR_DIRECT_LINKS=0`), since anyone who finds the server could
+    /// otherwise create debug participants.
+    pub direct_links: bool,
 }
 
 impl Default for Config {
@@ -90,6 +121,7 @@ impl Default for Config {
             cache_dir: PathBuf::from("./data/cache"),
             worker_key_file: None,
             admin: AdminConfig::default(),
+            server: ServerConfig::default(),
             every: 1,
             study: StudyConfig::default(),
         }
@@ -105,6 +137,7 @@ impl Default for StudyConfig {
             in_progress_cutoff_minutes: 30,
             seed: 2018,
             prolific_completion_code: "EXEMPLAR".into(),
+            direct_links: true,
         }
     }
 }
@@ -201,6 +234,13 @@ impl Config {
         if let Some(v) = get("EXEMPLAR_PROLIFIC_COMPLETION_CODE") {
             self.study.prolific_completion_code = v;
         }
+        if let Some(v) = get("EXEMPLAR_DIRECT_LINKS") {
+            self.study.direct_links = match v.as_str() {
+                "1" | "true" | "yes" => true,
+                "0" | "false" | "no" => false,
+                _ => anyhow::bail!("EXEMPLAR_DIRECT_LINKS must be 0 or 1, not {v:?}"),
+            };
+        }
         Ok(())
     }
 
@@ -217,6 +257,15 @@ impl Config {
                 "the admin token must be at least 16 characters long (it guards every answer)"
             );
         }
+        let s = &self.server;
+        anyhow::ensure!(
+            s.header_read_timeout_secs >= 1 && s.request_timeout_secs >= 1,
+            "server.header_read_timeout_secs and server.request_timeout_secs must be at least 1"
+        );
+        anyhow::ensure!(
+            s.max_concurrent_requests >= 1,
+            "server.max_concurrent_requests must be at least 1"
+        );
         anyhow::ensure!(
             self.admin.session_minutes >= 1,
             "admin.session_minutes must be at least 1"

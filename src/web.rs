@@ -25,7 +25,12 @@ use axum::response::IntoResponse;
 use axum::routing::{get, post};
 use axum::{Json, Router, middleware};
 use sqlx::SqlitePool;
+use std::time::Duration;
+use tower::limit::ConcurrencyLimitLayer;
+use tower_http::compression::CompressionLayer;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::set_header::SetResponseHeaderLayer;
+use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnFailure, TraceLayer};
 
 use crate::config::Config;
@@ -40,8 +45,10 @@ use tokens::Keys;
 /// Largest request body accepted (a form is well under 1 KiB).
 pub const BODY_LIMIT: usize = 16 * 1024;
 
-/// The pages may be framed by MTurk's worker sites only.
-pub const FRAME_ANCESTORS: &str = "frame-ancestors 'self' https://www.mturk.com https://worker.mturk.com https://workersandbox.mturk.com";
+/// The content security policy of every page: only this server's own
+/// scripts, styles and images, no plugins, no `<base>`, forms that post
+/// here or to MTurk's submit hosts, framing by MTurk's worker sites only.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self' https://www.mturk.com https://workersandbox.mturk.com; frame-ancestors 'self' https://www.mturk.com https://worker.mturk.com https://workersandbox.mturk.com";
 
 /// What becomes available once start-up work is done.
 pub struct Ready {
@@ -192,6 +199,7 @@ impl AppState {
 
 /// The route table.
 pub fn router(state: AppState) -> Router {
+    let limits = state.config.server.clone();
     Router::new()
         .route("/", get(entry::enter))
         .route("/healthz", get(healthz))
@@ -224,9 +232,15 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(error::wrong_method)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .layer(middleware::from_fn(error::negotiate_errors))
+        // Pages, scenes and exports compressed for clients that ask.
+        .layer(CompressionLayer::new())
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            Duration::from_secs(limits.request_timeout_secs),
+        ))
         .layer(SetResponseHeaderLayer::if_not_present(
             header::CONTENT_SECURITY_POLICY,
-            HeaderValue::from_static(FRAME_ANCESTORS),
+            HeaderValue::from_static(CONTENT_SECURITY_POLICY),
         ))
         .layer(SetResponseHeaderLayer::if_not_present(
             header::REFERRER_POLICY,
@@ -243,10 +257,23 @@ pub fn router(state: AppState) -> Router {
         ))
         // 5xx causes are logged by WebError itself; a 503 from /readyz
         // during start-up is expected, not a failure worth an error line.
+        // Every log line of a request carries its id (x-request-id, also
+        // sent back to the client).
         .layer(
             TraceLayer::new_for_http()
+                .make_span_with(|request: &axum::http::Request<_>| {
+                    let id = request
+                        .headers()
+                        .get("x-request-id")
+                        .and_then(|v| v.to_str().ok())
+                        .unwrap_or("-");
+                    tracing::info_span!("request", id = %id, method = %request.method(), uri = %request.uri().path())
+                })
                 .on_failure(DefaultOnFailure::new().level(tracing::Level::DEBUG)),
         )
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+        .layer(ConcurrencyLimitLayer::new(limits.max_concurrent_requests))
         .with_state(state)
 }
 
@@ -371,20 +398,82 @@ impl Application {
         self.state.clone()
     }
 
-    /// Serves until `shutdown` resolves; in-flight requests finish, then the
-    /// database pool closes.
+    /// Serves until `shutdown` resolves; in-flight requests finish (for up
+    /// to the request timeout), then the database pool closes.
+    ///
+    /// The connection loop is hyper-util's, not `axum::serve`, for its
+    /// timers: a connection that does not send a whole request header
+    /// within `server.header_read_timeout_secs` is closed, and so is one
+    /// that stays silent that long between keep-alive requests.
     pub async fn run_until(
         self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<()> {
+        use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+        use hyper_util::server::conn::auto::Builder;
+        use hyper_util::server::graceful::GracefulShutdown;
+        use tower::ServiceExt;
+
         let pools = self.state.pools();
+        let limits = self.state.config.server.clone();
+        let header_timeout = Duration::from_secs(limits.header_read_timeout_secs);
         tracing::info!("listening on http://{}", self.addr);
-        // The peer's address reaches the handlers (the admin login limiter).
-        let app = router(self.state).into_make_service_with_connect_info::<SocketAddr>();
-        axum::serve(self.listener, app)
-            .with_graceful_shutdown(shutdown)
+        let app = router(self.state);
+        let mut builder = Builder::new(TokioExecutor::new());
+        builder
+            .http1()
+            .timer(TokioTimer::new())
+            .header_read_timeout(header_timeout)
+            .keep_alive(true);
+        builder
+            .http2()
+            .timer(TokioTimer::new())
+            .keep_alive_interval(Some(header_timeout))
+            .keep_alive_timeout(header_timeout);
+        let graceful = GracefulShutdown::new();
+        let shutdown = std::pin::pin!(shutdown);
+        let mut shutdown = shutdown;
+        loop {
+            let (stream, peer) = tokio::select! {
+                accepted = self.listener.accept() => match accepted {
+                    Ok(a) => a,
+                    Err(e) => {
+                        // Out of file descriptors and the like: wait, go on.
+                        tracing::warn!("accepting a connection: {e}");
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                        continue;
+                    }
+                },
+                () = &mut shutdown => break,
+            };
+            let _ = stream.set_nodelay(true);
+            let app = app.clone();
+            let service = hyper::service::service_fn(
+                move |mut request: hyper::Request<hyper::body::Incoming>| {
+                    request
+                        .extensions_mut()
+                        .insert(axum::extract::ConnectInfo(peer));
+                    app.clone().oneshot(request)
+                },
+            );
+            let connection = builder
+                .serve_connection_with_upgrades(TokioIo::new(stream), service)
+                .into_owned();
+            let connection = graceful.watch(connection);
+            tokio::spawn(async move {
+                if let Err(e) = connection.await {
+                    tracing::debug!("connection from {peer}: {e}");
+                }
+            });
+        }
+        drop(self.listener);
+        let grace = Duration::from_secs(limits.request_timeout_secs);
+        if tokio::time::timeout(grace, graceful.shutdown())
             .await
-            .context("serving HTTP")?;
+            .is_err()
+        {
+            tracing::warn!("connections still open after {grace:?}: closing them");
+        }
         pools.close().await;
         tracing::info!("stopped; the database is closed");
         Ok(())

@@ -136,7 +136,7 @@ pub async fn enter(
             return Ok(Html(
                 LandingPage {
                     preview: false,
-                    debug: true,
+                    debug: state.config.study.direct_links,
                 }
                 .render()?,
             )
@@ -178,6 +178,9 @@ pub async fn enter(
             prolific_session_id: Some(session_id),
             ..base(Platform::Prolific, Mode::Live)
         },
+        Entry::Direct if !state.config.study.direct_links => {
+            return Err(WebError::DirectLinksOff);
+        }
         Entry::Direct => base(Platform::Direct, Mode::Debug),
     };
     let ready = state.ready()?;

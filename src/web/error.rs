@@ -43,6 +43,9 @@ pub enum WebError {
     /// Every condition has the participants it needs.
     #[error("this study has all the participants it needs")]
     StudyFull,
+    /// `/?direct=1` while direct links are switched off.
+    #[error("this server does not start sessions from direct links")]
+    DirectLinksOff,
     /// The experimenter paused arrivals.
     #[error("this study is not accepting participants right now")]
     Paused,
@@ -133,9 +136,10 @@ impl WebError {
             WebError::AdminNotFound(_) => StatusCode::NOT_FOUND,
             WebError::UnknownParticipant | WebError::NotFound => StatusCode::NOT_FOUND,
             WebError::WrongMethod => StatusCode::METHOD_NOT_ALLOWED,
-            WebError::ForgedForm { .. } | WebError::RepeatWorker | WebError::StudyFull => {
-                StatusCode::FORBIDDEN
-            }
+            WebError::ForgedForm { .. }
+            | WebError::RepeatWorker
+            | WebError::StudyFull
+            | WebError::DirectLinksOff => StatusCode::FORBIDDEN,
             WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
@@ -175,6 +179,9 @@ impl WebError {
             }
             WebError::StudyFull => {
                 "Thank you for your interest! All places are taken. Please return the task so that others can find theirs."
+            }
+            WebError::DirectLinksOff => {
+                "Open the study from the link on Mechanical Turk or Prolific."
             }
             WebError::Paused => {
                 "Thank you for your interest! The researchers have paused the study for now. Please try again later, or return the task."

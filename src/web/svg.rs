@@ -283,7 +283,7 @@ fn controls(s: &mut String, id: &str, road_h: f64, goal: Goal) {
     let y = road_h + 1.2;
     let _ = write!(
         s,
-        r##"<g id="{id}_replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay" style="cursor:pointer"><rect x="1" y="{y:.1}" width="18" height="5.8" rx="1.5" fill="#ffffff" stroke="#555" stroke-width="0.3"/><text x="10" y="{ty:.1}" font-size="3.4" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
+        r##"<g id="{id}_replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay"><rect x="1" y="{y:.1}" width="18" height="5.8" rx="1.5" fill="#ffffff" stroke="#555" stroke-width="0.3"/><text x="10" y="{ty:.1}" font-size="3.4" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
         ty = y + 4.1
     );
     let text = match goal {

@@ -1,0 +1,142 @@
+//! What a public server must withstand: slow or silent clients, the
+//! security headers on every response, request ids, compression, direct
+//! links switched off.
+
+use std::time::Duration;
+
+use reqwest::StatusCode;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+use crate::helpers::{spawn_app, spawn_app_with};
+
+/// Reads until the server closes the connection; panics if it has not
+/// within `bound` (a safeguard so the test ends, not a timing assertion).
+async fn closed_by_server(stream: &mut tokio::net::TcpStream, bound: Duration) -> Vec<u8> {
+    let mut got = Vec::new();
+    let read = tokio::time::timeout(bound, async {
+        let mut buf = [0u8; 4096];
+        loop {
+            match stream.read(&mut buf).await {
+                Ok(0) | Err(_) => break,
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+            }
+        }
+    })
+    .await;
+    assert!(read.is_ok(), "the server kept the connection open");
+    got
+}
+
+#[tokio::test]
+async fn a_half_sent_request_is_closed_after_the_header_timeout() {
+    let app = spawn_app_with(|c| c.server.header_read_timeout_secs = 1, true).await;
+    let addr = app.address.trim_start_matches("http://").to_string();
+    let mut stream = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    stream
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+        .await
+        .unwrap();
+    let got = closed_by_server(&mut stream, Duration::from_secs(20)).await;
+    assert!(
+        !String::from_utf8_lossy(&got).contains("200 OK"),
+        "a half-sent request was answered"
+    );
+    // The server still serves others.
+    assert_eq!(app.get("/healthz").await.status(), StatusCode::OK);
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_silent_keep_alive_connection_is_closed() {
+    let app = spawn_app_with(|c| c.server.header_read_timeout_secs = 1, true).await;
+    let addr = app.address.trim_start_matches("http://").to_string();
+    let mut stream = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    stream
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .unwrap();
+    let got = closed_by_server(&mut stream, Duration::from_secs(20)).await;
+    let text = String::from_utf8_lossy(&got);
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn every_response_carries_the_security_headers_and_a_request_id() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    for target in [
+        "/",
+        path.as_str(),
+        "/no/such/page",
+        "/admin",
+        "/static/app.css",
+        "/healthz",
+    ] {
+        let r = app.get(target).await;
+        let h = r.headers();
+        let csp = h["content-security-policy"].to_str().unwrap();
+        if target == "/admin" {
+            assert_eq!(csp, "frame-ancestors 'none'");
+        } else {
+            for part in [
+                "default-src 'self'",
+                "object-src 'none'",
+                "base-uri 'none'",
+                "form-action 'self' https://www.mturk.com https://workersandbox.mturk.com",
+                "frame-ancestors 'self' https://www.mturk.com",
+            ] {
+                assert!(csp.contains(part), "{target}: {csp} lacks {part}");
+            }
+        }
+        assert_eq!(h["x-content-type-options"], "nosniff", "{target}");
+        assert_eq!(h["referrer-policy"], "no-referrer", "{target}");
+        assert_eq!(h["x-request-id"].to_str().unwrap().len(), 36, "{target}");
+    }
+    // A request id the client sends is kept.
+    let r = app
+        .client
+        .get(app.url("/healthz"))
+        .header("x-request-id", "trace-me-42")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.headers()["x-request-id"], "trace-me-42");
+    // No page uses an inline style (the CSP would block it).
+    let html = app.page(&path).await;
+    assert!(!html.contains("style="), "inline style on the consent page");
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn pages_are_compressed_for_clients_that_ask() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    let plain = app.get(&path).await.text().await.unwrap();
+    let r = app
+        .client
+        .get(app.url(&path))
+        .header("accept-encoding", "gzip")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.headers()["content-encoding"], "gzip");
+    let zipped = r.bytes().await.unwrap();
+    assert!(zipped.len() < plain.len());
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn direct_links_switched_off_start_no_session_and_are_not_offered() {
+    let app = spawn_app_with(|c| c.study.direct_links = false, true).await;
+    let before = app.counts().await;
+    let r = app.get("/?direct=1").await;
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    assert!(r.text().await.unwrap().contains("direct links"));
+    assert_eq!(app.counts().await, before);
+    let landing = app.page("/").await;
+    assert!(!landing.contains("?direct=1"));
+    // Platform links still work.
+    app.enter_mturk("W-D", "A-D", false).await;
+    app.stop().await;
+}
