@@ -1,6 +1,7 @@
 //! The command line (clap). Each subcommand lives in its own module; errors
 //! that come from bad input exit with code 2 and name the bad value.
 
+mod backup;
 mod evaluate;
 mod export;
 mod model;
@@ -45,6 +46,9 @@ enum Command {
     /// Write the admin exports (CSV files, codebook, study.json, bundle.zip)
     /// from the database file, read-only (also while the server runs).
     Export(export::ExportArgs),
+    /// Copy the database consistently while the server runs (VACUUM INTO),
+    /// with the worker-id key beside it.
+    Backup(backup::BackupArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -107,6 +111,7 @@ pub fn main() -> ExitCode {
         Command::Select(a) => select::run(a),
         Command::Evaluate(a) => evaluate::run(a),
         Command::Export(a) => export::run(a),
+        Command::Backup(a) => backup::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

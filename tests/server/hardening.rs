@@ -140,3 +140,43 @@ async fn direct_links_switched_off_start_no_session_and_are_not_offered() {
     app.enter_mturk("W-D", "A-D", false).await;
     app.stop().await;
 }
+
+#[tokio::test]
+async fn a_backup_taken_while_the_server_runs_holds_every_stored_answer() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("W-BACKUP", "A-BACKUP", false).await;
+    app.complete_journey(&path).await;
+    let half = app.enter_mturk("W-BACKUP2", "A-BACKUP2", false).await;
+    app.answer_current_step(&half).await;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("nightly/backup.db");
+    let run = |out: &std::path::Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_exemplar"))
+            .args(["backup", "--json", "--db"])
+            .arg(&app.config.db)
+            .arg("--worker-key-file")
+            .arg(app.config.worker_key_path())
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let r = run(&out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(report["participants"], 2);
+    assert_eq!(report["test_answers"], 6);
+    let copy = exemplar::store::open_read_only(&out).await.unwrap();
+    assert_eq!(
+        exemplar::store::table_counts(&copy).await.unwrap(),
+        app.counts().await
+    );
+    copy.close().await;
+    let key = std::fs::read(dir.path().join("nightly/backup.db.worker-id.key")).unwrap();
+    assert_eq!(key, std::fs::read(app.config.worker_key_path()).unwrap());
+    // Never over an existing file.
+    let again = run(&out);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists already"));
+    app.stop().await;
+}

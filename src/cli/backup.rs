@@ -1,0 +1,115 @@
+//! `exemplar backup`: a consistent copy of the study database, taken while
+//! the server runs (SQLite's `VACUUM INTO` reads one snapshot of the WAL
+//! database and writes a compact, self-contained file), with the key files
+//! beside it so that the copy can be restored whole.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use super::UsageError;
+
+#[derive(Args, Debug)]
+pub struct BackupArgs {
+    /// The study's SQLite database.
+    #[arg(long, env = "EXEMPLAR_DB", default_value = "./data/exemplar.db")]
+    pub db: PathBuf,
+    /// The backup file to write (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also copy the worker-id key (`worker-id.key` beside the database, or
+    /// this file): without it, returning workers are not recognised after a
+    /// restore. It is written beside the backup as `<out>.worker-id.key`.
+    #[arg(long, env = "EXEMPLAR_WORKER_KEY_FILE")]
+    pub worker_key_file: Option<PathBuf>,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: BackupArgs) -> anyhow::Result<()> {
+    if args.out.exists() {
+        return Err(UsageError(format!(
+            "--out {} exists already: choose a new file (a backup never overwrites)",
+            args.out.display()
+        ))
+        .into());
+    }
+    let out_text = args
+        .out
+        .to_str()
+        .ok_or_else(|| UsageError(format!("--out {:?} is not valid UTF-8", args.out)))?
+        .to_string();
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let started = std::time::Instant::now();
+    let (participants, answers) = runtime.block_on(async {
+        let pool = crate::store::open_read_only(&args.db)
+            .await
+            .map_err(|e| UsageError(format!("{e:#}")))?;
+        sqlx::query("VACUUM INTO ?")
+            .bind(&out_text)
+            .execute(&pool)
+            .await
+            .with_context(|| format!("writing the backup {}", args.out.display()))?;
+        pool.close().await;
+        // Check the copy: it opens, passes SQLite's integrity check, and
+        // holds the rows.
+        let copy = crate::store::open_read_only(&args.out).await?;
+        let (ok,): (String,) = sqlx::query_as("PRAGMA integrity_check")
+            .fetch_one(&copy)
+            .await?;
+        anyhow::ensure!(
+            ok == "ok",
+            "the backup fails SQLite's integrity check: {ok}"
+        );
+        let counts = crate::store::table_counts(&copy).await?;
+        copy.close().await;
+        anyhow::Ok((counts.participants, counts.test_answers))
+    })?;
+    let key = args.worker_key_file.clone().unwrap_or_else(|| {
+        args.db
+            .parent()
+            .map(|p| p.join("worker-id.key"))
+            .unwrap_or_else(|| PathBuf::from("worker-id.key"))
+    });
+    let key_copy = if key.is_file() {
+        let mut name = args.out.clone().into_os_string();
+        name.push(".worker-id.key");
+        let dest = PathBuf::from(name);
+        let bytes = std::fs::read(&key).with_context(|| format!("reading {}", key.display()))?;
+        crate::config::write_private(&dest, &bytes)
+            .with_context(|| format!("writing {}", dest.display()))?;
+        Some(dest)
+    } else {
+        None
+    };
+    let report = serde_json::json!({
+        "backup": args.out,
+        "bytes": std::fs::metadata(&args.out)?.len(),
+        "participants": participants,
+        "test_answers": answers,
+        "worker_key": key_copy,
+        "seconds": started.elapsed().as_secs_f64(),
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "backed up {} ({} participants, {} test answers) to {}{}",
+            args.db.display(),
+            participants,
+            answers,
+            args.out.display(),
+            key_copy
+                .map(|k| format!("; worker-id key to {}", k.display()))
+                .unwrap_or_else(|| "; no worker-id key found beside the database".into())
+        );
+    }
+    Ok(())
+}
