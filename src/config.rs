@@ -46,6 +46,13 @@ pub struct ServerConfig {
     pub request_timeout_secs: u64,
     /// Requests handled at once; more wait their turn.
     pub max_concurrent_requests: usize,
+    /// New arrivals (`GET /` with study parameters) one address may make
+    /// per minute (and at once); more get 429 with Retry-After.
+    pub arrivals_per_minute_per_address: u32,
+    /// Behind a reverse proxy on this machine, take the client's address
+    /// from the last `X-Forwarded-For` entry (the proxy's own view) instead
+    /// of the connection's, which would be the proxy's for everyone.
+    pub trust_forwarded_for: bool,
 }
 
 impl Default for ServerConfig {
@@ -54,6 +61,8 @@ impl Default for ServerConfig {
             header_read_timeout_secs: 10,
             request_timeout_secs: 30,
             max_concurrent_requests: 512,
+            arrivals_per_minute_per_address: 30,
+            trust_forwarded_for: false,
         }
     }
 }
@@ -263,8 +272,8 @@ impl Config {
             "server.header_read_timeout_secs and server.request_timeout_secs must be at least 1"
         );
         anyhow::ensure!(
-            s.max_concurrent_requests >= 1,
-            "server.max_concurrent_requests must be at least 1"
+            s.max_concurrent_requests >= 1 && s.arrivals_per_minute_per_address >= 1,
+            "server.max_concurrent_requests and server.arrivals_per_minute_per_address must be at least 1"
         );
         anyhow::ensure!(
             self.admin.session_minutes >= 1,

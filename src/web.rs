@@ -7,6 +7,7 @@ mod assets;
 mod entry;
 pub mod error;
 mod extract;
+pub mod limits;
 mod participant;
 pub mod plots;
 pub mod svg;
@@ -152,6 +153,8 @@ pub struct Inner {
     pub keys: Keys,
     /// The admin side's credentials, sessions' settings and login limiter.
     pub admin: admin::AdminAuth,
+    /// Arrivals per address.
+    pub arrivals: limits::ArrivalLimiter,
     ready: OnceLock<Ready>,
 }
 
@@ -201,7 +204,13 @@ impl AppState {
 pub fn router(state: AppState) -> Router {
     let limits = state.config.server.clone();
     Router::new()
-        .route("/", get(entry::enter))
+        .route(
+            "/",
+            get(entry::enter).route_layer(middleware::from_fn_with_state(
+                state.clone(),
+                limits::limit_arrivals,
+            )),
+        )
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
         .route("/static/app.css", get(assets::css))
@@ -340,6 +349,9 @@ impl Application {
             writer: pools.write,
             keys: Keys::new(&key),
             admin,
+            arrivals: limits::ArrivalLimiter::per_minute(
+                config.server.arrivals_per_minute_per_address,
+            ),
             config,
             ready: OnceLock::new(),
         }));

@@ -180,3 +180,20 @@ async fn a_backup_taken_while_the_server_runs_holds_every_stored_answer() {
     assert!(String::from_utf8_lossy(&again.stderr).contains("exists already"));
     app.stop().await;
 }
+
+#[tokio::test]
+async fn arrivals_from_one_address_are_limited_and_the_refusal_changes_nothing() {
+    let app = spawn_app_with(|c| c.server.arrivals_per_minute_per_address = 3, true).await;
+    for i in 0..3 {
+        app.enter_mturk(&format!("W-RL{i}"), &format!("A-RL{i}"), false)
+            .await;
+    }
+    let before = app.counts().await;
+    let r = app.get("/?direct=1").await;
+    assert_eq!(r.status(), StatusCode::TOO_MANY_REQUESTS);
+    assert!(r.headers().get("retry-after").is_some());
+    assert_eq!(app.counts().await, before);
+    // The description and the participants' own pages are not limited.
+    assert_eq!(app.get("/").await.status(), StatusCode::OK);
+    app.stop().await;
+}

@@ -84,6 +84,8 @@ pub async fn spawn_app_preparing(
         ..Config::default()
     };
     config.admin.token = Some(ADMIN_TOKEN.into());
+    // Every simulated participant arrives from 127.0.0.1.
+    config.server.arrivals_per_minute_per_address = 1_000_000;
     configure(&mut config);
     let app = Application::build(config.clone(), preparation)
         .await
