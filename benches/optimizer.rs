@@ -12,6 +12,7 @@ use exemplar::driving::library::{
     self, GoalOnlyTrajectories, PrecomputeSettings, Refinement, design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::{self, Lateral, SolverSettings};
+use exemplar::driving::params::TURN_SMOOTHING;
 
 fn braking_env() -> Environment {
     Environment::all()
@@ -41,6 +42,7 @@ fn benches(c: &mut Criterion) {
         weights: norm.raw_weights(env.goal, hyps.theta_star()),
         other: Some(&track),
         keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
     };
     let solver = SolverSettings::default();
     let start = optimize::seed(Lateral::Keep, 0.0, 0);

@@ -1,13 +1,16 @@
 //! The precompute over the whole grid (all 21,216 environments × 2,401
 //! hypotheses, about a minute on 2 cores): θ*'s optimum stays on the road
 //! everywhere, avoids the other car wherever some trajectory does, every
-//! strategy occurs, and the optimality gap on a small sample is small.
+//! strategy occurs, θ*'s merges finish, and the optimality gap on a small
+//! sample is small.
 
 use std::collections::BTreeSet;
 
 use exemplar::driving::gap::check_gap;
-use exemplar::driving::library::{PrecomputeSettings, precompute, validate_theta_star};
-use exemplar::driving::strategy::Strategy;
+use exemplar::driving::library::{
+    PrecomputeSettings, merge_completion, precompute, validate_theta_star,
+};
+use exemplar::driving::strategy::{EnvClass, Strategy};
 
 #[test]
 fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes_every_strategy() {
@@ -31,6 +34,27 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
     for s in Strategy::ALL {
         assert!(seen.contains(&s), "no environment where θ* takes {s:?}");
     }
+
+    // θ*'s optimum finishes its merge (ends in the right lane) in at least
+    // 95 % of the merging environments, and every one that does not is
+    // labelled as the abandoned merge it is.
+    let m = merge_completion(&domain);
+    assert!(m.merging_environments > 100, "{m:?}");
+    let share = m.finished as f64 / m.merging_environments as f64;
+    assert!(
+        share >= 0.95,
+        "θ* finishes {} of {} merges ({:.1} %); unfinished: {:?} {:?}",
+        m.finished,
+        m.merging_environments,
+        100.0 * share,
+        m.unfinished_but_feasible,
+        m.unfinished_infeasible
+    );
+    let abandoned = (0..domain.env_ids.len())
+        .filter(|&i| domain.libraries[i].class == EnvClass::Merging)
+        .filter(|&i| domain.optimum(i, star).strategy == Strategy::MergeAbandoned)
+        .count();
+    assert_eq!(abandoned, m.merging_environments - m.finished);
 
     // A small sample of the optimality gap against the 32-start reference.
     let gap = check_gap(&domain, 40, 7, false);

@@ -8,9 +8,10 @@ use serde::Serialize;
 use super::DomainArgs;
 use crate::driving::cache::{self, LoadReport};
 use crate::driving::env::Environment;
-use crate::driving::gap::{self, GapReport};
+use crate::driving::gap::{self, GapChecks, GapReport};
 use crate::driving::library::{
-    Domain, PrecomputeSettings, PrecomputeStats, Validation, validate_theta_star,
+    Domain, MergeCompletion, PrecomputeSettings, PrecomputeStats, Validation, merge_completion,
+    validate_theta_star,
 };
 
 #[derive(Args, Debug)]
@@ -27,6 +28,11 @@ pub struct PrecomputeArgs {
     /// Draw the pairs of --check-gap only where the other car matters.
     #[arg(long)]
     pub gap_interacting_only: bool,
+    /// Also measure --check-gap against a reference that optimizes the
+    /// exact turning term (each start continued through ε = 1e-3, 1e-4),
+    /// reported beside the smoothed reference's gap.
+    #[arg(long, requires = "check_gap")]
+    pub exact: bool,
     /// Check θ*'s optimum in every environment: on the road, and clear of
     /// the other car wherever some trajectory of the library is.
     #[arg(long)]
@@ -81,8 +87,13 @@ struct Report {
     library_candidates_per_interacting_environment: f64,
     environments_per_class: BTreeMap<&'static str, usize>,
     environments_per_theta_star_strategy: BTreeMap<&'static str, usize>,
+    merges: MergeCompletion,
+    /// Against the smoothed reference.
     #[serde(skip_serializing_if = "Option::is_none")]
     gap: Option<GapReport>,
+    /// Against the exact reference (with --exact).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gap_exact: Option<GapReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     validation: Option<Validation>,
 }
@@ -99,9 +110,19 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
     }
     let candidates: usize = domain.libraries.iter().map(|l| l.candidates.len()).sum();
     let interacting = domain.stats.interacting_environments.max(1);
-    let gap = args
-        .check_gap
-        .map(|n| gap::check_gap(&domain, n, args.gap_seed, args.gap_interacting_only));
+    let (gap, gap_exact) = match args.check_gap {
+        Some(n) => {
+            let GapChecks { smoothed, exact } = gap::check_gaps(
+                &domain,
+                n,
+                args.gap_seed,
+                args.gap_interacting_only,
+                args.exact,
+            );
+            (Some(smoothed), exact)
+        }
+        None => (None, None),
+    };
     let report = Report {
         environments: domain.env_ids.len(),
         hypotheses: domain.hypotheses.len(),
@@ -113,7 +134,9 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
             / interacting as f64,
         environments_per_class: per_class,
         environments_per_theta_star_strategy: per_strategy,
+        merges: merge_completion(&domain),
         gap,
+        gap_exact,
         validation: args.validate.then(|| validate_theta_star(&domain)),
     };
     if args.json {
@@ -177,9 +200,25 @@ fn print_report(r: &Report) {
     for (k, v) in &r.environments_per_theta_star_strategy {
         println!("  {k:<18} {v:>6}");
     }
-    if let Some(g) = &r.gap {
+    let m = &r.merges;
+    println!(
+        "theta*'s merges: {} of {} merging environments finish in the right lane ({:.1}%); unfinished though a clean finish exists: {} {:?}; no clean finish in the library: {}",
+        m.finished,
+        m.merging_environments,
+        100.0 * m.finished as f64 / m.merging_environments.max(1) as f64,
+        m.unfinished_but_feasible.len(),
+        &m.unfinished_but_feasible[..m.unfinished_but_feasible.len().min(12)],
+        m.unfinished_infeasible.len()
+    );
+    println!(
+        "theta*'s passes: {} brake_pass environments, {} still behind the other car at the end",
+        m.brake_pass,
+        m.brake_pass_behind_at_end.len()
+    );
+    for (what, g) in [("smoothed", &r.gap), ("exact", &r.gap_exact)] {
+        let Some(g) = g else { continue };
         println!(
-            "optimality gap over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; library at least as good in {}",
+            "optimality gap against the {what} reference over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; library at least as good in {}",
             g.pairs,
             g.seed,
             100.0 * g.median,

@@ -9,7 +9,7 @@ use crate::driving::env::Environment;
 use crate::driving::features::{self, Features, Problem};
 use crate::driving::hypotheses::parse_theta;
 use crate::driving::optimize::{self, SolverSettings};
-use crate::driving::params::{DT, FEATURE_NAMES};
+use crate::driving::params::{DT, FEATURE_NAMES, TURN_SMOOTHING};
 use crate::driving::strategy;
 
 #[derive(Args, Debug)]
@@ -96,6 +96,7 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
                 weights: domain.normalization.raw_weights(env.goal, &theta),
                 other: Some(&track),
                 keep_lane: false,
+                turn_smoothing: TURN_SMOOTHING,
             };
             let best = optimize::standard_seeds()
                 .iter()

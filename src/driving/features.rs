@@ -47,7 +47,8 @@ pub fn gaussian(dx: f64, dy: f64) -> f64 {
     gaussian_and_slope(dx, dy).0
 }
 
-/// Goal feature of one step: merge is Σ max(0, (x0 + w) − x)², forward is
+/// Goal feature of one step: merge is max(0, (x0 + w) − x)² (summed
+/// undiscounted), forward is
 /// minus the forward progress of the step, so a negative weight rewards
 /// progress (the paper's s_T[1] would punish it).
 #[inline]
@@ -73,7 +74,12 @@ pub fn own_features(goal: Goal, states: &States) -> Features {
         f[ACCELERATION] += g * dv * dv;
         f[SPEED_DEVIATION] += g * dev * dev;
         f[TURNING] += g * (n[H] - s0[H]).abs();
-        f[GOAL] += g * goal_step(goal, s0, p, n);
+        // The merge goal is summed undiscounted (see `params::GAMMA`).
+        let goal_discount = match goal {
+            Goal::MergeRight => 1.0,
+            Goal::Forward => g,
+        };
+        f[GOAL] += goal_discount * goal_step(goal, s0, p, n);
         g *= GAMMA;
     }
     f
@@ -214,6 +220,11 @@ pub struct Problem<'a> {
     /// finds the best trajectory of the in-lane strategies (follow, speed
     /// up) when the unconstrained optimizer would leave the lane.
     pub keep_lane: bool,
+    /// ε of the optimizer's turning term sqrt(Δh² + ε²) − ε: the smoothed
+    /// solve uses [`super::params::TURN_SMOOTHING`], the continuation
+    /// towards the exact |Δh| smaller values ([`super::params::EXACT_CONTINUATION`]),
+    /// and 0 is the exact term (for costs only: it has no derivative at the kink).
+    pub turn_smoothing: f64,
 }
 
 /// Half-width of the band the body centre keeps to with `keep_lane`.
@@ -229,6 +240,24 @@ impl Problem<'_> {
 
     pub fn cost(&self, u: &Controls) -> f64 {
         super::ilqr::total_cost(self, u)
+    }
+
+    /// The cost with the exact turning term |Δh| (what every reward uses),
+    /// penalties included.
+    pub fn exact_cost(&self, u: &Controls) -> f64 {
+        Problem {
+            turn_smoothing: 0.0,
+            ..self.clone()
+        }
+        .cost(u)
+    }
+
+    /// The same problem with another smoothing of the turning term.
+    pub fn with_smoothing(&self, turn_smoothing: f64) -> Self {
+        Problem {
+            turn_smoothing,
+            ..self.clone()
+        }
     }
 }
 
@@ -291,6 +320,7 @@ mod tests {
                 weights,
                 other: Some(&track),
                 keep_lane: false,
+                turn_smoothing: TURN_SMOOTHING,
             };
             check_gradient(&p, &wiggly_controls());
         }
@@ -307,6 +337,7 @@ mod tests {
             weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
             other: None,
             keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
         };
         let states = dynamics::rollout(&u);
         assert!(constraint_violation(&states) > 1.0);
@@ -324,6 +355,7 @@ mod tests {
             weights: [0.0, 0.0, 0.0, -1.0, 0.0],
             other: None,
             keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
         };
         let smoothed = p.cost(&u);
         // |sqrt(d² + ε²) − ε − |d|| ≤ ε per step.

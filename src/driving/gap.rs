@@ -1,7 +1,11 @@
 //! The optimality gap of the precompute: for random (environment, θ)
 //! pairs, the library's optimum against the best of a 32-start reference
 //! optimization (the 20 strategy seeds and 12 random perturbed ones), all
-//! under the final normalisation.
+//! under the final normalisation. The *smoothed* reference optimizes the
+//! smoothed turning term (ε = 0.01) and scores exactly; the *exact* one
+//! also continues every start's solution towards the exact term
+//! ([`optimize::solve_exact`]), so it both optimizes and scores the reward
+//! the library is scored by.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -13,7 +17,7 @@ use super::env::Environment;
 use super::features::{self, Problem};
 use super::library::Domain;
 use super::optimize::{self, Lateral, SolverSettings};
-use super::params::FEASIBILITY_TOLERANCE;
+use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 
 pub const REFERENCE_STARTS: usize = 32;
 
@@ -60,8 +64,16 @@ fn random_start(rng: &mut ChaCha8Rng) -> Controls {
     u
 }
 
-/// The reference optimum's reward for hypothesis `h` in environment index `i`.
-pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
+/// The reference optima's rewards for hypothesis `h` in environment index
+/// `i`: the smoothed reference's, and with `exact` the exact one's (the best
+/// of the smoothed solutions and their continuations towards |Δh|).
+pub fn reference_rewards(
+    domain: &Domain,
+    i: usize,
+    h: usize,
+    rng: &mut ChaCha8Rng,
+    exact: bool,
+) -> (f64, Option<f64>) {
     let env = Environment::from_id(domain.env_ids[i]).expect("valid");
     let track = env.other_track();
     let theta = &domain.hypotheses.thetas[h];
@@ -70,6 +82,7 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
         weights: domain.normalization.raw_weights(env.goal, theta),
         other: Some(&track),
         keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
     };
     let mut starts = optimize::standard_seeds();
     while starts.len() < REFERENCE_STARTS {
@@ -79,20 +92,39 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
         max_iterations: 200,
         ..SolverSettings::default()
     };
-    starts
-        .iter()
-        .filter_map(|s| {
-            let u = round_controls(&optimize::solve(&p, s, &settings).controls);
-            let states = dynamics::rollout(&u);
-            (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
-                domain.reward(
-                    env.goal,
-                    theta,
-                    &features::raw_features(env.goal, &states, &track),
-                )
-            })
+    let reward = |u: &Controls| {
+        let states = dynamics::rollout(u);
+        (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
+            domain.reward(
+                env.goal,
+                theta,
+                &features::raw_features(env.goal, &states, &track),
+            )
         })
-        .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut smoothed = f64::NEG_INFINITY;
+    let mut best_exact = f64::NEG_INFINITY;
+    for s in &starts {
+        let mut u = round_controls(&optimize::solve(&p, s, &settings).controls);
+        if let Some(r) = reward(&u) {
+            smoothed = smoothed.max(r);
+            best_exact = best_exact.max(r);
+        }
+        if exact {
+            for eps in EXACT_CONTINUATION {
+                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &settings).controls);
+                if let Some(r) = reward(&u) {
+                    best_exact = best_exact.max(r);
+                }
+            }
+        }
+    }
+    (smoothed, exact.then_some(best_exact))
+}
+
+/// The smoothed reference optimum's reward (see [`reference_rewards`]).
+pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
+    reference_rewards(domain, i, h, rng, false).0
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -112,9 +144,30 @@ fn is_goal_only(domain: &Domain, i: usize, h: usize) -> bool {
         .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY)
 }
 
-/// The gap on `pairs` random pairs; with `interacting_only`, only pairs
-/// where the other car matters (the hard ones) are drawn.
+/// The gap on `pairs` random pairs against the smoothed reference; with
+/// `interacting_only`, only pairs where the other car matters (the hard
+/// ones) are drawn.
 pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: bool) -> GapReport {
+    check_gaps(domain, pairs, seed, interacting_only, false).smoothed
+}
+
+/// The gaps against both references, on the same pairs.
+#[derive(Debug, Clone, Serialize)]
+pub struct GapChecks {
+    pub smoothed: GapReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact: Option<GapReport>,
+}
+
+/// [`check_gap`], and with `exact` also the gap against the exact
+/// reference, from the same starts.
+pub fn check_gaps(
+    domain: &Domain,
+    pairs: usize,
+    seed: u64,
+    interacting_only: bool,
+    exact: bool,
+) -> GapChecks {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut picks: Vec<(usize, usize, u64)> = Vec::with_capacity(pairs);
     let mut draws = 0usize;
@@ -128,27 +181,42 @@ pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: boo
         }
         picks.push((i, h, s));
     }
-    let mut samples: Vec<GapSample> = picks
+    // (env, hypothesis, library reward, smoothed reference, exact reference, goal-only).
+    let measured: Vec<(usize, usize, f64, f64, Option<f64>, bool)> = picks
         .par_iter()
         .map(|&(i, h, s)| {
             let mut rng = ChaCha8Rng::seed_from_u64(s);
             let env = Environment::from_id(domain.env_ids[i]).expect("valid");
             let o = domain.optimum(i, h);
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
-            let reference = reference_reward(domain, i, h, &mut rng).max(f64::NEG_INFINITY);
-            GapSample {
-                env: env.id,
-                hypothesis: h,
-                library_reward: lib,
-                reference_reward: reference,
-                relative_gap: (reference - lib) / reference.abs().max(1e-12),
-                goal_only: domain.libraries[i]
-                    .best
-                    .get(h)
-                    .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY),
-            }
+            let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, exact);
+            (env.id, h, lib, smoothed, exact, is_goal_only(domain, i, h))
         })
         .collect();
+    let report = |reference: &dyn Fn(&(usize, usize, f64, f64, Option<f64>, bool)) -> f64| {
+        let samples = measured
+            .iter()
+            .map(|m| {
+                let r = reference(m);
+                GapSample {
+                    env: m.0,
+                    hypothesis: m.1,
+                    library_reward: m.2,
+                    reference_reward: r,
+                    relative_gap: (r - m.2) / r.abs().max(1e-12),
+                    goal_only: m.5,
+                }
+            })
+            .collect();
+        summarise(samples, seed)
+    };
+    GapChecks {
+        smoothed: report(&|m| m.3),
+        exact: exact.then(|| report(&|m| m.4.expect("exact reference computed"))),
+    }
+}
+
+fn summarise(mut samples: Vec<GapSample>, seed: u64) -> GapReport {
     let sorted_gaps = |goal_only: Option<bool>| {
         let mut g: Vec<f64> = samples
             .iter()

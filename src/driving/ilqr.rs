@@ -15,7 +15,7 @@ use super::env::{Goal, body_offset};
 use super::features::{self, ACCELERATION, DISTANCE, GOAL, Problem, SPEED_DEVIATION, TURNING};
 use super::params::{
     DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_ACCEL, MAX_SPEED, MAX_STEER, MAX_STEER_RATE,
-    MIN_SPEED, PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+    MIN_SPEED, PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS,
     WHEELBASE,
 };
 
@@ -109,14 +109,23 @@ fn state_cost_with(
     lxx[(V, V)] -= w[SPEED_DEVIATION] * g * 2.0;
     // Turning, smoothed.
     let dh = s[H] - s0[H];
-    let r = (dh * dh + TURN_SMOOTHING * TURN_SMOOTHING).sqrt();
-    c -= w[TURNING] * g * (r - TURN_SMOOTHING);
-    lx[H] -= w[TURNING] * g * dh / r;
-    lxx[(H, H)] -= w[TURNING] * g * TURN_SMOOTHING * TURN_SMOOTHING / (r * r * r);
+    let eps = p.turn_smoothing;
+    if eps > 0.0 {
+        let r = (dh * dh + eps * eps).sqrt();
+        c -= w[TURNING] * g * (r - eps);
+        lx[H] -= w[TURNING] * g * dh / r;
+        lxx[(H, H)] -= w[TURNING] * g * eps * eps / (r * r * r);
+    } else {
+        // The exact term: its derivative where it has one (costs only).
+        c -= w[TURNING] * g * dh.abs();
+        lx[H] -= w[TURNING] * g * dh.signum();
+    }
     // Goal.
     match p.goal {
         Goal::MergeRight => {
             let short = (s0[X] + LANE_WIDTH) - s[X];
+            // Undiscounted (see `params::GAMMA`).
+            let g = 1.0;
             if short > 0.0 {
                 c -= w[GOAL] * g * short * short;
                 lx[X] += w[GOAL] * g * 2.0 * short;
@@ -725,6 +734,7 @@ mod tests {
     use super::*;
     use crate::driving::env::{Environment, Lane};
     use crate::driving::optimize::{Lateral, seed};
+    use crate::driving::params::TURN_SMOOTHING;
 
     /// A merge with the other car in the target lane, 100 units ahead at
     /// 20 units/s: the distance term is active along a right lane change.
@@ -746,6 +756,7 @@ mod tests {
             weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
             other: Some(track),
             keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
         }
     }
 

@@ -32,7 +32,10 @@ use super::env::{Environment, Goal, N_ENVIRONMENTS};
 use super::features::{self, Centres, Features, Normalization, Problem};
 use super::hypotheses::Hypotheses;
 use super::optimize::{self, SolverSettings};
-use super::params::{FEASIBILITY_TOLERANCE, N_FEATURES, N_VARS};
+use super::params::{
+    EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, FINEST_TURN_SMOOTHING, N_FEATURES, N_VARS,
+    TURN_SMOOTHING,
+};
 use super::strategy::{self, EnvClass, Strategy};
 
 /// Settings of the precompute. Every field is part of the cache key.
@@ -277,6 +280,19 @@ fn solve_from(p: &Problem, starts: &[Controls], settings: &SolverSettings) -> (C
     (best.expect("at least one start").1, starts.len())
 }
 
+/// A warm solve at the finest ε of the continuation, from a start that is
+/// already (nearly) optimal for the exact objective: the better of the
+/// start and the solve under the exact objective.
+fn solve_fine(p: &Problem, start: &Controls, settings: &SolverSettings) -> Controls {
+    let fine = p.with_smoothing(FINEST_TURN_SMOOTHING);
+    let u = round_controls(&optimize::solve(&fine, start, settings).controls);
+    if p.exact_cost(&u) <= p.exact_cost(start) {
+        u
+    } else {
+        *start
+    }
+}
+
 /// Normalisation from the seed rollouts, used only to start the fixed point.
 fn seed_normalization() -> Normalization {
     let mut items = Vec::new();
@@ -307,6 +323,7 @@ pub fn goal_only_library(
         weights: norm.raw_weights(goal, &hyps.thetas[h]),
         other: None,
         keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
     };
     let warm = SolverSettings {
         max_iterations: 30,
@@ -320,9 +337,11 @@ pub fn goal_only_library(
         (GoalOnlyLibrary { controls, own }, solves)
     };
     if let Some(prev) = previous {
+        // The previous solutions are already continued towards the exact
+        // term: one warm solve at the finest ε each.
         let controls: Vec<Controls> = (0..hyps.len())
             .into_par_iter()
-            .map(|h| solve_from(&problem(h), &[prev.controls[h]], &warm).0)
+            .map(|h| solve_fine(&problem(h), &prev.controls[h], &warm))
             .collect();
         let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
         return (lib, hyps.len() + more);
@@ -386,10 +405,25 @@ pub fn goal_only_library(
             solves += k;
         }
     }
+    // Each smoothed optimum continued towards the exact turning term.
     let controls: Vec<Controls> = controls
-        .into_iter()
-        .map(|c| c.expect("every layer solved"))
+        .into_par_iter()
+        .enumerate()
+        .map(|(h, c)| {
+            let p = problem(h);
+            let mut u = c.expect("every layer solved");
+            let mut best = (p.exact_cost(&u), u);
+            for eps in EXACT_CONTINUATION {
+                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &warm).controls);
+                let c = p.exact_cost(&u);
+                if c < best.0 {
+                    best = (c, u);
+                }
+            }
+            best.1
+        })
         .collect();
+    solves += EXACT_CONTINUATION.len() * hyps.len();
     let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
     (lib, solves + more)
 }
@@ -431,8 +465,9 @@ fn polish_goal_only(
                     weights: norm.raw_weights(goal, theta),
                     other: None,
                     keep_lane: false,
+                    turn_smoothing: TURN_SMOOTHING,
                 };
-                let (u, _) = solve_from(&p, &[lib.controls[best]], &warm);
+                let u = solve_fine(&p, &lib.controls[best], &warm);
                 let f = features::own_features(goal, &dynamics::rollout(&u));
                 // Keep the better of the re-solve and the borrowed solution.
                 if norm.reward(goal, theta, &f) >= r {
@@ -512,6 +547,7 @@ pub fn specific_candidates(
         weights: norm.raw_weights(env.goal, star),
         other: Some(&track),
         keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
     };
     let mut solves = 0;
     // Seeds: the goal-only optimum of θ* and one per manoeuvre.
@@ -525,13 +561,15 @@ pub fn specific_candidates(
     ] {
         seeds.push(optimize::seed(lat, a, start));
     }
+    // θ*'s local optima, each continued towards the exact turning term;
+    // every later solve here starts from one of them (or from a candidate
+    // solved from one) and runs at the finest ε.
     let mut found: Vec<(f64, Controls)> = seeds
         .iter()
         .map(|s| {
-            solves += 1;
-            let sol = optimize::solve(&p_star, s, settings);
-            let u = round_controls(&sol.controls);
-            (p_star.cost(&u), u)
+            solves += 1 + EXACT_CONTINUATION.len();
+            let (u, c) = optimize::solve_exact(&p_star, s, settings);
+            (c, u)
         })
         .collect();
     // Where the other car is in our lane, the in-lane strategy (follow,
@@ -549,9 +587,9 @@ pub fn specific_candidates(
             optimize::seed(optimize::Lateral::Keep, -15.0, 0),
             optimize::seed(optimize::Lateral::Keep, 8.0, 0),
         ] {
-            solves += 1;
-            let u = round_controls(&optimize::solve(&p_lane, &s, settings).controls);
-            found.push((p_star.cost(&u), u));
+            solves += 1 + EXACT_CONTINUATION.len();
+            let (u, _) = optimize::solve_exact(&p_lane, &s, settings);
+            found.push((p_star.exact_cost(&u), u));
         }
     }
     found.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -574,7 +612,12 @@ pub fn specific_candidates(
     let mut discarded = 0;
     // Per candidate, its strategy slot: 0 for the class's first strategy,
     // 1 for the other (a homotopy class the optimizer will not leave).
+    // A merge's slot is where it ends against the other car, finished or
+    // not (an abandoned merge is a failed attempt at the one or the other).
     let slot_of_centres = |centres: &Centres| -> usize {
+        if class == EnvClass::Merging {
+            return usize::from(centres[super::params::STEPS].1 <= track.y[super::params::STEPS]);
+        }
         usize::from(
             strategy::strategy_of_centres(class, env.goal, centres, &track)
                 != class.strategies()[0],
@@ -621,6 +664,7 @@ pub fn specific_candidates(
             weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
             keep_lane: false,
+            turn_smoothing: FINEST_TURN_SMOOTHING,
         };
         // The locals best-first under this hypothesis. The first of each
         // strategy slot is solved in full; a later one is abandoned once it
@@ -762,6 +806,7 @@ pub fn specific_candidates(
             weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
             keep_lane: false,
+            turn_smoothing: FINEST_TURN_SMOOTHING,
         };
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
@@ -1473,4 +1518,72 @@ pub fn validate_theta_star(domain: &Domain) -> Validation {
         }
     }
     v
+}
+
+/// Whether θ*'s optimum finishes its merge, over the merging environments
+/// (issue 13), and how its passes end.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct MergeCompletion {
+    pub merging_environments: usize,
+    /// θ*'s optimum ends with its body centre in the right lane.
+    pub finished: usize,
+    /// Merging environments where θ*'s optimum does not finish although
+    /// some trajectory of the library does, without touching the other car.
+    pub unfinished_but_feasible: Vec<usize>,
+    /// Merging environments where no library trajectory finishes cleanly.
+    pub unfinished_infeasible: Vec<usize>,
+    /// Braking environments whose θ*'s optimum passes (leaves the lane)...
+    pub brake_pass: usize,
+    /// ...and of those, the ones still behind the other car at the end.
+    pub brake_pass_behind_at_end: Vec<usize>,
+}
+
+/// [`MergeCompletion`] of a domain.
+pub fn merge_completion(domain: &Domain) -> MergeCompletion {
+    let star = domain.hypotheses.star;
+    let per_env: Vec<(usize, EnvClass, Strategy, bool, bool, bool)> = (0..domain.env_ids.len())
+        .into_par_iter()
+        .filter(|&i| matches!(domain.libraries[i].class, EnvClass::Merging | EnvClass::Braking))
+        .map(|i| {
+            let id = domain.env_ids[i];
+            let env = Environment::from_id(id).expect("valid");
+            let track = env.other_track();
+            let lib = &domain.libraries[i];
+            let o = domain.optimum(i, star);
+            let centres = features::body_centres(&dynamics::rollout(&o.controls));
+            let finished = strategy::merge_finished(&centres);
+            let behind = centres[super::params::STEPS].1 < track.y[super::params::STEPS];
+            let feasible = lib.class == EnvClass::Merging
+                && !finished
+                && lib.candidates.iter().any(|c| {
+                    let s = dynamics::rollout(&domain.candidate_controls(env.goal, c));
+                    strategy::merge_finished(&features::body_centres(&s))
+                        && !strategy::collides(&s, &track)
+                });
+            (id, lib.class, o.strategy, finished, feasible, behind)
+        })
+        .collect();
+    let mut m = MergeCompletion::default();
+    for (id, class, s, finished, feasible, behind) in per_env {
+        match class {
+            EnvClass::Merging => {
+                m.merging_environments += 1;
+                if finished {
+                    m.finished += 1;
+                } else if feasible {
+                    m.unfinished_but_feasible.push(id);
+                } else {
+                    m.unfinished_infeasible.push(id);
+                }
+            }
+            _ if s == Strategy::BrakePass => {
+                m.brake_pass += 1;
+                if behind {
+                    m.brake_pass_behind_at_end.push(id);
+                }
+            }
+            _ => {}
+        }
+    }
+    m
 }

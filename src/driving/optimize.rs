@@ -4,9 +4,9 @@
 //! the cost and checked afterwards. Seeds cover every strategy (keep the
 //! lane, change left or right; brake, hold or speed up).
 
-use super::dynamics::Controls;
+use super::dynamics::{Controls, round_controls};
 use super::features::Problem;
-use super::params::N_VARS;
+use super::params::{EXACT_CONTINUATION, N_VARS};
 
 pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};
 
@@ -14,6 +14,25 @@ pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};
 /// control-limited iLQR (see [`super::ilqr`]).
 pub fn solve(p: &Problem, start: &Controls, settings: &SolverSettings) -> Solution {
     super::ilqr::solve(p, start, settings)
+}
+
+/// A smoothed solve continued towards the exact turning term: solved with
+/// the problem's ε, then warm-started through each ε of
+/// [`EXACT_CONTINUATION`]. Every stage's controls are rounded as stored
+/// (f32); the one with the lowest exact cost is returned with that cost.
+/// The smoothed optimum lingers a little off the start heading, where the
+/// smoothed term is nearly free and the exact one is not.
+pub fn solve_exact(p: &Problem, start: &Controls, settings: &SolverSettings) -> (Controls, f64) {
+    let mut u = round_controls(&solve(p, start, settings).controls);
+    let mut best = (u, p.exact_cost(&u));
+    for eps in EXACT_CONTINUATION {
+        u = round_controls(&solve(&p.with_smoothing(eps), &u, settings).controls);
+        let c = p.exact_cost(&u);
+        if c < best.1 {
+            best = (u, c);
+        }
+    }
+    best
 }
 
 /// Lateral manoeuvre of a seed.
@@ -74,7 +93,7 @@ mod tests {
     use super::*;
     use crate::driving::dynamics::rollout;
     use crate::driving::env::Goal;
-    use crate::driving::params::{LANE_WIDTH, STEPS};
+    use crate::driving::params::{LANE_WIDTH, STEPS, TURN_SMOOTHING};
 
     #[test]
     fn right_seed_changes_one_lane_to_the_right() {
@@ -92,6 +111,7 @@ mod tests {
             weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
             other: None,
             keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
         };
         let start = seed(Lateral::Keep, 0.0, 0);
         let before = p.cost(&start);

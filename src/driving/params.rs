@@ -38,21 +38,38 @@ pub const ROAD_LIMIT: f64 = ROAD_HALF_WIDTH - CAR_WIDTH / 2.0;
 pub const START_SPEED: f64 = 50.0;
 pub const START_HEADING: f64 = std::f64::consts::FRAC_PI_2;
 /// Discount factor γ per step: mildly favours earlier rewards (γ^49 ≈ 0.61).
+/// It applies to every feature but the merge goal's, which is summed
+/// undiscounted as the paper prints it (Σ_{t=1}^T max(0, x_0 + w − x_t)²):
+/// discounted, the last second of a merge abandoned late cost only 0.6 of
+/// the first.
 pub const GAMMA: f64 = 0.99;
 /// Standard deviations of the distance Gaussian along and across the other
 /// car's heading. Across: 2.5 so a car in the next lane (12 away) costs
-/// almost nothing; along: 8 so θ* follows at about two car lengths.
-pub const SIGMA_ALONG: f64 = 8.0;
+/// nothing. Along: 3.75, so the field ends 16.8 behind or ahead of the
+/// other car's body centre (2.8 units between bumpers): θ* can complete a
+/// merge ahead of or behind the other car. With 8 (field 35.8 long), being
+/// anywhere near the other car in its lane cost more under weight −64 than
+/// the whole normalised merge cost could (0.5), so θ*'s optimum moved into
+/// the right lane and back out in most merging environments (docs/model.md).
+pub const SIGMA_ALONG: f64 = 3.75;
 pub const SIGMA_ACROSS: f64 = 2.5;
 /// The Gaussian is tapered to exactly zero where its exponent
 /// ½[(Δ_along/σ_along)² + (Δ_across/σ_across)²] reaches this value (4.5σ;
-/// 11.2 units across, 35.8 along): a car in the next lane, 12 units away,
+/// 11.2 units across, 16.8 along): a car in the next lane, 12 units away,
 /// costs nothing, and a trajectory that never comes near the other car has a
 /// distance feature of exactly 0, which makes its goal-only optimum exactly
 /// optimal (see docs/model.md). The taper is C¹: f(e) = e^{−e} − e^{−c}(1 + c − e).
 pub const DISTANCE_CUTOFF: f64 = 10.0;
 /// Smoothing of |Δh| for the optimizer only: sqrt(Δh² + ε²) − ε.
 pub const TURN_SMOOTHING: f64 = 1e-2;
+/// After a smoothed solve, ε is continued down through these values, each
+/// solve warm-started from the last, and the solution best under the exact
+/// |Δh| is kept: the stored trajectories are then (locally) optimal for the
+/// exact reward they are scored by.
+pub const EXACT_CONTINUATION: [f64; 2] = [1e-3, 1e-4];
+/// The last ε of the continuation: warm solves from continued solutions
+/// (the axis hypotheses, the refinement, the normalisation refits) run at it.
+pub const FINEST_TURN_SMOOTHING: f64 = EXACT_CONTINUATION[EXACT_CONTINUATION.len() - 1];
 /// Exterior-penalty weight for the hard constraints inside the optimizer.
 pub const PENALTY_WEIGHT: f64 = 1e3;
 /// A candidate violating a hard constraint by more than this is discarded.
@@ -93,10 +110,12 @@ pub struct ModelConstants {
     pub start_speed: f64,
     pub start_heading: f64,
     pub gamma: f64,
+    pub merge_goal_discounted: bool,
     pub sigma_along: f64,
     pub sigma_across: f64,
     pub distance_cutoff: f64,
     pub turn_smoothing: f64,
+    pub exact_continuation: [f64; 2],
     pub penalty_weight: f64,
     pub feasibility_tolerance: f64,
     pub integrator: &'static str,
@@ -125,10 +144,12 @@ pub fn constants() -> ModelConstants {
         start_speed: START_SPEED,
         start_heading: START_HEADING,
         gamma: GAMMA,
+        merge_goal_discounted: false,
         sigma_along: SIGMA_ALONG,
         sigma_across: SIGMA_ACROSS,
         distance_cutoff: DISTANCE_CUTOFF,
         turn_smoothing: TURN_SMOOTHING,
+        exact_continuation: EXACT_CONTINUATION,
         penalty_weight: PENALTY_WEIGHT,
         feasibility_tolerance: FEASIBILITY_TOLERANCE,
         integrator: "semi-implicit Euler: steer and speed first, then heading from the new speed and steer, then position from the new heading and speed; piecewise-constant controls",
@@ -136,3 +157,4 @@ pub fn constants() -> ModelConstants {
         theta_star: THETA_STAR,
     }
 }
+

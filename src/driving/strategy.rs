@@ -8,8 +8,10 @@
 //! * Interacting with the merge goal: *merging*. With the forward goal: the
 //!   other car is ahead at the first step of interaction: *braking*; behind:
 //!   *tailgating*.
-//! * Strategies: merging — *ahead* if the car's body centre ends ahead of
-//!   the other car's, else *behind*; braking — *pass* if the car ever leaves
+//! * Strategies: merging — *abandoned* if the car's body centre does not
+//!   end in the right lane (more than [`MERGE_FINISH_TOLERANCE`] from its
+//!   centre line), else *ahead* if it ends ahead of the other car's body
+//!   centre, else *behind*; braking — *pass* if the car ever leaves
 //!   the centre lane (|x| ≥ w/2), else *follow*; tailgating — *yield* if it
 //!   ever leaves the centre lane, else *speed up*; other — the goal.
 
@@ -40,6 +42,19 @@ pub enum Strategy {
     TailgateYield,
     OtherMerge,
     OtherForward,
+    /// A merge that does not end in the right lane: not one of the paper's
+    /// eight strategies, but what such a trajectory is. It is kept apart so
+    /// that it is never shown or scored as a merge ahead or behind.
+    MergeAbandoned,
+}
+
+/// A merge is finished when the body centre ends within this distance of
+/// the right lane's centre line (|x_c − w| ≤ 2; the lane is 12 wide).
+pub const MERGE_FINISH_TOLERANCE: f64 = 2.0;
+
+/// Whether a trajectory's final body centre is in the right lane.
+pub fn merge_finished(centres: &Centres) -> bool {
+    (centres[STEPS].0 - LANE_WIDTH).abs() <= MERGE_FINISH_TOLERANCE
 }
 
 impl EnvClass {
@@ -68,6 +83,7 @@ impl EnvClass {
 }
 
 impl Strategy {
+    /// The paper's eight strategies (Fig. 1, Fig. 2), two per class.
     pub const ALL: [Strategy; 8] = [
         Strategy::MergeAhead,
         Strategy::MergeBehind,
@@ -78,14 +94,34 @@ impl Strategy {
         Strategy::OtherMerge,
         Strategy::OtherForward,
     ];
+    /// Every label a trajectory can get: the eight strategies, then the
+    /// abandoned merge. `index()` is the position here.
+    pub const LABELS: [Strategy; 9] = [
+        Strategy::MergeAhead,
+        Strategy::MergeBehind,
+        Strategy::BrakeFollow,
+        Strategy::BrakePass,
+        Strategy::TailgateSpeedUp,
+        Strategy::TailgateYield,
+        Strategy::OtherMerge,
+        Strategy::OtherForward,
+        Strategy::MergeAbandoned,
+    ];
     pub fn index(self) -> usize {
         self as usize
     }
     pub fn from_index(i: usize) -> Option<Strategy> {
-        Strategy::ALL.get(i).copied()
+        Strategy::LABELS.get(i).copied()
     }
     pub fn class(self) -> EnvClass {
-        EnvClass::ALL[self.index() / 2]
+        match self {
+            Strategy::MergeAbandoned => EnvClass::Merging,
+            s => EnvClass::ALL[s.index() / 2],
+        }
+    }
+    /// One of the paper's eight (not the abandoned merge).
+    pub fn is_paper_strategy(self) -> bool {
+        self != Strategy::MergeAbandoned
     }
     pub fn name(self) -> &'static str {
         match self {
@@ -97,6 +133,7 @@ impl Strategy {
             Strategy::TailgateYield => "tailgate_yield",
             Strategy::OtherMerge => "other_merge",
             Strategy::OtherForward => "other_forward",
+            Strategy::MergeAbandoned => "merge_abandoned",
         }
     }
 }
@@ -149,7 +186,9 @@ pub fn strategy_of_centres(
     match class {
         EnvClass::Merging => {
             let (_, cy) = centres[STEPS];
-            if cy > other.y[STEPS] {
+            if !merge_finished(centres) {
+                Strategy::MergeAbandoned
+            } else if cy > other.y[STEPS] {
                 Strategy::MergeAhead
             } else {
                 Strategy::MergeBehind
@@ -216,7 +255,7 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::driving::dynamics::rollout;
+    use crate::driving::dynamics::{Controls, rollout};
     use crate::driving::env::{Environment, Lane};
     use crate::driving::optimize::{Lateral, seed};
 
@@ -292,6 +331,45 @@ mod tests {
         assert_eq!(
             strategy_of(class, e.goal, &behind, &track),
             Strategy::MergeBehind
+        );
+    }
+
+    #[test]
+    fn a_merge_that_returns_to_the_centre_lane_or_never_leaves_it_is_abandoned() {
+        // The merging environment above; into the right lane and back out
+        // while the other car is alongside.
+        let e = env(Goal::MergeRight, 100.0, Lane::Right, 30.0);
+        let track = e.other_track();
+        let class = classify_environment(e.goal, &rollout(&seed(Lateral::Right, 0.0, 0)), &track);
+        assert_eq!(class, EnvClass::Merging);
+        let right = seed(Lateral::Right, 0.0, 0);
+        let back = seed(Lateral::Left, 0.0, 5);
+        let there_and_back: Controls = std::array::from_fn(|i| right[i] + back[i]);
+        let states = rollout(&there_and_back);
+        let centres = features::body_centres(&states);
+        assert!(
+            centres.iter().any(|c| c.0 > LANE_WIDTH / 2.0),
+            "the trajectory must enter the right lane"
+        );
+        assert!(!merge_finished(&centres), "and leave it again");
+        assert_eq!(
+            strategy_of(class, e.goal, &states, &track),
+            Strategy::MergeAbandoned
+        );
+        let stay = rollout(&seed(Lateral::Keep, -15.0, 0));
+        assert_eq!(
+            strategy_of(class, e.goal, &stay, &track),
+            Strategy::MergeAbandoned
+        );
+        // A completed merge keeps its paper label.
+        let done = rollout(&seed(Lateral::Right, 10.0, 0));
+        assert!(merge_finished(&features::body_centres(&done)));
+        assert_eq!(strategy_of(class, e.goal, &done, &track), Strategy::MergeAhead);
+        assert_eq!(Strategy::MergeAbandoned.class(), EnvClass::Merging);
+        assert!(!Strategy::ALL.contains(&Strategy::MergeAbandoned));
+        assert_eq!(
+            Strategy::from_index(Strategy::MergeAbandoned.index()),
+            Some(Strategy::MergeAbandoned)
         );
     }
 

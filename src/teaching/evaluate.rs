@@ -19,9 +19,10 @@ pub struct Evaluation {
     pub conditions: Vec<Condition>,
     /// `p[row][column]` = P_row(θ* | the column's sequence).
     pub p: Vec<Vec<f64>>,
-    /// Fig. 2: per condition, examples per strategy (in `strategies` order).
-    pub strategy_counts: Vec<[usize; 8]>,
-    pub strategies: [Strategy; 8],
+    /// Fig. 2: per condition, examples per strategy (in `strategies` order:
+    /// the paper's eight, then abandoned merges).
+    pub strategy_counts: Vec<[usize; 9]>,
+    pub strategies: [Strategy; 9],
     /// Number of examples in each condition's sequence.
     pub lengths: Vec<usize>,
 }
@@ -57,7 +58,7 @@ pub fn evaluate(
             .iter()
             .map(|c| strategy_counts(table, &c.environment_indices))
             .collect(),
-        strategies: Strategy::ALL,
+        strategies: Strategy::LABELS,
         lengths: conditions
             .iter()
             .map(|c| c.environment_indices.len())

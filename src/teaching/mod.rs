@@ -345,18 +345,19 @@ pub(crate) mod streams {
     }
 }
 
-/// The strategies an example sequence covers, as Fig. 2 counts them.
-pub fn strategy_counts(table: &DistanceTable, environment_indices: &[usize]) -> [usize; 8] {
-    let mut counts = [0; 8];
+/// The strategies an example sequence covers, as Fig. 2 counts them, in
+/// [`Strategy::LABELS`] order (the eight strategies, then abandoned merges).
+pub fn strategy_counts(table: &DistanceTable, environment_indices: &[usize]) -> [usize; 9] {
+    let mut counts = [0; 9];
     for &i in environment_indices {
         counts[table.env_strategy(i).index()] += 1;
     }
     counts
 }
 
-/// All eight strategies, for reports.
-pub fn strategy_names() -> [&'static str; 8] {
-    Strategy::ALL.map(|s| s.name())
+/// Every label of [`strategy_counts`], for reports.
+pub fn strategy_names() -> [&'static str; 9] {
+    Strategy::LABELS.map(|s| s.name())
 }
 
 #[cfg(test)]

@@ -548,7 +548,7 @@ pub fn coverage_random(
     config: &TeachingConfig,
 ) -> (Vec<usize>, Vec<Strategy>) {
     let mut rng = streams::rng(config.seed, streams::COVERAGE_RANDOM);
-    let mut by_strategy: Vec<Vec<usize>> = vec![Vec::new(); 8];
+    let mut by_strategy: Vec<Vec<usize>> = vec![Vec::new(); Strategy::LABELS.len()];
     for i in 0..table.environments() {
         by_strategy[table.env_strategy(i).index()].push(i);
     }
