@@ -81,7 +81,11 @@ fn best_rewards(f: &Fixture, c: &[SpecificCandidate]) -> Vec<f64> {
 #[test]
 fn refinement_stops_after_patience_quiet_solves_and_blends_only_help() {
     let f = fixture();
-    let base = Refinement::of(&f.settings);
+    // Without the exact polish, whose solves depend on which candidates win.
+    let base = Refinement {
+        exact_polish_iterations: 0,
+        ..Refinement::of(&f.settings)
+    };
     assert!(
         !f.domain.libraries[0].candidates.is_empty(),
         "the fixture must interact"

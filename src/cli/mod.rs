@@ -71,6 +71,13 @@ pub struct DomainArgs {
     /// candidates (0 = none).
     #[arg(long)]
     pub blend_rounds: Option<usize>,
+    /// iLQR iterations per ε of the exact polish of the interacting
+    /// environments' best candidates (0 = none).
+    #[arg(long)]
+    pub exact_polish_iterations: Option<usize>,
+    /// At most this many candidates polished per interacting environment.
+    #[arg(long)]
+    pub exact_polish_candidates: Option<usize>,
     /// Recompute even if a valid cache exists (the cache is then rewritten).
     #[arg(long)]
     pub no_cache: bool,

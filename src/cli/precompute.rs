@@ -60,6 +60,12 @@ pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
     if let Some(b) = args.blend_rounds {
         s.blend_rounds = b;
     }
+    if let Some(k) = args.exact_polish_iterations {
+        s.exact_polish_iterations = k;
+    }
+    if let Some(k) = args.exact_polish_candidates {
+        s.exact_polish_candidates = k;
+    }
     if args.every > 1 {
         s.environments = Some(
             (0..crate::driving::env::N_ENVIRONMENTS)

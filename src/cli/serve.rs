@@ -82,6 +82,8 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         refine_patience: None,
         refine_min_gain: None,
         blend_rounds: None,
+        exact_polish_iterations: None,
+        exact_polish_candidates: None,
         no_cache: args.no_cache,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()

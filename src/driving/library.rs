@@ -34,7 +34,7 @@ use super::hypotheses::Hypotheses;
 use super::optimize::{self, SolverSettings};
 use super::params::{
     EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, FINEST_TURN_SMOOTHING, N_FEATURES, N_VARS,
-    TURN_SMOOTHING,
+    TURN_SMOOTHING, WARM_TURN_SMOOTHING,
 };
 use super::strategy::{self, EnvClass, Strategy};
 
@@ -66,6 +66,11 @@ pub struct PrecomputeSettings {
     /// Rounds of midpoint blends between the candidates of neighbouring
     /// hypotheses (see [`specific_candidates`]); 0 = none.
     pub blend_rounds: usize,
+    /// iLQR iterations per ε of the exact polish of an interacting
+    /// environment's candidates (see [`specific_candidates`]); 0 = none.
+    pub exact_polish_iterations: usize,
+    /// At most this many candidates polished per interacting environment.
+    pub exact_polish_candidates: usize,
 }
 
 impl Default for PrecomputeSettings {
@@ -89,6 +94,8 @@ impl Default for PrecomputeSettings {
             refine_patience: 16,
             refine_min_gain: 3e-3,
             blend_rounds: 2,
+            exact_polish_iterations: 10,
+            exact_polish_candidates: 16,
         }
     }
 }
@@ -561,9 +568,10 @@ pub fn specific_candidates(
     ] {
         seeds.push(optimize::seed(lat, a, start));
     }
-    // θ*'s local optima, each continued towards the exact turning term;
-    // every later solve here starts from one of them (or from a candidate
-    // solved from one) and runs at the finest ε.
+    // θ*'s local optima, each continued towards the exact turning term.
+    // The later solves here start from them or from candidates solved from
+    // them, and move far (to other hypotheses' optima): they run at
+    // WARM_TURN_SMOOTHING, and the best candidates are polished at the end.
     let mut found: Vec<(f64, Controls)> = seeds
         .iter()
         .map(|s| {
@@ -664,7 +672,7 @@ pub fn specific_candidates(
             weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
             keep_lane: false,
-            turn_smoothing: FINEST_TURN_SMOOTHING,
+            turn_smoothing: WARM_TURN_SMOOTHING,
         };
         // The locals best-first under this hypothesis. The first of each
         // strategy slot is solved in full; a later one is abandoned once it
@@ -806,7 +814,7 @@ pub fn specific_candidates(
             weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
             other: Some(&track),
             keep_lane: false,
-            turn_smoothing: FINEST_TURN_SMOOTHING,
+            turn_smoothing: WARM_TURN_SMOOTHING,
         };
         // Solved: this hypothesis is not picked again whatever the outcome.
         entries[pick].far = 0;
@@ -953,7 +961,61 @@ pub fn specific_candidates(
             break;
         }
     }
-    // Drop the blends that lost to later ones everywhere.
+    // Exact polish: the candidates that are some hypothesis's best so far
+    // were optimized with a smoothed turning term (or are blends). The
+    // `exact_polish_candidates` of them that serve the most hypotheses are
+    // continued through the ε of the exact continuation, each under the
+    // first hypothesis it serves, and kept where that raises some
+    // hypothesis's exact reward.
+    if refine.exact_polish_iterations > 0 {
+        // (hypotheses served, candidate, first entry served).
+        let mut serves: Vec<(usize, usize, usize)> = Vec::new();
+        for (j, e) in entries.iter().enumerate() {
+            if let Some((_, k)) = e.top() {
+                match serves.iter_mut().find(|s| s.1 == k) {
+                    Some(s) => s.0 += 1,
+                    None => serves.push((1, k, j)),
+                }
+            }
+        }
+        serves.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        serves.truncate(refine.exact_polish_candidates);
+        let polish = SolverSettings {
+            max_iterations: refine.exact_polish_iterations,
+            tolerance: 1e-8,
+            target: None,
+        };
+        for (_, k, j) in serves {
+            let h = entries[j].h;
+            let p = Problem {
+                goal: env.goal,
+                weights: norm.raw_weights(env.goal, &hyps.thetas[h]),
+                other: Some(&track),
+                keep_lane: in_lane_class && out[k].2 == 0,
+                turn_smoothing: TURN_SMOOTHING,
+            };
+            let mut u = out[k].0;
+            for eps in EXACT_CONTINUATION {
+                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &polish).controls);
+                solves += 1;
+            }
+            let states = dynamics::rollout(&u);
+            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+                continue;
+            }
+            let f = features::raw_features(env.goal, &states, &track);
+            let nf = norm.normalize(env.goal, &f);
+            let sl = slot_of(&states);
+            columns.rewards_into(&nf, &mut rewards);
+            let kk = out.len();
+            for (e, &r) in entries.iter_mut().zip(&rewards) {
+                update(&mut e.best, r, kk, sl);
+            }
+            out.push((u, f, sl));
+        }
+    }
+    // Drop the blends and polished candidates that lost to later ones
+    // everywhere.
     let mut wanted = vec![false; out.len()];
     for e in &entries {
         if let Some((_, k)) = e.top() {
@@ -1011,6 +1073,8 @@ pub struct Refinement {
     pub patience: usize,
     pub min_gain: f64,
     pub blend_rounds: usize,
+    pub exact_polish_iterations: usize,
+    pub exact_polish_candidates: usize,
 }
 
 impl Refinement {
@@ -1021,6 +1085,8 @@ impl Refinement {
             patience: settings.refine_patience,
             min_gain: settings.refine_min_gain,
             blend_rounds: settings.blend_rounds,
+            exact_polish_iterations: settings.exact_polish_iterations,
+            exact_polish_candidates: settings.exact_polish_candidates,
         }
     }
 
@@ -1029,6 +1095,7 @@ impl Refinement {
         Refinement {
             max_hypotheses: 0,
             blend_rounds: 0,
+            exact_polish_iterations: 0,
             ..Refinement::of(&PrecomputeSettings::default())
         }
     }

@@ -67,9 +67,16 @@ pub const TURN_SMOOTHING: f64 = 1e-2;
 /// |Δh| is kept: the stored trajectories are then (locally) optimal for the
 /// exact reward they are scored by.
 pub const EXACT_CONTINUATION: [f64; 2] = [1e-3, 1e-4];
-/// The last ε of the continuation: warm solves from continued solutions
-/// (the axis hypotheses, the refinement, the normalisation refits) run at it.
+/// The last ε of the continuation: the goal-only library's warm solves
+/// (normalisation refits, consistency sweeps), which start from continued
+/// solutions and move little, run at it.
 pub const FINEST_TURN_SMOOTHING: f64 = EXACT_CONTINUATION[EXACT_CONTINUATION.len() - 1];
+/// ε of the warm solves of the specific candidates (axis hypotheses,
+/// refinement), which move from one hypothesis's optimum to another's. At
+/// 1e-4 they barely moved (the kink at the start heading stalls iLQR: on a
+/// 1/5 grid the interacting pairs' gap p90 went from 0.7 % to 22 %); 3e-3
+/// did better than 1e-2 and 1e-3 under the exact objective (docs/model.md).
+pub const WARM_TURN_SMOOTHING: f64 = 3e-3;
 /// Exterior-penalty weight for the hard constraints inside the optimizer.
 pub const PENALTY_WEIGHT: f64 = 1e3;
 /// A candidate violating a hard constraint by more than this is discarded.
@@ -116,6 +123,7 @@ pub struct ModelConstants {
     pub distance_cutoff: f64,
     pub turn_smoothing: f64,
     pub exact_continuation: [f64; 2],
+    pub warm_turn_smoothing: f64,
     pub penalty_weight: f64,
     pub feasibility_tolerance: f64,
     pub integrator: &'static str,
@@ -150,6 +158,7 @@ pub fn constants() -> ModelConstants {
         distance_cutoff: DISTANCE_CUTOFF,
         turn_smoothing: TURN_SMOOTHING,
         exact_continuation: EXACT_CONTINUATION,
+        warm_turn_smoothing: WARM_TURN_SMOOTHING,
         penalty_weight: PENALTY_WEIGHT,
         feasibility_tolerance: FEASIBILITY_TOLERANCE,
         integrator: "semi-implicit Euler: steer and speed first, then heading from the new speed and steer, then position from the new heading and speed; piecewise-constant controls",
