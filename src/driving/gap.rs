@@ -16,6 +16,7 @@ use super::dynamics::{self, Controls, round_controls};
 use super::env::Environment;
 use super::features::{self, Problem};
 use super::library::Domain;
+use super::strategy;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 
@@ -92,9 +93,12 @@ pub fn reference_rewards(
         max_iterations: 200,
         ..SolverSettings::default()
     };
+    // Feasible and clear of the other car, as every library candidate is.
     let reward = |u: &Controls| {
         let states = dynamics::rollout(u);
-        (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
+        (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE
+            && !strategy::collides(&states, &track))
+        .then(|| {
             domain.reward(
                 env.goal,
                 theta,

@@ -639,7 +639,11 @@ pub fn specific_candidates(
                     out: &mut Vec<(Controls, Features, usize)>,
                     origin: &mut Vec<usize>| {
         let states = dynamics::rollout(&u);
-        if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+        // A trajectory through the other car is no candidate, whatever its
+        // reward: the Gaussian under weight −64 does not rule it out alone.
+        if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE
+            || strategy::collides(&states, &track)
+        {
             discarded += 1;
             return false;
         }
@@ -927,7 +931,9 @@ pub fn specific_candidates(
             }
             let u = round_controls(&u);
             let states = dynamics::rollout(&u);
-            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE
+                || strategy::collides(&states, &track)
+            {
                 continue;
             }
             let f = features::raw_features(env.goal, &states, &track);
@@ -1000,7 +1006,9 @@ pub fn specific_candidates(
                 solves += 1;
             }
             let states = dynamics::rollout(&u);
-            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE {
+            if features::constraint_violation(&states) > FEASIBILITY_TOLERANCE
+                || strategy::collides(&states, &track)
+            {
                 continue;
             }
             let f = features::raw_features(env.goal, &states, &track);
@@ -1471,7 +1479,20 @@ pub fn select_optima(
     // Per active hypothesis: its own goal-only optimum (u32::MAX), a specific
     // candidate k, or coarse entry m (at normed.len() + m).
     let mut best_at: Vec<u32> = vec![u32::MAX; active.len()];
+    // A coarse goal-only optimum that drives through the other car here is
+    // no candidate (as in `specific_candidates`).
+    let coarse_clear: Vec<bool> = if active.is_empty() {
+        Vec::new()
+    } else {
+        coarse
+            .iter()
+            .map(|&j| !strategy::collides(&goal_only_states[j], &track))
+            .collect()
+    };
     for (c, nf) in normed.iter().chain(&coarse_normed).enumerate() {
+        if c >= normed.len() && !coarse_clear[c - normed.len()] {
+            continue;
+        }
         columns.rewards_into(nf, &mut rewards);
         for ((b, at), &r) in best_r.iter_mut().zip(best_at.iter_mut()).zip(&rewards) {
             if r > *b {

@@ -236,9 +236,17 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
             (dx * ax + dy * ay).abs() < r(&ours) + r(&theirs)
         })
     };
+    // Two 14 × 6 rectangles overlap only if their centres are closer than
+    // the sum of their half-diagonals; the half-step between two steps is
+    // within half a step's relative motion (≤ 10: speeds are ≤ 100) of them.
+    let reach = (CAR_LENGTH * CAR_LENGTH + CAR_WIDTH * CAR_WIDTH).sqrt();
+    let far = |cx: f64, cy: f64, ox: f64, oy: f64| (cx - ox).hypot(cy - oy) > reach + 10.0;
     (1..=STEPS).any(|t| {
         let (cx, cy) = body_centre(&states[t]);
         let (px, py) = body_centre(&states[t - 1]);
+        if far(cx, cy, other.x[t], other.y[t]) && far(px, py, other.x[t - 1], other.y[t - 1]) {
+            return false;
+        }
         let h = states[t][super::dynamics::H];
         let hp = states[t - 1][super::dynamics::H];
         overlap(cx, cy, h, other.x[t], other.y[t])
