@@ -16,9 +16,9 @@ use super::dynamics::{self, Controls, round_controls};
 use super::env::Environment;
 use super::features::{self, Problem};
 use super::library::Domain;
-use super::strategy;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
+use super::strategy;
 
 pub const REFERENCE_STARTS: usize = 32;
 
@@ -116,7 +116,9 @@ pub fn reference_rewards(
         }
         if exact {
             for eps in EXACT_CONTINUATION {
-                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &settings).controls);
+                u = round_controls(
+                    &optimize::solve(&p.with_smoothing(eps), &u, &settings).controls,
+                );
                 if let Some(r) = reward(&u) {
                     best_exact = best_exact.max(r);
                 }
@@ -185,8 +187,7 @@ pub fn check_gaps(
         }
         picks.push((i, h, s));
     }
-    // (env, hypothesis, library reward, smoothed reference, exact reference, goal-only).
-    let measured: Vec<(usize, usize, f64, f64, Option<f64>, bool)> = picks
+    let measured: Vec<Measured> = picks
         .par_iter()
         .map(|&(i, h, s)| {
             let mut rng = ChaCha8Rng::seed_from_u64(s);
@@ -194,30 +195,47 @@ pub fn check_gaps(
             let o = domain.optimum(i, h);
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
             let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, exact);
-            (env.id, h, lib, smoothed, exact, is_goal_only(domain, i, h))
+            Measured {
+                env: env.id,
+                hypothesis: h,
+                library: lib,
+                smoothed,
+                exact,
+                goal_only: is_goal_only(domain, i, h),
+            }
         })
         .collect();
-    let report = |reference: &dyn Fn(&(usize, usize, f64, f64, Option<f64>, bool)) -> f64| {
+    let report = |reference: &dyn Fn(&Measured) -> f64| {
         let samples = measured
             .iter()
             .map(|m| {
                 let r = reference(m);
                 GapSample {
-                    env: m.0,
-                    hypothesis: m.1,
-                    library_reward: m.2,
+                    env: m.env,
+                    hypothesis: m.hypothesis,
+                    library_reward: m.library,
                     reference_reward: r,
-                    relative_gap: (r - m.2) / r.abs().max(1e-12),
-                    goal_only: m.5,
+                    relative_gap: (r - m.library) / r.abs().max(1e-12),
+                    goal_only: m.goal_only,
                 }
             })
             .collect();
         summarise(samples, seed)
     };
     GapChecks {
-        smoothed: report(&|m| m.3),
-        exact: exact.then(|| report(&|m| m.4.expect("exact reference computed"))),
+        smoothed: report(&|m| m.smoothed),
+        exact: exact.then(|| report(&|m| m.exact.expect("exact reference computed"))),
     }
+}
+
+/// One pair of [`check_gaps`]: the library's reward and the references'.
+struct Measured {
+    env: usize,
+    hypothesis: usize,
+    library: f64,
+    smoothed: f64,
+    exact: Option<f64>,
+    goal_only: bool,
 }
 
 fn summarise(mut samples: Vec<GapSample>, seed: u64) -> GapReport {

@@ -1631,7 +1631,12 @@ pub fn merge_completion(domain: &Domain) -> MergeCompletion {
     let star = domain.hypotheses.star;
     let per_env: Vec<(usize, EnvClass, Strategy, bool, bool, bool)> = (0..domain.env_ids.len())
         .into_par_iter()
-        .filter(|&i| matches!(domain.libraries[i].class, EnvClass::Merging | EnvClass::Braking))
+        .filter(|&i| {
+            matches!(
+                domain.libraries[i].class,
+                EnvClass::Merging | EnvClass::Braking
+            )
+        })
         .map(|i| {
             let id = domain.env_ids[i];
             let env = Environment::from_id(id).expect("valid");

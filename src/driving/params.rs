@@ -166,4 +166,3 @@ pub fn constants() -> ModelConstants {
         theta_star: THETA_STAR,
     }
 }
-

@@ -372,7 +372,10 @@ mod tests {
         // A completed merge keeps its paper label.
         let done = rollout(&seed(Lateral::Right, 10.0, 0));
         assert!(merge_finished(&features::body_centres(&done)));
-        assert_eq!(strategy_of(class, e.goal, &done, &track), Strategy::MergeAhead);
+        assert_eq!(
+            strategy_of(class, e.goal, &done, &track),
+            Strategy::MergeAhead
+        );
         assert_eq!(Strategy::MergeAbandoned.class(), EnvClass::Merging);
         assert!(!Strategy::ALL.contains(&Strategy::MergeAbandoned));
         assert_eq!(
