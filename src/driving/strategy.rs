@@ -330,16 +330,33 @@ mod tests {
         let merge = rollout(&seed(Lateral::Right, 0.0, 0));
         let class = classify_environment(e.goal, &merge, &track);
         assert_eq!(class, EnvClass::Merging);
-        let ahead = rollout(&seed(Lateral::Right, 10.0, 0));
+        let ahead = merge_into_the_right_lane(10.0);
         assert_eq!(
             strategy_of(class, e.goal, &ahead, &track),
             Strategy::MergeAhead
         );
-        let behind = rollout(&seed(Lateral::Right, -15.0, 0));
+        let behind = merge_into_the_right_lane(-15.0);
         assert_eq!(
             strategy_of(class, e.goal, &behind, &track),
             Strategy::MergeBehind
         );
+    }
+
+    /// A right lane change in the first 2 s at constant speed, then a
+    /// constant acceleration (so the lateral travel is the seed's, which
+    /// grows with the speed).
+    fn merge_into_the_right_lane(accel: f64) -> States {
+        let mut u = seed(Lateral::Right, 0.0, 0);
+        for t in 20..STEPS {
+            u[2 * t + 1] = accel;
+        }
+        let states = rollout(&u);
+        let x = features::body_centres(&states)[STEPS].0;
+        assert!(
+            merge_finished(&features::body_centres(&states)),
+            "ends at {x}"
+        );
+        states
     }
 
     #[test]
@@ -370,8 +387,7 @@ mod tests {
             Strategy::MergeAbandoned
         );
         // A completed merge keeps its paper label.
-        let done = rollout(&seed(Lateral::Right, 10.0, 0));
-        assert!(merge_finished(&features::body_centres(&done)));
+        let done = merge_into_the_right_lane(10.0);
         assert_eq!(
             strategy_of(class, e.goal, &done, &track),
             Strategy::MergeAhead
