@@ -1,7 +1,7 @@
-//! Teaching on a reduced grid: every 13th environment (1,632 of 21,216)
+//! Teaching on a reduced grid: every 11th environment (1,929 of 21,216)
 //! with the full Θ (2,401 hypotheses). The precompute (about 40 s on 2
 //! cores) is cached in Cargo's test scratch directory and shared with
-//! `tests/cli_teaching.rs`, which uses the same settings (`--every 13`).
+//! `tests/cli_teaching.rs`, which uses the same settings (`--every 11`).
 //!
 //! The structure of the paper's Table 2 is checked on this grid; where our
 //! domain differs from the paper's (the random baseline under exact IRL,
@@ -29,7 +29,7 @@ struct Fixture {
 
 fn settings() -> PrecomputeSettings {
     PrecomputeSettings {
-        environments: Some((0..N_ENVIRONMENTS).step_by(13).collect()),
+        environments: Some((0..N_ENVIRONMENTS).step_by(11).collect()),
         ..PrecomputeSettings::default()
     }
 }
@@ -37,7 +37,7 @@ fn settings() -> PrecomputeSettings {
 fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
-        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every13");
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
         let (domain, _) = cache::load_or_compute(&dir, &settings(), true);
         let table = DistanceTable::from_domain(&domain, domain.hypotheses.star);
         let plan = teaching::plan_with_table(&domain, &table, &TeachingConfig::default())
