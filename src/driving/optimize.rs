@@ -120,4 +120,31 @@ mod tests {
         let s = rollout(&sol.controls);
         assert!(s[STEPS][0] > 0.8 * LANE_WIDTH, "x_T = {}", s[STEPS][0]);
     }
+
+    /// θ*'s goal-only merge under weights of the size the normalisation
+    /// gives: the smoothed optimum leaves the heading a little off the start
+    /// heading, which the exact |Δh| charges; the continuation removes it.
+    #[test]
+    fn continuing_towards_the_exact_turning_term_lowers_the_exact_cost() {
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        };
+        let start = seed(Lateral::Right, 0.0, 0);
+        let settings = SolverSettings::default();
+        let smoothed = round_controls(&solve(&p, &start, &settings).controls);
+        let (u, c) = solve_exact(&p, &start, &settings);
+        assert_eq!(c, p.exact_cost(&u));
+        assert!(
+            c < p.exact_cost(&smoothed) - 1e-3 * c.abs(),
+            "exact cost {c} against the smoothed optimum's {}",
+            p.exact_cost(&smoothed)
+        );
+        // The smoothed and exact costs differ by at most ε per step.
+        let gap = (p.cost(&smoothed) - p.exact_cost(&smoothed)).abs();
+        assert!(gap <= STEPS as f64 * TURN_SMOOTHING * 0.1 / 10.0, "{gap}");
+    }
 }
