@@ -1,7 +1,11 @@
 //! The optimality gap of the precompute: for random (environment, θ)
 //! pairs, the library's optimum against the best of a 32-start reference
 //! optimization (the 20 strategy seeds and 12 random perturbed ones), all
-//! under the final normalisation.
+//! under the final normalisation. The *smoothed* reference optimizes the
+//! smoothed turning term (ε = 0.01) and scores exactly; the *exact* one
+//! also continues every start's solution towards the exact term
+//! ([`optimize::solve_exact`]), so it both optimizes and scores the reward
+//! the library is scored by.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -13,7 +17,8 @@ use super::env::Environment;
 use super::features::{self, Problem};
 use super::library::Domain;
 use super::optimize::{self, Lateral, SolverSettings};
-use super::params::FEASIBILITY_TOLERANCE;
+use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
+use super::strategy;
 
 pub const REFERENCE_STARTS: usize = 32;
 
@@ -60,8 +65,16 @@ fn random_start(rng: &mut ChaCha8Rng) -> Controls {
     u
 }
 
-/// The reference optimum's reward for hypothesis `h` in environment index `i`.
-pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
+/// The reference optima's rewards for hypothesis `h` in environment index
+/// `i`: the smoothed reference's, and with `exact` the exact one's (the best
+/// of the smoothed solutions and their continuations towards |Δh|).
+pub fn reference_rewards(
+    domain: &Domain,
+    i: usize,
+    h: usize,
+    rng: &mut ChaCha8Rng,
+    exact: bool,
+) -> (f64, Option<f64>) {
     let env = Environment::from_id(domain.env_ids[i]).expect("valid");
     let track = env.other_track();
     let theta = &domain.hypotheses.thetas[h];
@@ -70,6 +83,7 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
         weights: domain.normalization.raw_weights(env.goal, theta),
         other: Some(&track),
         keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
     };
     let mut starts = optimize::standard_seeds();
     while starts.len() < REFERENCE_STARTS {
@@ -79,20 +93,44 @@ pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rn
         max_iterations: 200,
         ..SolverSettings::default()
     };
-    starts
-        .iter()
-        .filter_map(|s| {
-            let u = round_controls(&optimize::solve(&p, s, &settings).controls);
-            let states = dynamics::rollout(&u);
-            (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE).then(|| {
-                domain.reward(
-                    env.goal,
-                    theta,
-                    &features::raw_features(env.goal, &states, &track),
-                )
-            })
+    // Feasible and clear of the other car, as every library candidate is.
+    let reward = |u: &Controls| {
+        let states = dynamics::rollout(u);
+        (features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE
+            && !strategy::collides(&states, &track))
+        .then(|| {
+            domain.reward(
+                env.goal,
+                theta,
+                &features::raw_features(env.goal, &states, &track),
+            )
         })
-        .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut smoothed = f64::NEG_INFINITY;
+    let mut best_exact = f64::NEG_INFINITY;
+    for s in &starts {
+        let mut u = round_controls(&optimize::solve(&p, s, &settings).controls);
+        if let Some(r) = reward(&u) {
+            smoothed = smoothed.max(r);
+            best_exact = best_exact.max(r);
+        }
+        if exact {
+            for eps in EXACT_CONTINUATION {
+                u = round_controls(
+                    &optimize::solve(&p.with_smoothing(eps), &u, &settings).controls,
+                );
+                if let Some(r) = reward(&u) {
+                    best_exact = best_exact.max(r);
+                }
+            }
+        }
+    }
+    (smoothed, exact.then_some(best_exact))
+}
+
+/// The smoothed reference optimum's reward (see [`reference_rewards`]).
+pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
+    reference_rewards(domain, i, h, rng, false).0
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -112,9 +150,30 @@ fn is_goal_only(domain: &Domain, i: usize, h: usize) -> bool {
         .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY)
 }
 
-/// The gap on `pairs` random pairs; with `interacting_only`, only pairs
-/// where the other car matters (the hard ones) are drawn.
+/// The gap on `pairs` random pairs against the smoothed reference; with
+/// `interacting_only`, only pairs where the other car matters (the hard
+/// ones) are drawn.
 pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: bool) -> GapReport {
+    check_gaps(domain, pairs, seed, interacting_only, false).smoothed
+}
+
+/// The gaps against both references, on the same pairs.
+#[derive(Debug, Clone, Serialize)]
+pub struct GapChecks {
+    pub smoothed: GapReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exact: Option<GapReport>,
+}
+
+/// [`check_gap`], and with `exact` also the gap against the exact
+/// reference, from the same starts.
+pub fn check_gaps(
+    domain: &Domain,
+    pairs: usize,
+    seed: u64,
+    interacting_only: bool,
+    exact: bool,
+) -> GapChecks {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut picks: Vec<(usize, usize, u64)> = Vec::with_capacity(pairs);
     let mut draws = 0usize;
@@ -128,27 +187,58 @@ pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: boo
         }
         picks.push((i, h, s));
     }
-    let mut samples: Vec<GapSample> = picks
+    let measured: Vec<Measured> = picks
         .par_iter()
         .map(|&(i, h, s)| {
             let mut rng = ChaCha8Rng::seed_from_u64(s);
             let env = Environment::from_id(domain.env_ids[i]).expect("valid");
             let o = domain.optimum(i, h);
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
-            let reference = reference_reward(domain, i, h, &mut rng).max(f64::NEG_INFINITY);
-            GapSample {
+            let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, exact);
+            Measured {
                 env: env.id,
                 hypothesis: h,
-                library_reward: lib,
-                reference_reward: reference,
-                relative_gap: (reference - lib) / reference.abs().max(1e-12),
-                goal_only: domain.libraries[i]
-                    .best
-                    .get(h)
-                    .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY),
+                library: lib,
+                smoothed,
+                exact,
+                goal_only: is_goal_only(domain, i, h),
             }
         })
         .collect();
+    let report = |reference: &dyn Fn(&Measured) -> f64| {
+        let samples = measured
+            .iter()
+            .map(|m| {
+                let r = reference(m);
+                GapSample {
+                    env: m.env,
+                    hypothesis: m.hypothesis,
+                    library_reward: m.library,
+                    reference_reward: r,
+                    relative_gap: (r - m.library) / r.abs().max(1e-12),
+                    goal_only: m.goal_only,
+                }
+            })
+            .collect();
+        summarise(samples, seed)
+    };
+    GapChecks {
+        smoothed: report(&|m| m.smoothed),
+        exact: exact.then(|| report(&|m| m.exact.expect("exact reference computed"))),
+    }
+}
+
+/// One pair of [`check_gaps`]: the library's reward and the references'.
+struct Measured {
+    env: usize,
+    hypothesis: usize,
+    library: f64,
+    smoothed: f64,
+    exact: Option<f64>,
+    goal_only: bool,
+}
+
+fn summarise(mut samples: Vec<GapSample>, seed: u64) -> GapReport {
     let sorted_gaps = |goal_only: Option<bool>| {
         let mut g: Vec<f64> = samples
             .iter()

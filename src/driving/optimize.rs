@@ -4,9 +4,9 @@
 //! the cost and checked afterwards. Seeds cover every strategy (keep the
 //! lane, change left or right; brake, hold or speed up).
 
-use super::dynamics::Controls;
+use super::dynamics::{Controls, round_controls};
 use super::features::Problem;
-use super::params::N_VARS;
+use super::params::{EXACT_CONTINUATION, N_VARS};
 
 pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};
 
@@ -14,6 +14,25 @@ pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};
 /// control-limited iLQR (see [`super::ilqr`]).
 pub fn solve(p: &Problem, start: &Controls, settings: &SolverSettings) -> Solution {
     super::ilqr::solve(p, start, settings)
+}
+
+/// A smoothed solve continued towards the exact turning term: solved with
+/// the problem's ε, then warm-started through each ε of
+/// [`EXACT_CONTINUATION`]. Every stage's controls are rounded as stored
+/// (f32); the one with the lowest exact cost is returned with that cost.
+/// The smoothed optimum lingers a little off the start heading, where the
+/// smoothed term is nearly free and the exact one is not.
+pub fn solve_exact(p: &Problem, start: &Controls, settings: &SolverSettings) -> (Controls, f64) {
+    let mut u = round_controls(&solve(p, start, settings).controls);
+    let mut best = (u, p.exact_cost(&u));
+    for eps in EXACT_CONTINUATION {
+        u = round_controls(&solve(&p.with_smoothing(eps), &u, settings).controls);
+        let c = p.exact_cost(&u);
+        if c < best.1 {
+            best = (u, c);
+        }
+    }
+    best
 }
 
 /// Lateral manoeuvre of a seed.
@@ -74,7 +93,7 @@ mod tests {
     use super::*;
     use crate::driving::dynamics::rollout;
     use crate::driving::env::Goal;
-    use crate::driving::params::{LANE_WIDTH, STEPS};
+    use crate::driving::params::{LANE_WIDTH, STEPS, TURN_SMOOTHING};
 
     #[test]
     fn right_seed_changes_one_lane_to_the_right() {
@@ -92,6 +111,7 @@ mod tests {
             weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
             other: None,
             keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
         };
         let start = seed(Lateral::Keep, 0.0, 0);
         let before = p.cost(&start);
@@ -99,5 +119,32 @@ mod tests {
         assert!(sol.cost < 0.5 * before, "{} vs {before}", sol.cost);
         let s = rollout(&sol.controls);
         assert!(s[STEPS][0] > 0.8 * LANE_WIDTH, "x_T = {}", s[STEPS][0]);
+    }
+
+    /// θ*'s goal-only merge under weights of the size the normalisation
+    /// gives: the smoothed optimum leaves the heading a little off the start
+    /// heading, which the exact |Δh| charges; the continuation removes it.
+    #[test]
+    fn continuing_towards_the_exact_turning_term_lowers_the_exact_cost() {
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        };
+        let start = seed(Lateral::Right, 0.0, 0);
+        let settings = SolverSettings::default();
+        let smoothed = round_controls(&solve(&p, &start, &settings).controls);
+        let (u, c) = solve_exact(&p, &start, &settings);
+        assert_eq!(c, p.exact_cost(&u));
+        assert!(
+            c < p.exact_cost(&smoothed) - 1e-3 * c.abs(),
+            "exact cost {c} against the smoothed optimum's {}",
+            p.exact_cost(&smoothed)
+        );
+        // The smoothed and exact costs differ by at most ε per step.
+        let gap = (p.cost(&smoothed) - p.exact_cost(&smoothed)).abs();
+        assert!(gap <= STEPS as f64 * TURN_SMOOTHING * 0.1 / 10.0, "{gap}");
     }
 }
