@@ -162,9 +162,10 @@ pub fn confidence_plot(a: &Analysis) -> String {
     plots::confidence_by_condition(&points)
 }
 
-/// Fig. 2: training examples per strategy per condition, from the plan.
+/// Fig. 2: training examples per strategy per condition, from the plan
+/// (the paper's eight strategies and the abandoned merge).
 pub fn strategy_plot(snapshot: &PlanSnapshot) -> String {
-    let names: Vec<&str> = Strategy::ALL.iter().map(|s| s.name()).collect();
+    let names: Vec<&str> = Strategy::LABELS.iter().map(|s| s.name()).collect();
     let rows: Vec<plots::StrategyRow> = snapshot
         .conditions
         .iter()

@@ -56,7 +56,7 @@ const fn col(
 }
 
 const CONDITIONS: &str = "exact; det-reward; det-euclid; strategy; prob-reward; prob-euclid; random; coverage-random; coverage-noise";
-const STRATEGIES: &str = "merge_ahead; merge_behind; brake_follow; brake_pass; tailgate_speed_up; tailgate_yield; other_merge; other_forward (see docs/model.md)";
+const STRATEGIES: &str = "merge_ahead; merge_behind; brake_follow; brake_pass; tailgate_speed_up; tailgate_yield; other_merge; other_forward; merge_abandoned (a merge that does not end in the right lane; see docs/model.md)";
 
 pub const PARTICIPANT_COLUMNS: &[Column] = &[
     col(
