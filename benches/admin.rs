@@ -228,8 +228,8 @@ async fn fill(app: &TestApp, completed: usize, in_progress: usize) -> sqlx::Resu
                         right_position
                     } else {
                         *[0, 1, 2, 3]
-                            .iter()
-                            .filter(|&&p| p != right_position)
+                            .into_iter()
+                            .filter(|&p| p != right_position)
                             .collect::<Vec<_>>()
                             .choose(&mut rng)
                             .unwrap()
