@@ -37,6 +37,9 @@ impl Pools {
     }
 }
 
+/// Bytes of the database file that connections map into memory.
+const MMAP_SIZE: &str = "268435456";
+
 /// Opens (creating it and its directory on first run) the database in WAL
 /// mode and runs the embedded migrations.
 pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
@@ -50,7 +53,10 @@ pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
         .journal_mode(SqliteJournalMode::Wal)
         .synchronous(SqliteSynchronous::Normal)
         .foreign_keys(true)
-        .busy_timeout(Duration::from_secs(10));
+        .busy_timeout(Duration::from_secs(10))
+        // Pages are read from a memory map, not copied by a system call each
+        // (the admin side reads whole tables: benches/admin.rs).
+        .pragma("mmap_size", MMAP_SIZE);
     let write = SqlitePoolOptions::new()
         .max_connections(1)
         .connect_with(options.clone())

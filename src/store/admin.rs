@@ -445,29 +445,47 @@ pub struct ParticipantRow {
     pub replays: i64,
 }
 
-const PARTICIPANT_ROW_SELECT: &str =
-    "SELECT p.id, p.platform, p.mode, p.condition, p.status, p.step,
-        p.worker_hash, p.assignment_id, p.hit_id, p.prolific_study_id, p.prolific_session_id,
-        p.plan_id, p.control_passed, c.choice AS control_choice, d.age, d.gender,
-        e.reason AS exclusion_reason, p.created_at, p.last_active_at, p.completed_at,
-        COALESCE(t.seen, 0) AS training_seen, COALESCE(t.ms, 0) AS training_ms,
-        COALESCE(t.replays, 0) AS replays
+/// The columns of a [`ParticipantRow`], for the participants `p` (with
+/// their hand exclusion `e`) that a `WHERE` clause after it selects. The
+/// training aggregates are correlated subqueries on `training_views`'
+/// primary key, so that only the selected participants' views are read (a
+/// joined `GROUP BY` over the whole table cost a scan of every view per
+/// page).
+const PARTICIPANT_ROW_COLUMNS: &str = "SELECT p.id, p.platform, p.mode, p.condition, p.status,
+        p.step, p.worker_hash, p.assignment_id, p.hit_id, p.prolific_study_id,
+        p.prolific_session_id, p.plan_id, p.control_passed, c.choice AS control_choice, d.age,
+        d.gender, e.reason AS exclusion_reason, p.created_at, p.last_active_at, p.completed_at,
+        (SELECT COUNT(*) FROM training_views t WHERE t.participant_id = p.id) AS training_seen,
+        (SELECT COALESCE(SUM(t.finished_at - t.shown_at), 0) FROM training_views t
+            WHERE t.participant_id = p.id) AS training_ms,
+        (SELECT COALESCE(SUM(t.replays), 0) FROM training_views t
+            WHERE t.participant_id = p.id) AS replays
      FROM participants p
      LEFT JOIN exclusions e ON e.participant_id = p.id
      LEFT JOIN control_answers c ON c.participant_id = p.id
-     LEFT JOIN demographics d ON d.participant_id = p.id
-     LEFT JOIN (SELECT participant_id, COUNT(*) AS seen, SUM(finished_at - shown_at) AS ms,
-                       SUM(replays) AS replays
-                FROM training_views GROUP BY participant_id) t ON t.participant_id = p.id
-     WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.condition = ?3)
+     LEFT JOIN demographics d ON d.participant_id = p.id";
+
+/// The participants `p` (with `e`) a filter selects; binds ?1 study, ?2
+/// mode, ?3 condition, ?4 valid only, ?5 the cutoff.
+const PARTICIPANT_FILTER: &str = " WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2)
+       AND (?3 IS NULL OR p.condition = ?3)
        AND (?4 = 0 OR (COALESCE(p.control_passed, 1) = 1 AND e.participant_id IS NULL))";
 
-fn participant_rows_sql(filter: &ParticipantFilter, tail: &str) -> String {
-    let status = filter
-        .status
-        .map(|s| format!(" AND {}", s.sql()))
-        .unwrap_or_default();
-    format!("{PARTICIPANT_ROW_SELECT}{status} {tail}")
+/// The filter's `WHERE` clause with its status condition. A given mode or
+/// condition is repeated as a plain equality: `?2 IS NULL OR …` alone
+/// cannot use an index.
+fn participant_filter_sql(filter: &ParticipantFilter) -> String {
+    let mut sql = PARTICIPANT_FILTER.to_string();
+    if filter.mode.is_some() {
+        sql.push_str(" AND p.mode = ?2");
+    }
+    if filter.condition.is_some() {
+        sql.push_str(" AND p.condition = ?3");
+    }
+    if let Some(s) = filter.status {
+        sql.push_str(&format!(" AND {}", s.sql()));
+    }
+    sql
 }
 
 /// A page of the participant list (newest activity first) and the number of
@@ -479,9 +497,15 @@ pub async fn participant_page(
     offset: i64,
     limit: i64,
 ) -> sqlx::Result<(Vec<ParticipantRow>, i64)> {
-    let sql = participant_rows_sql(
-        filter,
-        "ORDER BY p.last_active_at DESC, p.id DESC LIMIT ?6 OFFSET ?7",
+    // The page's ids first (participants and exclusions only), then their
+    // rows: the joins and aggregates are computed for one page, not for
+    // every participant the filter matches.
+    let order = "ORDER BY p.last_active_at DESC, p.id DESC";
+    let sql = format!(
+        "{PARTICIPANT_ROW_COLUMNS} WHERE p.id IN (SELECT p.id FROM participants p
+             LEFT JOIN exclusions e ON e.participant_id = p.id{} {order} LIMIT ?6 OFFSET ?7)
+         {order}",
+        participant_filter_sql(filter)
     );
     let rows = sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(sql))
         .bind(study_id)
@@ -493,9 +517,10 @@ pub async fn participant_page(
         .bind(offset)
         .fetch_all(pool)
         .await?;
+    // The other joins are on unique keys: they never change the count.
     let count_sql = format!(
-        "SELECT COUNT(*) FROM ({})",
-        participant_rows_sql(filter, "")
+        "SELECT COUNT(*) FROM participants p LEFT JOIN exclusions e ON e.participant_id = p.id{}",
+        participant_filter_sql(filter)
     );
     let (total,): (i64,) = sqlx::query_as(sqlx::AssertSqlSafe(count_sql))
         .bind(study_id)
@@ -510,7 +535,10 @@ pub async fn participant_page(
 
 /// Every participant the filter matches, in id order (the exports).
 pub fn participant_rows_sql_ordered(filter: &ParticipantFilter) -> String {
-    participant_rows_sql(filter, "ORDER BY p.id")
+    format!(
+        "{PARTICIPANT_ROW_COLUMNS}{} ORDER BY p.id",
+        participant_filter_sql(filter)
+    )
 }
 
 /// One participant's row.
@@ -519,16 +547,13 @@ pub async fn participant_row(
     study_id: &str,
     participant_id: i64,
 ) -> sqlx::Result<Option<ParticipantRow>> {
-    let sql = format!("{PARTICIPANT_ROW_SELECT} AND p.id = ?6");
-    sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(sql))
-        .bind(study_id)
-        .bind(None::<Mode>)
-        .bind(None::<Condition>)
-        .bind(false)
-        .bind(0_i64)
-        .bind(participant_id)
-        .fetch_optional(pool)
-        .await
+    sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(format!(
+        "{PARTICIPANT_ROW_COLUMNS} WHERE p.study_id = ?1 AND p.id = ?2"
+    )))
+    .bind(study_id)
+    .bind(participant_id)
+    .fetch_optional(pool)
+    .await
 }
 
 /// A test answer with its participant's attributes, as the analysis,
@@ -570,7 +595,14 @@ pub async fn response_rows(
     mode: Option<Mode>,
     participant_id: Option<i64>,
 ) -> sqlx::Result<Vec<ResponseRow>> {
-    let sql = format!("{RESPONSE_ROW_SELECT} ORDER BY a.participant_id, a.position");
+    // `?3 IS NULL OR …` cannot use an index: one participant's answers are
+    // found by the primary key only with a plain equality beside it.
+    let one = if participant_id.is_some() {
+        " AND a.participant_id = ?3"
+    } else {
+        ""
+    };
+    let sql = format!("{RESPONSE_ROW_SELECT}{one} ORDER BY a.participant_id, a.position");
     sqlx::query_as::<_, ResponseRow>(sqlx::AssertSqlSafe(sql))
         .bind(study_id)
         .bind(mode)
@@ -604,7 +636,12 @@ pub async fn training_rows(
     mode: Option<Mode>,
     participant_id: Option<i64>,
 ) -> sqlx::Result<Vec<TrainingRow>> {
-    let sql = format!("{TRAINING_ROW_SELECT} ORDER BY t.participant_id, t.position");
+    let one = if participant_id.is_some() {
+        " AND t.participant_id = ?3"
+    } else {
+        ""
+    };
+    let sql = format!("{TRAINING_ROW_SELECT}{one} ORDER BY t.participant_id, t.position");
     sqlx::query_as::<_, TrainingRow>(sqlx::AssertSqlSafe(sql))
         .bind(study_id)
         .bind(mode)
@@ -667,23 +704,51 @@ pub struct ValidAnswer {
 }
 
 /// The answers of the valid participants of one mode (completed, passed the
-/// control question, not excluded by hand), by participant.
+/// control question, not excluded by hand), by participant and position.
 pub async fn valid_answers(
     pool: &SqlitePool,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<ValidAnswer>> {
-    sqlx::query_as::<_, ValidAnswer>(
-        "SELECT a.participant_id, p.condition, p.plan_id, a.question_index, a.correct,
-                a.confidence
-         FROM test_answers a JOIN participants p ON p.id = a.participant_id
+    // One row per participant with their answers packed in position order
+    // ("question_index correct confidence", comma-separated): at study
+    // scale, moving a row out of SQLite costs more than the query, and
+    // this is read on every refresh of the dashboard (benches/admin.rs).
+    let rows: Vec<(i64, Condition, Option<i64>, String)> = sqlx::query_as(
+        "SELECT p.id, p.condition, p.plan_id,
+                group_concat(a.question_index || ' ' || a.correct || ' ' || a.confidence, ','
+                             ORDER BY a.position)
+         FROM participants p JOIN test_answers a ON a.participant_id = p.id
          WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
            AND p.control_passed = 1
            AND p.id NOT IN (SELECT participant_id FROM exclusions)
-         ORDER BY a.participant_id, a.position",
+         GROUP BY p.id ORDER BY p.id",
     )
     .bind(study_id)
     .bind(mode)
     .fetch_all(pool)
-    .await
+    .await?;
+    let mut out = Vec::with_capacity(rows.len() * 6);
+    for (participant_id, condition, plan_id, packed) in rows {
+        for answer in packed.split(',') {
+            let bad = || {
+                sqlx::Error::Decode(
+                    format!("participant {participant_id}'s answer {answer:?} does not unpack")
+                        .into(),
+                )
+            };
+            let mut fields = answer.split(' ').map(str::parse::<i64>);
+            let mut next = || fields.next().and_then(Result::ok).ok_or_else(bad);
+            let (question_index, correct, confidence) = (next()?, next()?, next()?);
+            out.push(ValidAnswer {
+                participant_id,
+                condition,
+                plan_id,
+                question_index,
+                correct: correct != 0,
+                confidence,
+            });
+        }
+    }
+    Ok(out)
 }

@@ -1253,8 +1253,11 @@ pub async fn all_files(
 pub fn zip_files(files: &[(&str, Vec<u8>)]) -> anyhow::Result<Vec<u8>> {
     use std::io::Write;
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    // Deflate's fastest level: CSV text still shrinks about fivefold, at a
+    // third of the default level's time (benches/admin.rs).
     let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated);
+        .compression_method(zip::CompressionMethod::Deflated)
+        .compression_level(Some(1));
     for (name, bytes) in files {
         zip.start_file(*name, options)?;
         zip.write_all(bytes)?;
