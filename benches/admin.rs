@@ -564,6 +564,88 @@ async fn measure(app: &TestApp, path: &str, repeats: usize, target_ms: f64) -> s
     })
 }
 
+/// The store's queries behind the dashboard and the stats, called
+/// directly (no HTTP), to tell the database's share of a page's time.
+async fn time_store_queries(app: &TestApp, repeats: usize, participants: usize) -> serde_json::Value {
+    use exemplar::store;
+    use exemplar::study::Mode;
+    let pool = &app.state.pool;
+    let study = &app.config.study.id;
+    let cutoff = store::now_ms() - 30 * MINUTE;
+    let mut out = serde_json::Map::new();
+    macro_rules! time {
+        ($name:expr, $call:expr) => {{
+            let mut v = Vec::with_capacity(repeats);
+            for _ in 0..repeats {
+                let t = Instant::now();
+                let _ = $call.await.unwrap();
+                v.push(t.elapsed());
+            }
+            out.insert($name.to_string(), summary(v));
+        }};
+    }
+    time!("dashboard_counts", store::dashboard_counts(pool, study, cutoff));
+    time!("valid_answers_live", store::valid_answers(pool, study, Mode::Live));
+    time!("plan_snapshots", store::plan_snapshots(pool));
+    let filter = store::ParticipantFilter {
+        mode: Some(Mode::Live),
+        cutoff_ms: cutoff,
+        ..Default::default()
+    };
+    time!(
+        "participant_page_1",
+        store::participant_page(pool, study, &filter, 0, 50)
+    );
+    let id = (participants / 2).max(1) as i64;
+    time!("participant_row", store::participant_row(pool, study, id));
+    time!(
+        "response_rows_one_participant",
+        store::response_rows(pool, study, None, Some(id))
+    );
+    time!(
+        "training_rows_one_participant",
+        store::training_rows(pool, study, None, Some(id))
+    );
+    if std::env::args().any(|a| a == "--explore") {
+        let plain = "SELECT a.participant_id, p.condition, p.plan_id, a.question_index, a.correct,
+                a.confidence
+         FROM test_answers a JOIN participants p ON p.id = a.participant_id
+         WHERE p.study_id = ? AND p.mode = 'live' AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)
+         ORDER BY p.id, a.position";
+        time!(
+            "x_plain",
+            sqlx::query_as::<_, (i64, String, Option<i64>, i64, bool, i64)>(plain)
+                .bind(study)
+                .fetch_all(pool)
+        );
+        let ints = "SELECT p.id, p.condition, p.plan_id, COUNT(*),
+                SUM((a.question_index * 16 + a.correct * 8 + a.confidence) << (8 * a.position))
+         FROM participants p JOIN test_answers a ON a.participant_id = p.id
+         WHERE p.study_id = ? AND p.mode = 'live' AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)
+         GROUP BY p.id ORDER BY p.id";
+        time!(
+            "x_ints",
+            sqlx::query_as::<_, (i64, String, Option<i64>, i64, i64)>(ints)
+                .bind(study)
+                .fetch_all(pool)
+        );
+        let count = "SELECT COUNT(*), SUM(a.confidence)
+         FROM test_answers a JOIN participants p ON p.id = a.participant_id
+         WHERE p.study_id = ? AND p.mode = 'live' AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)";
+        time!(
+            "x_sql_only",
+            sqlx::query_as::<_, (i64, i64)>(count).bind(study).fetch_all(pool)
+        );
+    }
+    serde_json::Value::Object(out)
+}
+
 fn main() {
     let participants = arg("--participants", 10_000);
     let in_progress = arg("--in-progress", participants / 20);
@@ -662,7 +744,9 @@ fn main() {
                         .total,
                 );
             }
+            let queries = time_store_queries(&app, repeats, participants).await;
             serde_json::json!({
+                "store_queries": queries,
                 "exports": exports,
                 "dashboard": dashboard,
                 "dashboard_filtered": filtered,

@@ -710,45 +710,39 @@ pub async fn valid_answers(
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<ValidAnswer>> {
-    // One row per participant with their answers packed in position order
-    // ("question_index correct confidence", comma-separated): at study
-    // scale, moving a row out of SQLite costs more than the query, and
-    // this is read on every refresh of the dashboard (benches/admin.rs).
-    let rows: Vec<(i64, Condition, Option<i64>, String)> = sqlx::query_as(
-        "SELECT p.id, p.condition, p.plan_id,
-                group_concat(a.question_index || ' ' || a.correct || ' ' || a.confidence, ','
-                             ORDER BY a.position)
-         FROM participants p JOIN test_answers a ON a.participant_id = p.id
+    // Every answer in one row, as a JSON array: this is read on each
+    // refresh of the dashboard, and at study scale handing tens of
+    // thousands of rows one by one from SQLite's thread to the caller took
+    // several times as long as the query (benches/admin.rs).
+    let (json,): (String,) = sqlx::query_as(
+        "SELECT json_group_array(json_array(a.participant_id, a.position, p.condition, p.plan_id,
+                    a.question_index, a.correct, a.confidence))
+         FROM test_answers a JOIN participants p ON p.id = a.participant_id
          WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
            AND p.control_passed = 1
-           AND p.id NOT IN (SELECT participant_id FROM exclusions)
-         GROUP BY p.id ORDER BY p.id",
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)",
     )
     .bind(study_id)
     .bind(mode)
-    .fetch_all(pool)
+    .fetch_one(pool)
     .await?;
-    let mut out = Vec::with_capacity(rows.len() * 6);
-    for (participant_id, condition, plan_id, packed) in rows {
-        for answer in packed.split(',') {
-            let bad = || {
-                sqlx::Error::Decode(
-                    format!("participant {participant_id}'s answer {answer:?} does not unpack")
-                        .into(),
-                )
-            };
-            let mut fields = answer.split(' ').map(str::parse::<i64>);
-            let mut next = || fields.next().and_then(Result::ok).ok_or_else(bad);
-            let (question_index, correct, confidence) = (next()?, next()?, next()?);
-            out.push(ValidAnswer {
+    type Packed = (i64, i64, String, Option<i64>, i64, i64, i64);
+    let mut rows: Vec<Packed> =
+        serde_json::from_str(&json).map_err(|e| sqlx::Error::Decode(Box::new(e)))?;
+    // The array's order is the scan's; the order of the answers is this.
+    rows.sort_by_key(|r| (r.0, r.1));
+    rows.into_iter()
+        .map(|(participant_id, _, condition, plan_id, question_index, correct, confidence)| {
+            Ok(ValidAnswer {
                 participant_id,
-                condition,
+                condition: condition
+                    .parse()
+                    .map_err(|e: crate::study::UnknownCondition| sqlx::Error::Decode(Box::new(e)))?,
                 plan_id,
                 question_index,
                 correct: correct != 0,
                 confidence,
-            });
-        }
-    }
-    Ok(out)
+            })
+        })
+        .collect()
 }
