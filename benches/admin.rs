@@ -179,17 +179,25 @@ async fn fill(app: &TestApp, completed: usize, in_progress: usize) -> sqlx::Resu
         // How well this participant understood the robot: conditions
         // differ a little, people more.
         let p_correct = 0.35
-            + 0.05 * (Condition::ALL.iter().position(|&c| c == condition).unwrap_or(0) % 4) as f64
+            + 0.05
+                * (Condition::ALL
+                    .iter()
+                    .position(|&c| c == condition)
+                    .unwrap_or(0)
+                    % 4) as f64
             + rng.random_range(-0.1..0.2);
         let mturk = rng.random_bool(0.8);
         let (platform, worker) = if mturk {
             ("mturk", format!("A{:013}", 3_000_000 + i))
         } else {
-            ("prolific", format!("{:024x}", 0x5f00_0000_0000_u64 + i as u64))
+            (
+                "prolific",
+                format!("{:024x}", 0x5f00_0000_0000_u64 + i as u64),
+            )
         };
         let token = blake3::hash(format!("bench token {i}").as_bytes()).to_hex()[..32].to_string();
-        let code = blake3::hash(format!("bench code {i}").as_bytes()).to_hex()[..10]
-            .to_ascii_uppercase();
+        let code =
+            blake3::hash(format!("bench code {i}").as_bytes()).to_hex()[..10].to_ascii_uppercase();
 
         // Walk the steps, writing what each leaves behind.
         let mut t = created;
@@ -443,8 +451,12 @@ async fn participant_worker(
         // Half arrive live from MTurk (counted with the filled data, and
         // assigned against it), half by direct link (debug).
         let path = if worker % 2 == 0 {
-            app.enter_mturk(&format!("LOADW{worker}X{k}"), &format!("LA{worker}X{k}"), false)
-                .await
+            app.enter_mturk(
+                &format!("LOADW{worker}X{k}"),
+                &format!("LA{worker}X{k}"),
+                false,
+            )
+            .await
         } else {
             app.enter_direct().await
         };
@@ -566,7 +578,11 @@ async fn measure(app: &TestApp, path: &str, repeats: usize, target_ms: f64) -> s
 
 /// The store's queries behind the dashboard and the stats, called
 /// directly (no HTTP), to tell the database's share of a page's time.
-async fn time_store_queries(app: &TestApp, repeats: usize, participants: usize) -> serde_json::Value {
+async fn time_store_queries(
+    app: &TestApp,
+    repeats: usize,
+    participants: usize,
+) -> serde_json::Value {
     use exemplar::store;
     use exemplar::study::Mode;
     let pool = &app.state.pool;
@@ -584,8 +600,14 @@ async fn time_store_queries(app: &TestApp, repeats: usize, participants: usize) 
             out.insert($name.to_string(), summary(v));
         }};
     }
-    time!("dashboard_counts", store::dashboard_counts(pool, study, cutoff));
-    time!("valid_answers_live", store::valid_answers(pool, study, Mode::Live));
+    time!(
+        "dashboard_counts",
+        store::dashboard_counts(pool, study, cutoff)
+    );
+    time!(
+        "valid_answers_live",
+        store::valid_answers(pool, study, Mode::Live)
+    );
     time!("plan_snapshots", store::plan_snapshots(pool));
     let filter = store::ParticipantFilter {
         mode: Some(Mode::Live),
@@ -640,7 +662,9 @@ async fn time_store_queries(app: &TestApp, repeats: usize, participants: usize) 
            AND p.id NOT IN (SELECT participant_id FROM exclusions)";
         time!(
             "x_sql_only",
-            sqlx::query_as::<_, (i64, i64)>(count).bind(study).fetch_all(pool)
+            sqlx::query_as::<_, (i64, i64)>(count)
+                .bind(study)
+                .fetch_all(pool)
         );
     }
     serde_json::Value::Object(out)

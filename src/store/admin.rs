@@ -578,12 +578,15 @@ pub struct ResponseRow {
     pub answered_at: i64,
 }
 
+/// `CROSS JOIN` keeps the answers' primary key as the outer loop, so that
+/// rows come in (participant, position) order without sorting them all
+/// first (the planner would otherwise start from the participants' index).
 pub const RESPONSE_ROW_SELECT: &str = "SELECT a.participant_id, p.mode, p.condition, p.plan_id,
         (p.status = 'completed' AND COALESCE(p.control_passed, 0) = 1
             AND e.participant_id IS NULL) AS valid,
         a.position, a.question_index, a.environment_id, a.option_order, a.choice_position,
         a.chosen_hypothesis, a.correct, a.confidence, a.shown_at, a.answered_at
-     FROM test_answers a JOIN participants p ON p.id = a.participant_id
+     FROM test_answers a CROSS JOIN participants p ON p.id = a.participant_id
      LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
@@ -625,9 +628,10 @@ pub struct TrainingRow {
     pub replays: i64,
 }
 
+/// `CROSS JOIN`: as in [`RESPONSE_ROW_SELECT`].
 pub const TRAINING_ROW_SELECT: &str = "SELECT t.participant_id, p.mode, p.condition, p.plan_id,
         t.position, t.environment_id, t.shown_at, t.finished_at, t.replays
-     FROM training_views t JOIN participants p ON p.id = t.participant_id
+     FROM training_views t CROSS JOIN participants p ON p.id = t.participant_id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
 pub async fn training_rows(
@@ -732,17 +736,21 @@ pub async fn valid_answers(
     // The array's order is the scan's; the order of the answers is this.
     rows.sort_by_key(|r| (r.0, r.1));
     rows.into_iter()
-        .map(|(participant_id, _, condition, plan_id, question_index, correct, confidence)| {
-            Ok(ValidAnswer {
-                participant_id,
-                condition: condition
-                    .parse()
-                    .map_err(|e: crate::study::UnknownCondition| sqlx::Error::Decode(Box::new(e)))?,
-                plan_id,
-                question_index,
-                correct: correct != 0,
-                confidence,
-            })
-        })
+        .map(
+            |(participant_id, _, condition, plan_id, question_index, correct, confidence)| {
+                Ok(ValidAnswer {
+                    participant_id,
+                    condition: condition
+                        .parse()
+                        .map_err(|e: crate::study::UnknownCondition| {
+                            sqlx::Error::Decode(Box::new(e))
+                        })?,
+                    plan_id,
+                    question_index,
+                    correct: correct != 0,
+                    confidence,
+                })
+            },
+        )
         .collect()
 }

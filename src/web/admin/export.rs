@@ -760,7 +760,7 @@ async fn scores(
 ) -> sqlx::Result<HashMap<i64, ParticipantScore>> {
     let rows: Vec<(i64, bool, i64)> = sqlx::query_as(
         "SELECT a.participant_id, a.correct, a.confidence FROM test_answers a
-         JOIN participants p ON p.id = a.participant_id
+         CROSS JOIN participants p ON p.id = a.participant_id
          WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) ORDER BY a.participant_id",
     )
     .bind(study_id)
@@ -1226,8 +1226,33 @@ pub async fn all_files(
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
 ) -> anyhow::Result<Vec<(&'static str, Vec<u8>)>> {
-    let mut tx = pool.begin().await?;
     let mut files = Vec::new();
+    each_file(
+        pool,
+        study_id,
+        filter,
+        configuration,
+        model,
+        |name, bytes| {
+            files.push((name, bytes));
+            Ok(())
+        },
+    )
+    .await?;
+    Ok(files)
+}
+
+/// Hands each export file to `take` as soon as it is written, all read
+/// from one read transaction.
+async fn each_file(
+    pool: &SqlitePool,
+    study_id: &str,
+    filter: &ExportFilter,
+    configuration: Option<serde_json::Value>,
+    model: Option<serde_json::Value>,
+    mut take: impl FnMut(&'static str, Vec<u8>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut tx = pool.begin().await?;
     for file in [
         CsvFile::Participants,
         CsvFile::Responses,
@@ -1241,39 +1266,94 @@ pub async fn all_files(
         let Out::Memory(bytes) = w.out else {
             unreachable!("written into memory")
         };
-        files.push((file.name(), bytes));
+        take(file.name(), bytes)?;
     }
     let d = study_description(&mut tx, study_id, filter, configuration, model).await?;
-    files.push(("study.json", serde_json::to_vec_pretty(&d)?));
+    take("study.json", serde_json::to_vec_pretty(&d)?)?;
     tx.rollback().await?;
-    Ok(files)
+    Ok(())
+}
+
+/// The bundle of every export file: each is deflated on a blocking thread
+/// while the next one is read (the same archive as [`zip_files`] of
+/// [`all_files`]).
+pub async fn bundle(
+    pool: &SqlitePool,
+    study_id: &str,
+    filter: &ExportFilter,
+    configuration: Option<serde_json::Value>,
+    model: Option<serde_json::Value>,
+) -> anyhow::Result<Vec<u8>> {
+    let (tx, rx) = std::sync::mpsc::channel::<(&'static str, Vec<u8>)>();
+    let zipper = tokio::task::spawn_blocking(move || {
+        let mut zip = Zipper::new();
+        for (name, bytes) in rx {
+            zip.add(name, &bytes)?;
+        }
+        zip.finish()
+    });
+    let read = each_file(
+        pool,
+        study_id,
+        filter,
+        configuration,
+        model,
+        |name, bytes| {
+            tx.send((name, bytes))
+                .map_err(|_| anyhow::anyhow!("the bundle's zip thread stopped"))
+        },
+    )
+    .await;
+    drop(tx);
+    let zipped = zipper.await?;
+    read?;
+    zipped
+}
+
+/// A zip archive being written in memory.
+struct Zipper(zip::ZipWriter<std::io::Cursor<Vec<u8>>>);
+
+impl Zipper {
+    fn new() -> Zipper {
+        Zipper(zip::ZipWriter::new(std::io::Cursor::new(Vec::new())))
+    }
+
+    fn add(&mut self, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
+        use std::io::Write;
+        // Deflate's fastest level: the CSV text still shrinks about
+        // fivefold, in a fraction of the default level's time
+        // (benches/admin.rs).
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .compression_level(Some(1));
+        self.0.start_file(name, options)?;
+        self.0.write_all(bytes)?;
+        Ok(())
+    }
+
+    fn finish(self) -> anyhow::Result<Vec<u8>> {
+        Ok(self.0.finish()?.into_inner())
+    }
 }
 
 /// Zips the files (deflated).
 pub fn zip_files(files: &[(&str, Vec<u8>)]) -> anyhow::Result<Vec<u8>> {
-    use std::io::Write;
-    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    // Deflate's fastest level: CSV text still shrinks about fivefold, at a
-    // third of the default level's time (benches/admin.rs).
-    let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated)
-        .compression_level(Some(1));
+    let mut zip = Zipper::new();
     for (name, bytes) in files {
-        zip.start_file(*name, options)?;
-        zip.write_all(bytes)?;
+        zip.add(name, bytes)?;
     }
-    Ok(zip.finish()?.into_inner())
+    zip.finish()
 }
 
-/// `GET /admin/export/bundle.zip`: every file above in one archive (built
-/// in memory: the files are each read from their own snapshot).
+/// `GET /admin/export/bundle.zip`: every file above in one archive, built
+/// in memory from one snapshot (see [`bundle`]).
 pub async fn export_bundle_zip(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
     let filter = ExportFilter::parse(&params)?;
     let (configuration, model) = server_description_parts(&state);
-    let files = all_files(
+    let zip = bundle(
         &state.pool,
         &state.config.study.id,
         &filter,
@@ -1281,9 +1361,6 @@ pub async fn export_bundle_zip(
         model,
     )
     .await?;
-    let zip = tokio::task::spawn_blocking(move || zip_files(&files))
-        .await
-        .map_err(anyhow::Error::from)??;
     Ok(attachment("bundle.zip", "application/zip", Body::from(zip)))
 }
 
