@@ -18,8 +18,10 @@
 //!
 //! `cargo bench --bench admin` (options: `-- --participants N --load N
 //! --think-ms MS --repeats N --export-repeats N --baseline-seconds S
-//! --keep-db PATH`; `--load 0` measures the admin side alone; `--keep-db`
-//! keeps a copy of the filled database for `EXPLAIN QUERY PLAN`).
+//! --keep-db PATH --explore`; `--load 0` measures the admin side alone;
+//! `--keep-db` keeps a copy of the filled database for `EXPLAIN QUERY
+//! PLAN`; `--explore` adds the valid answers' join read three ways, to
+//! show the cost of handing rows from SQLite to the caller one by one).
 
 #[path = "../tests/server/helpers.rs"]
 #[allow(dead_code)]
@@ -450,7 +452,7 @@ async fn participant_worker(
         let t = Instant::now();
         // Half arrive live from MTurk (counted with the filled data, and
         // assigned against it), half by direct link (debug).
-        let path = if worker % 2 == 0 {
+        let path = if worker.is_multiple_of(2) {
             app.enter_mturk(
                 &format!("LOADW{worker}X{k}"),
                 &format!("LA{worker}X{k}"),
