@@ -23,7 +23,6 @@ use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::IntoResponse;
 use axum::routing::{get, post};
-use axum::serve::ListenerExt;
 use axum::{Json, Router, middleware};
 use sqlx::SqlitePool;
 use tower_http::set_header::SetResponseHeaderLayer;
@@ -382,14 +381,7 @@ impl Application {
         tracing::info!("listening on http://{}", self.addr);
         // The peer's address reaches the handlers (the admin login limiter).
         let app = router(self.state).into_make_service_with_connect_info::<SocketAddr>();
-        // Without TCP_NODELAY, a streamed export's second chunk waits for
-        // the client's delayed ACK of the first (40 ms on Linux).
-        let listener = self.listener.tap_io(|tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::debug!("TCP_NODELAY: {e}");
-            }
-        });
-        axum::serve(listener, app)
+        axum::serve(self.listener, app)
             .with_graceful_shutdown(shutdown)
             .await
             .context("serving HTTP")?;
