@@ -611,6 +611,10 @@ async fn time_store_queries(
         store::valid_answers(pool, study, Mode::Live)
     );
     time!("plan_snapshots", store::plan_snapshots(pool));
+    time!(
+        "arrival_times_live",
+        store::arrival_times(pool, study, Mode::Live)
+    );
     let filter = store::ParticipantFilter {
         mode: Some(Mode::Live),
         cutoff_ms: cutoff,

@@ -676,21 +676,26 @@ pub async fn step_events_of(
     .await
 }
 
-/// Arrival and completion times (ms) of one mode, for the plot over time.
+/// Arrival and completion times (ms) of one mode, for the plot over time,
+/// each in time order.
 pub async fn arrival_times(
     pool: &SqlitePool,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<(Vec<i64>, Vec<i64>)> {
-    let rows: Vec<(i64, Option<i64>)> = sqlx::query_as(
-        "SELECT created_at, completed_at FROM participants WHERE study_id = ? AND mode = ?
-         ORDER BY created_at",
+    // One row, as JSON: see `valid_answers`.
+    let (json,): (String,) = sqlx::query_as(
+        "SELECT json_group_array(json_array(created_at, completed_at)) FROM participants
+         WHERE study_id = ? AND mode = ?",
     )
     .bind(study_id)
     .bind(mode)
-    .fetch_all(pool)
+    .fetch_one(pool)
     .await?;
-    let arrivals = rows.iter().map(|r| r.0).collect();
+    let rows: Vec<(i64, Option<i64>)> =
+        serde_json::from_str(&json).map_err(|e| sqlx::Error::Decode(Box::new(e)))?;
+    let mut arrivals: Vec<i64> = rows.iter().map(|r| r.0).collect();
+    arrivals.sort_unstable();
     let mut completions: Vec<i64> = rows.iter().filter_map(|r| r.1).collect();
     completions.sort_unstable();
     Ok((arrivals, completions))
