@@ -759,3 +759,33 @@ pub async fn valid_answers(
         )
         .collect()
 }
+
+/// The scores of the given participants (those with answers), from one
+/// query over their answers' primary keys.
+pub async fn scores_of(
+    pool: &SqlitePool,
+    participant_ids: &[i64],
+) -> sqlx::Result<std::collections::HashMap<i64, crate::study::scoring::ParticipantScore>> {
+    use crate::study::scoring::ParticipantScore;
+    if participant_ids.is_empty() {
+        return Ok(Default::default());
+    }
+    let ids = serde_json::to_string(participant_ids).expect("numbers serialise");
+    let rows: Vec<(i64, bool, i64)> = sqlx::query_as(
+        "SELECT a.participant_id, a.correct, a.confidence FROM test_answers a
+         WHERE a.participant_id IN (SELECT value FROM json_each(?))
+         ORDER BY a.participant_id, a.position",
+    )
+    .bind(ids)
+    .fetch_all(pool)
+    .await?;
+    Ok(rows
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|answers| {
+            (
+                answers[0].0,
+                ParticipantScore::of(answers.iter().map(|a| (a.1, a.2.clamp(1, 5) as u8))),
+            )
+        })
+        .collect())
+}

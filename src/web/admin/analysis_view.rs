@@ -27,6 +27,10 @@ pub struct AnalysisView {
     pub mode: Mode,
     #[serde(flatten)]
     pub analysis: Analysis,
+    /// (helpful environments, confidence score) of every answer, for the
+    /// plot (not in the JSON: the analysis has the correlation).
+    #[serde(skip)]
+    pub helpful_points: Vec<(i64, i64)>,
 }
 
 /// The score of one participant's answers.
@@ -126,8 +130,13 @@ pub async fn analysis_for(
     planner: PlannerInput,
 ) -> Result<AnalysisView, WebError> {
     let (participants, answers) = outcomes(state, mode).await?;
+    let helpful_points = answers
+        .iter()
+        .filter_map(|a| Some((a.helpful_environments?, i64::from(a.confidence_score))))
+        .collect();
     Ok(AnalysisView {
         mode,
+        helpful_points,
         analysis: analysis::analyse(
             &state.config.study.active_conditions,
             &participants,
@@ -180,14 +189,10 @@ pub fn strategy_plot(snapshot: &PlanSnapshot) -> String {
     plots::strategy_grid(&rows, &names)
 }
 
-/// Renders every plot of `mode`.
-pub async fn plots_for(state: &AppState, mode: Mode, a: &Analysis) -> Result<Plots, WebError> {
+/// Renders every plot of an analysed mode.
+pub async fn plots_for(state: &AppState, view: &AnalysisView) -> Result<Plots, WebError> {
     let ready = state.ready()?;
-    let (_, answers) = outcomes(state, mode).await?;
-    let points: Vec<(i64, i64)> = answers
-        .iter()
-        .filter_map(|a| Some((a.helpful_environments?, i64::from(a.confidence_score))))
-        .collect();
+    let (mode, a) = (view.mode, &view.analysis);
     let cells: Vec<(f64, f64)> = a
         .helpful
         .cells
@@ -199,7 +204,7 @@ pub async fn plots_for(state: &AppState, mode: Mode, a: &Analysis) -> Result<Plo
     Ok(Plots {
         confidence: confidence_plot(a),
         strategies: strategy_plot(&ready.snapshot),
-        helpful: plots::helpful_vs_score(&points, &cells),
+        helpful: plots::helpful_vs_score(&view.helpful_points, &cells),
         arrivals: plots::arrivals_over_time(&arrivals, &completions),
     })
 }
@@ -230,7 +235,7 @@ pub async fn plot_svg(
             .map_err(|e| WebError::AdminInvalid(format!("mode: {e}")))?,
     };
     let view = analysis_for(&state, mode, PlannerInput::default()).await?;
-    let p = plots_for(&state, mode, &view.analysis).await?;
+    let p = plots_for(&state, &view).await?;
     let svg = match name.as_str() {
         "confidence.svg" => p.confidence,
         "strategies.svg" => p.strategies,

@@ -148,8 +148,13 @@ fn cutoff_ms(state: &AppState) -> i64 {
     store::now_ms() - state.config.in_progress_cutoff().as_millis() as i64
 }
 
-/// Gathers the dashboard's numbers (the analysis's planner with `planner`).
-pub async fn gather_stats(state: &AppState, planner: PlannerInput) -> Result<Stats, WebError> {
+/// Gathers the dashboard's numbers: the counts of every mode, and the
+/// analysis (with the planner's `planner`) of the modes in `analyse`.
+pub async fn gather_stats(
+    state: &AppState,
+    planner: PlannerInput,
+    analyse: &[Mode],
+) -> Result<Stats, WebError> {
     let study = &state.config.study;
     let counts = store::dashboard_counts(&state.pool, &study.id, cutoff_ms(state)).await?;
     let paused = store::arrivals_paused(&state.pool, &study.id).await?;
@@ -195,8 +200,10 @@ pub async fn gather_stats(state: &AppState, planner: PlannerInput) -> Result<Sta
             })
             .collect();
         let analysis = match state.ready() {
-            Ok(_) => Some(analysis_view::analysis_for(state, mode, planner).await?),
-            Err(_) => None,
+            Ok(_) if analyse.contains(&mode) => {
+                Some(analysis_view::analysis_for(state, mode, planner).await?)
+            }
+            _ => None,
         };
         modes.push(ModeStats {
             mode,
@@ -221,7 +228,7 @@ pub async fn stats_json(
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Json<Stats>, WebError> {
     let planner = analysis_view::planner_input(&params)?;
-    Ok(Json(gather_stats(&state, planner).await?))
+    Ok(Json(gather_stats(&state, planner, Mode::ALL).await?))
 }
 
 /// A participant as the list shows them.
@@ -343,11 +350,11 @@ impl DashboardPage {
 
 /// The list's rows with their scores (one query for the page's answers).
 async fn list_rows(state: &AppState, rows: Vec<ParticipantRow>) -> Result<Vec<ListRow>, WebError> {
-    let study = &state.config.study.id;
+    let ids: Vec<i64> = rows.iter().map(|r| r.id).collect();
+    let scores = store::scores_of(&state.pool, &ids).await?;
     let mut out = Vec::with_capacity(rows.len());
     for row in rows {
-        let answers = store::response_rows(&state.pool, study, None, Some(row.id)).await?;
-        let score = (!answers.is_empty()).then(|| analysis_view::score_of(&answers).total);
+        let score = scores.get(&row.id).map(|s| s.total);
         let seconds_per_example = (row.training_seen > 0).then(|| {
             format!(
                 "{:.1}",
@@ -375,14 +382,15 @@ pub async fn show_dashboard(
 ) -> Result<Response, WebError> {
     let query = ListQuery::parse(&params)?;
     let planner = analysis_view::planner_input(&params)?;
-    let stats = gather_stats(&state, planner).await?;
+    // The page shows the analysis of the list's mode only (the API has all).
+    let stats = gather_stats(&state, planner, &[query.mode]).await?;
     let selected = stats
         .modes
         .iter()
         .find(|m| m.mode == query.mode)
         .and_then(|m| m.analysis.clone());
     let plots = match &selected {
-        Some(a) => Some(analysis_view::plots_for(&state, query.mode, &a.analysis).await?),
+        Some(a) => Some(analysis_view::plots_for(&state, a).await?),
         None => None,
     };
     let filter = ParticipantFilter {
