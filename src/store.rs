@@ -51,7 +51,11 @@ pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
         .filename(path)
         .create_if_missing(true)
         .journal_mode(SqliteJournalMode::Wal)
-        .synchronous(SqliteSynchronous::Normal)
+        // FULL: every commit is fsynced before the answer is acknowledged.
+        // Under NORMAL with WAL a power cut can lose the last acknowledged
+        // answers, which the study promises never to lose (docs/server.md:
+        // what it costs).
+        .synchronous(SqliteSynchronous::Full)
         .foreign_keys(true)
         .busy_timeout(Duration::from_secs(10))
         // Pages are read from a memory map, not copied by a system call each
