@@ -4,6 +4,7 @@
 mod backup;
 mod evaluate;
 mod export;
+mod healthcheck;
 mod model;
 mod precompute;
 mod select;
@@ -49,6 +50,8 @@ enum Command {
     /// Copy the database consistently while the server runs (VACUUM INTO),
     /// with the worker-id key beside it.
     Backup(backup::BackupArgs),
+    /// Ask a running server whether it is ready (GET /readyz): exit 0 if so.
+    Healthcheck(healthcheck::HealthcheckArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -119,6 +122,7 @@ pub fn main() -> ExitCode {
         Command::Evaluate(a) => evaluate::run(a),
         Command::Export(a) => export::run(a),
         Command::Backup(a) => backup::run(a),
+        Command::Healthcheck(a) => healthcheck::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -197,3 +197,45 @@ async fn arrivals_from_one_address_are_limited_and_the_refusal_changes_nothing()
     assert_eq!(app.get("/").await.status(), StatusCode::OK);
     app.stop().await;
 }
+
+/// Runs `exemplar healthcheck` off the test's runtime (which serves the app).
+async fn healthcheck(url: String) -> std::process::Output {
+    tokio::task::spawn_blocking(move || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_exemplar"))
+            .args(["healthcheck", "--timeout-secs", "5", "--url"])
+            .arg(url)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap()
+}
+
+#[tokio::test]
+async fn the_healthcheck_command_says_whether_the_server_is_ready() {
+    let app = spawn_app().await;
+    let ready = healthcheck(app.address.clone()).await;
+    assert!(
+        ready.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ready.stderr)
+    );
+    assert!(String::from_utf8_lossy(&ready.stdout).starts_with("ready"));
+    let free = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let closed = format!("http://{}", free.local_addr().unwrap());
+    drop(free);
+    assert_eq!(healthcheck(closed).await.status.code(), Some(1));
+    let bad = healthcheck("ftp://127.0.0.1".into()).await;
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--url"));
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn the_healthcheck_fails_while_the_server_is_starting() {
+    let app = spawn_app_with(|_| {}, false).await;
+    let out = healthcheck(app.address.clone()).await;
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("503"));
+    app.stop().await;
+}
