@@ -533,14 +533,6 @@ pub async fn participant_page(
     Ok((rows, total))
 }
 
-/// Every participant the filter matches, in id order (the exports).
-pub fn participant_rows_sql_ordered(filter: &ParticipantFilter) -> String {
-    format!(
-        "{PARTICIPANT_ROW_COLUMNS}{} ORDER BY p.id",
-        participant_filter_sql(filter)
-    )
-}
-
 /// One participant's row.
 pub async fn participant_row(
     pool: &SqlitePool,
@@ -628,10 +620,12 @@ pub struct TrainingRow {
     pub replays: i64,
 }
 
-/// `CROSS JOIN`: as in [`RESPONSE_ROW_SELECT`].
+/// `CROSS JOIN`: as in [`RESPONSE_ROW_SELECT`]; `e` (the exclusion) is
+/// joined for the export's filter, as there.
 pub const TRAINING_ROW_SELECT: &str = "SELECT t.participant_id, p.mode, p.condition, p.plan_id,
         t.position, t.environment_id, t.shown_at, t.finished_at, t.replays
      FROM training_views t CROSS JOIN participants p ON p.id = t.participant_id
+     LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
 pub async fn training_rows(

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Condition;
 use super::plan::StudyPlan;
-use super::scoring::helpful_environments;
+use super::scoring::{helpful_environments, opposite};
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
@@ -71,10 +71,6 @@ fn goal_name(env_id: usize) -> String {
     Environment::from_id(env_id)
         .map(|e| e.goal.name().to_string())
         .unwrap_or_default()
-}
-
-fn opposite(s: Strategy) -> Strategy {
-    super::scoring::opposite(s)
 }
 
 impl PlanSnapshot {

@@ -15,7 +15,7 @@ use super::super::error::WebError;
 use super::super::extract::{Path, Query};
 use super::super::plots;
 use crate::driving::strategy::Strategy;
-use crate::store::{self, ResponseRow};
+use crate::store;
 use crate::study::Mode;
 use crate::study::analysis::{self, Analysis, AnswerOutcome, ParticipantOutcome, PlannerInput};
 use crate::study::scoring::{ParticipantScore, confidence_score};
@@ -31,15 +31,6 @@ pub struct AnalysisView {
     /// plot (not in the JSON: the analysis has the correlation).
     #[serde(skip)]
     pub helpful_points: Vec<(i64, i64)>,
-}
-
-/// The score of one participant's answers.
-pub fn score_of(answers: &[ResponseRow]) -> ParticipantScore {
-    ParticipantScore::of(
-        answers
-            .iter()
-            .map(|a| (a.correct, a.confidence.clamp(1, 5) as u8)),
-    )
 }
 
 /// The planner's inputs from `effect`, `alpha` and `power` (defaults 0.5,
@@ -191,22 +182,32 @@ pub fn strategy_plot(snapshot: &PlanSnapshot) -> String {
 
 /// Renders every plot of an analysed mode.
 pub async fn plots_for(state: &AppState, view: &AnalysisView) -> Result<Plots, WebError> {
-    let ready = state.ready()?;
-    let (mode, a) = (view.mode, &view.analysis);
-    let cells: Vec<(f64, f64)> = a
+    Ok(Plots {
+        confidence: confidence_plot(&view.analysis),
+        strategies: strategy_plot(&state.ready()?.snapshot),
+        helpful: helpful_plot(view),
+        arrivals: arrivals_plot(state, view.mode).await?,
+    })
+}
+
+/// Helpful environments against each answer's confidence score, with the
+/// (condition, question) cell means.
+pub fn helpful_plot(view: &AnalysisView) -> String {
+    let cells: Vec<(f64, f64)> = view
+        .analysis
         .helpful
         .cells
         .iter()
         .map(|c| (c.helpful_environments, c.mean_score))
         .collect();
+    plots::helpful_vs_score(&view.helpful_points, &cells)
+}
+
+/// Arrivals and completions of `mode` over time.
+pub async fn arrivals_plot(state: &AppState, mode: Mode) -> Result<String, WebError> {
     let (arrivals, completions) =
         store::arrival_times(&state.pool, &state.config.study.id, mode).await?;
-    Ok(Plots {
-        confidence: confidence_plot(a),
-        strategies: strategy_plot(&ready.snapshot),
-        helpful: plots::helpful_vs_score(&view.helpful_points, &cells),
-        arrivals: plots::arrivals_over_time(&arrivals, &completions),
-    })
+    Ok(plots::arrivals_over_time(&arrivals, &completions))
 }
 
 /// `GET /admin/plots/{name}?mode=live`: `confidence.svg`, `strategies.svg`,
@@ -234,13 +235,18 @@ pub async fn plot_svg(
             .parse::<Mode>()
             .map_err(|e| WebError::AdminInvalid(format!("mode: {e}")))?,
     };
-    let view = analysis_for(&state, mode, PlannerInput::default()).await?;
-    let p = plots_for(&state, &view).await?;
+    // Only what the plot asked for is read and drawn.
     let svg = match name.as_str() {
-        "confidence.svg" => p.confidence,
-        "strategies.svg" => p.strategies,
-        "helpful.svg" => p.helpful,
-        _ => p.arrivals,
+        "strategies.svg" => strategy_plot(&state.ready()?.snapshot),
+        "arrivals.svg" => arrivals_plot(&state, mode).await?,
+        plot => {
+            let view = analysis_for(&state, mode, PlannerInput::default()).await?;
+            if plot == "confidence.svg" {
+                confidence_plot(&view.analysis)
+            } else {
+                helpful_plot(&view)
+            }
+        }
     };
     let mut r = svg.into_response();
     r.headers_mut().insert(

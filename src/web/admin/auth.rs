@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use axum::extract::{ConnectInfo, Request, State};
-use axum::http::{HeaderMap, HeaderValue, Method, header};
+use axum::http::{HeaderMap, HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use rand::RngCore;
@@ -359,11 +359,6 @@ pub async fn log_out(
         .headers_mut()
         .insert(header::SET_COOKIE, state.admin.cookie("", Duration::ZERO));
     Ok(response)
-}
-
-/// Whether a method changes state (and so needs the CSRF token).
-pub fn changes_state(method: &Method) -> bool {
-    !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS)
 }
 
 #[cfg(test)]

@@ -959,10 +959,7 @@ async fn write_training(
     let plans = snapshots(conn).await?;
     let sql = format!(
         "{}{} ORDER BY t.participant_id, t.position",
-        store::TRAINING_ROW_SELECT.replace(
-            "WHERE p.study_id",
-            "LEFT JOIN exclusions e ON e.participant_id = p.id WHERE p.study_id"
-        ),
+        store::TRAINING_ROW_SELECT,
         valid_clause(filter)
     );
     let mut rows = sqlx::query_as::<_, store::TrainingRow>(sqlx::AssertSqlSafe(sql))
@@ -1058,7 +1055,13 @@ fn attachment(name: &str, content_type: &'static str, body: Body) -> Response {
     r
 }
 
-fn stream_csv(state: &AppState, filter: ExportFilter, file: CsvFile) -> Response {
+/// Streams `file` under the filter of `params` (a bad filter is a 400).
+fn stream_csv(
+    state: &AppState,
+    params: &HashMap<String, String>,
+    file: CsvFile,
+) -> Result<Response, WebError> {
+    let filter = ExportFilter::parse(params)?;
     let (tx, rx) = mpsc::channel(4);
     tokio::spawn(stream_file(
         state.pool.clone(),
@@ -1067,11 +1070,11 @@ fn stream_csv(state: &AppState, filter: ExportFilter, file: CsvFile) -> Response
         file,
         tx,
     ));
-    attachment(
+    Ok(attachment(
         file.name(),
         "text/csv; charset=utf-8",
         Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(rx)),
-    )
+    ))
 }
 
 /// `GET /admin/export/participants.csv?mode=live&excluded=include`.
@@ -1079,11 +1082,7 @@ pub async fn export_participants_csv(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    Ok(stream_csv(
-        &state,
-        ExportFilter::parse(&params)?,
-        CsvFile::Participants,
-    ))
+    stream_csv(&state, &params, CsvFile::Participants)
 }
 
 /// `GET /admin/export/responses.csv`.
@@ -1091,11 +1090,7 @@ pub async fn export_responses_csv(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    Ok(stream_csv(
-        &state,
-        ExportFilter::parse(&params)?,
-        CsvFile::Responses,
-    ))
+    stream_csv(&state, &params, CsvFile::Responses)
 }
 
 /// `GET /admin/export/training.csv`.
@@ -1103,11 +1098,7 @@ pub async fn export_training_csv(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    Ok(stream_csv(
-        &state,
-        ExportFilter::parse(&params)?,
-        CsvFile::Training,
-    ))
+    stream_csv(&state, &params, CsvFile::Training)
 }
 
 /// `GET /admin/export/codebook.csv`.
@@ -1115,11 +1106,7 @@ pub async fn export_codebook_csv(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    Ok(stream_csv(
-        &state,
-        ExportFilter::parse(&params)?,
-        CsvFile::Codebook,
-    ))
+    stream_csv(&state, &params, CsvFile::Codebook)
 }
 
 /// What `study.json` holds.
