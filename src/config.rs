@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Context;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::study::Condition;
 
 /// Everything `exemplar serve` needs to know.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Address to listen on.
@@ -35,7 +35,7 @@ pub struct Config {
 }
 
 /// How long the server waits for clients, and how much it takes at once.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ServerConfig {
     /// A connection must send a request's whole header within this long
@@ -68,12 +68,14 @@ impl Default for ServerConfig {
 }
 
 /// The admin pages' credentials and browser sessions.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdminConfig {
     /// The admin token (also `EXEMPLAR_ADMIN_TOKEN`, which wins). When
     /// neither is set, one is generated on first start, printed once in
-    /// the log, and only its SHA-256 kept in `token_file`.
+    /// the log, and only its SHA-256 kept in `token_file`. Never printed
+    /// back (`serve --check-config` shows whether one is set).
+    #[serde(serialize_with = "redacted")]
     pub token: Option<String>,
     /// Where a generated token's hash is kept; default:
     /// `admin-token.sha256` beside the database.
@@ -98,7 +100,7 @@ impl Default for AdminConfig {
 
 /// What the study itself is: which conditions run, how many participants
 /// each needs, how long an unfinished participant holds a slot.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudyConfig {
     /// Identifies the study: a worker may take part once per study (and mode).
@@ -120,6 +122,19 @@ pub struct StudyConfig {
     /// `EXEMPLAR_DIRECT_LINKS=0`), since anyone who finds the server could
     /// otherwise create debug participants.
     pub direct_links: bool,
+}
+
+/// A yes/no environment variable: 1/true/yes or 0/false/no.
+fn parse_flag(name: &str, v: &str) -> anyhow::Result<bool> {
+    match v {
+        "1" | "true" | "yes" => Ok(true),
+        "0" | "false" | "no" => Ok(false),
+        _ => anyhow::bail!("{name} must be 0 or 1, not {v:?}"),
+    }
+}
+
+fn redacted<S: serde::Serializer>(token: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(if token.is_some() { "(set)" } else { "(none)" })
 }
 
 impl Default for Config {
@@ -218,7 +233,7 @@ impl Config {
             self.admin.token = Some(v);
         }
         if let Some(v) = get("EXEMPLAR_ADMIN_SECURE_COOKIE") {
-            self.admin.secure_cookie = matches!(v.as_str(), "1" | "true" | "yes");
+            self.admin.secure_cookie = parse_flag("EXEMPLAR_ADMIN_SECURE_COOKIE", &v)?;
         }
         if let Some(v) = get("EXEMPLAR_STUDY_ID") {
             self.study.id = v;
@@ -243,14 +258,19 @@ impl Config {
         if let Some(v) = get("EXEMPLAR_PROLIFIC_COMPLETION_CODE") {
             self.study.prolific_completion_code = v;
         }
+        if let Some(v) = get("EXEMPLAR_TRUST_FORWARDED_FOR") {
+            self.server.trust_forwarded_for = parse_flag("EXEMPLAR_TRUST_FORWARDED_FOR", &v)?;
+        }
         if let Some(v) = get("EXEMPLAR_DIRECT_LINKS") {
-            self.study.direct_links = match v.as_str() {
-                "1" | "true" | "yes" => true,
-                "0" | "false" | "no" => false,
-                _ => anyhow::bail!("EXEMPLAR_DIRECT_LINKS must be 0 or 1, not {v:?}"),
-            };
+            self.study.direct_links = parse_flag("EXEMPLAR_DIRECT_LINKS", &v)?;
         }
         Ok(())
+    }
+
+    /// The configuration as `serve --check-config` prints it (the admin
+    /// token shown only as whether it is set).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("the configuration serialises")
     }
 
     pub fn validate(&self) -> anyhow::Result<()> {

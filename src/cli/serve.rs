@@ -32,6 +32,11 @@ pub struct ServeArgs {
     /// Recompute the domain even if a valid cache exists.
     #[arg(long)]
     pub no_cache: bool,
+    /// Load and validate the configuration (defaults, file, environment,
+    /// options), print it as JSON (the admin token only as set or not),
+    /// and exit without starting.
+    #[arg(long)]
+    pub check_config: bool,
 }
 
 /// The plan served: teaching's selection of every condition's training
@@ -74,6 +79,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         cache_dir: args.cache_dir,
         every: args.every,
     })?;
+    if args.check_config {
+        println!("{}", serde_json::to_string_pretty(&config.to_json())?);
+        return Ok(());
+    }
     let settings = super::precompute::settings_for(&super::DomainArgs {
         cache_dir: config.cache_dir.clone(),
         every: config.every,

@@ -4,6 +4,7 @@
 mod admin;
 mod admin_exports;
 mod balance;
+mod docker;
 mod hardening;
 mod helpers;
 mod journey;
