@@ -239,3 +239,94 @@ async fn the_healthcheck_fails_while_the_server_is_starting() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("503"));
     app.stop().await;
 }
+
+/// Opens a connection that sends a request's header one byte every
+/// `every`; returns how long the server let it live (None if it was still
+/// open after `bound`).
+async fn trickle(addr: String, every: Duration, bound: Duration) -> Option<Duration> {
+    let mut stream = tokio::net::TcpStream::connect(&addr).await.ok()?;
+    // From the established connection (a connect may wait in the listen
+    // queue when a thousand arrive at once).
+    let start = std::time::Instant::now();
+    let header = b"GET /healthz HTTP/1.1\r\nHost: slow.example\r\nX-Padding: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\r\n\r\n";
+    let mut buf = [0u8; 1024];
+    for &byte in header.iter().cycle() {
+        if start.elapsed() > bound {
+            return None;
+        }
+        if stream.write_all(&[byte]).await.is_err() {
+            return Some(start.elapsed());
+        }
+        // Wait for the next byte's turn, noticing a close meanwhile.
+        match tokio::time::timeout(every, stream.read(&mut buf)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => return Some(start.elapsed()),
+            Ok(Ok(_)) => {
+                // An answer (a 408, or a response to the finished header);
+                // read on until the close.
+                let _ = tokio::time::timeout(bound, async {
+                    while let Ok(n) = stream.read(&mut buf).await {
+                        if n == 0 {
+                            break;
+                        }
+                    }
+                })
+                .await;
+                return Some(start.elapsed());
+            }
+            Err(_) => {}
+        }
+    }
+    unreachable!("the header cycles forever")
+}
+
+#[tokio::test]
+async fn a_thousand_trickling_connections_are_closed_and_others_are_served_meanwhile() {
+    let timeout = 4;
+    let app = spawn_app_with(|c| c.server.header_read_timeout_secs = timeout, true).await;
+    let addr = app.address.trim_start_matches("http://").to_string();
+    let path = app.enter_direct().await;
+    let slow: Vec<_> = (0..1000)
+        .map(|_| {
+            tokio::spawn(trickle(
+                addr.clone(),
+                Duration::from_secs(2),
+                Duration::from_secs(60),
+            ))
+        })
+        .collect();
+    // While they trickle, participants are served.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut served = 0;
+    for _ in 0..20 {
+        assert_eq!(app.get("/healthz").await.status(), StatusCode::OK);
+        let page = app.get(&path).await;
+        assert_eq!(page.status(), StatusCode::OK);
+        served += 2;
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let mut lived = Vec::new();
+    for s in slow {
+        lived.push(
+            s.await
+                .unwrap()
+                .expect("a trickling connection was still open after 60 s"),
+        );
+    }
+    lived.sort();
+    let longest = lived.last().unwrap();
+    eprintln!(
+        "1000 trickling connections closed after {:?} (shortest) / {:?} (median) / {longest:?} (longest), header timeout {timeout} s; {served} requests served meanwhile",
+        lived[0], lived[500]
+    );
+    // Closed by the header timeout (with slack for a loaded machine), not
+    // by the header ending: the trickle never completes in time.
+    assert!(
+        *longest < Duration::from_secs(timeout + 8),
+        "the longest lived {longest:?}"
+    );
+    assert!(
+        lived.iter().all(|d| *d >= Duration::from_secs(timeout - 1)),
+        "a connection was closed before its header timeout"
+    );
+    app.stop().await;
+}

@@ -7,6 +7,7 @@ mod balance;
 mod docker;
 mod hardening;
 mod helpers;
+mod hostile;
 mod journey;
 mod refusals;
 mod startup;
