@@ -46,6 +46,11 @@ pub enum WebError {
     /// `/?direct=1` while direct links are switched off.
     #[error("this server does not start sessions from direct links")]
     DirectLinksOff,
+    /// The participant was assigned under another plan than the one served
+    /// now (the server was restarted with a different domain, teaching or
+    /// configuration mid-study): continuing would mix two plans' examples.
+    #[error("this study was changed while you were taking part, so your session cannot continue")]
+    PlanChanged,
     /// The experimenter paused arrivals.
     #[error("this study is not accepting participants right now")]
     Paused,
@@ -140,7 +145,9 @@ impl WebError {
             | WebError::RepeatWorker
             | WebError::StudyFull
             | WebError::DirectLinksOff => StatusCode::FORBIDDEN,
-            WebError::OutOfOrder { .. } | WebError::AlreadyAnswered { .. } => StatusCode::CONFLICT,
+            WebError::OutOfOrder { .. }
+            | WebError::AlreadyAnswered { .. }
+            | WebError::PlanChanged => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
             WebError::NotReady | WebError::Paused => StatusCode::SERVICE_UNAVAILABLE,
@@ -182,6 +189,9 @@ impl WebError {
             }
             WebError::DirectLinksOff => {
                 "Open the study from the link on Mechanical Turk or Prolific."
+            }
+            WebError::PlanChanged => {
+                "Your answers so far are kept. Please return the task, or contact the researchers, who can see your session and will compensate you for your time."
             }
             WebError::Paused => {
                 "Thank you for your interest! The researchers have paused the study for now. Please try again later, or return the task."
@@ -228,7 +238,7 @@ impl IntoResponse for WebError {
         let body = self.body();
         let polite = matches!(
             self,
-            WebError::RepeatWorker | WebError::StudyFull | WebError::Paused
+            WebError::RepeatWorker | WebError::StudyFull | WebError::Paused | WebError::PlanChanged
         );
         let mut message = body.error.clone();
         if let Some(first) = message.get(..1) {

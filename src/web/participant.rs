@@ -42,6 +42,15 @@ impl<'a> Session<'a> {
         let p = store::participant_by_token(&state.pool, token)
             .await?
             .ok_or(WebError::UnknownParticipant)?;
+        if p.plan_id.is_some_and(|id| id != ready.plan_id) {
+            tracing::warn!(
+                participant = p.id,
+                assigned_plan = p.plan_id,
+                served_plan = ready.plan_id,
+                "a participant of another plan came back: refused (restart with the plan they were assigned under to let them finish)"
+            );
+            return Err(WebError::PlanChanged);
+        }
         let condition = p.condition;
         let journey = Journey {
             training: ready.plan.training_of(condition).len(),

@@ -329,3 +329,42 @@ async fn readyz_is_503_until_the_domain_and_plan_are_ready_while_healthz_answers
     assert_eq!(app.get("/?direct=1").await.status(), StatusCode::SEE_OTHER);
     app.stop().await;
 }
+
+#[tokio::test]
+async fn a_participant_of_another_plan_is_refused_politely_and_nothing_is_stored() {
+    let app = spawn_app().await;
+    let path = app.enter_mturk("W-PLAN", "A-PLAN", false).await;
+    let html = app.page(&path).await;
+    let form = crate::helpers::page_form(&html).unwrap();
+    // As if the server had been restarted with another plan: the
+    // participant points at a plan that is not the one served.
+    let p = app.participant(&path).await;
+    sqlx::query(
+        "INSERT INTO plan_snapshots (hash, snapshot, created_at) VALUES ('other', '{}', 0)",
+    )
+    .execute(&app.state.writer)
+    .await
+    .unwrap();
+    sqlx::query(
+        "UPDATE participants SET plan_id = (SELECT id FROM plan_snapshots WHERE hash = 'other') WHERE id = ?",
+    )
+    .bind(p.id)
+    .execute(&app.state.writer)
+    .await
+    .unwrap();
+    let before = app.counts().await;
+    let r = app.get(&path).await;
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    let text = r.text().await.unwrap();
+    assert!(
+        text.contains("changed while you were taking part"),
+        "{text}"
+    );
+    assert!(text.contains("answers so far are kept"));
+    let r = app
+        .post(&form.action, &[("nonce", &form.nonce), ("agree", "yes")])
+        .await;
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    assert_eq!(app.counts().await, before);
+    app.stop().await;
+}
