@@ -159,10 +159,10 @@ async fn a_worker_who_already_took_part_is_turned_away_politely() {
     assert_eq!(app.enter_prolific("PID7", "S1").await, p);
 }
 
-#[tokio::test]
-async fn simultaneous_arrivals_stay_balanced_across_conditions() {
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_thousand_simultaneous_arrivals_stay_balanced_across_conditions() {
     let app = std::sync::Arc::new(spawn_app().await);
-    let arrivals = 9 * 4 + 3;
+    let arrivals = 1000;
     let mut tasks = Vec::new();
     for i in 0..arrivals {
         let app = app.clone();
@@ -187,6 +187,7 @@ async fn simultaneous_arrivals_stay_balanced_across_conditions() {
         counts.values().max().unwrap(),
     );
     assert!(hi - lo <= 1, "unbalanced: {counts:?}");
+    eprintln!("1000 simultaneous arrivals per condition: {counts:?}");
 }
 
 #[tokio::test]
