@@ -1,6 +1,6 @@
-//! `exemplar select` and `exemplar evaluate`: bad input is refused with
+//! `exemplar select`, `exemplar evaluate` and `exemplar pilot`: bad input is refused with
 //! exit code 2 and a message naming the value, before any domain is
-//! loaded; good input prints the sequences and Table 2 (on the reduced grid
+//! loaded; good input prints the sequences, Table 2 and the pilot (on the reduced grid
 //! `--every 11`, whose precompute cache `tests/teaching.rs` shares).
 
 use std::process::Command;
@@ -32,6 +32,9 @@ fn unknown_condition_or_model_names_are_refused_by_name() {
     refused(&["select", "--condition", "noise-star"], "noise-star");
     refused(&["evaluate", "--condition", "Exact"], "Exact");
     refused(&["evaluate", "--model", "det-cosine"], "det-cosine");
+    refused(&["pilot", "--model", "det-cosine"], "det-cosine");
+    refused(&["pilot", "--condition", "noise-star"], "noise-star");
+    refused(&["pilot", "--epsilon", "2"], "epsilon 2");
 }
 
 #[test]
@@ -57,8 +60,8 @@ fn theta_star_outside_the_hypothesis_space_is_refused_with_the_weights() {
 }
 
 #[test]
-fn select_and_evaluate_have_help() {
-    for sub in ["select", "evaluate"] {
+fn select_evaluate_and_pilot_have_help() {
+    for sub in ["select", "evaluate", "pilot"] {
         let (code, out, _) = exemplar(&[sub, "--help"]);
         assert_eq!(code, 0);
         assert!(
@@ -138,4 +141,66 @@ fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() 
         .take(1)
         .collect();
     assert!(rows[0].starts_with("strategy"), "{out}");
+}
+
+#[test]
+fn pilot_prints_predicted_accuracy_and_score_per_model_and_condition_on_a_reduced_grid() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
+    let dir = dir.to_str().unwrap();
+    let common = ["--every", "11", "--cache-dir", dir];
+
+    let (code, out, err) = exemplar(&[&["pilot", "--json"], &common[..]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    let models = v["models"].as_array().unwrap();
+    assert_eq!(models.len(), 6);
+    assert_eq!(models[0]["kind"], "exact");
+    let conditions = v["conditions"].as_array().unwrap();
+    assert_eq!(conditions.len(), 9);
+    for c in conditions {
+        assert!(!c["training"].as_array().unwrap().is_empty());
+        let by_model = c["by_model"].as_array().unwrap();
+        assert_eq!(by_model.len(), 6);
+        for m in by_model {
+            let questions = m["questions"].as_array().unwrap();
+            assert_eq!(questions.len(), 6);
+            for q in questions {
+                let sum: f64 = q["choice"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|p| p.as_f64().unwrap())
+                    .sum();
+                assert!((sum - 1.0).abs() < 1e-9, "{q}");
+                assert_eq!(q["options"].as_array().unwrap().len(), 4);
+                assert_eq!(q["confidence"].as_array().unwrap().len(), 4);
+            }
+        }
+    }
+    // Exact IRL, certain after the exact sequence, answers all six right
+    // with confidence 5.
+    assert_eq!(conditions[0]["condition"], "exact");
+    assert_eq!(conditions[0]["by_model"][0]["expected_accuracy"], 1.0);
+    assert_eq!(conditions[0]["by_model"][0]["expected_score"], 30.0);
+
+    let (code, out, err) = exemplar(
+        &[
+            &["pilot", "--model", "prob-strategy", "--condition", "random"],
+            &common[..],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("expected accuracy") && out.contains("expected total confidence score"),
+        "{out}"
+    );
+    let rows: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("Pilot: expected accuracy"))
+        .skip(1)
+        .take(2)
+        .collect();
+    assert!(rows[0].trim() == "random", "one column: {out}");
+    assert!(rows[1].starts_with("strategy"), "one row: {out}");
 }

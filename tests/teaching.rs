@@ -508,3 +508,67 @@ fn teachings_plan_becomes_a_study_plan_that_validates_against_the_domain() {
         assert_eq!(q.options[q.correct], f.domain.hypotheses.star);
     }
 }
+
+#[test]
+fn pilot_option_of_each_hypothesis_is_best_under_it_and_choices_sum_to_one() {
+    use exemplar::teaching::pilot::{best_shares, option_rewards};
+    let f = fixture();
+    for q in &f.plan.questions {
+        let i = f.table.index_of(q.env_id).unwrap();
+        let options: [usize; 4] = std::array::from_fn(|k| q.options[k].hypothesis);
+        let rewards = option_rewards(&f.domain, i, &options);
+        assert_eq!(rewards.len(), f.domain.hypotheses.len());
+        // Each option is its hypothesis's optimum: best (or tied) under it.
+        for (j, &h) in options.iter().enumerate() {
+            let shares = best_shares(&rewards[h]);
+            assert!(
+                shares[j] > 0.0,
+                "env {} option {j} (θ{h}): {:?}",
+                q.env_id,
+                rewards[h]
+            );
+        }
+        // Under θ* the correct option wins alone: the others are at least
+        // the question threshold below it.
+        assert_eq!(
+            best_shares(&rewards[f.plan.target]),
+            std::array::from_fn(|j| if j == q.correct_option { 1.0 } else { 0.0 })
+        );
+    }
+    let pilot = teaching::pilot::of_plan(&f.domain, &f.table, &f.plan).unwrap();
+    assert_eq!(pilot.conditions.len(), 9);
+    for c in &pilot.conditions {
+        assert_eq!(c.by_model.len(), 6);
+        for m in &c.by_model {
+            for q in &m.questions {
+                assert!((q.choice.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{q:?}");
+            }
+            assert!((0.0..=1.0 + 1e-12).contains(&m.expected_accuracy));
+            assert!(m.expected_score.abs() <= 30.0 + 1e-9);
+        }
+    }
+}
+
+#[test]
+fn pilot_learner_certain_of_theta_star_answers_every_question_right_with_confidence_five() {
+    let f = fixture();
+    let pilot = teaching::pilot::of_plan(&f.domain, &f.table, &f.plan).unwrap();
+    // Exact IRL is certain after the exact sequence (Table 2: P = 1).
+    assert_eq!(p(f, ModelKind::Exact, Condition::Exact), 1.0);
+    let m = pilot.get(Condition::Exact, ModelKind::Exact).unwrap();
+    assert_eq!(m.expected_accuracy, 1.0);
+    assert_eq!(m.expected_score, 30.0);
+    for q in &m.questions {
+        assert_eq!(q.choice[q.correct], 1.0);
+        assert_eq!(q.confidence[q.correct], 5);
+    }
+}
+
+#[test]
+fn pilot_of_the_study_plan_equals_the_pilot_of_teachings_plan() {
+    use exemplar::study::plan::StudyPlan;
+    let f = fixture();
+    let direct = teaching::pilot::of_plan(&f.domain, &f.table, &f.plan).unwrap();
+    let served = StudyPlan::from_teaching(&f.plan).pilot(&f.domain).unwrap();
+    assert_eq!(direct, served);
+}

@@ -6,6 +6,7 @@ mod evaluate;
 mod export;
 mod healthcheck;
 mod model;
+mod pilot;
 mod precompute;
 mod select;
 mod serve;
@@ -44,6 +45,10 @@ enum Command {
     /// Evaluate every condition's sequence under every user model (Table 2)
     /// and count examples per strategy (Fig. 2).
     Evaluate(evaluate::EvaluateArgs),
+    /// The in-silico pilot: every condition's predicted test performance
+    /// (expected accuracy, expected confidence score, choice distributions)
+    /// for a learner of every user model.
+    Pilot(pilot::PilotArgs),
     /// Write the admin exports (CSV files, codebook, study.json, bundle.zip)
     /// from the database file, read-only (also while the server runs).
     Export(export::ExportArgs),
@@ -120,6 +125,7 @@ pub fn main() -> ExitCode {
         Command::Serve(a) => serve::run(a),
         Command::Select(a) => select::run(a),
         Command::Evaluate(a) => evaluate::run(a),
+        Command::Pilot(a) => pilot::run(a),
         Command::Export(a) => export::run(a),
         Command::Backup(a) => backup::run(a),
         Command::Healthcheck(a) => healthcheck::run(a),

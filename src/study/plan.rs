@@ -9,6 +9,8 @@ use serde::Serialize;
 
 use super::Condition;
 use crate::driving::library::Domain;
+use crate::teaching::pilot::{Pilot, PilotCondition, PilotError, PilotQuestion};
+use crate::teaching::{DistanceTable, TeachingConfig, UserModel};
 
 /// One test question: an environment and four trajectories, each the optimal
 /// trajectory of a hypothesis in that environment.
@@ -32,6 +34,10 @@ pub struct StudyPlan {
     /// the τ/λ search, why selection stopped; the user models), as
     /// `exemplar select --json` prints it. None for the stand-in plan.
     pub selection: Option<serde_json::Value>,
+    /// The six user models with the τ/λ teaching chose (what the pilot
+    /// predicts with); empty for the stand-in plan.
+    #[serde(skip)]
+    pub models: Vec<UserModel>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -119,7 +125,48 @@ impl StudyPlan {
                 "models": plan.models,
                 "conditions": plan.conditions,
             })),
+            models: plan.models.clone(),
         }
+    }
+
+    /// The options of the plan's question `q` in the order a participant
+    /// of seed `seed` sees them (hypothesis per displayed position).
+    pub fn shown_options(&self, seed: u64, q: usize) -> [usize; 4] {
+        let question = &self.questions[q];
+        super::journey::option_order(seed, q).map(|canonical| question.options[canonical])
+    }
+
+    /// The in-silico pilot of this plan ([`crate::teaching::pilot`]): every
+    /// condition's training sequence under each user model, on the plan's
+    /// questions, teaching θ\* (the hypothesis of every correct option).
+    /// The models are teaching's (with their τ/λ); for the stand-in plan,
+    /// which has none, the models teaching's τ/λ search chooses on this
+    /// domain with the default configuration.
+    pub fn pilot(&self, domain: &Domain) -> Result<Pilot, PilotError> {
+        let table = DistanceTable::from_domain(domain, domain.hypotheses.star);
+        let models = if self.models.is_empty() {
+            crate::teaching::select::select_models(&table, &TeachingConfig::default())
+        } else {
+            self.models.clone()
+        };
+        let conditions: Vec<PilotCondition> = self
+            .training
+            .iter()
+            .map(|(&condition, training)| PilotCondition {
+                condition,
+                training: training.clone(),
+            })
+            .collect();
+        let questions: Vec<PilotQuestion> = self
+            .questions
+            .iter()
+            .map(|q| PilotQuestion {
+                environment_id: q.environment_id,
+                options: q.options,
+                correct: q.correct,
+            })
+            .collect();
+        crate::teaching::pilot::pilot(domain, &table, &models, &conditions, &questions)
     }
 
     /// A deterministic stand-in plan for tests and demos, built from real
@@ -182,6 +229,7 @@ impl StudyPlan {
             training,
             questions,
             selection: None,
+            models: Vec::new(),
         }
     }
 }

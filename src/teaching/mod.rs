@@ -1,7 +1,8 @@
 //! Teaching (paper §3, §5, §6.1, §7): the user models of how people infer a
 //! reward function from examples, greedy selection of the training sequence
 //! of every study condition (with the τ/λ search and coverage), the random
-//! baselines, the test questions, and the relative evaluation of Table 2.
+//! baselines, the test questions, the relative evaluation of Table 2, and
+//! the in-silico pilot (each model's predicted test performance).
 //!
 //! Pure: plain data in ([`crate::driving::library::Domain`], a
 //! [`TeachingConfig`]), plain data out ([`TeachingPlan`]); every random draw
@@ -12,11 +13,13 @@
 //! distance of every hypothesis's optimum to the target's (θ*'s);
 //! [`models`] turns distances into likelihoods and posteriors; [`select`]
 //! builds the nine sequences; [`questions`] the six test questions;
-//! [`evaluate`] Table 2 and Fig. 2.
+//! [`evaluate`] Table 2 and Fig. 2; [`pilot`] the predicted test
+//! performance of every (condition, model).
 
 pub mod distances;
 pub mod evaluate;
 pub mod models;
+pub mod pilot;
 pub mod questions;
 pub mod select;
 
@@ -32,6 +35,7 @@ use crate::driving::strategy::Strategy;
 pub use distances::DistanceTable;
 pub use evaluate::{Evaluation, evaluate};
 pub use models::{Metric, ModelKind, UserModel};
+pub use pilot::Pilot;
 pub use questions::TestQuestion;
 pub use select::{ConditionSelection, StopReason};
 

@@ -566,12 +566,13 @@ pub fn coverage_random(
     (picks, uncovered)
 }
 
-/// Selects all nine conditions; also returns the six models with the τ/λ
-/// their searches chose.
-pub fn select_all(
-    table: &DistanceTable,
-    config: &TeachingConfig,
-) -> (Vec<ConditionSelection>, Vec<UserModel>) {
+/// Each model's greedy run with the τ/λ its search chose: (kind, run,
+/// search rows, whether the value qualified), in [`ModelKind::ALL`] order.
+type ChosenRun = (ModelKind, GreedyRun, Vec<SearchRow>, Option<bool>);
+
+/// The greedy runs of every model and τ/λ value (the outermost rayon loop),
+/// and per model the run of the value its search chose.
+fn searched_runs(table: &DistanceTable, config: &TeachingConfig) -> Vec<ChosenRun> {
     let plain = GreedyOptions {
         max_examples: config.max_examples,
         epsilon: None,
@@ -593,7 +594,7 @@ pub fn select_all(
         .par_iter()
         .map(|&(kind, v)| (kind, v, greedy(table, kind.with_parameter(v), plain)))
         .collect();
-    let mut chosen: Vec<(ModelKind, GreedyRun, Vec<SearchRow>, Option<bool>)> = Vec::new();
+    let mut chosen: Vec<ChosenRun> = Vec::new();
     for kind in ModelKind::ALL {
         let of_kind: Vec<&(ModelKind, f64, GreedyRun)> =
             runs.iter().filter(|r| r.0 == kind).collect();
@@ -609,6 +610,28 @@ pub fn select_all(
             chosen.push((kind, of_kind[0].2.clone(), Vec::new(), None));
         }
     }
+    chosen
+}
+
+/// The six user models with the τ/λ their searches choose on this table
+/// (what [`select_all`] returns beside the sequences, without selecting
+/// the coverage and random conditions): for a plan whose sequences did not
+/// come from teaching (the server's stand-in plan), the models teaching
+/// would use on its domain.
+pub fn select_models(table: &DistanceTable, config: &TeachingConfig) -> Vec<UserModel> {
+    searched_runs(table, config)
+        .iter()
+        .map(|c| c.1.model)
+        .collect()
+}
+
+/// Selects all nine conditions; also returns the six models with the τ/λ
+/// their searches chose.
+pub fn select_all(
+    table: &DistanceTable,
+    config: &TeachingConfig,
+) -> (Vec<ConditionSelection>, Vec<UserModel>) {
+    let chosen = searched_runs(table, config);
     let models: Vec<UserModel> = chosen.iter().map(|c| c.1.model).collect();
     let of = |kind: ModelKind| chosen.iter().find(|c| c.0 == kind).expect("every kind");
 
@@ -813,5 +836,27 @@ mod tests {
             .0 != a
         });
         assert!(differs);
+    }
+
+    #[test]
+    fn select_models_gives_the_models_of_select_all_and_their_kinds_in_order() {
+        let t = table();
+        let cfg = TeachingConfig {
+            random_length: 2,
+            random_sequences: 5,
+            ..TeachingConfig::default()
+        };
+        let models = select_models(&t, &cfg);
+        assert_eq!(models, select_all(&t, &cfg).1);
+        assert_eq!(
+            models.iter().map(|m| m.kind()).collect::<Vec<_>>(),
+            ModelKind::ALL
+        );
+        // Each parameterised model carries a value of the grid.
+        for m in &models {
+            if let Some(v) = m.parameter() {
+                assert!(cfg.parameter_grid.contains(&v), "{m:?}");
+            }
+        }
     }
 }
