@@ -156,6 +156,8 @@ pub struct Inner {
     /// Arrivals per address.
     pub arrivals: limits::ArrivalLimiter,
     ready: OnceLock<Ready>,
+    /// The in-silico pilot of the served plan, computed on first use.
+    pilot: tokio::sync::OnceCell<Arc<crate::teaching::Pilot>>,
 }
 
 #[derive(Clone)]
@@ -180,6 +182,34 @@ impl AppState {
     }
     pub fn is_ready(&self) -> bool {
         self.0.ready.get().is_some()
+    }
+    /// The pilot of the served plan: computed once (off the async threads)
+    /// by the first caller, which the others wait for, then kept.
+    pub async fn pilot(&self) -> Result<Arc<crate::teaching::Pilot>, WebError> {
+        self.ready()?;
+        let state = self.clone();
+        self.0
+            .pilot
+            .get_or_try_init(|| async move {
+                tokio::task::spawn_blocking(move || {
+                    let ready = state.ready()?;
+                    let t = std::time::Instant::now();
+                    let pilot = ready
+                        .plan
+                        .pilot(&ready.domain)
+                        .context("computing the pilot of the served plan")?;
+                    tracing::info!(seconds = t.elapsed().as_secs_f64(), "pilot computed");
+                    Ok::<_, WebError>(Arc::new(pilot))
+                })
+                .await
+                .map_err(anyhow::Error::from)?
+            })
+            .await
+            .cloned()
+    }
+    /// The pilot if it has been computed already.
+    pub fn pilot_if_computed(&self) -> Option<Arc<crate::teaching::Pilot>> {
+        self.0.pilot.get().cloned()
     }
     /// Installs the domain and plan after checking the plan against them;
     /// the plan's snapshot is stored first, so that every participant
@@ -354,6 +384,7 @@ impl Application {
             ),
             config,
             ready: OnceLock::new(),
+            pilot: tokio::sync::OnceCell::new(),
         }));
         match preparation {
             Preparation::Given(ready) => state.set_ready(ready).await?,

@@ -21,6 +21,21 @@ pub enum Step {
     Done,
 }
 
+impl Step {
+    /// The step's kind as stored (`step_events.kind`) and reported.
+    pub fn kind(self) -> &'static str {
+        match self {
+            Step::Consent => "consent",
+            Step::Instructions => "instructions",
+            Step::Training(_) => "training",
+            Step::Test(_) => "test",
+            Step::Control => "control",
+            Step::Demographics => "demographics",
+            Step::Done => "done",
+        }
+    }
+}
+
 /// The shape of a journey: how many training examples and questions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Journey {

@@ -68,6 +68,8 @@ pub fn routes() -> Vec<AdminRoute> {
         route("/api/stats", GET, get(dashboard::stats_json)),
         route("/api/model", GET, get(api::model_json)),
         route("/api/conditions", GET, get(api::conditions_json)),
+        route("/api/pilot", GET, get(api::pilot_json)),
+        route("/api/sessions/{token}", GET, get(api::session_json)),
         route(
             "/api/environments/{id}/trajectory",
             GET,

@@ -19,9 +19,7 @@ use super::templates::{
 use super::{AppState, Ready};
 use crate::driving::env::{Environment, Goal};
 use crate::store::{self, Answer, Participant, Recorded};
-use crate::study::journey::{
-    CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step, option_order,
-};
+use crate::study::journey::{CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step};
 use crate::study::plan::StudyPlan;
 use crate::study::{Condition, Platform};
 
@@ -91,9 +89,7 @@ impl<'a> Session<'a> {
         let q = *order
             .get(k)
             .ok_or_else(|| anyhow::anyhow!("participant {} has no question {k}", self.p.id))?;
-        let question = &self.plan().questions[q];
-        let shown = option_order(self.p.seed(), q).map(|canonical| question.options[canonical]);
-        Ok((q, shown))
+        Ok((q, self.plan().shown_options(self.p.seed(), q)))
     }
 
     fn scene(&self, id: &str, env_id: usize, h: usize) -> Result<String, WebError> {
@@ -108,18 +104,6 @@ fn goal_text(env_id: usize) -> &'static str {
     }
 }
 
-fn step_kind(step: Step) -> &'static str {
-    match step {
-        Step::Consent => "consent",
-        Step::Instructions => "instructions",
-        Step::Training(_) => "training",
-        Step::Test(_) => "test",
-        Step::Control => "control",
-        Step::Demographics => "demographics",
-        Step::Done => "done",
-    }
-}
-
 /// `GET /s/{token}`: the participant's current step.
 pub async fn show_current_step(
     State(state): State<AppState>,
@@ -129,14 +113,8 @@ pub async fn show_current_step(
     let number = s.p.step as u32;
     let step = s.journey.step(number);
     if step != Step::Done {
-        store::mark_step_shown(
-            &state.pools(),
-            s.p.id,
-            number,
-            step_kind(step),
-            store::now_ms(),
-        )
-        .await?;
+        store::mark_step_shown(&state.pools(), s.p.id, number, step.kind(), store::now_ms())
+            .await?;
     }
     let nonce = state.keys.form_nonce(&token, number);
     let progress = s.progress(number);

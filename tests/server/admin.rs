@@ -12,7 +12,8 @@ use crate::helpers::{ADMIN_TOKEN, TestApp, attr_after, location, spawn_app};
 fn concrete(path: &str) -> String {
     let p = path
         .replace("{id}", "1")
-        .replace("{name}", "confidence.svg");
+        .replace("{name}", "confidence.svg")
+        .replace("{token}", "0123456789abcdef0123456789abcdef");
     if p == "/" {
         "/admin".into()
     } else {
@@ -691,5 +692,221 @@ async fn the_live_analysis_summarises_the_valid_participants_and_shows_its_plots
         app.admin_get("/admin/plots/pie.svg").await.status(),
         StatusCode::NOT_FOUND
     );
+    app.stop().await;
+}
+
+async fn session_view(app: &TestApp, path: &str) -> serde_json::Value {
+    let token = path.trim_start_matches("/s/");
+    let r = app.admin_get(&format!("/admin/api/sessions/{token}")).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    r.json().await.unwrap()
+}
+
+#[tokio::test]
+async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_them() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    let p = app.participant(&path).await;
+    let v = session_view(&app, &path).await;
+    assert_eq!(v["participant_id"], p.id);
+    assert_eq!(v["condition"], p.condition.name());
+    assert_eq!(v["mode"], "debug");
+    assert_eq!(v["step"], "consent");
+    let ready = app.state.ready().unwrap();
+    let training: Vec<usize> = serde_json::from_value(v["training"].clone()).unwrap();
+    assert_eq!(training, ready.plan.training_of(p.condition));
+    assert_eq!(v["questions"].as_array().unwrap().len(), 6);
+    // Walk to the first test question.
+    while session_view(&app, &path).await["step"] != "test" {
+        app.answer_current_step(&path).await.unwrap();
+    }
+    let mut tested = 0;
+    let mut told_apart = 0;
+    loop {
+        let v = session_view(&app, &path).await;
+        if v["step"] != "test" {
+            break;
+        }
+        let html = app.page(&path).await;
+        let action = helpers_form_action(&html);
+        let k: usize = action.rsplit('/').next().unwrap().parse().unwrap();
+        let q = &v["questions"][k];
+        assert_eq!(q["position"], k);
+        let env = q["environment_id"].as_u64().unwrap() as usize;
+        let shown: [usize; 4] = serde_json::from_value(q["shown"].clone()).unwrap();
+        let question = ready
+            .plan
+            .questions
+            .iter()
+            .find(|pq| pq.environment_id == env)
+            .expect("a plan question");
+        let mut a = shown;
+        let mut b = question.options;
+        a.sort_unstable();
+        b.sort_unstable();
+        assert_eq!(a, b, "shown is a permutation of the question's options");
+        // The page's option at displayed position j (element optionA..D)
+        // is the scene of hypothesis shown[j], and of no other option (the
+        // stand-in plan's options may draw alike to the rendered precision:
+        // those cannot be told apart, by the page or by a participant).
+        for (j, letter) in ['A', 'B', 'C', 'D'].into_iter().enumerate() {
+            let id = format!("option{letter}");
+            let own = ready.scene(&id, env, shown[j]).unwrap();
+            assert!(html.contains(&own), "question {k}, option {letter}");
+            for (i, &h) in shown.iter().enumerate() {
+                let other = ready.scene(&id, env, h).unwrap();
+                if i != j && other != own {
+                    told_apart += 1;
+                    assert!(
+                        !html.contains(&other),
+                        "question {k}, option {letter} shows hypothesis {h}"
+                    );
+                }
+            }
+        }
+        // Choosing displayed position 2 stores hypothesis shown[2]; the view
+        // of the answered question keeps the same order (now the stored one).
+        let form = exemplar_form(&html);
+        let r = app
+            .post(
+                &action,
+                &[("nonce", &form), ("choice", "2"), ("confidence", "3")],
+            )
+            .await;
+        assert_eq!(r.status(), StatusCode::SEE_OTHER);
+        let stored = store::test_answer_at(&app.state.pool, p.id, k)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(stored.chosen_hypothesis as usize, shown[2]);
+        assert_eq!(
+            session_view(&app, &path).await["questions"][k]["shown"],
+            q["shown"]
+        );
+        tested += 1;
+    }
+    assert_eq!(tested, 6);
+    assert!(told_apart >= 6 * 6, "most options draw apart: {told_apart}");
+    assert_eq!(session_view(&app, &path).await["step"], "control");
+
+    for bad in ["ffffffffffffffffffffffffffffffff", "not-a-token"] {
+        let r = app.admin_get(&format!("/admin/api/sessions/{bad}")).await;
+        assert_eq!(r.status(), StatusCode::NOT_FOUND, "{bad}");
+        assert!(r.text().await.unwrap().contains(bad));
+    }
+    app.stop().await;
+}
+
+fn helpers_form_action(html: &str) -> String {
+    crate::helpers::page_form(html).unwrap().action
+}
+
+fn exemplar_form(html: &str) -> String {
+    crate::helpers::page_form(html).unwrap().nonce
+}
+
+#[tokio::test]
+async fn the_pilot_predicts_every_condition_under_every_model_with_choice_distributions() {
+    let app = spawn_app().await;
+    let before = app.admin_get("/admin").await.text().await.unwrap();
+    assert!(
+        before.contains("id=\"pilot-note\""),
+        "the dashboard says where the pilot is"
+    );
+    let r = app.admin_get("/admin/api/pilot").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let pilot: serde_json::Value = r.json().await.unwrap();
+    let ready = app.state.ready().unwrap();
+    let models = pilot["models"].as_array().unwrap();
+    let kinds: Vec<&str> = models.iter().map(|m| m["kind"].as_str().unwrap()).collect();
+    assert_eq!(
+        kinds,
+        [
+            "exact",
+            "det-reward",
+            "det-euclid",
+            "strategy",
+            "prob-reward",
+            "prob-euclid"
+        ]
+    );
+    assert!(models[0]["parameter"].is_null());
+    assert!(models[1]["parameter"].as_f64().unwrap() > 0.0);
+    let conditions = pilot["conditions"].as_array().unwrap();
+    assert_eq!(conditions.len(), 9);
+    for c in conditions {
+        let condition: exemplar::study::Condition =
+            c["condition"].as_str().unwrap().parse().unwrap();
+        let training: Vec<usize> = serde_json::from_value(c["training"].clone()).unwrap();
+        assert_eq!(training, ready.plan.training_of(condition));
+        let by_model = c["by_model"].as_array().unwrap();
+        assert_eq!(by_model.len(), 6);
+        for m in by_model {
+            let questions = m["questions"].as_array().unwrap();
+            assert_eq!(questions.len(), ready.plan.questions.len());
+            let mut p_correct = 0.0;
+            let mut score = 0.0;
+            for (q, plan_q) in questions.iter().zip(&ready.plan.questions) {
+                assert_eq!(q["environment_id"], plan_q.environment_id);
+                let options: [usize; 4] = serde_json::from_value(q["options"].clone()).unwrap();
+                assert_eq!(options, plan_q.options, "the plan's canonical order");
+                assert_eq!(q["correct"], plan_q.correct);
+                let choice: [f64; 4] = serde_json::from_value(q["choice"].clone()).unwrap();
+                let sum: f64 = choice.iter().sum();
+                assert!(
+                    (sum - 1.0).abs() < 1e-9,
+                    "{} {}: {choice:?}",
+                    c["condition"],
+                    m["model"]
+                );
+                assert!(choice.iter().all(|p| (0.0..=1.0 + 1e-12).contains(p)));
+                let confidence: [u8; 4] = serde_json::from_value(q["confidence"].clone()).unwrap();
+                let mut expected = 0.0;
+                for j in 0..4 {
+                    assert!((1..=5).contains(&confidence[j]));
+                    let sign = if j == plan_q.correct { 1.0 } else { -1.0 };
+                    expected += choice[j] * sign * f64::from(confidence[j]);
+                }
+                assert!((q["expected_score"].as_f64().unwrap() - expected).abs() < 1e-9);
+                p_correct += choice[plan_q.correct];
+                score += expected;
+            }
+            let n = questions.len() as f64;
+            assert!((m["expected_accuracy"].as_f64().unwrap() - p_correct / n).abs() < 1e-9);
+            assert!((m["expected_score"].as_f64().unwrap() - score).abs() < 1e-9);
+        }
+    }
+    // Computed once: a second request answers the same, from the cache.
+    assert!(app.state.pilot_if_computed().is_some());
+    let again: serde_json::Value = app
+        .admin_get("/admin/api/pilot")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(again, pilot);
+    // The dashboard now shows each condition's prediction beside its data.
+    let html = app.admin_get("/admin").await.text().await.unwrap();
+    let exact = pilot["conditions"][0]["by_model"][0]["expected_accuracy"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        html.contains(&format!("data-pilot-accuracy=\"exact\">{exact:.3}<")),
+        "exact's own model is exact IRL"
+    );
+    let random = conditions
+        .iter()
+        .find(|c| c["condition"] == "random")
+        .unwrap();
+    let noise_star = random["by_model"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["model"] == "det-euclid")
+        .unwrap();
+    assert!(html.contains(&format!(
+        "data-pilot-score=\"random\">{:.2}<",
+        noise_star["expected_score"].as_f64().unwrap()
+    )));
     app.stop().await;
 }

@@ -1,5 +1,6 @@
 //! The admin JSON APIs of DESIGN §6: the model, the conditions' sequences,
-//! and any (environment, hypothesis) optimum in full.
+//! any (environment, hypothesis) optimum in full; and for the simulator,
+//! the in-silico pilot of the served plan and what one session is shown.
 
 use std::collections::HashMap;
 
@@ -89,4 +90,111 @@ pub async fn trajectory_json(
         )));
     }
     Ok(Json(TrajectoryDescription::of_library(domain, i, h)))
+}
+
+/// `GET /admin/api/pilot`: the in-silico pilot of the served plan (every
+/// condition's predicted test performance under every user model; see
+/// `teaching::pilot`), computed on the first request and kept.
+pub async fn pilot_json(
+    State(state): State<AppState>,
+) -> Result<Json<std::sync::Arc<crate::teaching::Pilot>>, WebError> {
+    Ok(Json(state.pilot().await?))
+}
+
+/// A test question as one participant is shown it.
+#[derive(Serialize)]
+pub struct ShownQuestion {
+    /// Position in the participant's question order (0-based; the test
+    /// step `/s/{token}/test/{position}`).
+    pub position: usize,
+    pub environment_id: usize,
+    /// Hypothesis of the option at each displayed position 0..3 (the radio
+    /// button's `value` on the test page).
+    pub shown: [usize; 4],
+}
+
+/// What one participant is shown.
+#[derive(Serialize)]
+pub struct SessionView {
+    pub participant_id: i64,
+    pub condition: crate::study::Condition,
+    pub mode: crate::study::Mode,
+    /// The current step's kind (consent, instructions, training, test,
+    /// control, demographics, done).
+    pub step: &'static str,
+    /// Training environment ids, in the order shown.
+    pub training: Vec<usize>,
+    /// Every test question in the order shown.
+    pub questions: Vec<ShownQuestion>,
+}
+
+/// `GET /admin/api/sessions/{token}`: the session's condition, mode,
+/// current step, training sequence and test questions with the options in
+/// the order this participant sees them. Answered questions report the
+/// order stored with the answer; the others the order their pages will
+/// show (derived from the participant's seed, as the pages derive it).
+pub async fn session_json(
+    State(state): State<AppState>,
+    Path(token): Path<String>,
+) -> Result<Json<SessionView>, WebError> {
+    let unknown = || {
+        WebError::AdminNotFound(format!(
+            "there is no participant with session token {token:?} (the token is the part after /s/ of a participant's link)"
+        ))
+    };
+    if !super::super::tokens::is_session_token(&token) {
+        return Err(unknown());
+    }
+    let ready = state.ready()?;
+    let p = crate::store::participant_by_token(&state.pool, &token)
+        .await?
+        .ok_or_else(unknown)?;
+    let plan = &ready.plan;
+    let journey = crate::study::journey::Journey {
+        training: plan.training_of(p.condition).len(),
+        questions: plan.questions.len(),
+    };
+    let order = p.question_order().map_err(|e| {
+        anyhow::anyhow!(
+            "participant {}'s stored question order does not parse: {e}",
+            p.id
+        )
+    })?;
+    let answered = crate::store::test_answers_of(&state.pool, p.id).await?;
+    let mut questions = Vec::with_capacity(order.len());
+    for (position, &q) in order.iter().enumerate() {
+        let question = plan.questions.get(q).ok_or_else(|| {
+            anyhow::anyhow!("participant {}'s question {q} is not in the plan", p.id)
+        })?;
+        let shown = match answered.iter().find(|a| a.position == position as i64) {
+            Some(a) => {
+                let stored: Vec<usize> = serde_json::from_str(&a.option_order).map_err(|e| {
+                    anyhow::anyhow!(
+                        "participant {}'s stored option order does not parse: {e}",
+                        p.id
+                    )
+                })?;
+                <[usize; 4]>::try_from(stored.as_slice()).map_err(|_| {
+                    anyhow::anyhow!(
+                        "participant {}'s stored option order {stored:?} is not four options",
+                        p.id
+                    )
+                })?
+            }
+            None => plan.shown_options(p.seed(), q),
+        };
+        questions.push(ShownQuestion {
+            position,
+            environment_id: question.environment_id,
+            shown,
+        });
+    }
+    Ok(Json(SessionView {
+        participant_id: p.id,
+        condition: p.condition,
+        mode: p.mode,
+        step: journey.step(p.step as u32).kind(),
+        training: plan.training_of(p.condition).to_vec(),
+        questions,
+    }))
 }

@@ -260,6 +260,26 @@ struct DashboardPage {
     /// The analysis and plots of the list's mode.
     selected: Option<AnalysisView>,
     plots: Option<Plots>,
+    /// The pilot of the served plan, once computed.
+    pilot: Option<std::sync::Arc<crate::teaching::Pilot>>,
+}
+
+/// The pilot's prediction beside a condition's observed numbers.
+pub struct PilotCells {
+    /// The learner model predicted with.
+    pub model: &'static str,
+    pub score: String,
+    pub accuracy: String,
+}
+
+/// The model whose pilot the dashboard shows for a condition: the model the
+/// condition's sequence was selected for, and for the random baselines
+/// (selected for none) noise\* = det-euclid, the model of the paper's
+/// coverage study (exact IRL would say nothing: on the full grid it
+/// predicts every condition perfectly).
+pub fn dashboard_pilot_model(c: Condition) -> crate::teaching::ModelKind {
+    c.optimized_model()
+        .unwrap_or(crate::teaching::ModelKind::DetEuclid)
 }
 
 /// One line of an ANOVA table, formatted.
@@ -346,6 +366,15 @@ impl DashboardPage {
     fn status_selected(&self, s: &str) -> bool {
         self.query.status.is_some_and(|q| q.name() == s)
     }
+    fn pilot_cells(&self, c: &Condition) -> Option<PilotCells> {
+        let model = dashboard_pilot_model(*c);
+        let m = self.pilot.as_ref()?.get(*c, model)?;
+        Some(PilotCells {
+            model: model.name(),
+            score: format!("{:.2}", m.expected_score),
+            accuracy: format!("{:.3}", m.expected_accuracy),
+        })
+    }
 }
 
 /// The list's rows with their scores (one query for the page's answers).
@@ -415,6 +444,17 @@ pub async fn show_dashboard(
         .into_iter()
         .map(|e| (iso_time(e.at), e))
         .collect();
+    // The page never waits for the pilot: the first view starts it in the
+    // background, a later one shows it.
+    let pilot = state.pilot_if_computed();
+    if pilot.is_none() && state.is_ready() {
+        let state = state.clone();
+        tokio::spawn(async move {
+            if let Err(e) = state.pilot().await {
+                tracing::error!("computing the pilot for the dashboard: {e}");
+            }
+        });
+    }
     let page = DashboardPage {
         stats,
         csrf: identity.form_token(),
@@ -430,6 +470,7 @@ pub async fn show_dashboard(
         audit,
         selected,
         plots,
+        pilot,
     };
     Ok(Html(page.render()?).into_response())
 }
