@@ -108,6 +108,19 @@ enum Hostile {
     Raw(Vec<u8>),
 }
 
+/// A POST of a urlencoded body.
+fn form_post(path: impl Into<String>, body: Vec<u8>) -> Hostile {
+    Hostile::Http {
+        method: Method::POST,
+        path: path.into(),
+        headers: vec![(
+            "content-type".into(),
+            "application/x-www-form-urlencoded".into(),
+        )],
+        body: Some(body),
+    }
+}
+
 fn form_body(fields: &[(&str, &str)]) -> Vec<u8> {
     let mut s = form_urlencoded(fields);
     if s.is_empty() {
@@ -346,42 +359,18 @@ fn generate(setup: &Setup, count: usize, seed: u64) -> (Vec<Hostile>, Vec<Hostil
             for nonce in [p.nonce.as_str(), "forged", ""] {
                 let mut f = fields.clone();
                 f.push(("nonce", nonce));
-                rest.push(Hostile::Http {
-                    method: Method::POST,
-                    path: p.action.clone(),
-                    headers: vec![(
-                        "content-type".into(),
-                        "application/x-www-form-urlencoded".into(),
-                    )],
-                    body: Some(form_body(&f)),
-                });
+                rest.push(form_post(p.action.clone(), form_body(&f)));
             }
         }
         // A form over the body limit.
         let mut big = form_body(&[("nonce", &p.nonce), ("agree", "yes")]);
         big.extend(std::iter::repeat_n(b'a', 2_500_000));
-        rest.push(Hostile::Http {
-            method: Method::POST,
-            path: p.action.clone(),
-            headers: vec![(
-                "content-type".into(),
-                "application/x-www-form-urlencoded".into(),
-            )],
-            body: Some(big),
-        });
+        rest.push(form_post(p.action.clone(), big));
         let mut f = plausible_answers(&p.action);
         let last = if p.nonce.ends_with('0') { '1' } else { '0' };
         let forged = format!("{}{last}", &p.nonce[..p.nonce.len() - 1]);
         f.push(("nonce", &forged));
-        rest.push(Hostile::Http {
-            method: Method::POST,
-            path: p.action.clone(),
-            headers: vec![(
-                "content-type".into(),
-                "application/x-www-form-urlencoded".into(),
-            )],
-            body: Some(form_body(&f)),
-        });
+        rest.push(form_post(p.action.clone(), form_body(&f)));
     }
 
     while authed.len() + rest.len() < count {
@@ -437,15 +426,7 @@ fn generate(setup: &Setup, count: usize, seed: u64) -> (Vec<Hostile>, Vec<Hostil
             if action.contains("/test/") {
                 f[0].1 = ["0", "1", "2", "3"].choose(&mut rng).unwrap();
             }
-            rest.push(Hostile::Http {
-                method: Method::POST,
-                path: action,
-                headers: vec![(
-                    "content-type".into(),
-                    "application/x-www-form-urlencoded".into(),
-                )],
-                body: Some(form_body(&f)),
-            });
+            rest.push(form_post(action, form_body(&f)));
         } else if r < 0.80 {
             // An admin route, authenticated (bearer or the session cookie)
             // but hostile: bad parameters, state changes without or with a
