@@ -58,7 +58,7 @@ fn hypothesis_index_out_of_range_is_refused_with_the_bound() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["precompute", "trajectory", "model", "serve"] {
+    for sub in ["precompute", "trajectory", "model", "serve", "simulate"] {
         let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
             .args([sub, "--help"])
             .output()
@@ -142,4 +142,105 @@ fn serve_answers_healthz_during_start_up_and_stops_cleanly_on_sigterm() {
         .unwrap();
     assert!(code.success(), "{code:?}: {log}");
     assert!(log.contains("the database is closed"), "{log}");
+}
+
+/// `exemplar simulate` with `args` after `--url URL`, without an admin
+/// token in the environment.
+fn simulate(url: &str, args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+        .args(["simulate", "--url", url])
+        .args(args)
+        .env_remove("EXEMPLAR_ADMIN_TOKEN")
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn simulate_refuses_a_url_off_loopback_or_not_plain_http_naming_it() {
+    let (code, err) = simulate(
+        "http://192.0.2.7:3000",
+        &["--participants", "1", "--concurrency", "1"],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("192.0.2.7") && err.contains("--allow-remote"),
+        "{err}"
+    );
+    let (code, err) = simulate(
+        "https://127.0.0.1:3000",
+        &["--participants", "1", "--concurrency", "1"],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("https") && err.contains("plain HTTP"), "{err}");
+    let (code, err) = simulate(
+        "127.0.0.1 port 3000",
+        &["--participants", "1", "--concurrency", "1"],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("\"127.0.0.1 port 3000\""), "{err}");
+}
+
+#[test]
+fn simulate_refuses_counts_below_one_naming_the_value() {
+    for (flag, bad) in [
+        ("--participants", "0"),
+        ("--participants", "-3"),
+        ("--concurrency", "0"),
+        ("--participants", "many"),
+    ] {
+        let other = if flag == "--participants" {
+            "--concurrency"
+        } else {
+            "--participants"
+        };
+        let args = [other, "2", flag, bad];
+        let (code, err) = simulate("http://127.0.0.1:9", &args);
+        assert_eq!(code, 2, "{flag} {bad}: {err}");
+        assert!(
+            err.contains(flag) && err.contains(bad),
+            "{flag} {bad}: {err}"
+        );
+    }
+}
+
+#[test]
+fn simulate_refuses_an_unknown_model_and_a_pilot_model_without_the_admin_token() {
+    let (code, err) = simulate(
+        "http://127.0.0.1:9",
+        &[
+            "--participants",
+            "1",
+            "--concurrency",
+            "1",
+            "--model",
+            "clever",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("clever") && err.contains("prob-reward"),
+        "{err}"
+    );
+    let (code, err) = simulate(
+        "http://127.0.0.1:9",
+        &[
+            "--participants",
+            "1",
+            "--concurrency",
+            "1",
+            "--model",
+            "prob-reward",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("prob-reward")
+            && err.contains("--admin-token")
+            && err.contains("EXEMPLAR_ADMIN_TOKEN"),
+        "{err}"
+    );
 }

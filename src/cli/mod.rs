@@ -9,6 +9,7 @@ mod model;
 mod precompute;
 mod select;
 mod serve;
+mod simulate;
 mod trajectory;
 
 use std::path::PathBuf;
@@ -52,6 +53,9 @@ enum Command {
     Backup(backup::BackupArgs),
     /// Ask a running server whether it is ready (GET /readyz): exit 0 if so.
     Healthcheck(healthcheck::HealthcheckArgs),
+    /// Simulated participants take the whole journey over HTTP against a
+    /// running server (random answers, or a user model's), with a summary.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain.
@@ -123,6 +127,7 @@ pub fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::Backup(a) => backup::run(a),
         Command::Healthcheck(a) => healthcheck::run(a),
+        Command::Simulate(a) => simulate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,4 +8,5 @@ mod hardening;
 mod helpers;
 mod journey;
 mod refusals;
+mod simulate;
 mod startup;
