@@ -10,4 +10,5 @@ mod helpers;
 mod hostile;
 mod journey;
 mod refusals;
+mod simulate;
 mod startup;
