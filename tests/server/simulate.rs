@@ -419,3 +419,194 @@ async fn the_command_prints_a_json_summary_and_records_acknowledged_answers() {
     );
     app.stop().await;
 }
+
+/// The pilot's question of `condition` under `model` in environment `env`.
+fn pilot_question<'a>(
+    pilot: &'a serde_json::Value,
+    condition: &str,
+    model: &str,
+    env: i64,
+) -> &'a serde_json::Value {
+    let c = pilot["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["condition"] == condition)
+        .unwrap_or_else(|| panic!("no condition {condition} in the pilot"));
+    let m = c["by_model"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["model"] == model)
+        .unwrap();
+    m["questions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|q| q["environment_id"] == env)
+        .unwrap()
+}
+
+/// What the test answers of a run say against `model`'s pilot, worked out
+/// here from the JSON APIs independently of the simulator.
+#[derive(Debug, Default)]
+struct AgainstPilot {
+    answers: usize,
+    /// Answers taking an option the pilot gives probability 0.
+    impossible: usize,
+    /// Answers whose confidence is not the pilot's for the chosen option.
+    wrong_confidence: usize,
+    /// Answers taking the pilot's most likely option, and their expectation.
+    modal: usize,
+    modal_expected: f64,
+    modal_variance: f64,
+    correct: usize,
+}
+
+async fn against_pilot(app: &TestApp, summary: &Summary, model: &str) -> AgainstPilot {
+    let pilot: serde_json::Value = app
+        .admin_get("/admin/api/pilot")
+        .await
+        .json()
+        .await
+        .unwrap();
+    let mut a = AgainstPilot::default();
+    let mut sessions: BTreeMap<String, serde_json::Value> = BTreeMap::new();
+    for ack in summary.acknowledged.iter().filter(|a| a.step == "test") {
+        if !sessions.contains_key(&ack.token) {
+            let r = app
+                .admin_get(&format!("/admin/api/sessions/{}", ack.token))
+                .await;
+            assert_eq!(r.status(), StatusCode::OK);
+            sessions.insert(ack.token.clone(), r.json().await.unwrap());
+        }
+        let session = &sessions[&ack.token];
+        let sq = session["questions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|q| q["position"] == ack.index)
+            .unwrap();
+        let q = pilot_question(
+            &pilot,
+            session["condition"].as_str().unwrap(),
+            model,
+            sq["environment_id"].as_i64().unwrap(),
+        );
+        let position: usize = ack.fields["choice"].parse().unwrap();
+        let hypothesis = &sq["shown"][position];
+        let options = q["options"].as_array().unwrap();
+        let j = options.iter().position(|o| o == hypothesis).unwrap();
+        let p: Vec<f64> = q["choice"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        a.answers += 1;
+        a.impossible += usize::from(p[j] == 0.0);
+        a.wrong_confidence += usize::from(
+            q["confidence"][j].as_u64().unwrap().to_string() != ack.fields["confidence"],
+        );
+        let mode = (0..4).max_by(|&x, &y| p[x].total_cmp(&p[y])).unwrap();
+        a.modal += usize::from(j == mode);
+        a.modal_expected += p[mode];
+        a.modal_variance += p[mode] * (1.0 - p[mode]);
+        a.correct += usize::from(q["correct"] == j);
+    }
+    a
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn learners_answer_as_the_pilot_predicts_for_what_each_participant_is_shown() {
+    let app = spawn_app().await;
+    // On the stand-in plan no model is certain of an answer, but the
+    // deterministic ones give two of the four options probability 0 in
+    // every question, and a clear favourite: a learner that mapped the
+    // displayed positions wrongly, or answered at random, would take an
+    // impossible option about half the time.
+    let pilot: serde_json::Value = app
+        .admin_get("/admin/api/pilot")
+        .await
+        .json()
+        .await
+        .unwrap();
+    let zeros = |model: &str| -> usize {
+        pilot["conditions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|c| c["by_model"].as_array().unwrap())
+            .filter(|m| m["model"] == model)
+            .flat_map(|m| m["questions"].as_array().unwrap())
+            .flat_map(|q| q["choice"].as_array().unwrap())
+            .filter(|p| p.as_f64() == Some(0.0))
+            .count()
+    };
+    let run = |model: &str, seed: u64, participants: usize| {
+        let mut c = config(&app.address, participants, 6);
+        c.model = model.parse().unwrap();
+        c.admin_token = Some(ADMIN_TOKEN.into());
+        c.seed = seed;
+        c.run_id = format!("{model}-{seed}");
+        simulate::run(c, None)
+    };
+    for (model, participants) in [("exact", 36), ("det-reward", 18)] {
+        assert!(
+            zeros(model) >= 9 * 6,
+            "{model} has too few impossible options to test"
+        );
+        let s = run(model, 5, participants).await.unwrap();
+        assert_eq!(s.completed, participants, "{}", s.table());
+        let a = against_pilot(&app, &s, model).await;
+        assert_eq!(a.answers, participants * 6);
+        assert_eq!((a.impossible, a.wrong_confidence), (0, 0), "{model}: {a:?}");
+        // The favourite is taken about as often as the pilot says (a fixed
+        // seed; within 4 standard deviations), and not always.
+        let sd = a.modal_variance.sqrt();
+        assert!(
+            (a.modal as f64 - a.modal_expected).abs() <= 4.0 * sd + 1.0,
+            "{model}: {a:?}"
+        );
+        assert!(
+            a.modal < a.answers,
+            "{model} never left its favourite: {a:?}"
+        );
+        let check = s.learner.unwrap();
+        assert_eq!(
+            (check.test_answers, check.correct, check.impossible),
+            (a.answers, a.correct, 0),
+            "{model}"
+        );
+        assert!((check.expected_correct - a.correct as f64).abs() <= 4.0 * sd + 1.0);
+    }
+    // Random answers fail the same checks: they can tell.
+    let mut c = config(&app.address, 18, 6);
+    c.run_id = "random-against-pilot".into();
+    let s = simulate::run(c, None).await.unwrap();
+    let r = against_pilot(&app, &s, "exact").await;
+    assert!(r.impossible > 0 && r.wrong_confidence > 0, "{r:?}");
+    assert!(
+        (r.modal as f64 - r.modal_expected).abs() > 4.0 * r.modal_variance.sqrt() + 1.0,
+        "{r:?}"
+    );
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn participants_limited_on_arrival_wait_their_turn_and_all_complete() {
+    // 30 arrivals a minute from one address, one more every 2 s after.
+    let app = spawn_app_with(|c| c.server.arrivals_per_minute_per_address = 30, true).await;
+    let mut c = config(&app.address, 32, 8);
+    // The budget is for a failing server, not for a limited one.
+    c.retry_budget = Duration::from_secs(1);
+    let summary = simulate::run(c, None).await.unwrap();
+    assert_eq!(summary.completed, 32, "{}", summary.table());
+    assert!(
+        summary.errors.get("http 429").copied().unwrap_or(0) >= 1,
+        "{:?}",
+        summary.errors
+    );
+    assert_all_stored(&app, &summary).await;
+    app.stop().await;
+}
