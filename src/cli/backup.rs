@@ -42,7 +42,13 @@ pub fn run(args: BackupArgs) -> anyhow::Result<()> {
         .ok_or_else(|| UsageError(format!("--out {:?} is not valid UTF-8", args.out)))?
         .to_string();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| {
+            UsageError(format!(
+                "--out {}: cannot create its directory {} ({e}): choose a writable place",
+                args.out.display(),
+                dir.display()
+            ))
+        })?;
     }
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

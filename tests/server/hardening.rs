@@ -178,6 +178,19 @@ async fn a_backup_taken_while_the_server_runs_holds_every_stored_answer() {
     let again = run(&out);
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("exists already"));
+    // Nor into a place that cannot be written (a directory that is a file).
+    let blocker = dir.path().join("not-a-directory");
+    std::fs::write(&blocker, b"x").unwrap();
+    let before = app.counts().await;
+    let unwritable = run(&blocker.join("backup.db"));
+    assert_eq!(unwritable.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&unwritable.stderr);
+    assert!(
+        stderr.contains("--out") && stderr.contains("not-a-directory"),
+        "{stderr}"
+    );
+    assert_eq!(app.counts().await, before);
+    assert_eq!(std::fs::read(&blocker).unwrap(), b"x");
     app.stop().await;
 }
 
