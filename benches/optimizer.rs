@@ -63,7 +63,7 @@ fn benches(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("one_interacting_environment", |b| {
         b.iter(|| {
-            let (spec, solves, _) = specific_candidates(
+            let (spec, solves, _, _) = specific_candidates(
                 &env,
                 goal_only,
                 &trajectories,

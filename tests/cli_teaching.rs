@@ -1,7 +1,7 @@
 //! `exemplar select` and `exemplar evaluate`: bad input is refused with
 //! exit code 2 and a message naming the value, before any domain is
 //! loaded; good input prints the sequences and Table 2 (on the reduced grid
-//! `--every 11`, whose precompute cache `tests/teaching.rs` shares).
+//! `--every 5`, whose precompute cache `tests/teaching.rs` shares).
 
 use std::process::Command;
 
@@ -70,9 +70,9 @@ fn select_and_evaluate_have_help() {
 
 #[test]
 fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() {
-    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every5");
     let dir = dir.to_str().unwrap();
-    let common = ["--every", "11", "--cache-dir", dir];
+    let common = ["--every", "5", "--cache-dir", dir];
 
     let (code, out, err) = exemplar(&[&["select", "--json"], &common[..]].concat());
     assert_eq!(code, 0, "{err}");

@@ -6,6 +6,8 @@
 
 use std::collections::BTreeSet;
 
+use exemplar::driving::env::{Environment, Goal};
+use exemplar::driving::features::Normalization;
 use exemplar::driving::gap::check_gap;
 use exemplar::driving::library::{
     PrecomputeSettings, merge_completion, precompute, validate_theta_star,
@@ -55,6 +57,35 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
         .filter(|&i| domain.optimum(i, star).strategy == Strategy::MergeAbandoned)
         .count();
     assert_eq!(abandoned, m.merging_environments - m.finished);
+
+    // The normalisation is the min–max over the goal-only library and every
+    // candidate of every environment, and no candidate lies outside it: the
+    // ranges the main run optimized under are the final ones.
+    let mut items: Vec<(Goal, [f64; 5])> = Vec::new();
+    for goal in Goal::ALL {
+        items.extend(
+            domain.goal_only[goal.index()]
+                .own
+                .iter()
+                .map(|f| (goal, *f)),
+        );
+    }
+    for (i, lib) in domain.libraries.iter().enumerate() {
+        let goal = Environment::from_id(domain.env_ids[i]).expect("valid").goal;
+        for c in &lib.candidates {
+            assert!(
+                domain.normalization.contains(goal, &c.raw),
+                "environment {}: a candidate's features {:?} outside the ranges",
+                domain.env_ids[i],
+                c.raw
+            );
+            items.push((goal, c.raw));
+        }
+    }
+    assert_eq!(
+        Normalization::from_features(items.iter().map(|(g, f)| (*g, f))),
+        domain.normalization
+    );
 
     // A small sample of the optimality gap against the 32-start reference.
     let gap = check_gap(&domain, 40, 7, false);

@@ -5,7 +5,7 @@
 
 use exemplar::driving::dynamics;
 use exemplar::driving::env::{Environment, Goal, Lane};
-use exemplar::driving::features::{self, Features};
+use exemplar::driving::features::{self, Features, Normalization, TURNING};
 use exemplar::driving::library::{
     self, Domain, GoalOnlyTrajectories, PrecomputeSettings, Refinement, SpecificCandidate,
     design_indices, specific_candidates,
@@ -46,15 +46,26 @@ fn fixture() -> Fixture {
 }
 
 fn run(f: &Fixture, refine: Refinement) -> (Vec<SpecificCandidate>, usize) {
+    let (c, solves, _) = run_under(f, &f.domain.normalization, refine);
+    (c, solves)
+}
+
+/// The candidates, the solves and the candidates discarded outside the
+/// ranges, under normalisation `norm`.
+fn run_under(
+    f: &Fixture,
+    norm: &Normalization,
+    refine: Refinement,
+) -> (Vec<SpecificCandidate>, usize, usize) {
     let goal_only = &f.domain.goal_only[f.env.goal.index()];
     let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(&f.domain.hypotheses, &f.settings);
-    let (c, solves, _) = specific_candidates(
+    let (c, solves, _, outside) = specific_candidates(
         &f.env,
         goal_only,
         &trajectories,
         &f.domain.hypotheses,
-        &f.domain.normalization,
+        norm,
         &design,
         refine,
         &SolverSettings {
@@ -62,7 +73,7 @@ fn run(f: &Fixture, refine: Refinement) -> (Vec<SpecificCandidate>, usize) {
             ..SolverSettings::default()
         },
     );
-    (c, solves)
+    (c, solves, outside)
 }
 
 fn best_rewards(f: &Fixture, c: &[SpecificCandidate]) -> Vec<f64> {
@@ -163,4 +174,38 @@ fn refinement_stops_after_patience_quiet_solves_and_blends_only_help() {
     let improved = a.iter().zip(&b).filter(|(x, y)| y > x).count();
     assert!(a.iter().zip(&b).all(|(x, y)| y >= x), "never worse");
     assert!(improved > 0, "some hypothesis's optimum improves");
+}
+
+#[test]
+fn candidates_outside_the_normalisation_ranges_are_discarded() {
+    let f = fixture();
+    let goal = f.env.goal;
+    let g = goal.index();
+    let norm = f.domain.normalization;
+    // Unbounded: nothing is discarded for its features.
+    let free = Refinement {
+        within_ranges: false,
+        ..Refinement::of(&f.settings)
+    };
+    let (all, _, outside) = run_under(&f, &norm, free);
+    assert_eq!(outside, 0);
+    // The turning range moved up to start at the candidates' median turning,
+    // its width kept (so the weights, and the solves, stay the same): the
+    // candidates that turn less fall outside it.
+    let mut turning: Vec<f64> = all.iter().map(|(_, raw)| raw[TURNING]).collect();
+    turning.sort_by(f64::total_cmp);
+    let width = norm.range(goal, TURNING);
+    let mut moved = norm;
+    moved.min[g][TURNING] = turning[turning.len() / 2];
+    moved.max[g][TURNING] = moved.min[g][TURNING] + width;
+    assert!(all.iter().any(|(_, raw)| !moved.contains(goal, raw)));
+    let (kept, _, outside) = run_under(&f, &moved, Refinement::of(&f.settings));
+    assert!(
+        outside > 0,
+        "candidates below the moved range are discarded"
+    );
+    assert!(!kept.is_empty());
+    for (_, raw) in &kept {
+        assert!(moved.contains(goal, raw), "{raw:?} outside the ranges");
+    }
 }

@@ -1,7 +1,11 @@
-//! Teaching on a reduced grid: every 11th environment (1,929 of 21,216)
+//! Teaching on a reduced grid: every 5th environment (4,244 of 21,216)
 //! with the full Θ (2,401 hypotheses). The precompute (about 40 s on 2
 //! cores) is cached in Cargo's test scratch directory and shared with
-//! `tests/cli_teaching.rs`, which uses the same settings (`--every 11`).
+//! `tests/cli_teaching.rs`, which uses the same settings (`--every 5`).
+//! (Sparser grids hold too few tailgating environments: on algorithm
+//! version 12 the every K-th grids for K = 6–12 each leave no environment
+//! for the tailgate-yield question, having at most two where θ\* yields,
+//! taken for training.)
 //!
 //! The structure of the paper's Table 2 is checked on this grid; where our
 //! domain differs from the paper's (the random baseline under exact IRL,
@@ -29,7 +33,7 @@ struct Fixture {
 
 fn settings() -> PrecomputeSettings {
     PrecomputeSettings {
-        environments: Some((0..N_ENVIRONMENTS).step_by(11).collect()),
+        environments: Some((0..N_ENVIRONMENTS).step_by(5).collect()),
         ..PrecomputeSettings::default()
     }
 }
@@ -37,7 +41,7 @@ fn settings() -> PrecomputeSettings {
 fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
-        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every5");
         let (domain, _) = cache::load_or_compute(&dir, &settings(), true);
         let table = DistanceTable::from_domain(&domain, domain.hypotheses.star);
         let plan = teaching::plan_with_table(&domain, &table, &TeachingConfig::default())

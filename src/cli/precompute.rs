@@ -224,13 +224,14 @@ fn print_report(r: &Report) {
     for (what, g) in [("smoothed", &r.gap), ("exact", &r.gap_exact)] {
         let Some(g) = g else { continue };
         println!(
-            "optimality gap against the {what} reference over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; library at least as good in {}",
+            "optimality gap against the {what} reference over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; {} above 1%; library at least as good in {}",
             g.pairs,
             g.seed,
             100.0 * g.median,
             100.0 * g.p90,
             100.0 * g.p99,
             100.0 * g.max,
+            g.above_one_percent,
             g.library_better_or_equal
         );
         println!(

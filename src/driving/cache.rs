@@ -19,7 +19,7 @@ use super::strategy::{EnvClass, Strategy};
 const MAGIC: &[u8; 8] = b"EXEMPLAR";
 const FORMAT_VERSION: u32 = 1;
 /// Bump whenever the precompute's algorithm changes its results.
-pub const ALGORITHM_VERSION: u32 = 11;
+pub const ALGORITHM_VERSION: u32 = 12;
 pub const FILE_NAME: &str = "domain.bin";
 
 /// The cache key of a precompute.

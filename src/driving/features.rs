@@ -179,6 +179,13 @@ impl Normalization {
         Normalization { min, max }
     }
 
+    /// Whether every normalised feature of `raw` lies in [0, 1], i.e. the
+    /// raw features inside the ranges.
+    pub fn contains(&self, goal: Goal, raw: &Features) -> bool {
+        let g = goal.index();
+        (1..N_FEATURES).all(|k| raw[k] >= self.min[g][k] && raw[k] <= self.max[g][k])
+    }
+
     pub fn range(&self, goal: Goal, k: usize) -> f64 {
         self.max[goal.index()][k] - self.min[goal.index()][k]
     }

@@ -43,6 +43,9 @@ pub struct GapReport {
     pub p90: f64,
     pub p99: f64,
     pub max: f64,
+    /// Pairs whose gap exceeds 1 % (the p99 of N pairs is at most 1 % when
+    /// no more than N/100 of them do).
+    pub above_one_percent: usize,
     pub library_better_or_equal: usize,
     /// Pairs whose optimum is the goal-only optimum, and their worst gap.
     pub goal_only_pairs: usize,
@@ -260,6 +263,7 @@ fn summarise(mut samples: Vec<GapSample>, seed: u64) -> GapReport {
         p90: percentile(&gaps, 0.9),
         p99: percentile(&gaps, 0.99),
         max: gaps.last().copied().unwrap_or(f64::NAN),
+        above_one_percent: gaps.iter().filter(|&&g| g > 0.01).count(),
         library_better_or_equal: samples.iter().filter(|s| s.relative_gap <= 0.0).count(),
         goal_only_pairs: own.len(),
         goal_only_max: own.last().copied().unwrap_or(0.0),

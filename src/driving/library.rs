@@ -19,6 +19,9 @@
 //! 4. *Normalisation.* Min–max over every candidate (the goal-only library
 //!    and all specific candidates). The goal-only library is re-solved until
 //!    the normalisation is a fixed point, so c0(θ) is exact under the final
+//!    normalisation. Its ranges are set by the goal-only library and a
+//!    pilot's candidates before the main run, which discards any candidate
+//!    outside them: every specific candidate is solved under the final
 //!    normalisation.
 
 use std::collections::HashMap;
@@ -118,11 +121,12 @@ pub struct Candidate {
 }
 
 type MotionKey = (i64, usize, i64, i64, i64);
-/// (environment index, candidates with their raw features, solves, discarded).
+/// (environment index, candidates with their raw features, solves,
+/// discarded, discarded outside the ranges).
 /// A candidate optimized in one environment: its controls (at f32
 /// precision, which is how they were rounded and are stored) and raw features.
 pub type SpecificCandidate = ([f32; N_VARS], Features);
-type SpecificResult = (usize, Vec<SpecificCandidate>, usize, usize);
+type SpecificResult = (usize, Vec<SpecificCandidate>, usize, usize, usize);
 
 /// Marks "the optimum is θ's own goal-only optimum c0(θ)".
 pub const OWN_GOAL_ONLY: u16 = u16::MAX;
@@ -172,6 +176,10 @@ pub struct PrecomputeStats {
     pub specific_solves: usize,
     pub specific_candidates: usize,
     pub discarded_infeasible: usize,
+    /// Candidates of the main run discarded for features outside the
+    /// normalisation's ranges (see [`Refinement::within_ranges`]).
+    #[serde(default)]
+    pub discarded_outside_ranges: usize,
     pub normalization_rounds: usize,
     pub seconds_goal_only: f64,
     pub seconds_specific: f64,
@@ -533,7 +541,10 @@ fn exponent_index(hyps: &Hypotheses, e: [i32; 4]) -> Option<usize> {
 }
 
 /// Specific candidates of one interacting environment: raw features and
-/// controls of every feasible local optimum.
+/// controls of every feasible local optimum; the number of solves; the
+/// candidates discarded as infeasible or through the other car; and those
+/// discarded for features outside the normalisation's ranges
+/// ([`Refinement::within_ranges`]).
 pub fn specific_candidates(
     env: &Environment,
     library: &GoalOnlyLibrary,
@@ -543,7 +554,7 @@ pub fn specific_candidates(
     design: &[usize],
     refine: Refinement,
     settings: &SolverSettings,
-) -> (Vec<SpecificCandidate>, usize, usize) {
+) -> (Vec<SpecificCandidate>, usize, usize, usize) {
     let goal_only_controls = &library.controls;
     let goal_only_star = &goal_only_controls[hyps.star];
     let goal_only_states = &goal_only.states;
@@ -618,6 +629,9 @@ pub fn specific_candidates(
     // The hypothesis each candidate was optimized for.
     let mut origin: Vec<usize> = Vec::new();
     let mut discarded = 0;
+    // Candidates discarded for features outside the normalisation's ranges.
+    let mut outside = 0;
+    let in_range = |f: &Features| !refine.within_ranges || norm.contains(env.goal, f);
     // Per candidate, its strategy slot: 0 for the class's first strategy,
     // 1 for the other (a homotopy class the optimizer will not leave).
     // A merge's slot is where it ends against the other car, finished or
@@ -647,11 +661,12 @@ pub fn specific_candidates(
             discarded += 1;
             return false;
         }
-        out.push((
-            u,
-            features::raw_features(env.goal, &states, &track),
-            slot_of(&states),
-        ));
+        let f = features::raw_features(env.goal, &states, &track);
+        if !in_range(&f) {
+            outside += 1;
+            return false;
+        }
+        out.push((u, f, slot_of(&states)));
         origin.push(h);
         true
     };
@@ -937,6 +952,9 @@ pub fn specific_candidates(
                 continue;
             }
             let f = features::raw_features(env.goal, &states, &track);
+            if !in_range(&f) {
+                continue;
+            }
             let nf = norm.normalize(env.goal, &f);
             // The two hypotheses that proposed it first (cheap); it rarely
             // wins elsewhere when it wins for neither.
@@ -1012,6 +1030,9 @@ pub fn specific_candidates(
                 continue;
             }
             let f = features::raw_features(env.goal, &states, &track);
+            if !in_range(&f) {
+                continue;
+            }
             let nf = norm.normalize(env.goal, &f);
             let sl = slot_of(&states);
             columns.rewards_into(&nf, &mut rewards);
@@ -1036,7 +1057,7 @@ pub fn specific_candidates(
         .filter(|(k, _)| *k < solved || wanted[*k])
         .map(|(_, (u, f, _))| (u.map(|v| v as f32), f))
         .collect();
-    (out, solves, discarded)
+    (out, solves, discarded, outside)
 }
 
 fn dot(a: &Features, b: &Features) -> f64 {
@@ -1083,6 +1104,11 @@ pub struct Refinement {
     pub blend_rounds: usize,
     pub exact_polish_iterations: usize,
     pub exact_polish_candidates: usize,
+    /// Discard every candidate whose features fall outside the ranges of
+    /// the normalisation it is solved under (the main run: its ranges are
+    /// then final, and every candidate is optimized for the weights it is
+    /// scored by).
+    pub within_ranges: bool,
 }
 
 impl Refinement {
@@ -1095,6 +1121,7 @@ impl Refinement {
             blend_rounds: settings.blend_rounds,
             exact_polish_iterations: settings.exact_polish_iterations,
             exact_polish_candidates: settings.exact_polish_candidates,
+            within_ranges: true,
         }
     }
 
@@ -1104,6 +1131,7 @@ impl Refinement {
             max_hypotheses: 0,
             blend_rounds: 0,
             exact_polish_iterations: 0,
+            within_ranges: false,
             ..Refinement::of(&PrecomputeSettings::default())
         }
     }
@@ -1194,9 +1222,11 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
             }
         }
     }
-    // A pilot on every 8th environment first: its candidates widen the
-    // normalisation to (nearly) its final extent, so the full run optimizes
-    // under (nearly) the final normalisation.
+    // A pilot on every 8th environment first: its candidates and the
+    // goal-only library set the normalisation's ranges, which are final: the
+    // main run discards any candidate outside them and the pilot's
+    // candidates join their environments' libraries, so the main run
+    // optimizes under exactly the final normalisation.
     let pilot: Vec<usize> = todo.iter().copied().step_by(8).collect();
     let run_specific = |ids: &[usize],
                         norm: &Normalization,
@@ -1214,7 +1244,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
             .par_iter()
             .map(|&i| {
                 let g = envs[i].goal.index();
-                let (c, solves, discarded) = specific_candidates(
+                let (c, solves, discarded, outside) = specific_candidates(
                     &envs[i],
                     &goal_only[g],
                     &trajectories[g],
@@ -1228,7 +1258,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                 if pb.is_hidden() {
                     plain.tick();
                 }
-                (i, c, solves, discarded)
+                (i, c, solves, discarded, outside)
             })
             .collect();
         pb.finish_and_clear();
@@ -1247,9 +1277,10 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
     stats.pilot_solves = pilot_out.iter().map(|p| p.2).sum();
     let pilot_extra: Vec<(Goal, Features)> = pilot_out
         .iter()
-        .flat_map(|(i, c, _, _)| c.iter().map(|(_, f)| (envs[*i].goal, *f)))
+        .flat_map(|(i, c, _, _, _)| c.iter().map(|(_, f)| (envs[*i].goal, *f)))
         .collect();
     refit(&mut goal_only, &pilot_extra, &mut norm, &mut stats);
+    drop(pilot_extra);
     let trajectories: Vec<GoalOnlyTrajectories> =
         goal_only.iter().map(GoalOnlyTrajectories::of).collect();
     let computed = run_specific(
@@ -1261,14 +1292,27 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
         "specific candidates",
     );
     let mut specific: HashMap<usize, (Vec<SpecificCandidate>, usize)> = HashMap::new();
-    for (i, c, solves, discarded) in computed {
+    for (i, c, solves, discarded, outside) in computed {
         stats.specific_solves += solves;
         stats.discarded_infeasible += discarded;
+        stats.discarded_outside_ranges += outside;
         specific.insert(i, (c, solves));
+    }
+    // The pilot's candidates stay in their environments' libraries: they
+    // set (with the goal-only library) the normalisation's ranges, which
+    // every later candidate keeps to, so the final normalisation over every
+    // candidate is the one the main run optimized under.
+    for (i, c, _, _, _) in pilot_out {
+        specific
+            .get_mut(&i)
+            .expect("a pilot environment is computed")
+            .0
+            .extend(c);
     }
     stats.seconds_specific = t1.elapsed().as_secs_f64();
 
-    // 3. Final normalisation over every candidate; goal-only re-solved.
+    // 3. Final normalisation over every candidate (the pilot's ranges, so
+    // nothing moves and the goal-only library is not re-solved).
     let t2 = Instant::now();
     let envs_ref = &envs;
     let extra: Vec<(Goal, Features)> = specific
