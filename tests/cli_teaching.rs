@@ -1,7 +1,7 @@
 //! `exemplar select`, `exemplar evaluate` and `exemplar pilot`: bad input is refused with
 //! exit code 2 and a message naming the value, before any domain is
 //! loaded; good input prints the sequences, Table 2 and the pilot (on the reduced grid
-//! `--every 11`, whose precompute cache `tests/teaching.rs` shares).
+//! `--every 5`, whose precompute cache `tests/teaching.rs` shares).
 
 use std::process::Command;
 
@@ -73,9 +73,9 @@ fn select_evaluate_and_pilot_have_help() {
 
 #[test]
 fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() {
-    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every5");
     let dir = dir.to_str().unwrap();
-    let common = ["--every", "11", "--cache-dir", dir];
+    let common = ["--every", "5", "--cache-dir", dir];
 
     let (code, out, err) = exemplar(&[&["select", "--json"], &common[..]].concat());
     assert_eq!(code, 0, "{err}");
@@ -145,9 +145,9 @@ fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() 
 
 #[test]
 fn pilot_prints_predicted_accuracy_and_score_per_model_and_condition_on_a_reduced_grid() {
-    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every11");
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("teaching-every5");
     let dir = dir.to_str().unwrap();
-    let common = ["--every", "11", "--cache-dir", dir];
+    let common = ["--every", "5", "--cache-dir", dir];
 
     let (code, out, err) = exemplar(&[&["pilot", "--json"], &common[..]].concat());
     assert_eq!(code, 0, "{err}");
