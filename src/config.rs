@@ -1,6 +1,11 @@
-//! The study server's configuration: one struct, read from an optional TOML
-//! file and then from `EXEMPLAR_*` environment variables (which win), with
-//! defaults that let `exemplar serve` run with neither.
+//! The configuration of every command: one struct, built from defaults,
+//! then an optional TOML file, then `EXEMPLAR_*` environment variables, then
+//! the command line (each later source wins; each variable is read once,
+//! here). The defaults let `exemplar serve` run with no file and no
+//! environment. Besides the server's own settings it carries the domain's
+//! (the precompute's) and teaching's, so that `serve`, `select`,
+//! `evaluate`, `pilot` and `precompute` compute the same thing from the
+//! same settings.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -8,7 +13,10 @@ use std::time::Duration;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+use crate::driving::hypotheses::{Hypotheses, parse_theta};
+use crate::driving::library::PrecomputeSettings;
 use crate::study::Condition;
+use crate::teaching::TeachingConfig;
 
 /// Everything `exemplar serve` needs to know.
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -31,7 +39,104 @@ pub struct Config {
     pub server: ServerConfig,
     /// Compute only every K-th environment (1 = the full grid).
     pub every: u32,
+    /// The precompute's accuracy/speed settings (part of the cache key).
+    pub precompute: PrecomputeConfig,
+    /// Teaching's settings: how the training sequences and test questions
+    /// are selected (the plan `serve` shows, `select` prints).
+    pub teaching: TeachingSettings,
     pub study: StudyConfig,
+}
+
+/// The precompute's settings a user may change (the rest of
+/// [`PrecomputeSettings`] is the model's). Defaults: [`PrecomputeSettings`]'s.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PrecomputeConfig {
+    /// At most this many interacting hypotheses solved individually per
+    /// environment (the main accuracy/speed trade-off).
+    pub refine: usize,
+    /// iLQR iterations of each refinement solve.
+    pub refine_iterations: usize,
+    /// Stop refining an environment after this many consecutive solves
+    /// that each gained less than `refine_min_gain`.
+    pub refine_patience: usize,
+    /// Relative reward gain below which a refinement solve counts as
+    /// finding nothing new; in [0, 1).
+    pub refine_min_gain: f64,
+    /// Rounds of midpoint blends between neighbouring hypotheses'
+    /// candidates (0 = none).
+    pub blend_rounds: usize,
+    /// iLQR iterations per ε of the exact polish of the interacting
+    /// environments' best candidates (0 = none).
+    pub exact_polish_iterations: usize,
+    /// At most this many candidates polished per interacting environment.
+    pub exact_polish_candidates: usize,
+}
+
+impl Default for PrecomputeConfig {
+    fn default() -> Self {
+        let s = PrecomputeSettings::default();
+        PrecomputeConfig {
+            refine: s.refine_per_environment,
+            refine_iterations: s.refine_iterations,
+            refine_patience: s.refine_patience,
+            refine_min_gain: s.refine_min_gain,
+            blend_rounds: s.blend_rounds,
+            exact_polish_iterations: s.exact_polish_iterations,
+            exact_polish_candidates: s.exact_polish_candidates,
+        }
+    }
+}
+
+/// Checks a relative refinement gain (also the command line's parser).
+pub fn check_min_gain(v: f64) -> Result<f64, String> {
+    if v.is_finite() && (0.0..1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is out of range: a relative gain in [0, 1)"))
+    }
+}
+
+/// Teaching's settings as a configuration file holds them; see
+/// [`TeachingConfig`] for each one's meaning. Defaults: the study's
+/// ([`TeachingConfig::default`]).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TeachingSettings {
+    /// Seed of teaching's random draws (random baselines, test questions);
+    /// not the study's seed (`study.seed`: participants' orders).
+    pub seed: u64,
+    /// Coverage starts once the next example would raise P by less than
+    /// this; in (0, 1).
+    pub epsilon: f64,
+    /// Least reward-based distance (under θ*) of a test question's wrong
+    /// options from θ*'s trajectory.
+    pub question_threshold: f64,
+    /// The reward function to teach, a member of Θ (none: the domain's θ*).
+    pub theta_star: Option<[f64; 5]>,
+    pub max_examples: usize,
+    /// Candidate values of τ and λ.
+    pub parameter_grid: Vec<f64>,
+    pub min_rise: f64,
+    pub random_length: usize,
+    pub random_sequences: usize,
+}
+
+impl Default for TeachingSettings {
+    fn default() -> Self {
+        let t = TeachingConfig::default();
+        TeachingSettings {
+            seed: t.seed,
+            epsilon: t.epsilon,
+            question_threshold: t.question_threshold,
+            theta_star: None,
+            max_examples: t.max_examples,
+            parameter_grid: t.parameter_grid,
+            min_rise: t.min_rise,
+            random_length: t.random_length,
+            random_sequences: t.random_sequences,
+        }
+    }
 }
 
 /// How long the server waits for clients, and how much it takes at once.
@@ -133,6 +238,52 @@ fn parse_flag(name: &str, v: &str) -> anyhow::Result<bool> {
     }
 }
 
+/// The environment, as [`Config::apply_env`] reads it: each variable that is
+/// set parsed into its setting, an unparsable one named with its value.
+struct Env<G>(G);
+
+impl<G: Fn(&str) -> Option<String>> Env<G> {
+    fn set<T>(&self, name: &str, slot: &mut T) -> anyhow::Result<()>
+    where
+        T: std::str::FromStr,
+        T::Err: std::fmt::Display,
+    {
+        if let Some(v) = (self.0)(name) {
+            *slot = v
+                .trim()
+                .parse()
+                .map_err(|e| anyhow::anyhow!("{name}={v:?} is not valid: {e}"))?;
+        }
+        Ok(())
+    }
+
+    fn set_flag(&self, name: &str, slot: &mut bool) -> anyhow::Result<()> {
+        if let Some(v) = (self.0)(name) {
+            *slot = parse_flag(name, &v)?;
+        }
+        Ok(())
+    }
+
+    /// A comma-separated list.
+    fn set_list<T>(&self, name: &str, slot: &mut Vec<T>) -> anyhow::Result<()>
+    where
+        T: std::str::FromStr,
+        T::Err: std::fmt::Display,
+    {
+        if let Some(v) = (self.0)(name) {
+            *slot = v
+                .split(',')
+                .map(|s| {
+                    s.trim()
+                        .parse()
+                        .map_err(|e| anyhow::anyhow!("{name}={v:?}: {s:?} is not valid: {e}"))
+                })
+                .collect::<anyhow::Result<_>>()?;
+        }
+        Ok(())
+    }
+}
+
 fn redacted<S: serde::Serializer>(token: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_str(if token.is_some() { "(set)" } else { "(none)" })
 }
@@ -147,6 +298,8 @@ impl Default for Config {
             admin: AdminConfig::default(),
             server: ServerConfig::default(),
             every: 1,
+            precompute: PrecomputeConfig::default(),
+            teaching: TeachingSettings::default(),
             study: StudyConfig::default(),
         }
     }
@@ -166,41 +319,34 @@ impl Default for StudyConfig {
     }
 }
 
-/// Command-line overrides (each already merged with its env variable by clap).
-#[derive(Debug, Default, Clone)]
-pub struct Overrides {
-    pub config_file: Option<PathBuf>,
-    pub bind: Option<String>,
-    pub db: Option<PathBuf>,
-    pub cache_dir: Option<PathBuf>,
-    pub every: Option<u32>,
-}
-
 impl Config {
-    /// Defaults, then the TOML file (if any), then the environment, then
-    /// the command line.
-    pub fn load(overrides: &Overrides) -> anyhow::Result<Config> {
-        let file = overrides
-            .config_file
-            .clone()
-            .or_else(|| std::env::var_os("EXEMPLAR_CONFIG").map(PathBuf::from));
+    /// Defaults, then the TOML file (`file`, else `EXEMPLAR_CONFIG`, else
+    /// none), then the environment, then the command line (`command_line`
+    /// sets what its options give); validated.
+    pub fn load(
+        file: Option<&Path>,
+        command_line: impl FnOnce(&mut Config) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Config> {
+        Config::load_from(file, |k| std::env::var(k).ok(), command_line)
+    }
+
+    /// [`Config::load`] with the environment abstracted (for tests).
+    pub fn load_from(
+        file: Option<&Path>,
+        env: impl Fn(&str) -> Option<String>,
+        command_line: impl FnOnce(&mut Config) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Config> {
+        let file = file.map(Path::to_path_buf).or_else(|| {
+            env("EXEMPLAR_CONFIG")
+                .filter(|v| !v.is_empty())
+                .map(PathBuf::from)
+        });
         let mut config = match &file {
             Some(path) => Config::from_toml_file(path)?,
             None => Config::default(),
         };
-        config.apply_env(|k| std::env::var(k).ok())?;
-        if let Some(b) = &overrides.bind {
-            config.bind = b.clone();
-        }
-        if let Some(d) = &overrides.db {
-            config.db = d.clone();
-        }
-        if let Some(c) = &overrides.cache_dir {
-            config.cache_dir = c.clone();
-        }
-        if let Some(e) = overrides.every {
-            config.every = e;
-        }
+        config.apply_env(env)?;
+        command_line(&mut config)?;
         config.validate()?;
         Ok(config)
     }
@@ -215,56 +361,139 @@ impl Config {
         Ok(toml::from_str(text)?)
     }
 
-    /// Applies `EXEMPLAR_*` variables; `get` abstracts the environment for tests.
+    /// Applies `EXEMPLAR_*` variables; `get` abstracts the environment for
+    /// tests. (`EXEMPLAR_CONFIG` is read by [`Config::load`].)
     pub fn apply_env(&mut self, get: impl Fn(&str) -> Option<String>) -> anyhow::Result<()> {
-        if let Some(v) = get("EXEMPLAR_BIND") {
-            self.bind = v;
-        }
-        if let Some(v) = get("EXEMPLAR_DB") {
-            self.db = v.into();
-        }
-        if let Some(v) = get("EXEMPLAR_CACHE_DIR") {
-            self.cache_dir = v.into();
-        }
-        if let Some(v) = get("EXEMPLAR_WORKER_KEY_FILE") {
+        let env = Env(get);
+        env.set("EXEMPLAR_BIND", &mut self.bind)?;
+        env.set("EXEMPLAR_DB", &mut self.db)?;
+        env.set("EXEMPLAR_CACHE_DIR", &mut self.cache_dir)?;
+        if let Some(v) = (env.0)("EXEMPLAR_WORKER_KEY_FILE") {
             self.worker_key_file = Some(v.into());
         }
-        if let Some(v) = get("EXEMPLAR_ADMIN_TOKEN").filter(|v| !v.is_empty()) {
+        env.set("EXEMPLAR_EVERY", &mut self.every)?;
+        if let Some(v) = (env.0)("EXEMPLAR_ADMIN_TOKEN").filter(|v| !v.is_empty()) {
             self.admin.token = Some(v);
         }
-        if let Some(v) = get("EXEMPLAR_ADMIN_SECURE_COOKIE") {
-            self.admin.secure_cookie = parse_flag("EXEMPLAR_ADMIN_SECURE_COOKIE", &v)?;
+        env.set_flag(
+            "EXEMPLAR_ADMIN_SECURE_COOKIE",
+            &mut self.admin.secure_cookie,
+        )?;
+        let study = &mut self.study;
+        env.set("EXEMPLAR_STUDY_ID", &mut study.id)?;
+        env.set_list("EXEMPLAR_CONDITIONS", &mut study.active_conditions)?;
+        env.set(
+            "EXEMPLAR_TARGET_PER_CONDITION",
+            &mut study.target_per_condition,
+        )?;
+        env.set(
+            "EXEMPLAR_IN_PROGRESS_CUTOFF_MINUTES",
+            &mut study.in_progress_cutoff_minutes,
+        )?;
+        env.set("EXEMPLAR_SEED", &mut study.seed)?;
+        env.set(
+            "EXEMPLAR_PROLIFIC_COMPLETION_CODE",
+            &mut study.prolific_completion_code,
+        )?;
+        env.set_flag("EXEMPLAR_DIRECT_LINKS", &mut study.direct_links)?;
+        env.set_flag(
+            "EXEMPLAR_TRUST_FORWARDED_FOR",
+            &mut self.server.trust_forwarded_for,
+        )?;
+        let p = &mut self.precompute;
+        env.set("EXEMPLAR_PRECOMPUTE_REFINE", &mut p.refine)?;
+        env.set(
+            "EXEMPLAR_PRECOMPUTE_REFINE_ITERATIONS",
+            &mut p.refine_iterations,
+        )?;
+        env.set(
+            "EXEMPLAR_PRECOMPUTE_REFINE_PATIENCE",
+            &mut p.refine_patience,
+        )?;
+        env.set(
+            "EXEMPLAR_PRECOMPUTE_REFINE_MIN_GAIN",
+            &mut p.refine_min_gain,
+        )?;
+        env.set("EXEMPLAR_PRECOMPUTE_BLEND_ROUNDS", &mut p.blend_rounds)?;
+        env.set(
+            "EXEMPLAR_PRECOMPUTE_EXACT_POLISH_ITERATIONS",
+            &mut p.exact_polish_iterations,
+        )?;
+        env.set(
+            "EXEMPLAR_PRECOMPUTE_EXACT_POLISH_CANDIDATES",
+            &mut p.exact_polish_candidates,
+        )?;
+        let t = &mut self.teaching;
+        env.set("EXEMPLAR_TEACHING_SEED", &mut t.seed)?;
+        env.set("EXEMPLAR_TEACHING_EPSILON", &mut t.epsilon)?;
+        env.set(
+            "EXEMPLAR_TEACHING_QUESTION_THRESHOLD",
+            &mut t.question_threshold,
+        )?;
+        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_THETA_STAR") {
+            t.theta_star = Some(
+                parse_theta(&v)
+                    .map_err(|e| anyhow::anyhow!("EXEMPLAR_TEACHING_THETA_STAR={v:?}: {e}"))?,
+            );
         }
-        if let Some(v) = get("EXEMPLAR_STUDY_ID") {
-            self.study.id = v;
-        }
-        if let Some(v) = get("EXEMPLAR_CONDITIONS") {
-            self.study.active_conditions = v
-                .split(',')
-                .map(|s| s.trim().parse::<Condition>())
-                .collect::<Result<_, _>>()
-                .context("EXEMPLAR_CONDITIONS")?;
-        }
-        if let Some(v) = get("EXEMPLAR_TARGET_PER_CONDITION") {
-            self.study.target_per_condition = v.parse().context("EXEMPLAR_TARGET_PER_CONDITION")?;
-        }
-        if let Some(v) = get("EXEMPLAR_IN_PROGRESS_CUTOFF_MINUTES") {
-            self.study.in_progress_cutoff_minutes =
-                v.parse().context("EXEMPLAR_IN_PROGRESS_CUTOFF_MINUTES")?;
-        }
-        if let Some(v) = get("EXEMPLAR_SEED") {
-            self.study.seed = v.parse().context("EXEMPLAR_SEED")?;
-        }
-        if let Some(v) = get("EXEMPLAR_PROLIFIC_COMPLETION_CODE") {
-            self.study.prolific_completion_code = v;
-        }
-        if let Some(v) = get("EXEMPLAR_TRUST_FORWARDED_FOR") {
-            self.server.trust_forwarded_for = parse_flag("EXEMPLAR_TRUST_FORWARDED_FOR", &v)?;
-        }
-        if let Some(v) = get("EXEMPLAR_DIRECT_LINKS") {
-            self.study.direct_links = parse_flag("EXEMPLAR_DIRECT_LINKS", &v)?;
-        }
+        env.set("EXEMPLAR_TEACHING_MAX_EXAMPLES", &mut t.max_examples)?;
+        env.set_list("EXEMPLAR_TEACHING_PARAMETER_GRID", &mut t.parameter_grid)?;
+        env.set("EXEMPLAR_TEACHING_MIN_RISE", &mut t.min_rise)?;
+        env.set("EXEMPLAR_TEACHING_RANDOM_LENGTH", &mut t.random_length)?;
+        env.set(
+            "EXEMPLAR_TEACHING_RANDOM_SEQUENCES",
+            &mut t.random_sequences,
+        )?;
         Ok(())
+    }
+
+    /// The precompute the configuration describes.
+    pub fn precompute_settings(&self) -> PrecomputeSettings {
+        let p = &self.precompute;
+        let mut s = PrecomputeSettings {
+            refine_per_environment: p.refine,
+            refine_iterations: p.refine_iterations,
+            refine_patience: p.refine_patience,
+            refine_min_gain: p.refine_min_gain,
+            blend_rounds: p.blend_rounds,
+            exact_polish_iterations: p.exact_polish_iterations,
+            exact_polish_candidates: p.exact_polish_candidates,
+            ..PrecomputeSettings::default()
+        };
+        if self.every > 1 {
+            s.environments = Some(
+                (0..crate::driving::env::N_ENVIRONMENTS)
+                    .step_by(self.every as usize)
+                    .collect(),
+            );
+        }
+        s
+    }
+
+    /// Teaching's configuration, its θ* resolved to an index of Θ and every
+    /// value checked, before any expensive work.
+    pub fn teaching_config(&self) -> anyhow::Result<TeachingConfig> {
+        let t = &self.teaching;
+        let hyps = Hypotheses::grid(PrecomputeSettings::default().theta_half_width);
+        let target = t
+            .theta_star
+            .map(|theta| target_index(&hyps, &theta))
+            .transpose()?;
+        let config = TeachingConfig {
+            seed: t.seed,
+            epsilon: t.epsilon,
+            question_threshold: t.question_threshold,
+            target,
+            max_examples: t.max_examples,
+            parameter_grid: t.parameter_grid.clone(),
+            min_rise: t.min_rise,
+            random_length: t.random_length,
+            random_sequences: t.random_sequences,
+        };
+        config
+            .validate(hyps.len())
+            .map_err(|e| anyhow::anyhow!("teaching: {e}"))?;
+        Ok(config)
     }
 
     /// The configuration as `serve --check-config` prints it (the admin
@@ -278,7 +507,10 @@ impl Config {
             !self.study.active_conditions.is_empty(),
             "at least one condition must be active"
         );
-        anyhow::ensure!(self.every >= 1, "every must be at least 1");
+        anyhow::ensure!(self.every >= 1, "every must be at least 1, not 0");
+        check_min_gain(self.precompute.refine_min_gain)
+            .map_err(|e| anyhow::anyhow!("precompute.refine_min_gain {e}"))?;
+        self.teaching_config()?;
         anyhow::ensure!(!self.study.id.is_empty(), "the study id must not be empty");
         if let Some(t) = &self.admin.token {
             anyhow::ensure!(
@@ -323,6 +555,25 @@ impl Config {
     pub fn in_progress_cutoff(&self) -> Duration {
         Duration::from_secs(self.study.in_progress_cutoff_minutes * 60)
     }
+}
+
+/// The index in Θ of `theta` (compared to 1e-9, relative).
+fn target_index(hyps: &Hypotheses, theta: &[f64; 5]) -> anyhow::Result<usize> {
+    hyps.thetas
+        .iter()
+        .position(|t| {
+            t.iter()
+                .zip(theta)
+                .all(|(a, b)| (a - b).abs() <= 1e-9 * a.abs().max(1.0))
+        })
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "teaching.theta_star {theta:?} is not in Θ: Θ has {} hypotheses, the distance weight fixed at {} and the others θ*ₖ·2^j, j ∈ {:?}",
+                hyps.len(),
+                hyps.theta_star()[0],
+                hyps.exponents
+            )
+        })
 }
 
 /// Reads the worker-id HMAC key, creating a random one on first run.
@@ -434,21 +685,143 @@ mod tests {
     }
 
     #[test]
-    fn the_documented_example_file_parses_to_the_defaults() {
+    fn the_documented_example_file_parses_to_exactly_the_defaults() {
         let c = Config::from_toml(include_str!("../docs/study.example.toml")).unwrap();
-        let d = Config::default();
-        assert_eq!((c.bind, c.db, c.cache_dir), (d.bind, d.db, d.cache_dir));
-        assert_eq!(c.study.active_conditions, d.study.active_conditions);
-        assert_eq!(c.study.seed, d.study.seed);
-        assert_eq!(c.study.id, d.study.id);
+        assert_eq!(c.to_json(), Config::default().to_json());
+        // And it shows every setting: each key of the defaults is in it.
+        let text = include_str!("../docs/study.example.toml");
+        for (section, value) in Config::default().to_json().as_object().unwrap() {
+            match value.as_object() {
+                Some(keys) => {
+                    assert!(text.contains(&format!("[{section}]")), "[{section}]");
+                    for key in keys.keys() {
+                        assert!(text.contains(&format!("{key} =")), "{section}.{key}");
+                    }
+                }
+                None => assert!(text.contains(&format!("{section} =")), "{section}"),
+            }
+        }
     }
 
     #[test]
     fn unknown_keys_and_conditions_are_rejected() {
         assert!(Config::from_toml("bnd = \"x\"").is_err());
         assert!(Config::from_toml("[study]\nactive_conditions = [\"nope\"]").is_err());
+        assert!(Config::from_toml("[teaching]\nsed = 3").is_err());
         let mut c = Config::default();
         assert!(c.apply_env(|_| Some("nope".into())).is_err());
+    }
+
+    /// Loads with a file of `toml`, the environment `env` and the command
+    /// line setting what `cli` sets.
+    fn load(
+        toml: &str,
+        env: &[(&str, &str)],
+        cli: impl FnOnce(&mut Config),
+    ) -> anyhow::Result<Config> {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("study.toml");
+        std::fs::write(&file, toml).unwrap();
+        let env: Vec<(String, String)> = env
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        Config::load_from(
+            Some(&file),
+            |k| env.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone()),
+            |c| {
+                cli(c);
+                Ok(())
+            },
+        )
+    }
+
+    #[test]
+    fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_to_the_command_line()
+     {
+        let d = load("", &[], |_| {}).unwrap();
+        assert_eq!(d.to_json(), Config::default().to_json());
+        assert_eq!(d.teaching_config().unwrap(), TeachingConfig::default());
+        assert_eq!(
+            crate::driving::cache::key(&d.precompute_settings()),
+            crate::driving::cache::key(&PrecomputeSettings::default())
+        );
+
+        let toml = "every = 3\n[precompute]\nrefine = 7\nblend_rounds = 1\n\
+                    [teaching]\nseed = 5\nepsilon = 0.01\nmax_examples = 4\n";
+        let f = load(toml, &[], |_| {}).unwrap();
+        assert_eq!(
+            (f.every, f.precompute.refine, f.precompute.blend_rounds),
+            (3, 7, 1)
+        );
+        let t = f.teaching_config().unwrap();
+        assert_eq!((t.seed, t.epsilon, t.max_examples), (5, 0.01, 4));
+        // Untouched keys keep their defaults.
+        assert_eq!(t.min_rise, TeachingConfig::default().min_rise);
+        let s = f.precompute_settings();
+        assert_eq!((s.refine_per_environment, s.blend_rounds), (7, 1));
+        assert_eq!(s.environments.as_ref().map(|e| e[1]), Some(3));
+
+        let env = [
+            ("EXEMPLAR_EVERY", "11"),
+            ("EXEMPLAR_PRECOMPUTE_REFINE", "9"),
+            ("EXEMPLAR_TEACHING_SEED", "6"),
+            ("EXEMPLAR_TEACHING_PARAMETER_GRID", "0.1, 1, 10"),
+            ("EXEMPLAR_TEACHING_THETA_STAR", "-64,-0.1,-1,-0.1,-0.5"),
+        ];
+        let e = load(toml, &env, |_| {}).unwrap();
+        assert_eq!((e.every, e.precompute.refine), (11, 9));
+        assert_eq!(e.precompute.blend_rounds, 1, "from the file");
+        let t = e.teaching_config().unwrap();
+        assert_eq!((t.seed, t.epsilon), (6, 0.01));
+        assert_eq!(t.parameter_grid, vec![0.1, 1.0, 10.0]);
+        let hyps = Hypotheses::grid(PrecomputeSettings::default().theta_half_width);
+        assert_eq!(t.target, Some(hyps.star));
+
+        let c = load(toml, &env, |c| {
+            c.every = 2;
+            c.teaching.seed = 8;
+        })
+        .unwrap();
+        assert_eq!((c.every, c.precompute.refine), (2, 9));
+        assert_eq!(c.teaching_config().unwrap().seed, 8);
+    }
+
+    #[test]
+    fn a_bad_setting_names_itself_and_its_value() {
+        /// (file, environment, what the error must say).
+        type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a [&'a str]);
+        let cases: [Case; 7] = [
+            (
+                "",
+                &[("EXEMPLAR_TEACHING_SEED", "x1")],
+                &["EXEMPLAR_TEACHING_SEED", "x1"],
+            ),
+            ("", &[("EXEMPLAR_EVERY", "-2")], &["EXEMPLAR_EVERY", "-2"]),
+            (
+                "",
+                &[("EXEMPLAR_TEACHING_PARAMETER_GRID", "1,ten")],
+                &["EXEMPLAR_TEACHING_PARAMETER_GRID", "ten"],
+            ),
+            ("[teaching]\nepsilon = 1.5\n", &[], &["epsilon", "1.5"]),
+            (
+                "[teaching]\ntheta_star = [-64.0, -0.3, -1.0, -0.1, -0.5]\n",
+                &[],
+                &["theta_star", "-0.3", "not in Θ"],
+            ),
+            (
+                "[precompute]\nrefine_min_gain = 2.0\n",
+                &[],
+                &["refine_min_gain", "2"],
+            ),
+            ("every = 0\n", &[], &["every", "0"]),
+        ];
+        for (toml, env, says) in cases {
+            let e = format!("{:#}", load(toml, env, |_| {}).unwrap_err());
+            for s in says {
+                assert!(e.contains(s), "{toml:?} {env:?}: {e:?} lacks {s:?}");
+            }
+        }
     }
 
     #[test]

@@ -194,9 +194,10 @@ impl AppState {
                 tokio::task::spawn_blocking(move || {
                     let ready = state.ready()?;
                     let t = std::time::Instant::now();
+                    let teaching = state.config.teaching_config()?;
                     let pilot = ready
                         .plan
-                        .pilot(&ready.domain)
+                        .pilot(&ready.domain, &teaching)
                         .context("computing the pilot of the served plan")?;
                     tracing::info!(seconds = t.elapsed().as_secs_f64(), "pilot computed");
                     Ok::<_, WebError>(Arc::new(pilot))

@@ -143,3 +143,66 @@ fn serve_answers_healthz_during_start_up_and_stops_cleanly_on_sigterm() {
     assert!(code.success(), "{code:?}: {log}");
     assert!(log.contains("the database is closed"), "{log}");
 }
+
+/// `serve --check-config` with the environment and options given.
+fn check_config(env: &[(&str, &str)], args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+        .args(["serve", "--check-config"])
+        .args(args)
+        .env_remove("EXEMPLAR_CONFIG")
+        .envs(env.iter().copied())
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn the_command_line_overrides_the_environment_which_overrides_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("study.toml");
+    std::fs::write(
+        &file,
+        "every = 2\n[precompute]\nrefine = 3\nblend_rounds = 0\n[teaching]\nseed = 4\n",
+    )
+    .unwrap();
+    let env = [
+        ("EXEMPLAR_CONFIG", file.to_str().unwrap()),
+        ("EXEMPLAR_EVERY", "5"),
+        ("EXEMPLAR_PRECOMPUTE_REFINE", "6"),
+        ("EXEMPLAR_TEACHING_SEED", "7"),
+    ];
+    let (code, out, err) = check_config(&env, &["--every", "9"]);
+    assert_eq!(code, 0, "{err}");
+    let c: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(c["every"], 9, "the command line wins");
+    assert_eq!(
+        c["precompute"]["refine"], 6,
+        "the environment beats the file"
+    );
+    assert_eq!(
+        c["precompute"]["blend_rounds"], 0,
+        "the file beats the default"
+    );
+    assert_eq!(c["teaching"]["seed"], 7);
+    assert_eq!(c["teaching"]["epsilon"], 0.001, "the default");
+}
+
+#[test]
+fn a_bad_configuration_value_is_refused_with_its_name_and_value() {
+    let (code, _, err) = check_config(&[("EXEMPLAR_TEACHING_EPSILON", "2")], &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("epsilon 2"), "{err}");
+    let (code, _, err) = check_config(&[("EXEMPLAR_PRECOMPUTE_REFINE", "many")], &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("EXEMPLAR_PRECOMPUTE_REFINE") && err.contains("many"),
+        "{err}"
+    );
+    let (code, err) = exemplar(&["select", "--epsilon", "0", "--every", "1000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("epsilon 0"), "{err}");
+}

@@ -569,6 +569,8 @@ fn pilot_of_the_study_plan_equals_the_pilot_of_teachings_plan() {
     use exemplar::study::plan::StudyPlan;
     let f = fixture();
     let direct = teaching::pilot::of_plan(&f.domain, &f.table, &f.plan).unwrap();
-    let served = StudyPlan::from_teaching(&f.plan).pilot(&f.domain).unwrap();
+    let served = StudyPlan::from_teaching(&f.plan)
+        .pilot(&f.domain, &f.plan.config)
+        .unwrap();
     assert_eq!(direct, served);
 }

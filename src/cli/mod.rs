@@ -17,6 +17,8 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
+use crate::config::Config;
+
 #[derive(Parser)]
 #[command(
     name = "exemplar",
@@ -59,15 +61,22 @@ enum Command {
     Healthcheck(healthcheck::HealthcheckArgs),
 }
 
-/// Options shared by every command that needs the precomputed domain.
+/// Options shared by every command that needs the precomputed domain: the
+/// configuration file and the command line's overrides of its domain
+/// settings (defaults → file → environment → these; see [`Config::load`]).
 #[derive(Args, Debug, Clone)]
 pub struct DomainArgs {
-    /// Directory of the precompute cache.
-    #[arg(long, env = "EXEMPLAR_CACHE_DIR", default_value = "./data/cache")]
-    pub cache_dir: PathBuf,
-    /// Compute only every K-th environment (a reduced grid for quick runs; 1 = all).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
-    pub every: u32,
+    /// Configuration file (TOML, see docs/study.example.toml) [env:
+    /// EXEMPLAR_CONFIG; default: none, the built-in settings].
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Directory of the precompute cache [env: EXEMPLAR_CACHE_DIR; default: ./data/cache].
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// Compute only every K-th environment (a reduced grid for quick runs;
+    /// 1 = all) [env: EXEMPLAR_EVERY; default: 1].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub every: Option<u32>,
     /// At most this many interacting hypotheses solved individually per
     /// environment (the precompute's main accuracy/speed trade-off).
     #[arg(long)]
@@ -99,15 +108,55 @@ pub struct DomainArgs {
     pub no_cache: bool,
 }
 
+impl DomainArgs {
+    /// The configuration with these options applied last.
+    pub fn load_config(&self) -> Result<Config, UsageError> {
+        load_config(self.config.as_deref(), |c| {
+            self.apply(c);
+            Ok(())
+        })
+    }
+
+    /// Sets the configuration's domain settings these options give.
+    pub fn apply(&self, c: &mut Config) {
+        fn set<T: Clone>(slot: &mut T, value: &Option<T>) {
+            if let Some(v) = value {
+                *slot = v.clone();
+            }
+        }
+        set(&mut c.cache_dir, &self.cache_dir);
+        set(&mut c.every, &self.every);
+        let p = &mut c.precompute;
+        set(&mut p.refine, &self.refine);
+        set(&mut p.refine_iterations, &self.refine_iterations);
+        set(&mut p.refine_patience, &self.refine_patience);
+        set(&mut p.refine_min_gain, &self.refine_min_gain);
+        set(&mut p.blend_rounds, &self.blend_rounds);
+        set(
+            &mut p.exact_polish_iterations,
+            &self.exact_polish_iterations,
+        );
+        set(
+            &mut p.exact_polish_candidates,
+            &self.exact_polish_candidates,
+        );
+    }
+}
+
+/// [`Config::load`], its errors (all from the user's file, environment or
+/// options) as usage errors.
+pub fn load_config(
+    file: Option<&std::path::Path>,
+    command_line: impl FnOnce(&mut Config) -> anyhow::Result<()>,
+) -> Result<Config, UsageError> {
+    Config::load(file, command_line).map_err(|e| UsageError(format!("{e:#}")))
+}
+
 fn parse_min_gain(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .parse()
         .map_err(|_| format!("{s:?} is not a number (e.g. 0.003)"))?;
-    if v.is_finite() && (0.0..1.0).contains(&v) {
-        Ok(v)
-    } else {
-        Err(format!("{s} is out of range: a relative gain in [0, 1)"))
-    }
+    crate::config::check_min_gain(v)
 }
 
 /// An error caused by the user's input: exit code 2.

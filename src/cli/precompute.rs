@@ -6,12 +6,12 @@ use clap::Args;
 use serde::Serialize;
 
 use super::DomainArgs;
+use crate::config::Config;
 use crate::driving::cache::{self, LoadReport};
 use crate::driving::env::Environment;
 use crate::driving::gap::{self, GapChecks, GapReport};
 use crate::driving::library::{
-    Domain, MergeCompletion, PrecomputeSettings, PrecomputeStats, Validation, merge_completion,
-    validate_theta_star,
+    Domain, MergeCompletion, PrecomputeStats, Validation, merge_completion, validate_theta_star,
 };
 
 #[derive(Args, Debug)]
@@ -42,44 +42,10 @@ pub struct PrecomputeArgs {
     pub gap_seed: u64,
 }
 
-/// The settings a CLI invocation asks for.
-pub fn settings_for(args: &DomainArgs) -> PrecomputeSettings {
-    let mut s = PrecomputeSettings::default();
-    if let Some(r) = args.refine_iterations {
-        s.refine_iterations = r;
-    }
-    if let Some(r) = args.refine {
-        s.refine_per_environment = r;
-    }
-    if let Some(r) = args.refine_patience {
-        s.refine_patience = r;
-    }
-    if let Some(g) = args.refine_min_gain {
-        s.refine_min_gain = g;
-    }
-    if let Some(b) = args.blend_rounds {
-        s.blend_rounds = b;
-    }
-    if let Some(k) = args.exact_polish_iterations {
-        s.exact_polish_iterations = k;
-    }
-    if let Some(k) = args.exact_polish_candidates {
-        s.exact_polish_candidates = k;
-    }
-    if args.every > 1 {
-        s.environments = Some(
-            (0..crate::driving::env::N_ENVIRONMENTS)
-                .step_by(args.every as usize)
-                .collect(),
-        );
-    }
-    s
-}
-
-/// Loads or computes the domain the arguments describe.
-pub fn load_domain(args: &DomainArgs) -> (Domain, LoadReport) {
-    let settings = settings_for(args);
-    cache::load_or_compute(&args.cache_dir, &settings, !args.no_cache)
+/// Loads or computes the domain the configuration describes (`use_cache`:
+/// unless `--no-cache`).
+pub fn load_domain(config: &Config, use_cache: bool) -> (Domain, LoadReport) {
+    cache::load_or_compute(&config.cache_dir, &config.precompute_settings(), use_cache)
 }
 
 #[derive(Serialize)]
@@ -105,7 +71,8 @@ struct Report {
 }
 
 pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
-    let (domain, load) = load_domain(&args.domain);
+    let config = args.domain.load_config()?;
+    let (domain, load) = load_domain(&config, !args.domain.no_cache);
     let mut per_class = BTreeMap::new();
     let mut per_strategy = BTreeMap::new();
     let star = domain.hypotheses.star;

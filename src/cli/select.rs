@@ -5,28 +5,33 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{DomainArgs, UsageError};
-use crate::driving::hypotheses::{Hypotheses, parse_theta};
+use crate::config::Config;
+use crate::driving::hypotheses::parse_theta;
 use crate::driving::library::Domain;
 use crate::teaching::{self, Condition, DistanceTable, TeachingConfig, TeachingPlan};
 
-/// Options of the teaching computation (shared by `select` and `evaluate`).
+/// Options of the teaching computation (shared by `select`, `evaluate` and
+/// `pilot`): the command line's overrides of the configuration's teaching
+/// settings ([`crate::config::TeachingSettings`]), and what to report.
 #[derive(Args, Debug, Clone)]
 pub struct TeachingArgs {
     #[command(flatten)]
     pub domain: DomainArgs,
-    /// Seed of every random draw (random baselines, test questions).
-    #[arg(long, allow_negative_numbers = true, default_value_t = TeachingConfig::default().seed)]
-    pub seed: u64,
+    /// Seed of every random draw (random baselines, test questions) [env:
+    /// EXEMPLAR_TEACHING_SEED; default: 1].
+    #[arg(long, allow_negative_numbers = true)]
+    pub seed: Option<u64>,
     /// Coverage starts once the next example would raise P by less than
-    /// this; in (0, 1).
-    #[arg(long, allow_negative_numbers = true, default_value_t = TeachingConfig::default().epsilon)]
-    pub epsilon: f64,
+    /// this; in (0, 1) [env: EXEMPLAR_TEACHING_EPSILON; default: 0.001].
+    #[arg(long, allow_negative_numbers = true)]
+    pub epsilon: Option<f64>,
     /// Least reward-based distance (under θ*) of a test question's wrong
-    /// options from θ*'s trajectory.
-    #[arg(long, allow_negative_numbers = true, default_value_t = TeachingConfig::default().question_threshold)]
-    pub question_threshold: f64,
+    /// options from θ*'s trajectory [env:
+    /// EXEMPLAR_TEACHING_QUESTION_THRESHOLD; default: 0.01].
+    #[arg(long, allow_negative_numbers = true)]
+    pub question_threshold: Option<f64>,
     /// The reward function to teach, `a,b,c,d,e`; must be a member of Θ
-    /// (default: the domain's θ*).
+    /// [env: EXEMPLAR_TEACHING_THETA_STAR; default: the domain's θ*].
     #[arg(long, allow_hyphen_values = true, value_name = "WEIGHTS")]
     pub theta_star: Option<String>,
     /// Report only these conditions (repeatable; default: all nine).
@@ -38,26 +43,33 @@ pub struct TeachingArgs {
 }
 
 impl TeachingArgs {
-    /// The configuration the arguments describe, checked against Θ before
-    /// any expensive work.
-    pub fn config(&self) -> Result<TeachingConfig, UsageError> {
-        let settings = super::precompute::settings_for(&self.domain);
-        let hyps = Hypotheses::grid(settings.theta_half_width);
-        let target = match &self.theta_star {
-            None => None,
-            Some(text) => Some(target_index(&hyps, text)?),
-        };
-        let config = TeachingConfig {
-            seed: self.seed,
-            epsilon: self.epsilon,
-            question_threshold: self.question_threshold,
-            target,
-            ..TeachingConfig::default()
-        };
-        config
-            .validate(hyps.len())
-            .map_err(|e| UsageError(e.to_string()))?;
-        Ok(config)
+    /// The configuration with these options applied last, and teaching's
+    /// part of it checked against Θ before any expensive work.
+    pub fn config(&self) -> Result<(Config, TeachingConfig), UsageError> {
+        let config = super::load_config(self.domain.config.as_deref(), |c| {
+            self.domain.apply(c);
+            let t = &mut c.teaching;
+            if let Some(v) = self.seed {
+                t.seed = v;
+            }
+            if let Some(v) = self.epsilon {
+                t.epsilon = v;
+            }
+            if let Some(v) = self.question_threshold {
+                t.question_threshold = v;
+            }
+            if let Some(text) = &self.theta_star {
+                t.theta_star = Some(
+                    parse_theta(text)
+                        .map_err(|e| UsageError(format!("bad --theta-star {text:?}: {e}")))?,
+                );
+            }
+            Ok(())
+        })?;
+        let teaching = config
+            .teaching_config()
+            .map_err(|e| UsageError(format!("{e:#}")))?;
+        Ok((config, teaching))
     }
 
     pub fn wanted(&self, c: Condition) -> bool {
@@ -66,40 +78,19 @@ impl TeachingArgs {
 
     /// Loads the domain and plans the teaching.
     pub fn plan(&self) -> anyhow::Result<(Domain, DistanceTable, TeachingPlan)> {
-        let config = self.config()?;
-        let (domain, _) = super::precompute::load_domain(&self.domain);
+        let (config, teaching) = self.config()?;
+        let (domain, _) = super::precompute::load_domain(&config, !self.domain.no_cache);
         let t = std::time::Instant::now();
-        let target = config.target.unwrap_or(domain.hypotheses.star);
+        let target = teaching.target.unwrap_or(domain.hypotheses.star);
         let table = DistanceTable::from_domain(&domain, target);
         let distances = t.elapsed().as_secs_f64();
         // Every teaching error comes from the inputs (the configuration, or
         // a grid too reduced to hold test questions).
-        let mut plan = teaching::plan_with_table(&domain, &table, &config)
+        let mut plan = teaching::plan_with_table(&domain, &table, &teaching)
             .map_err(|e| UsageError(e.to_string()))?;
         plan.timings.distances = distances;
         Ok((domain, table, plan))
     }
-}
-
-/// The index in Θ of the weights given as `a,b,c,d,e`.
-fn target_index(hyps: &Hypotheses, text: &str) -> Result<usize, UsageError> {
-    let theta =
-        parse_theta(text).map_err(|e| UsageError(format!("bad --theta-star {text:?}: {e}")))?;
-    hyps.thetas
-        .iter()
-        .position(|t| {
-            t.iter()
-                .zip(&theta)
-                .all(|(a, b)| (a - b).abs() <= 1e-9 * a.abs().max(1.0))
-        })
-        .ok_or_else(|| {
-            UsageError(format!(
-                "θ* {theta:?} (from --theta-star {text:?}) is not in Θ: Θ has {} hypotheses, the distance weight fixed at {} and the others θ*ₖ·2^j, j ∈ {:?}",
-                hyps.len(),
-                hyps.theta_star()[0],
-                hyps.exponents
-            ))
-        })
 }
 
 #[derive(Args, Debug)]

@@ -7,31 +7,24 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::config::{Config, Overrides};
+use super::DomainArgs;
 use crate::driving::library::Domain;
 use crate::study::plan::StudyPlan;
+use crate::teaching::TeachingConfig;
 use crate::web::{Application, Preparation};
 
 #[derive(Args, Debug)]
 pub struct ServeArgs {
-    /// Address to listen on [default: 127.0.0.1:3000].
-    #[arg(long, env = "EXEMPLAR_BIND")]
-    pub bind: Option<String>,
-    /// SQLite database file [default: ./data/exemplar.db].
-    #[arg(long, env = "EXEMPLAR_DB")]
-    pub db: Option<PathBuf>,
-    /// Precompute cache directory [default: ./data/cache].
-    #[arg(long, env = "EXEMPLAR_CACHE_DIR")]
-    pub cache_dir: Option<PathBuf>,
-    /// Study configuration (TOML) [default: the built-in one].
-    #[arg(long, env = "EXEMPLAR_CONFIG")]
-    pub config: Option<PathBuf>,
-    /// Serve a reduced grid of every K-th environment (for trials).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
-    pub every: Option<u32>,
-    /// Recompute the domain even if a valid cache exists.
+    /// Address to listen on [env: EXEMPLAR_BIND; default: 127.0.0.1:3000].
     #[arg(long)]
-    pub no_cache: bool,
+    pub bind: Option<String>,
+    /// SQLite database file [env: EXEMPLAR_DB; default: ./data/exemplar.db].
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// The configuration file, the cache and the domain's settings
+    /// (--every serves a reduced grid, for trials).
+    #[command(flatten)]
+    pub domain: DomainArgs,
     /// Load and validate the configuration (defaults, file, environment,
     /// options), print it as JSON (the admin token only as set or not),
     /// and exit without starting.
@@ -40,14 +33,13 @@ pub struct ServeArgs {
 }
 
 /// The plan served: teaching's selection of every condition's training
-/// sequence and of the test questions, with the default teaching
-/// configuration (seed 1), reproducible to the bit. On a reduced grid where
-/// teaching cannot select (e.g. no test environment of some strategy), the
+/// sequence and of the test questions with the configuration's teaching
+/// settings, reproducible to the bit. On a reduced grid where teaching
+/// cannot select (e.g. no test environment of some strategy), the
 /// deterministic stand-in plan, with a warning, so the journey can still be
 /// tried.
-fn teaching_plan(domain: &Domain) -> anyhow::Result<StudyPlan> {
-    let config = crate::teaching::TeachingConfig::default();
-    match crate::teaching::plan(domain, &config) {
+fn teaching_plan(domain: &Domain, config: &TeachingConfig) -> anyhow::Result<StudyPlan> {
+    match crate::teaching::plan(domain, config) {
         Ok(plan) => {
             for c in &plan.conditions {
                 tracing::info!(
@@ -72,29 +64,23 @@ fn teaching_plan(domain: &Domain) -> anyhow::Result<StudyPlan> {
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
-    let config = Config::load(&Overrides {
-        config_file: args.config,
-        bind: args.bind,
-        db: args.db,
-        cache_dir: args.cache_dir,
-        every: args.every,
+    let config = super::load_config(args.domain.config.as_deref(), |c| {
+        if let Some(b) = &args.bind {
+            c.bind = b.clone();
+        }
+        if let Some(d) = &args.db {
+            c.db = d.clone();
+        }
+        args.domain.apply(c);
+        Ok(())
     })?;
     if args.check_config {
         println!("{}", serde_json::to_string_pretty(&config.to_json())?);
         return Ok(());
     }
-    let settings = super::precompute::settings_for(&super::DomainArgs {
-        cache_dir: config.cache_dir.clone(),
-        every: config.every,
-        refine: None,
-        refine_iterations: None,
-        refine_patience: None,
-        refine_min_gain: None,
-        blend_rounds: None,
-        exact_polish_iterations: None,
-        exact_polish_candidates: None,
-        no_cache: args.no_cache,
-    });
+    let settings = config.precompute_settings();
+    let teaching = config.teaching_config()?;
+    let use_cache = !args.domain.no_cache;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -103,8 +89,8 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             config,
             Preparation::Precompute {
                 settings,
-                use_cache: !args.no_cache,
-                plan: Box::new(teaching_plan),
+                use_cache,
+                plan: Box::new(move |domain: &Domain| teaching_plan(domain, &teaching)),
             },
         )
         .await?;

@@ -39,7 +39,8 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         Some(t) => Some(parse_theta(t).map_err(|e| UsageError(format!("bad --theta {t:?}: {e}")))?),
         None => None,
     };
-    let settings = super::precompute::settings_for(&args.domain);
+    let config = args.domain.load_config()?;
+    let settings = config.precompute_settings();
     if let Some(h) = args.hypothesis {
         let n = crate::driving::hypotheses::Hypotheses::grid(settings.theta_half_width).len();
         if h >= n {
@@ -50,11 +51,11 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
             .into());
         }
     }
-    let (domain, _) = super::precompute::load_domain(&args.domain);
+    let (domain, _) = super::precompute::load_domain(&config, !args.domain.no_cache);
     let Some(i) = domain.index_of(env.id) else {
         return Err(UsageError(format!(
             "environment {} is not in the reduced grid (--every {}); use an id that is a multiple of it",
-            env.id, args.domain.every
+            env.id, config.every
         ))
         .into());
     };

@@ -141,11 +141,11 @@ impl StudyPlan {
     /// questions, teaching θ\* (the hypothesis of every correct option).
     /// The models are teaching's (with their τ/λ); for the stand-in plan,
     /// which has none, the models teaching's τ/λ search chooses on this
-    /// domain with the default configuration.
-    pub fn pilot(&self, domain: &Domain) -> Result<Pilot, PilotError> {
+    /// domain with `teaching` (the configuration's settings).
+    pub fn pilot(&self, domain: &Domain, teaching: &TeachingConfig) -> Result<Pilot, PilotError> {
         let table = DistanceTable::from_domain(domain, domain.hypotheses.star);
         let models = if self.models.is_empty() {
-            crate::teaching::select::select_models(&table, &TeachingConfig::default())
+            crate::teaching::select::select_models(&table, teaching)
         } else {
             self.models.clone()
         };
