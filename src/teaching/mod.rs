@@ -11,12 +11,16 @@
 //!
 //! Layout: [`distances`] reduces the domain to, per environment, the
 //! distance of every hypothesis's optimum to the target's (θ*'s);
-//! [`models`] turns distances into likelihoods and posteriors; [`select`]
-//! builds the nine sequences; [`questions`] the six test questions;
+//! [`models`] turns distances into likelihoods and posteriors; [`engine`]
+//! holds a model's belief and runs the greedy search on it; [`baselines`]
+//! draws the random sequences; [`select`] builds the nine conditions'
+//! sequences (with the τ/λ search); [`questions`] the six test questions;
 //! [`evaluate`] Table 2 and Fig. 2; [`pilot`] the predicted test
 //! performance of every (condition, model).
 
+pub mod baselines;
 pub mod distances;
+pub mod engine;
 pub mod evaluate;
 pub mod models;
 pub mod pilot;
@@ -33,11 +37,12 @@ use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
 pub use distances::DistanceTable;
+pub use engine::StopReason;
 pub use evaluate::{Evaluation, evaluate};
 pub use models::{Metric, ModelKind, UserModel};
 pub use pilot::Pilot;
 pub use questions::TestQuestion;
-pub use select::{ConditionSelection, StopReason};
+pub use select::ConditionSelection;
 
 /// The nine conditions of the study (DESIGN §5), in the order of the
 /// paper's Table 2 followed by its second study.
@@ -362,6 +367,36 @@ pub fn strategy_counts(table: &DistanceTable, environment_indices: &[usize]) -> 
 /// Every label of [`strategy_counts`], for reports.
 pub fn strategy_names() -> [&'static str; 9] {
     Strategy::LABELS.map(|s| s.name())
+}
+
+/// The small table the unit tests of teaching's modules share.
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use super::distances::{DistanceTable, EnvDistances};
+    use crate::driving::strategy::Strategy;
+
+    /// Four hypotheses (θ0 = θ*), four environments: env 1 rules out θ1,
+    /// env 2 rules out θ1 and θ2, env 3 rules out θ3, env 4 nothing.
+    pub fn four_environments() -> DistanceTable {
+        use Strategy::*;
+        let e = |id, r: [f64; 4], s: Strategy| EnvDistances {
+            env_id: id,
+            class: s.class(),
+            reward: r.to_vec(),
+            euclid: r.map(|v| 10.0 * v).to_vec(),
+            strategy: vec![s; 4],
+        };
+        DistanceTable::from_environments(
+            4,
+            0,
+            vec![
+                e(1, [0.0, 1.0, 0.0, 0.0], MergeAhead),
+                e(2, [0.0, 1.0, 1.0, 0.0], MergeBehind),
+                e(3, [0.0, 0.0, 0.0, 1.0], BrakeFollow),
+                e(4, [0.0, 0.0, 0.0, 0.0], OtherMerge),
+            ],
+        )
+    }
 }
 
 #[cfg(test)]
