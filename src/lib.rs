@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod config;
 pub mod driving;
+pub mod seeded;
 pub mod store;
 pub mod study;
 pub mod teaching;

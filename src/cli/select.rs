@@ -109,7 +109,7 @@ struct Output<'a> {
     config: &'a TeachingConfig,
     timings: &'a teaching::Timings,
     conditions: Vec<&'a teaching::ConditionSelection>,
-    questions: &'a [teaching::TestQuestion],
+    questions: &'a [teaching::SelectedQuestion],
 }
 
 pub fn run(args: SelectArgs) -> anyhow::Result<()> {

@@ -4,6 +4,8 @@
 
 use sqlx::{FromRow, SqlitePool};
 
+use crate::study::journey::StepKind;
+
 /// What a step's answer holds.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Answer {
@@ -36,14 +38,15 @@ pub enum Answer {
 }
 
 impl Answer {
-    pub fn kind(&self) -> &'static str {
+    /// The kind of step this answers.
+    pub fn kind(&self) -> StepKind {
         match self {
-            Answer::Consent => "consent",
-            Answer::Instructions => "instructions",
-            Answer::Training { .. } => "training",
-            Answer::Test { .. } => "test",
-            Answer::Control { .. } => "control",
-            Answer::Demographics { .. } => "demographics",
+            Answer::Consent => StepKind::Consent,
+            Answer::Instructions => StepKind::Instructions,
+            Answer::Training { .. } => StepKind::Training,
+            Answer::Test { .. } => StepKind::Test,
+            Answer::Control { .. } => StepKind::Control,
+            Answer::Demographics { .. } => StepKind::Demographics,
         }
     }
 }
@@ -106,7 +109,7 @@ pub async fn record_answer(
     )
     .bind(participant_id)
     .bind(step)
-    .bind(answer.kind())
+    .bind(answer.kind().name())
     .bind(shown_at)
     .bind(now_ms)
     .execute(&mut *tx)

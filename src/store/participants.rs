@@ -1,11 +1,9 @@
 //! Participants: arrival, balanced assignment, lookup, progress.
 
-use rand::SeedableRng;
 use rand::seq::IndexedRandom;
-use rand_chacha::ChaCha8Rng;
 use sqlx::{FromRow, SqliteConnection, SqlitePool};
 
-use crate::study::journey::{participant_seed, question_order};
+use crate::study::journey::{StepKind, participant_seed, question_order};
 use crate::study::{Condition, Mode, Platform, Status};
 
 /// A participant as stored.
@@ -225,7 +223,8 @@ pub async fn assign_participant(
         .filter(|&c| count_in(&counts, c) == fewest)
         .collect();
     let arrival_number = arrivals as u64;
-    let mut rng = ChaCha8Rng::seed_from_u64(balance.study_seed ^ arrival_number.rotate_left(17));
+    // Stream 0 of a seed of the study's and the arrival's (`crate::seeded`).
+    let mut rng = crate::seeded::stream(balance.study_seed ^ arrival_number.rotate_left(17), 0);
     // `open` is not empty, so neither is `candidates`.
     let condition = *candidates
         .choose(&mut rng)
@@ -269,7 +268,7 @@ pub async fn mark_step_shown(
     pools: &super::Pools,
     participant_id: i64,
     step: u32,
-    kind: &str,
+    kind: StepKind,
     now_ms: i64,
 ) -> sqlx::Result<i64> {
     let shown: Option<(i64,)> =
@@ -288,7 +287,7 @@ pub async fn mark_step_shown(
     )
     .bind(participant_id)
     .bind(step)
-    .bind(kind)
+    .bind(kind.name())
     .bind(now_ms)
     .execute(pool)
     .await?;

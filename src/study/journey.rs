@@ -3,9 +3,9 @@
 //! participant's seed, so a reload shows the same order and the data can be
 //! re-derived).
 
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
+
+use crate::seeded::stream;
 
 /// A step of the journey, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,16 +22,42 @@ pub enum Step {
 }
 
 impl Step {
-    /// The step's kind as stored (`step_events.kind`) and reported.
-    pub fn kind(self) -> &'static str {
+    pub fn kind(self) -> StepKind {
         match self {
-            Step::Consent => "consent",
-            Step::Instructions => "instructions",
-            Step::Training(_) => "training",
-            Step::Test(_) => "test",
-            Step::Control => "control",
-            Step::Demographics => "demographics",
-            Step::Done => "done",
+            Step::Consent => StepKind::Consent,
+            Step::Instructions => StepKind::Instructions,
+            Step::Training(_) => StepKind::Training,
+            Step::Test(_) => StepKind::Test,
+            Step::Control => StepKind::Control,
+            Step::Demographics => StepKind::Demographics,
+            Step::Done => StepKind::Done,
+        }
+    }
+}
+
+/// What a step is, without its position: the one table of the names stored
+/// (`step_events.kind`) and reported (the admin API's `step`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepKind {
+    Consent,
+    Instructions,
+    Training,
+    Test,
+    Control,
+    Demographics,
+    Done,
+}
+
+impl StepKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            StepKind::Consent => "consent",
+            StepKind::Instructions => "instructions",
+            StepKind::Training => "training",
+            StepKind::Test => "test",
+            StepKind::Control => "control",
+            StepKind::Demographics => "demographics",
+            StepKind::Done => "done",
         }
     }
 }
@@ -110,16 +136,15 @@ pub const GENDERS: [(&str, &str); 4] = [
     ("undisclosed", "Prefer not to say"),
 ];
 
-fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(stream);
-    r
-}
+/// A participant's streams of their seed ([`crate::seeded`]): the question
+/// order, and one per question for its options.
+const QUESTION_ORDER_STREAM: u64 = 1;
+const OPTION_ORDER_STREAMS: u64 = 100;
 
 /// The order in which a participant sees the plan's questions.
 pub fn question_order(seed: u64, questions: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..questions).collect();
-    order.shuffle(&mut rng(seed, 1));
+    order.shuffle(&mut stream(seed, QUESTION_ORDER_STREAM));
     order
 }
 
@@ -127,7 +152,7 @@ pub fn question_order(seed: u64, questions: usize) -> Vec<usize> {
 /// question `question`: `order[shown position] = canonical option index`.
 pub fn option_order(seed: u64, question: usize) -> [usize; 4] {
     let mut order = [0, 1, 2, 3];
-    order.shuffle(&mut rng(seed, 100 + question as u64));
+    order.shuffle(&mut stream(seed, OPTION_ORDER_STREAMS + question as u64));
     order
 }
 

@@ -9,20 +9,10 @@ use serde::Serialize;
 
 use super::Condition;
 use crate::driving::library::Domain;
-use crate::teaching::pilot::{Pilot, PilotCondition, PilotError, PilotQuestion};
+use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
 use crate::teaching::{DistanceTable, TeachingConfig, UserModel};
 
-/// One test question: an environment and four trajectories, each the optimal
-/// trajectory of a hypothesis in that environment.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TestQuestion {
-    pub environment_id: usize,
-    /// Hypothesis index (into `domain.hypotheses`) of each option, in the
-    /// plan's canonical order (participants see them shuffled).
-    pub options: [usize; 4],
-    /// Index into `options` of θ*'s own trajectory.
-    pub correct: usize,
-}
+pub use crate::teaching::TestQuestion;
 
 /// Everything the participants of every condition will be shown.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -107,15 +97,7 @@ impl StudyPlan {
             .iter()
             .map(|c| (c.condition, c.environment_ids.clone()))
             .collect();
-        let questions = plan
-            .questions
-            .iter()
-            .map(|q| TestQuestion {
-                environment_id: q.env_id,
-                options: std::array::from_fn(|k| q.options[k].hypothesis),
-                correct: q.correct_option,
-            })
-            .collect();
+        let questions = plan.questions.iter().map(|q| q.question()).collect();
         StudyPlan {
             training,
             questions,
@@ -157,16 +139,7 @@ impl StudyPlan {
                 training: training.clone(),
             })
             .collect();
-        let questions: Vec<PilotQuestion> = self
-            .questions
-            .iter()
-            .map(|q| PilotQuestion {
-                environment_id: q.environment_id,
-                options: q.options,
-                correct: q.correct,
-            })
-            .collect();
-        crate::teaching::pilot::pilot(domain, &table, &models, &conditions, &questions)
+        crate::teaching::pilot::pilot(domain, &table, &models, &conditions, &self.questions)
     }
 
     /// A deterministic stand-in plan for tests and demos, built from real

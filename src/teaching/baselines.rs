@@ -17,6 +17,7 @@ use super::engine::Engine;
 use super::models::UserModel;
 use super::{TeachingConfig, streams};
 use crate::driving::strategy::Strategy;
+use crate::seeded;
 
 /// The exact-IRL posteriors of the random baseline's draws.
 #[derive(Debug, Clone, Serialize)]
@@ -37,7 +38,7 @@ pub fn random_baseline(
 ) -> (Vec<usize>, RandomDraws) {
     let n = table.environments();
     let len = config.random_length.min(n);
-    let mut rng = streams::rng(config.seed, streams::RANDOM_BASELINE);
+    let mut rng = seeded::stream(config.seed, streams::RANDOM_BASELINE);
     let sequences: Vec<Vec<usize>> = (0..config.random_sequences)
         .map(|_| rand::seq::index::sample(&mut rng, n, len).into_vec())
         .collect();
@@ -74,7 +75,7 @@ pub fn coverage_random(
     table: &DistanceTable,
     config: &TeachingConfig,
 ) -> (Vec<usize>, Vec<Strategy>) {
-    let mut rng = streams::rng(config.seed, streams::COVERAGE_RANDOM);
+    let mut rng = seeded::stream(config.seed, streams::COVERAGE_RANDOM);
     let mut by_strategy: Vec<Vec<usize>> = vec![Vec::new(); Strategy::LABELS.len()];
     for i in 0..table.environments() {
         by_strategy[table.env_strategy(i).index()].push(i);

@@ -41,7 +41,7 @@ pub use engine::StopReason;
 pub use evaluate::{Evaluation, evaluate};
 pub use models::{Metric, ModelKind, UserModel};
 pub use pilot::Pilot;
-pub use questions::TestQuestion;
+pub use questions::{SelectedQuestion, TestQuestion};
 pub use select::ConditionSelection;
 
 /// The nine conditions of the study (DESIGN §5), in the order of the
@@ -266,7 +266,7 @@ pub struct TeachingPlan {
     /// The six user models with the τ/λ chosen by their conditions' searches.
     pub models: Vec<UserModel>,
     pub conditions: Vec<ConditionSelection>,
-    pub questions: Vec<TestQuestion>,
+    pub questions: Vec<SelectedQuestion>,
     pub timings: Timings,
 }
 
@@ -339,19 +339,11 @@ pub fn plan_with_table(
     })
 }
 
-/// Independent random streams of one seed, one per use, so that changing
-/// how one use draws never changes another's draws.
+/// Teaching's streams of its seed ([`crate::seeded`]), one per use.
 pub(crate) mod streams {
     pub const RANDOM_BASELINE: u64 = 1;
     pub const COVERAGE_RANDOM: u64 = 2;
     pub const QUESTIONS: u64 = 3;
-
-    pub fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
-        use rand::SeedableRng;
-        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        r.set_stream(stream);
-        r
-    }
 }
 
 /// The strategies an example sequence covers, as Fig. 2 counts them, in
@@ -455,15 +447,5 @@ mod tests {
             bad.validate(81),
             Err(ConfigError::ParameterGrid(_))
         ));
-    }
-
-    #[test]
-    fn streams_of_one_seed_differ_and_repeat() {
-        use rand::Rng;
-        let a: u64 = streams::rng(7, 1).random();
-        let b: u64 = streams::rng(7, 2).random();
-        let a2: u64 = streams::rng(7, 1).random();
-        assert_ne!(a, b);
-        assert_eq!(a, a2);
     }
 }

@@ -38,7 +38,7 @@ use serde::Serialize;
 
 use super::distances::{DistanceTable, REWARD_TOLERANCE};
 use super::models::{ModelKind, UserModel, posterior_weights};
-use super::{Condition, TeachingPlan};
+use super::{Condition, TeachingPlan, TestQuestion};
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::study::scoring::confidence_score;
@@ -133,14 +133,6 @@ pub fn option_rewards(domain: &Domain, i: usize, options: &[usize; 4]) -> Vec<[f
         .collect()
 }
 
-/// A test question as the pilot takes it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PilotQuestion {
-    pub environment_id: usize,
-    pub options: [usize; 4],
-    pub correct: usize,
-}
-
 /// A condition's training sequence (environment ids, in order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PilotCondition {
@@ -217,7 +209,7 @@ pub fn pilot(
     table: &DistanceTable,
     models: &[UserModel],
     conditions: &[PilotCondition],
-    questions: &[PilotQuestion],
+    questions: &[TestQuestion],
 ) -> Result<Pilot, PilotError> {
     let n = domain.hypotheses.len();
     if table.hypotheses() != n {
@@ -256,7 +248,7 @@ pub fn pilot_with_shares(
     table: &DistanceTable,
     models: &[UserModel],
     conditions: &[PilotCondition],
-    questions: &[PilotQuestion],
+    questions: &[TestQuestion],
     shares: &[Vec<[f64; 4]>],
 ) -> Result<Pilot, PilotError> {
     assert_eq!(
@@ -353,15 +345,7 @@ pub fn of_plan(
             training: c.environment_ids.clone(),
         })
         .collect();
-    let questions: Vec<PilotQuestion> = plan
-        .questions
-        .iter()
-        .map(|q| PilotQuestion {
-            environment_id: q.env_id,
-            options: std::array::from_fn(|k| q.options[k].hypothesis),
-            correct: q.correct_option,
-        })
-        .collect();
+    let questions: Vec<TestQuestion> = plan.questions.iter().map(|q| q.question()).collect();
     pilot(domain, table, &plan.models, &conditions, &questions)
 }
 
@@ -476,12 +460,12 @@ mod tests {
     fn the_pilot_averages_accuracy_and_sums_scores_over_questions() {
         let t = table();
         let questions = [
-            PilotQuestion {
+            TestQuestion {
                 environment_id: 100,
                 options: [5, 6, 0, 7],
                 correct: 2,
             },
-            PilotQuestion {
+            TestQuestion {
                 environment_id: 200,
                 options: [0, 1, 2, 3],
                 correct: 0,
@@ -587,7 +571,7 @@ mod tests {
     #[test]
     fn unknown_environments_and_bad_correct_indices_are_refused() {
         let t = table();
-        let q = |correct| PilotQuestion {
+        let q = |correct| TestQuestion {
             environment_id: 100,
             options: [0, 1, 2, 0],
             correct,

@@ -34,8 +34,23 @@ pub struct QuestionOption {
     pub correct: bool,
 }
 
-#[derive(Debug, Clone, Serialize)]
+/// A test question as the study asks it, from teaching's selection to the
+/// served plan, the pilot and the database: an environment and four
+/// trajectories, each the optimal trajectory of a hypothesis there.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TestQuestion {
+    pub environment_id: usize,
+    /// Hypothesis index (into `domain.hypotheses`) of each option, in the
+    /// canonical order (participants see them shuffled).
+    pub options: [usize; 4],
+    /// Index into `options` of the taught hypothesis's own trajectory.
+    pub correct: usize,
+}
+
+/// A test question as teaching selected it: the question and why each
+/// option is there (what `exemplar select` reports).
+#[derive(Debug, Clone, Serialize)]
+pub struct SelectedQuestion {
     /// The strategy θ*'s optimum takes here.
     pub strategy: Strategy,
     pub class: EnvClass,
@@ -45,6 +60,17 @@ pub struct TestQuestion {
     pub options: Vec<QuestionOption>,
     /// Position of the correct option in `options`.
     pub correct_option: usize,
+}
+
+impl SelectedQuestion {
+    /// The question asked.
+    pub fn question(&self) -> TestQuestion {
+        TestQuestion {
+            environment_id: self.env_id,
+            options: std::array::from_fn(|k| self.options[k].hypothesis),
+            correct: self.correct_option,
+        }
+    }
 }
 
 /// A trajectory of environment i: which library entry it is.
@@ -64,8 +90,8 @@ pub fn select_questions(
     table: &DistanceTable,
     training: &[usize],
     config: &TeachingConfig,
-) -> Result<Vec<TestQuestion>, TeachingError> {
-    let mut rng = streams::rng(config.seed, streams::QUESTIONS);
+) -> Result<Vec<SelectedQuestion>, TeachingError> {
+    let mut rng = crate::seeded::stream(config.seed, streams::QUESTIONS);
     let used: HashSet<_> = training
         .iter()
         .map(|&i| physical_key(table.env_id(i)))
@@ -102,8 +128,8 @@ fn question_in(
     table: &DistanceTable,
     i: usize,
     threshold: f64,
-    rng: &mut rand_chacha::ChaCha8Rng,
-) -> Option<TestQuestion> {
+    rng: &mut crate::seeded::ChaCha8Rng,
+) -> Option<SelectedQuestion> {
     let lib = &domain.libraries[i];
     if lib.best.is_empty() {
         return None;
@@ -191,7 +217,7 @@ fn question_in(
         .iter()
         .position(|o| o.correct)
         .expect("θ* is an option");
-    Some(TestQuestion {
+    Some(SelectedQuestion {
         strategy,
         class: lib.class,
         env_id: env.id,

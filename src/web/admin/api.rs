@@ -193,7 +193,7 @@ pub async fn session_json(
         participant_id: p.id,
         condition: p.condition,
         mode: p.mode,
-        step: journey.step(p.step as u32).kind(),
+        step: journey.step(p.step as u32).kind().name(),
         training: plan.training_of(p.condition).to_vec(),
         questions,
     }))
