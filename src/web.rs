@@ -67,7 +67,10 @@ pub struct Ready {
 impl Ready {
     /// Renders every scene of the plan: each training example (θ*'s
     /// trajectory), and each test option under each of the four letters.
-    pub fn new(domain: Arc<Domain>, plan: StudyPlan) -> Ready {
+    /// The plan is checked against the domain first (its environments and
+    /// hypotheses; which conditions run is checked at installation), and a
+    /// scene that cannot be rendered is an error: the plan cannot be served.
+    pub fn new(domain: Arc<Domain>, plan: StudyPlan) -> anyhow::Result<Ready> {
         Ready::with_domain_key(domain, plan, None)
     }
 
@@ -76,7 +79,9 @@ impl Ready {
         domain: Arc<Domain>,
         plan: StudyPlan,
         domain_key: Option<String>,
-    ) -> Ready {
+    ) -> anyhow::Result<Ready> {
+        plan.validate(&domain, &[])
+            .context("the plan does not fit the domain")?;
         let snapshot = PlanSnapshot::new(&domain, &plan, domain_key);
         let mut ready = Ready {
             domain,
@@ -99,15 +104,16 @@ impl Ready {
         }
         let mut scenes = HashMap::new();
         for key in wanted {
-            match ready.render_scene(&key.0, key.1, key.2) {
-                Ok(svg) => {
-                    scenes.insert(key, svg);
-                }
-                Err(e) => tracing::error!("rendering scene {key:?} at start-up: {e:#}"),
-            }
+            let svg = ready.render_scene(&key.0, key.1, key.2).with_context(|| {
+                format!(
+                    "rendering the plan's scene {} of environment {}, hypothesis {}",
+                    key.0, key.1, key.2
+                )
+            })?;
+            scenes.insert(key, svg);
         }
         ready.scenes = scenes;
-        ready
+        Ok(ready)
     }
 
     /// The SVG of hypothesis `h`'s optimal trajectory in environment `env_id`.
@@ -409,11 +415,7 @@ impl Application {
                             "domain ready"
                         );
                         let plan = plan(&domain).context("building the study plan")?;
-                        anyhow::Ok(Ready::with_domain_key(
-                            Arc::new(domain),
-                            plan,
-                            Some(domain_key),
-                        ))
+                        Ready::with_domain_key(Arc::new(domain), plan, Some(domain_key))
                     })
                     .await;
                     let installed = match result.map_err(anyhow::Error::from).and_then(|r| r) {

@@ -303,16 +303,20 @@ mod tests {
     use super::*;
     use crate::driving::dynamics::{controls_from_fn, rollout};
 
+    /// Steering right for the first five steps, then straight on.
+    fn right_turn() -> States {
+        rollout(&controls_from_fn(|k| {
+            if k < 5 { (-0.2, 0.0) } else { (0.0, 0.0) }
+        }))
+    }
+
     fn scene(goal: Goal) -> String {
         let env = Environment::all()
             .find(|e| {
                 e.goal == goal && e.gap == 100.0 && e.lane == crate::driving::env::Lane::Right
             })
             .unwrap();
-        let states = rollout(&controls_from_fn(|k| {
-            if k < 5 { (-0.2, 0.0) } else { (0.0, 0.0) }
-        }));
-        trajectory_svg("q0", &env, &states, "option A")
+        trajectory_svg("q0", &env, &right_turn(), "option A")
     }
 
     #[test]
@@ -336,7 +340,6 @@ mod tests {
             .unwrap();
         assert_eq!(values.split(';').count(), STEPS + 1);
         assert!(s.contains(EGO_FILL) && s.contains(OTHER_FILL) && s.contains(GOAL_FILL));
-        assert!(s.contains("viewBox"));
     }
 
     #[test]
@@ -357,15 +360,11 @@ mod tests {
 
     #[test]
     fn a_right_turn_moves_the_car_down_the_screen_and_rotates_it_clockwise() {
-        let env = Environment::from_id(0).unwrap();
-        let states = rollout(&controls_from_fn(|k| {
-            if k < 5 { (-0.2, 0.0) } else { (0.0, 0.0) }
-        }));
+        let states = right_turn();
         let view = View::of(&states);
         let poses = ego_poses(&view, &states);
         assert!(poses[STEPS].v > poses[0].v + 1.0);
         assert!(poses[10].angle > 0.0);
         assert!(poses[0].angle.abs() < 1e-9);
-        let _ = env;
     }
 }

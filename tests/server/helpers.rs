@@ -32,6 +32,7 @@ pub async fn ready() -> Ready {
     tokio::task::spawn_blocking(move || Ready::new(domain, plan))
         .await
         .unwrap()
+        .expect("every scene of the stand-in plan renders")
 }
 
 pub struct TestApp {

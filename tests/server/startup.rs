@@ -71,3 +71,27 @@ async fn a_plan_that_cannot_be_built_leaves_the_server_unready() {
     );
     assert_eq!(app.counts().await, Default::default());
 }
+
+/// Such a plan would fail every scene's rendering and its snapshot: it is
+/// refused, naming the environment, before either.
+#[tokio::test]
+async fn a_plan_with_an_environment_outside_the_domain_is_refused_naming_it() {
+    let domain = tokio::task::spawn_blocking(crate::helpers::domain)
+        .await
+        .unwrap();
+    let mut plan = StudyPlan::for_tests(&domain);
+    let missing = (0..21_216).find(|e| domain.index_of(*e).is_none()).unwrap();
+    plan.questions[0].environment_id = missing;
+    let err = tokio::task::spawn_blocking(move || exemplar::web::Ready::new(domain, plan))
+        .await
+        .unwrap()
+        .err()
+        .expect("the plan does not fit the domain");
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains(&format!(
+            "environment {missing} is not in the precomputed domain"
+        )),
+        "{msg}"
+    );
+}
