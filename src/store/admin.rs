@@ -590,15 +590,41 @@ pub async fn response_rows(
     mode: Option<Mode>,
     participant_id: Option<i64>,
 ) -> sqlx::Result<Vec<ResponseRow>> {
-    // `?3 IS NULL OR …` cannot use an index: one participant's answers are
+    by_participant_and_position(
+        pool,
+        RESPONSE_ROW_SELECT,
+        "a",
+        study_id,
+        mode,
+        participant_id,
+    )
+    .await
+}
+
+/// The rows of `select` (whose per-participant table is `alias`, with
+/// `participant_id` and `position`, and whose parameters are ?1 the study,
+/// ?2 the mode or NULL, ?3 the participant or NULL), by participant and
+/// position.
+async fn by_participant_and_position<T>(
+    pool: &SqlitePool,
+    select: &str,
+    alias: &str,
+    study_id: &str,
+    mode: Option<Mode>,
+    participant_id: Option<i64>,
+) -> sqlx::Result<Vec<T>>
+where
+    T: for<'r> FromRow<'r, sqlx::sqlite::SqliteRow> + Send + Unpin,
+{
+    // `?3 IS NULL OR …` cannot use an index: one participant's rows are
     // found by the primary key only with a plain equality beside it.
     let one = if participant_id.is_some() {
-        " AND a.participant_id = ?3"
+        format!(" AND {alias}.participant_id = ?3")
     } else {
-        ""
+        String::new()
     };
-    let sql = format!("{RESPONSE_ROW_SELECT}{one} ORDER BY a.participant_id, a.position");
-    sqlx::query_as::<_, ResponseRow>(sqlx::AssertSqlSafe(sql))
+    let sql = format!("{select}{one} ORDER BY {alias}.participant_id, {alias}.position");
+    sqlx::query_as::<_, T>(sqlx::AssertSqlSafe(sql))
         .bind(study_id)
         .bind(mode)
         .bind(participant_id)
@@ -628,24 +654,23 @@ pub const TRAINING_ROW_SELECT: &str = "SELECT t.participant_id, p.mode, p.condit
      LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
+/// Training examples shown (one mode, or all; one participant, or all), by
+/// participant and position.
 pub async fn training_rows(
     pool: &SqlitePool,
     study_id: &str,
     mode: Option<Mode>,
     participant_id: Option<i64>,
 ) -> sqlx::Result<Vec<TrainingRow>> {
-    let one = if participant_id.is_some() {
-        " AND t.participant_id = ?3"
-    } else {
-        ""
-    };
-    let sql = format!("{TRAINING_ROW_SELECT}{one} ORDER BY t.participant_id, t.position");
-    sqlx::query_as::<_, TrainingRow>(sqlx::AssertSqlSafe(sql))
-        .bind(study_id)
-        .bind(mode)
-        .bind(participant_id)
-        .fetch_all(pool)
-        .await
+    by_participant_and_position(
+        pool,
+        TRAINING_ROW_SELECT,
+        "t",
+        study_id,
+        mode,
+        participant_id,
+    )
+    .await
 }
 
 /// One step of a participant's journey: when it was shown and answered.

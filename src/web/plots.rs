@@ -329,6 +329,20 @@ fn diamond<'a, C>(at: C, fill: RGBColor) -> Diamond<'a, C> {
 }
 
 /// A row of legend entries starting at `(x, y)`.
+/// The chart builder of a plot with a legend above it (the margins and
+/// label areas the legend's plots share).
+fn below_legend<'a, 'b>(root: &'a Area<'b>) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .margin_top(TOP_WITH_LEGEND)
+        .margin_left(16)
+        .margin_right(24)
+        .margin_bottom(8)
+        .x_label_area_size(56)
+        .y_label_area_size(72);
+    builder
+}
+
 fn legend(root: &Area, (x, y): (i32, i32), items: &[(Marker, String)]) -> Drawn {
     let mut x = x;
     for (marker, text) in items {
@@ -786,23 +800,16 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                     ),
                 ],
             )?;
-            let mut chart = ChartBuilder::on(root)
-                .margin_top(TOP_WITH_LEGEND)
-                .margin_left(16)
-                .margin_right(24)
-                .margin_bottom(8)
-                .x_label_area_size(56)
-                .y_label_area_size(72)
-                .build_cartesian_2d(
-                    Ticked {
-                        range: x_lo - 0.7..x_hi + 0.7,
-                        ticks: x_ticks,
-                    },
-                    Ticked {
-                        range: y_lo - 0.7..y_hi + 0.7,
-                        ticks: y_ticks,
-                    },
-                )?;
+            let mut chart = below_legend(root).build_cartesian_2d(
+                Ticked {
+                    range: x_lo - 0.7..x_hi + 0.7,
+                    ticks: x_ticks,
+                },
+                Ticked {
+                    range: y_lo - 0.7..y_hi + 0.7,
+                    ticks: y_ticks,
+                },
+            )?;
             let tick = |v: &f64| number(*v);
             chart
                 .configure_mesh()
@@ -944,14 +951,7 @@ pub fn arrivals_over_time(arrivals_ms: &[i64], completions_ms: &[i64]) -> String
                     ),
                 ],
             )?;
-            let mut chart = ChartBuilder::on(root)
-                .margin_top(TOP_WITH_LEGEND)
-                .margin_left(16)
-                .margin_right(24)
-                .margin_bottom(8)
-                .x_label_area_size(56)
-                .y_label_area_size(72)
-                .build_cartesian_2d(0.0..x_end, 0.0..top * 1.08)?;
+            let mut chart = below_legend(root).build_cartesian_2d(0.0..x_end, 0.0..top * 1.08)?;
             let tick = |v: &f64| number(*v);
             let count_tick = |v: &f64| {
                 if (v - v.round()).abs() < 1e-9 {

@@ -274,28 +274,40 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
     ),
 ];
 
+/// The columns responses.csv and training.csv share: whose row it is.
+const PARTICIPANT_ID: Column = col(
+    "participant_id",
+    "integer",
+    "",
+    "participants.csv participant_id",
+    "1, 2, …",
+);
+const MODE: Column = col(
+    "mode",
+    "text",
+    "",
+    "The participant's mode",
+    "sandbox; live; debug",
+);
+const CONDITION: Column = col(
+    "condition",
+    "text",
+    "",
+    "The participant's condition",
+    CONDITIONS,
+);
+const GOAL: Column = col(
+    "goal",
+    "text",
+    "",
+    "The environment's goal",
+    "merge_right; forward",
+);
+
 pub const RESPONSE_COLUMNS: &[Column] = &[
-    col(
-        "participant_id",
-        "integer",
-        "",
-        "participants.csv participant_id",
-        "1, 2, …",
-    ),
-    col(
-        "mode",
-        "text",
-        "",
-        "The participant's mode",
-        "sandbox; live; debug",
-    ),
-    col(
-        "condition",
-        "text",
-        "",
-        "The participant's condition",
-        CONDITIONS,
-    ),
+    PARTICIPANT_ID,
+    MODE,
+    CONDITION,
     col(
         "valid",
         "boolean",
@@ -324,13 +336,7 @@ pub const RESPONSE_COLUMNS: &[Column] = &[
         "Test environment (docs/model.md: ids)",
         "0–21215",
     ),
-    col(
-        "goal",
-        "text",
-        "",
-        "The environment's goal",
-        "merge_right; forward",
-    ),
+    GOAL,
     col(
         "theta_star_strategy",
         "text",
@@ -425,27 +431,9 @@ pub const RESPONSE_COLUMNS: &[Column] = &[
 ];
 
 pub const TRAINING_COLUMNS: &[Column] = &[
-    col(
-        "participant_id",
-        "integer",
-        "",
-        "participants.csv participant_id",
-        "1, 2, …",
-    ),
-    col(
-        "mode",
-        "text",
-        "",
-        "The participant's mode",
-        "sandbox; live; debug",
-    ),
-    col(
-        "condition",
-        "text",
-        "",
-        "The participant's condition",
-        CONDITIONS,
-    ),
+    PARTICIPANT_ID,
+    MODE,
+    CONDITION,
     col(
         "position",
         "integer",
@@ -460,13 +448,7 @@ pub const TRAINING_COLUMNS: &[Column] = &[
         "Training environment",
         "0–21215",
     ),
-    col(
-        "goal",
-        "text",
-        "",
-        "The environment's goal",
-        "merge_right; forward",
-    ),
+    GOAL,
     col(
         "strategy",
         "text",
