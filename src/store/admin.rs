@@ -601,6 +601,29 @@ pub async fn response_rows(
     .await
 }
 
+/// The rows of `select` of a study's export, streamed in (participant,
+/// position) order: `alias` is its per-participant table, `filter` an SQL
+/// condition appended to its WHERE (e.g. only the valid participants),
+/// ?2 the mode or all (None).
+pub fn export_rows<'c, T>(
+    conn: &'c mut SqliteConnection,
+    select: &str,
+    alias: &str,
+    filter: &str,
+    study_id: &'c str,
+    mode: Option<Mode>,
+) -> futures_util::stream::BoxStream<'c, sqlx::Result<T>>
+where
+    T: for<'r> FromRow<'r, sqlx::sqlite::SqliteRow> + Send + Unpin + 'c,
+{
+    let sql = format!("{select}{filter} ORDER BY {alias}.participant_id, {alias}.position");
+    sqlx::query_as::<_, T>(sqlx::AssertSqlSafe(sql))
+        .bind(study_id)
+        .bind(mode)
+        .bind(None::<i64>)
+        .fetch(conn)
+}
+
 /// The rows of `select` (whose per-participant table is `alias`, with
 /// `participant_id` and `position`, and whose parameters are ?1 the study,
 /// ?2 the mode or NULL, ?3 the participant or NULL), by participant and

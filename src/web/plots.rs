@@ -21,6 +21,7 @@
 
 use std::ops::Range;
 
+use plotters::chart::MeshStyle;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::element::ComposedElement;
@@ -329,6 +330,17 @@ fn diamond<'a, C>(at: C, fill: RGBColor) -> Diamond<'a, C> {
 }
 
 /// A row of legend entries starting at `(x, y)`.
+/// The mesh every plot shares: bold rules only, grey axes, 14 px ink labels.
+fn house_mesh<'m, 'a, 'b, X: Ranged, Y: Ranged>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, SVGBackend<'a>>,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, SVGBackend<'a>> {
+    mesh.max_light_lines(0)
+        .bold_line_style(RULE)
+        .axis_style(GREY)
+        .label_style(font(14.0, INK))
+        .axis_desc_style(font(14.0, INK))
+}
+
 /// The chart builder of a plot with a legend above it (the margins and
 /// label areas the legend's plots share).
 fn below_legend<'a, 'b>(root: &'a Area<'b>) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
@@ -431,14 +443,7 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
                 )?;
             let tick = |v: &f64| number(*v);
             let blank = |_: &f64| String::new();
-            chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .max_light_lines(0)
-                .bold_line_style(RULE)
-                .axis_style(GREY)
-                .label_style(font(14.0, INK))
-                .axis_desc_style(font(14.0, INK))
+            house_mesh(chart.configure_mesh().disable_x_mesh())
                 .x_label_formatter(&blank)
                 .y_label_formatter(&tick)
                 .y_desc("Mean confidence score (points)")
@@ -811,13 +816,7 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                 },
             )?;
             let tick = |v: &f64| number(*v);
-            chart
-                .configure_mesh()
-                .max_light_lines(0)
-                .bold_line_style(RULE)
-                .axis_style(GREY)
-                .label_style(font(14.0, INK))
-                .axis_desc_style(font(14.0, INK))
+            house_mesh(&mut chart.configure_mesh())
                 .x_label_formatter(&tick)
                 .y_label_formatter(&tick)
                 .x_desc("Helpful environments of the answer (count)")
@@ -960,13 +959,7 @@ pub fn arrivals_over_time(arrivals_ms: &[i64], completions_ms: &[i64]) -> String
                     String::new()
                 }
             };
-            chart
-                .configure_mesh()
-                .max_light_lines(0)
-                .bold_line_style(RULE)
-                .axis_style(GREY)
-                .label_style(font(14.0, INK))
-                .axis_desc_style(font(14.0, INK))
+            house_mesh(&mut chart.configure_mesh())
                 .x_label_formatter(&tick)
                 .y_label_formatter(&count_tick)
                 .x_desc(format!(

@@ -860,16 +860,14 @@ async fn write_responses(
         return Ok(Err(g));
     }
     let plans = snapshots(conn).await?;
-    let sql = format!(
-        "{}{} ORDER BY a.participant_id, a.position",
+    let mut rows = store::export_rows::<store::ResponseRow>(
+        &mut *conn,
         store::RESPONSE_ROW_SELECT,
-        valid_clause(filter)
+        "a",
+        valid_clause(filter),
+        study_id,
+        filter.mode,
     );
-    let mut rows = sqlx::query_as::<_, store::ResponseRow>(sqlx::AssertSqlSafe(sql))
-        .bind(study_id)
-        .bind(filter.mode)
-        .bind(None::<i64>)
-        .fetch(&mut *conn);
     while let Some(a) = rows.try_next().await? {
         let order: Vec<usize> = serde_json::from_str(&a.option_order).map_err(|e| {
             anyhow::anyhow!(
@@ -939,16 +937,14 @@ async fn write_training(
         return Ok(Err(g));
     }
     let plans = snapshots(conn).await?;
-    let sql = format!(
-        "{}{} ORDER BY t.participant_id, t.position",
+    let mut rows = store::export_rows::<store::TrainingRow>(
+        &mut *conn,
         store::TRAINING_ROW_SELECT,
-        valid_clause(filter)
+        "t",
+        valid_clause(filter),
+        study_id,
+        filter.mode,
     );
-    let mut rows = sqlx::query_as::<_, store::TrainingRow>(sqlx::AssertSqlSafe(sql))
-        .bind(study_id)
-        .bind(filter.mode)
-        .bind(None::<i64>)
-        .fetch(&mut *conn);
     while let Some(t) = rows.try_next().await? {
         let example = t
             .plan_id
