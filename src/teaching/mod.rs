@@ -11,12 +11,16 @@
 //!
 //! Layout: [`distances`] reduces the domain to, per environment, the
 //! distance of every hypothesis's optimum to the target's (θ*'s);
-//! [`models`] turns distances into likelihoods and posteriors; [`select`]
-//! builds the nine sequences; [`questions`] the six test questions;
+//! [`models`] turns distances into likelihoods and posteriors; [`engine`]
+//! holds a model's belief and runs the greedy search on it; [`baselines`]
+//! draws the random sequences; [`select`] builds the nine conditions'
+//! sequences (with the τ/λ search); [`questions`] the six test questions;
 //! [`evaluate`] Table 2 and Fig. 2; [`pilot`] the predicted test
 //! performance of every (condition, model).
 
+pub mod baselines;
 pub mod distances;
+pub mod engine;
 pub mod evaluate;
 pub mod models;
 pub mod pilot;
@@ -33,11 +37,12 @@ use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
 pub use distances::DistanceTable;
+pub use engine::StopReason;
 pub use evaluate::{Evaluation, evaluate};
 pub use models::{Metric, ModelKind, UserModel};
 pub use pilot::Pilot;
-pub use questions::TestQuestion;
-pub use select::{ConditionSelection, StopReason};
+pub use questions::{SelectedQuestion, TestQuestion};
+pub use select::ConditionSelection;
 
 /// The nine conditions of the study (DESIGN §5), in the order of the
 /// paper's Table 2 followed by its second study.
@@ -261,7 +266,7 @@ pub struct TeachingPlan {
     /// The six user models with the τ/λ chosen by their conditions' searches.
     pub models: Vec<UserModel>,
     pub conditions: Vec<ConditionSelection>,
-    pub questions: Vec<TestQuestion>,
+    pub questions: Vec<SelectedQuestion>,
     pub timings: Timings,
 }
 
@@ -334,19 +339,11 @@ pub fn plan_with_table(
     })
 }
 
-/// Independent random streams of one seed, one per use, so that changing
-/// how one use draws never changes another's draws.
+/// Teaching's streams of its seed ([`crate::seeded`]), one per use.
 pub(crate) mod streams {
     pub const RANDOM_BASELINE: u64 = 1;
     pub const COVERAGE_RANDOM: u64 = 2;
     pub const QUESTIONS: u64 = 3;
-
-    pub fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
-        use rand::SeedableRng;
-        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        r.set_stream(stream);
-        r
-    }
 }
 
 /// The strategies an example sequence covers, as Fig. 2 counts them, in
@@ -362,6 +359,36 @@ pub fn strategy_counts(table: &DistanceTable, environment_indices: &[usize]) -> 
 /// Every label of [`strategy_counts`], for reports.
 pub fn strategy_names() -> [&'static str; 9] {
     Strategy::LABELS.map(|s| s.name())
+}
+
+/// The small table the unit tests of teaching's modules share.
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use super::distances::{DistanceTable, EnvDistances};
+    use crate::driving::strategy::Strategy;
+
+    /// Four hypotheses (θ0 = θ*), four environments: env 1 rules out θ1,
+    /// env 2 rules out θ1 and θ2, env 3 rules out θ3, env 4 nothing.
+    pub fn four_environments() -> DistanceTable {
+        use Strategy::*;
+        let e = |id, r: [f64; 4], s: Strategy| EnvDistances {
+            env_id: id,
+            class: s.class(),
+            reward: r.to_vec(),
+            euclid: r.map(|v| 10.0 * v).to_vec(),
+            strategy: vec![s; 4],
+        };
+        DistanceTable::from_environments(
+            4,
+            0,
+            vec![
+                e(1, [0.0, 1.0, 0.0, 0.0], MergeAhead),
+                e(2, [0.0, 1.0, 1.0, 0.0], MergeBehind),
+                e(3, [0.0, 0.0, 0.0, 1.0], BrakeFollow),
+                e(4, [0.0, 0.0, 0.0, 0.0], OtherMerge),
+            ],
+        )
+    }
 }
 
 #[cfg(test)]
@@ -420,15 +447,5 @@ mod tests {
             bad.validate(81),
             Err(ConfigError::ParameterGrid(_))
         ));
-    }
-
-    #[test]
-    fn streams_of_one_seed_differ_and_repeat() {
-        use rand::Rng;
-        let a: u64 = streams::rng(7, 1).random();
-        let b: u64 = streams::rng(7, 2).random();
-        let a2: u64 = streams::rng(7, 1).random();
-        assert_ne!(a, b);
-        assert_eq!(a, a2);
     }
 }
