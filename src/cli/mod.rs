@@ -8,6 +8,7 @@ mod healthcheck;
 mod model;
 mod pilot;
 mod precompute;
+mod progress;
 mod select;
 mod serve;
 mod simulate;

@@ -43,9 +43,16 @@ pub struct PrecomputeArgs {
 }
 
 /// Loads or computes the domain the configuration describes (`use_cache`:
-/// unless `--no-cache`).
+/// unless `--no-cache`), with a progress bar on a terminal and log lines
+/// otherwise.
 pub fn load_domain(config: &Config, use_cache: bool) -> (Domain, LoadReport) {
-    cache::load_or_compute(&config.cache_dir, &config.precompute_settings(), use_cache)
+    let settings = config.precompute_settings();
+    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let bar = super::progress::TerminalBar::default();
+        cache::load_or_compute_observed(&config.cache_dir, &settings, use_cache, &bar)
+    } else {
+        cache::load_or_compute(&config.cache_dir, &settings, use_cache)
+    }
 }
 
 #[derive(Serialize)]

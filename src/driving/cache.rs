@@ -360,11 +360,27 @@ pub struct LoadReport {
     pub cache_file: PathBuf,
 }
 
-/// The domain from the cache when valid, else computed and cached.
+/// The domain from the cache when valid, else computed (progress as log
+/// lines) and cached.
 pub fn load_or_compute(
     dir: &Path,
     settings: &PrecomputeSettings,
     use_cache: bool,
+) -> (Domain, LoadReport) {
+    load_or_compute_observed(
+        dir,
+        settings,
+        use_cache,
+        &super::progress::LogLines::default(),
+    )
+}
+
+/// [`load_or_compute`], a computation reporting to `progress`.
+pub fn load_or_compute_observed(
+    dir: &Path,
+    settings: &PrecomputeSettings,
+    use_cache: bool,
+    progress: &dyn super::progress::Progress,
 ) -> (Domain, LoadReport) {
     let t = std::time::Instant::now();
     let file = path(dir);
@@ -397,7 +413,7 @@ pub fn load_or_compute(
     } else {
         Some("cache disabled".to_string())
     };
-    let domain = super::library::precompute(settings);
+    let domain = super::library::precompute_observed(settings, progress);
     if let Err(e) = store(dir, settings, &domain) {
         tracing::warn!("could not write the cache to {}: {e}", file.display());
     }

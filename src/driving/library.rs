@@ -28,6 +28,8 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use rayon::prelude::*;
+
+use super::progress::Progress;
 use serde::Serialize;
 
 use super::dynamics::{self, Controls, States, round_controls};
@@ -243,41 +245,6 @@ impl Domain {
         match c.source {
             Source::GoalOnly(j) => self.goal_only[goal.index()].controls[j as usize],
             Source::Specific(u) => u.map(|v| v as f64),
-        }
-    }
-}
-
-fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
-    use std::io::IsTerminal;
-    if std::io::stderr().is_terminal() {
-        let pb = indicatif::ProgressBar::new(len);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{msg:>22} [{bar:40}] {pos}/{len} ({eta} left)",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        pb.set_message(what.to_string());
-        pb
-    } else {
-        indicatif::ProgressBar::hidden()
-    }
-}
-
-/// Logs a plain line every tenth of the way when there is no terminal.
-struct PlainProgress {
-    what: &'static str,
-    total: usize,
-    done: std::sync::atomic::AtomicUsize,
-}
-
-impl PlainProgress {
-    fn tick(&self) {
-        let d = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        let step = (self.total / 10).max(1);
-        if d.is_multiple_of(step) || d == self.total {
-            tracing::info!("{}: {d}/{}", self.what, self.total);
         }
     }
 }
@@ -1139,6 +1106,11 @@ impl Refinement {
 
 /// Runs the whole precompute.
 pub fn precompute(settings: &PrecomputeSettings) -> Domain {
+    precompute_observed(settings, &super::progress::LogLines::default())
+}
+
+/// [`precompute`], reporting each stage's progress to `progress`.
+pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progress) -> Domain {
     let hyps = Hypotheses::grid(settings.theta_half_width);
     let solver = SolverSettings {
         max_iterations: settings.max_iterations,
@@ -1234,12 +1206,7 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                         trajectories: &[GoalOnlyTrajectories],
                         refine: Refinement,
                         what: &'static str| {
-        let pb = progress_bar(ids.len() as u64, what);
-        let plain = PlainProgress {
-            what,
-            total: ids.len(),
-            done: 0.into(),
-        };
+        progress.begin(what, ids.len());
         let out: Vec<SpecificResult> = ids
             .par_iter()
             .map(|&i| {
@@ -1254,14 +1221,11 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
                     refine,
                     &solver,
                 );
-                pb.inc(1);
-                if pb.is_hidden() {
-                    plain.tick();
-                }
+                progress.advance();
                 (i, c, solves, discarded, outside)
             })
             .collect();
-        pb.finish_and_clear();
+        progress.end();
         out
     };
     // The pilot skips the refinement: the extremes that set the

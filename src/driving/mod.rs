@@ -1,7 +1,25 @@
 //! The driving domain (paper §4): the environment grid, bicycle dynamics,
 //! reward features, the trajectory optimizer, per-environment trajectory
 //! libraries, strategy classification, and the precompute with its cache.
-//! Pure: no I/O except the cache module.
+//! Pure: no I/O except the cache module; progress goes to an observer the
+//! caller passes in ([`progress`]).
+//!
+//! Layout, in the order data flows:
+//!
+//! | module | job |
+//! |---|---|
+//! | [`params`] | every constant, with its reason |
+//! | [`env`] | the 21,216 environments of Table 1 |
+//! | [`dynamics`] | the bicycle model and its integrator |
+//! | [`features`] | the five features, their normalisation, the objective |
+//! | [`hypotheses`] | Θ and θ\* |
+//! | [`ilqr`], [`optimize`] | the control-limited iLQR solver and its entry point |
+//! | [`library`] | the precompute: per environment, candidates and every θ's optimum |
+//! | [`strategy`] | classes and strategies (Fig. 1) |
+//! | [`progress`] | how the precompute reports its progress |
+//! | [`cache`] | the precompute's disk cache |
+//! | [`gap`] | the optimality gap against a multi-start reference |
+//! | [`describe`] | plain descriptions for the CLI's JSON and the admin API |
 
 pub mod cache;
 pub mod describe;
@@ -14,4 +32,5 @@ pub mod ilqr;
 pub mod library;
 pub mod optimize;
 pub mod params;
+pub mod progress;
 pub mod strategy;
