@@ -79,6 +79,25 @@ pub struct Environment {
 #[error("unknown environment id {0}: ids run from 0 to {max}", max = N_ENVIRONMENTS - 1)]
 pub struct UnknownEnvironment(pub usize);
 
+/// The other car's motion of an environment, as exact integers (speeds and
+/// times in tenths): see [`Environment::motion_key`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MotionKey {
+    gap: i64,
+    lane: usize,
+    initial_speed_tenths: i64,
+    accel_time_tenths: i64,
+    final_speed_tenths: i64,
+}
+
+/// An environment's goal and the other car's motion: see
+/// [`Environment::physical_key`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PhysicalKey {
+    pub goal: Goal,
+    pub motion: MotionKey,
+}
+
 impl Environment {
     /// The environment with this id. Enumeration order, outermost first:
     /// goal, gap, lane, initial speed, profile (profile 0 is constant speed;
@@ -133,20 +152,29 @@ impl Environment {
     /// An identifier of the other car's motion: environments with equal keys
     /// are physically identical (the 1,536 "twins" whose final speed equals
     /// the initial one share the key of the constant-speed environment).
-    pub fn motion_key(&self) -> (i64, usize, i64, i64, i64) {
+    pub fn motion_key(&self) -> MotionKey {
         let constant = self.accel_time == 0.0 || self.final_speed == self.initial_speed;
         let (ta, vf) = if constant {
             (0.0, self.initial_speed)
         } else {
             (self.accel_time, self.final_speed)
         };
-        (
-            self.gap as i64,
-            self.lane as usize,
-            (self.initial_speed * 10.0) as i64,
-            (ta * 10.0) as i64,
-            (vf * 10.0) as i64,
-        )
+        MotionKey {
+            gap: self.gap as i64,
+            lane: self.lane as usize,
+            initial_speed_tenths: (self.initial_speed * 10.0) as i64,
+            accel_time_tenths: (ta * 10.0) as i64,
+            final_speed_tenths: (vf * 10.0) as i64,
+        }
+    }
+
+    /// The goal and the other car's motion: environments with equal keys
+    /// pose the same driving problem.
+    pub fn physical_key(&self) -> PhysicalKey {
+        PhysicalKey {
+            goal: self.goal,
+            motion: self.motion_key(),
+        }
     }
 
     /// Speed of the other car at time t.
@@ -237,9 +265,8 @@ mod tests {
             .filter(|e| e.accel_time != 0.0 && e.final_speed == e.initial_speed)
             .count();
         assert_eq!(twins, 1536);
-        let keys: std::collections::HashSet<_> = Environment::all()
-            .map(|e| (e.goal, e.motion_key()))
-            .collect();
+        let keys: std::collections::HashSet<_> =
+            Environment::all().map(|e| e.physical_key()).collect();
         assert_eq!(keys.len(), 21_216 - 1536);
     }
 

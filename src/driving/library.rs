@@ -122,12 +122,11 @@ pub struct Candidate {
     pub strategy: Strategy,
 }
 
-type MotionKey = (i64, usize, i64, i64, i64);
-/// (environment index, candidates with their raw features, solves,
-/// discarded, discarded outside the ranges).
 /// A candidate optimized in one environment: its controls (at f32
 /// precision, which is how they were rounded and are stored) and raw features.
 pub type SpecificCandidate = ([f32; N_VARS], Features);
+/// (environment index, candidates with their raw features, solves,
+/// discarded, discarded outside the ranges).
 type SpecificResult = (usize, Vec<SpecificCandidate>, usize, usize, usize);
 
 /// Marks "the optimum is θ's own goal-only optimum c0(θ)".
@@ -1183,11 +1182,11 @@ pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progres
     stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
     let design = design_indices(&hyps, settings);
     // Physically identical environments (twins) share their candidates.
-    let mut first_of_motion: HashMap<(Goal, MotionKey), usize> = HashMap::new();
+    let mut first_of_motion: HashMap<super::env::PhysicalKey, usize> = HashMap::new();
     let mut todo = Vec::new();
     for (i, e) in envs.iter().enumerate() {
         if interacting[i] {
-            let key = (e.goal, e.motion_key());
+            let key = e.physical_key();
             if let std::collections::hash_map::Entry::Vacant(v) = first_of_motion.entry(key) {
                 v.insert(i);
                 todo.push(i);
@@ -1309,7 +1308,7 @@ pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progres
     let libraries: Vec<EnvLibrary> = envs
         .par_iter()
         .map(|env| {
-            let key = (env.goal, env.motion_key());
+            let key = env.physical_key();
             let spec = first_of_motion.get(&key).and_then(|j| specific.get(j));
             select_optima(
                 env,

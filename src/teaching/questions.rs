@@ -80,9 +80,10 @@ enum Entry {
     OwnGoalOnly(usize),
 }
 
-fn physical_key(env_id: usize) -> (crate::driving::env::Goal, (i64, usize, i64, i64, i64)) {
-    let e = Environment::from_id(env_id).expect("valid id");
-    (e.goal, e.motion_key())
+fn physical_key(env_id: usize) -> crate::driving::env::PhysicalKey {
+    Environment::from_id(env_id)
+        .expect("valid id")
+        .physical_key()
 }
 
 pub fn select_questions(
