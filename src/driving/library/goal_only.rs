@@ -1,0 +1,217 @@
+//! The goal-only library: every hypothesis's optimum with no other car,
+//! by continuation over Θ, and the fixed point of the normalisation.
+
+use super::*;
+
+/// Normalisation from the seed rollouts, used only to start the fixed point.
+pub(super) fn seed_normalization() -> Normalization {
+    let mut items = Vec::new();
+    for s in optimize::standard_seeds() {
+        let states = dynamics::rollout(&s);
+        for goal in Goal::ALL {
+            items.push((goal, features::own_features(goal, &states)));
+        }
+    }
+    Normalization::from_features(items.iter().map(|(g, f)| (*g, f)))
+}
+
+/// The goal-only optimum of every hypothesis. From scratch: θ* from every
+/// seed of the goal, then continuation over the Θ grid in layers of
+/// increasing exponent distance from θ*, each hypothesis warm-started from
+/// the best solution of its neighbours in the previous layer. With
+/// `previous` (a normalisation refit): each warm-started from its own
+/// previous solution.
+pub fn goal_only_library(
+    goal: Goal,
+    hyps: &Hypotheses,
+    norm: &Normalization,
+    previous: Option<&GoalOnlyLibrary>,
+    settings: &SolverSettings,
+) -> (GoalOnlyLibrary, usize) {
+    let problem = |h: usize| Problem {
+        goal,
+        weights: norm.raw_weights(goal, &hyps.thetas[h]),
+        other: None,
+        keep_lane: false,
+        turn_smoothing: TURN_SMOOTHING,
+    };
+    let warm = SolverSettings {
+        max_iterations: 30,
+        ..*settings
+    };
+    let finish = |controls: Vec<Controls>, solves: usize| {
+        let own = controls
+            .iter()
+            .map(|u| features::own_features(goal, &dynamics::rollout(u)))
+            .collect();
+        (GoalOnlyLibrary { controls, own }, solves)
+    };
+    if let Some(prev) = previous {
+        // The previous solutions are already continued towards the exact
+        // term: one warm solve at the finest ε each.
+        let controls: Vec<Controls> = (0..hyps.len())
+            .into_par_iter()
+            .map(|h| solve_fine(&problem(h), &prev.controls[h], &warm))
+            .collect();
+        let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
+        return (lib, hyps.len() + more);
+    }
+    let seeds: Vec<Controls> = match goal {
+        Goal::MergeRight => {
+            let mut v = vec![optimize::seed(optimize::Lateral::Keep, 0.0, 0)];
+            for a in [-6.0, 0.0, 8.0] {
+                for start in [0, 1] {
+                    v.push(optimize::seed(optimize::Lateral::Right, a, start));
+                }
+            }
+            v
+        }
+        Goal::Forward => [-6.0, 0.0, 8.0]
+            .iter()
+            .map(|&a| optimize::seed(optimize::Lateral::Keep, a, 0))
+            .collect(),
+    };
+    let n = hyps.exponents.len();
+    let coords =
+        |h: usize| -> [usize; 4] { [h / (n * n * n), (h / (n * n)) % n, (h / n) % n, h % n] };
+    let centre = coords(hyps.star);
+    let layer_of = |h: usize| -> usize {
+        let c = coords(h);
+        (0..4).map(|k| c[k].abs_diff(centre[k])).sum()
+    };
+    let mut controls: Vec<Option<Controls>> = vec![None; hyps.len()];
+    let mut solves = seeds.len();
+    controls[hyps.star] = Some(solve_from(&problem(hyps.star), &seeds, settings).0);
+    let max_layer = (0..hyps.len()).map(layer_of).max().unwrap_or(0);
+    for layer in 1..=max_layer {
+        let members: Vec<usize> = (0..hyps.len()).filter(|&h| layer_of(h) == layer).collect();
+        let solved: Vec<(usize, Controls, usize)> = members
+            .par_iter()
+            .map(|&h| {
+                let c = coords(h);
+                let mut starts = Vec::new();
+                for k in 0..4 {
+                    for step in [-1i64, 1] {
+                        let v = c[k] as i64 + step;
+                        if v < 0 || v >= n as i64 {
+                            continue;
+                        }
+                        let mut d = c;
+                        d[k] = v as usize;
+                        let j = ((d[0] * n + d[1]) * n + d[2]) * n + d[3];
+                        if layer_of(j) + 1 == layer
+                            && let Some(u) = controls[j]
+                        {
+                            starts.push(u);
+                        }
+                    }
+                }
+                let (u, k) = solve_from(&problem(h), &starts, &warm);
+                (h, u, k)
+            })
+            .collect();
+        for (h, u, k) in solved {
+            controls[h] = Some(u);
+            solves += k;
+        }
+    }
+    // Each smoothed optimum continued towards the exact turning term.
+    let controls: Vec<Controls> = controls
+        .into_par_iter()
+        .enumerate()
+        .map(|(h, c)| {
+            let p = problem(h);
+            let mut u = c.expect("every layer solved");
+            let mut best = (p.exact_cost(&u), u);
+            for eps in EXACT_CONTINUATION {
+                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &warm).controls);
+                let c = p.exact_cost(&u);
+                if c < best.0 {
+                    best = (c, u);
+                }
+            }
+            best.1
+        })
+        .collect();
+    solves += EXACT_CONTINUATION.len() * hyps.len();
+    let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
+    (lib, solves + more)
+}
+
+/// Consistency sweeps: a hypothesis whose own goal-only solution is beaten,
+/// under its own weights, by another hypothesis's solution cannot be at its
+/// optimum; it is re-solved from the better one. Repeats until no
+/// hypothesis improves (at most 5 sweeps).
+pub(super) fn polish_goal_only(
+    goal: Goal,
+    hyps: &Hypotheses,
+    norm: &Normalization,
+    mut lib: GoalOnlyLibrary,
+    settings: &SolverSettings,
+) -> (GoalOnlyLibrary, usize) {
+    let warm = SolverSettings {
+        max_iterations: 40,
+        ..*settings
+    };
+    let mut solves = 0;
+    for _ in 0..5 {
+        let fixes: Vec<(usize, Controls, Features)> = (0..hyps.len())
+            .into_par_iter()
+            .filter_map(|h| {
+                let theta = &hyps.thetas[h];
+                let own = norm.reward(goal, theta, &lib.own[h]);
+                let (best, r) = lib
+                    .own
+                    .iter()
+                    .enumerate()
+                    .map(|(j, f)| (j, norm.reward(goal, theta, f)))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .expect("non-empty");
+                if r <= own + 1e-9 * own.abs().max(1e-6) {
+                    return None;
+                }
+                let p = Problem {
+                    goal,
+                    weights: norm.raw_weights(goal, theta),
+                    other: None,
+                    keep_lane: false,
+                    turn_smoothing: TURN_SMOOTHING,
+                };
+                let u = solve_fine(&p, &lib.controls[best], &warm);
+                let f = features::own_features(goal, &dynamics::rollout(&u));
+                // Keep the better of the re-solve and the borrowed solution.
+                if norm.reward(goal, theta, &f) >= r {
+                    Some((h, u, f))
+                } else {
+                    Some((h, lib.controls[best], lib.own[best]))
+                }
+            })
+            .collect();
+        solves += fixes.len();
+        tracing::debug!(
+            "goal-only consistency sweep ({goal:?}): {} re-solved",
+            fixes.len()
+        );
+        if fixes.is_empty() {
+            break;
+        }
+        for (h, u, f) in fixes {
+            lib.controls[h] = u;
+            lib.own[h] = f;
+        }
+    }
+    (lib, solves)
+}
+
+pub(super) fn max_relative_change(a: &Normalization, b: &Normalization) -> f64 {
+    let mut worst: f64 = 0.0;
+    for g in 0..2 {
+        for k in 1..N_FEATURES {
+            let scale = (a.max[g][k] - a.min[g][k]).abs().max(1e-12);
+            worst = worst
+                .max((a.min[g][k] - b.min[g][k]).abs() / scale)
+                .max((a.max[g][k] - b.max[g][k]).abs() / scale);
+        }
+    }
+    worst
+}
