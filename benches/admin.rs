@@ -610,7 +610,9 @@ async fn time_store_queries(
         "valid_answers_live",
         store::valid_answers(pool, study, Mode::Live)
     );
-    time!("plan_snapshots", store::plan_snapshots(pool));
+    let mut conn = pool.acquire().await.unwrap();
+    time!("plan_snapshots", store::plan_snapshots(&mut conn));
+    drop(conn);
     time!(
         "arrival_times_live",
         store::arrival_times(pool, study, Mode::Live)

@@ -31,20 +31,31 @@ pub async fn save_plan_snapshot(
     Ok(id)
 }
 
-/// Every stored plan snapshot, by id.
-pub async fn plan_snapshots(pool: &SqlitePool) -> anyhow::Result<Vec<(i64, PlanSnapshot)>> {
-    let rows: Vec<(i64, String)> =
-        sqlx::query_as("SELECT id, snapshot FROM plan_snapshots ORDER BY id")
-            .fetch_all(pool)
-            .await?;
+fn parse_snapshot(id: i64, json: &str) -> anyhow::Result<PlanSnapshot> {
+    serde_json::from_str(json)
+        .map_err(|e| anyhow::anyhow!("the stored plan snapshot {id} does not parse: {e}"))
+}
+
+/// Every stored plan snapshot, by id (on a connection, so that an export
+/// reads them in its own transaction).
+pub async fn plan_snapshots(
+    conn: &mut SqliteConnection,
+) -> anyhow::Result<std::collections::BTreeMap<i64, PlanSnapshot>> {
+    let rows: Vec<(i64, String)> = sqlx::query_as("SELECT id, snapshot FROM plan_snapshots")
+        .fetch_all(conn)
+        .await?;
     rows.into_iter()
-        .map(|(id, json)| {
-            let s: PlanSnapshot = serde_json::from_str(&json).map_err(|e| {
-                anyhow::anyhow!("the stored plan snapshot {id} does not parse: {e}")
-            })?;
-            Ok((id, s))
-        })
+        .map(|(id, json)| Ok((id, parse_snapshot(id, &json)?)))
         .collect()
+}
+
+/// One stored plan snapshot.
+pub async fn plan_snapshot(pool: &SqlitePool, id: i64) -> anyhow::Result<Option<PlanSnapshot>> {
+    let row: Option<(String,)> = sqlx::query_as("SELECT snapshot FROM plan_snapshots WHERE id = ?")
+        .bind(id)
+        .fetch_optional(pool)
+        .await?;
+    row.map(|(json,)| parse_snapshot(id, &json)).transpose()
 }
 
 pub(super) async fn is_paused(conn: &mut SqliteConnection, study_id: &str) -> sqlx::Result<bool> {

@@ -83,10 +83,7 @@ async fn outcomes(
     mode: Mode,
 ) -> Result<(Vec<ParticipantOutcome>, Vec<AnswerOutcome>), WebError> {
     let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
-    let plans: HashMap<i64, PlanSnapshot> = store::plan_snapshots(&state.pool)
-        .await?
-        .into_iter()
-        .collect();
+    let plans = store::plan_snapshots(&mut *state.pool.acquire().await?).await?;
     let participants = rows
         .chunk_by(|a, b| a.participant_id == b.participant_id)
         .map(|answers| ParticipantOutcome {

@@ -761,19 +761,6 @@ async fn scores(
         .collect())
 }
 
-async fn snapshots(conn: &mut SqliteConnection) -> anyhow::Result<HashMap<i64, PlanSnapshot>> {
-    let rows: Vec<(i64, String)> = sqlx::query_as("SELECT id, snapshot FROM plan_snapshots")
-        .fetch_all(&mut *conn)
-        .await?;
-    rows.into_iter()
-        .map(|(id, json)| {
-            serde_json::from_str(&json)
-                .map(|s| (id, s))
-                .map_err(|e| anyhow::anyhow!("the plan snapshot {id} does not parse: {e}"))
-        })
-        .collect()
-}
-
 async fn write_participants(
     conn: &mut SqliteConnection,
     study_id: &str,
@@ -859,7 +846,7 @@ async fn write_responses(
     if let Err(g) = w.header(RESPONSE_COLUMNS).await {
         return Ok(Err(g));
     }
-    let plans = snapshots(conn).await?;
+    let plans = store::plan_snapshots(conn).await?;
     let mut rows = store::export_rows::<store::ResponseRow>(
         &mut *conn,
         store::RESPONSE_ROW_SELECT,
@@ -936,7 +923,7 @@ async fn write_training(
     if let Err(g) = w.header(TRAINING_COLUMNS).await {
         return Ok(Err(g));
     }
-    let plans = snapshots(conn).await?;
+    let plans = store::plan_snapshots(conn).await?;
     let mut rows = store::export_rows::<store::TrainingRow>(
         &mut *conn,
         store::TRAINING_ROW_SELECT,
@@ -1119,12 +1106,12 @@ pub async fn study_description(
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
 ) -> anyhow::Result<StudyDescription> {
-    let mut plans: Vec<PlanEntry> = snapshots(conn)
+    // In id order (a BTreeMap's).
+    let plans: Vec<PlanEntry> = store::plan_snapshots(conn)
         .await?
         .into_iter()
         .map(|(id, plan)| PlanEntry { id, plan })
         .collect();
-    plans.sort_by_key(|p| p.id);
     Ok(StudyDescription {
         software: env!("CARGO_PKG_NAME"),
         software_version: env!("CARGO_PKG_VERSION"),

@@ -108,10 +108,11 @@ pub async fn show_participant(
         .ok_or_else(|| WebError::AdminNotFound(format!("there is no participant {id}")))?;
     let ready = state.ready()?;
     // What they were shown is described by their own plan's snapshot.
-    let snapshots = store::plan_snapshots(&state.pool).await?;
-    let snapshot: Option<&PlanSnapshot> = p
-        .plan_id
-        .and_then(|pid| snapshots.iter().find(|(i, _)| *i == pid).map(|(_, s)| s));
+    let own = match p.plan_id {
+        Some(pid) => store::plan_snapshot(&state.pool, pid).await?,
+        None => None,
+    };
+    let snapshot: Option<&PlanSnapshot> = own.as_ref();
     let plan_note = match (p.plan_id, snapshot) {
         (Some(pid), Some(_)) if pid == ready.plan_id => None,
         (Some(pid), Some(_)) => Some(format!(
