@@ -6,12 +6,15 @@
 
 mod admin;
 mod answers;
+pub mod cache;
 mod participants;
 mod types;
+mod writer;
 
 pub use admin::*;
 pub use answers::*;
 pub use participants::*;
+pub use writer::{MAX_GROUP, Writer};
 
 use std::path::Path;
 use std::str::FromStr;

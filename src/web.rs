@@ -7,6 +7,7 @@ mod assets;
 mod entry;
 pub mod error;
 mod extract;
+pub mod gzip;
 pub mod limits;
 mod participant;
 pub mod plots;
@@ -59,9 +60,9 @@ pub struct Ready {
     pub snapshot: PlanSnapshot,
     /// Its id in `plan_snapshots` (set when installed).
     pub plan_id: i64,
-    /// Every scene the plan can show, rendered once: (element id,
-    /// environment id, hypothesis) → SVG.
-    scenes: HashMap<(String, usize, usize), String>,
+    /// Every scene the plan can show, rendered and compressed once:
+    /// (element id, environment id, hypothesis) → SVG.
+    scenes: HashMap<(String, usize, usize), Arc<gzip::Piece>>,
 }
 
 impl Ready {
@@ -110,17 +111,21 @@ impl Ready {
                     key.0, key.1, key.2
                 )
             })?;
-            scenes.insert(key, svg);
+            scenes.insert(key, Arc::new(gzip::Piece::new(svg)));
         }
         ready.scenes = scenes;
         Ok(ready)
     }
 
-    /// The SVG of hypothesis `h`'s optimal trajectory in environment `env_id`.
-    pub fn scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
+    /// The SVG of hypothesis `h`'s optimal trajectory in environment
+    /// `env_id`, with its compressed blocks (rendered now if the plan does
+    /// not show it).
+    pub fn scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<Arc<gzip::Piece>> {
         match self.scenes.get(&(id.to_string(), env_id, h)) {
-            Some(svg) => Ok(svg.clone()),
-            None => self.render_scene(id, env_id, h),
+            Some(scene) => Ok(scene.clone()),
+            None => Ok(Arc::new(gzip::Piece::new(
+                self.render_scene(id, env_id, h)?,
+            ))),
         }
     }
 
@@ -155,6 +160,9 @@ pub struct Inner {
     pub pool: SqlitePool,
     /// The one writing connection (see `store::Pools`).
     pub writer: SqlitePool,
+    /// The participants' writes in group commits, and the participant
+    /// cache they keep (`store::Writer`).
+    pub writes: crate::store::Writer,
     pub config: Config,
     pub keys: Keys,
     /// The admin side's credentials, sessions' settings and login limiter.
@@ -381,7 +389,9 @@ impl Application {
             .await
             .with_context(|| format!("binding {}", config.bind))?;
         let addr = listener.local_addr()?;
+        let writes = crate::store::Writer::start(&pools);
         let state = AppState(Arc::new(Inner {
+            writes,
             pool: pools.read,
             writer: pools.write,
             keys: Keys::new(&key),

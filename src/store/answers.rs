@@ -2,7 +2,9 @@
 //! transaction, so that an answer is stored exactly once and the journey can
 //! never skip or repeat a step.
 
-use sqlx::{FromRow, SqlitePool};
+use sqlx::{FromRow, SqliteConnection, SqlitePool};
+
+use super::Participant;
 
 use crate::study::journey::StepKind;
 
@@ -62,7 +64,8 @@ pub enum Recorded {
 
 /// Stores the answer of step `step` and advances the participant to the
 /// next step, if and only if they are at `step`. `last` marks the final
-/// answer, which completes the participation.
+/// answer, which completes the participation. (The server records through
+/// [`super::Writer`], which runs [`record_answer_in`] in a group commit.)
 pub async fn record_answer(
     pool: &SqlitePool,
     participant_id: i64,
@@ -72,47 +75,58 @@ pub async fn record_answer(
     now_ms: i64,
 ) -> sqlx::Result<Recorded> {
     let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+    let (recorded, _) =
+        record_answer_in(&mut tx, participant_id, step, answer, last, now_ms).await?;
+    tx.commit().await?;
+    Ok(recorded)
+}
+
+/// The statements of [`record_answer`], inside a write transaction the
+/// caller holds; with the participant as they are after it when stored
+/// (nothing is written when the step moved).
+pub async fn record_answer_in(
+    tx: &mut SqliteConnection,
+    participant_id: i64,
+    step: u32,
+    answer: &Answer,
+    last: bool,
+    now_ms: i64,
+) -> sqlx::Result<(Recorded, Option<Participant>)> {
     let control_passed = match answer {
         Answer::Control { passed, .. } => Some(*passed),
         _ => None,
     };
-    let moved = sqlx::query(
+    let moved = sqlx::query_as::<_, Participant>(
         "UPDATE participants SET step = step + 1, last_active_at = ?1,
              control_passed = COALESCE(?2, control_passed),
              status = CASE WHEN ?3 THEN 'completed' ELSE status END,
              completed_at = CASE WHEN ?3 THEN ?1 ELSE completed_at END
-         WHERE id = ?4 AND step = ?5",
+         WHERE id = ?4 AND step = ?5
+         RETURNING *",
     )
     .bind(now_ms)
     .bind(control_passed)
     .bind(last)
     .bind(participant_id)
     .bind(step)
-    .execute(&mut *tx)
-    .await?
-    .rows_affected();
-    if moved == 0 {
-        tx.rollback().await?;
-        return Ok(Recorded::StepMoved);
-    }
-    let shown: Option<(i64,)> =
-        sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
-            .bind(participant_id)
-            .bind(step)
-            .fetch_optional(&mut *tx)
-            .await?;
-    let shown_at = shown.map_or(now_ms, |(t,)| t);
-    sqlx::query(
+    .fetch_optional(&mut *tx)
+    .await?;
+    let Some(participant) = moved else {
+        return Ok((Recorded::StepMoved, None));
+    };
+    // The time the step was first shown (now, if its showing was never
+    // recorded), kept; its answer time set.
+    let (shown_at,): (i64,) = sqlx::query_as(
         "INSERT INTO step_events (participant_id, step, kind, shown_at, answered_at)
-         VALUES (?1, ?2, ?3, ?4, ?5)
-         ON CONFLICT (participant_id, step) DO UPDATE SET answered_at = ?5",
+         VALUES (?1, ?2, ?3, ?4, ?4)
+         ON CONFLICT (participant_id, step) DO UPDATE SET answered_at = excluded.answered_at
+         RETURNING shown_at",
     )
     .bind(participant_id)
     .bind(step)
     .bind(answer.kind().name())
-    .bind(shown_at)
     .bind(now_ms)
-    .execute(&mut *tx)
+    .fetch_one(&mut *tx)
     .await?;
     match answer {
         Answer::Consent | Answer::Instructions => {}
@@ -188,8 +202,7 @@ pub async fn record_answer(
             .await?;
         }
     }
-    tx.commit().await?;
-    Ok(Recorded::Stored)
+    Ok((Recorded::Stored, Some(participant)))
 }
 
 /// A stored test answer.

@@ -78,8 +78,8 @@ pub enum Assignment {
 
 /// How balance is counted.
 #[derive(Debug, Clone)]
-pub struct Balance<'a> {
-    pub active: &'a [Condition],
+pub struct Balance {
+    pub active: Vec<Condition>,
     pub questions: usize,
     pub study_seed: u64,
     /// In-progress participants last active before this time (ms) no longer count.
@@ -120,44 +120,100 @@ async fn participant_by_worker(
 /// valid (passed the control question, not excluded by hand), or in
 /// progress, not excluded, and active since the cutoff. Counted per study
 /// and mode (sandbox, live and debug apart).
+///
+/// The valid ones come from the trigger-maintained tallies (one row per
+/// condition); the in-progress ones from a range of the
+/// `participants_in_progress` index, so that the cost is the number of
+/// recently active participants, not the study's size.
 pub async fn balance_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
     mode: Mode,
     cutoff_ms: i64,
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
-    sqlx::query_as(
+    let mut counts = valid_counts(conn, study_id, mode).await?;
+    let active: Vec<(Condition, i64)> = sqlx::query_as(
         "SELECT condition, COUNT(*) FROM participants
-         WHERE study_id = ? AND mode = ?
-           AND ((status = 'completed' AND control_passed = 1)
-             OR (status = 'in_progress' AND last_active_at >= ?))
-           AND id NOT IN (SELECT participant_id FROM exclusions)
+         WHERE study_id = ? AND mode = ? AND status = 'in_progress' AND last_active_at >= ?
+           AND NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = participants.id)
          GROUP BY condition",
     )
     .bind(study_id)
     .bind(mode)
     .bind(cutoff_ms)
     .fetch_all(conn)
-    .await
+    .await?;
+    for (c, n) in active {
+        match counts.iter_mut().find(|(name, _)| *name == c) {
+            Some((_, m)) => *m += n,
+            None => counts.push((c, n)),
+        }
+    }
+    Ok(counts)
 }
 
 /// Participants per condition who completed, passed the control question
-/// and were not excluded by hand.
+/// and were not excluded by hand (the `valid_tallies` the triggers of
+/// migration 20261216000001 keep).
 pub async fn valid_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
     sqlx::query_as(
-        "SELECT condition, COUNT(*) FROM participants
-         WHERE study_id = ? AND mode = ? AND status = 'completed' AND control_passed = 1
-           AND id NOT IN (SELECT participant_id FROM exclusions)
-         GROUP BY condition",
+        "SELECT condition, valid FROM valid_tallies
+         WHERE study_id = ? AND mode = ? AND valid > 0",
     )
     .bind(study_id)
     .bind(mode)
     .fetch_all(conn)
     .await
+}
+
+/// The same two counts as [`balance_counts`] and [`valid_counts`], by
+/// scanning every participant: the definition the tallies must agree
+/// with (tests compare them).
+pub async fn balance_counts_by_scan(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    mode: Mode,
+    cutoff_ms: i64,
+) -> sqlx::Result<(Vec<(Condition, i64)>, Vec<(Condition, i64)>)> {
+    let balance = sqlx::query_as(
+        "SELECT condition, COUNT(*) FROM participants
+         WHERE study_id = ? AND mode = ?
+           AND ((status = 'completed' AND control_passed = 1)
+             OR (status = 'in_progress' AND last_active_at >= ?))
+           AND id NOT IN (SELECT participant_id FROM exclusions)
+         GROUP BY condition ORDER BY condition",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .bind(cutoff_ms)
+    .fetch_all(&mut *conn)
+    .await?;
+    let valid = sqlx::query_as(
+        "SELECT condition, COUNT(*) FROM participants
+         WHERE study_id = ? AND mode = ? AND status = 'completed' AND control_passed = 1
+           AND id NOT IN (SELECT participant_id FROM exclusions)
+         GROUP BY condition ORDER BY condition",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok((balance, valid))
+}
+
+/// Participants admitted to a study so far, all modes (the trigger-kept
+/// `study_arrivals`): the arrival number of the next one.
+pub async fn arrivals_so_far(conn: &mut SqliteConnection, study_id: &str) -> sqlx::Result<i64> {
+    let row: Option<(i64,)> =
+        sqlx::query_as("SELECT arrivals FROM study_arrivals WHERE study_id = ?")
+            .bind(study_id)
+            .fetch_optional(conn)
+            .await?;
+    Ok(row.map_or(0, |(n,)| n))
 }
 
 fn count_in(counts: &[(Condition, i64)], c: Condition) -> i64 {
@@ -171,33 +227,39 @@ fn count_in(counts: &[(Condition, i64)], c: Condition) -> i64 {
 /// new one is assigned, among the active conditions still short of their
 /// target, the one with the fewest counted participants (ties at random,
 /// reproducibly from the study seed and the arrival number). All inside one
-/// write transaction.
+/// write transaction. (The server admits through [`super::Writer`], which
+/// runs [`assign_in`] in a group commit.)
 pub async fn assign_participant(
     pool: &SqlitePool,
     arrival: &Arrival,
-    balance: &Balance<'_>,
+    balance: &Balance,
 ) -> sqlx::Result<Assignment> {
     let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+    let assignment = assign_in(&mut tx, arrival, balance).await?;
+    tx.commit().await?;
+    Ok(assignment)
+}
+
+/// The assignment's statements, inside a write transaction the caller
+/// holds (it writes nothing unless it returns `Created`).
+pub async fn assign_in(
+    tx: &mut SqliteConnection,
+    arrival: &Arrival,
+    balance: &Balance,
+) -> sqlx::Result<Assignment> {
     if let Some(hash) = &arrival.worker_hash
-        && let Some(p) =
-            participant_by_worker(&mut tx, &arrival.study_id, arrival.mode, hash).await?
+        && let Some(p) = participant_by_worker(tx, &arrival.study_id, arrival.mode, hash).await?
     {
-        tx.rollback().await?;
         return Ok(Assignment::Existing(p));
     }
-    if super::is_paused(&mut tx, &arrival.study_id).await? {
-        tx.rollback().await?;
+    if super::is_paused(tx, &arrival.study_id).await? {
         return Ok(Assignment::Paused);
     }
-    let (arrivals,): (i64,) =
-        sqlx::query_as("SELECT COUNT(*) FROM participants WHERE study_id = ?")
-            .bind(&arrival.study_id)
-            .fetch_one(&mut *tx)
-            .await?;
+    let arrivals = arrivals_so_far(tx, &arrival.study_id).await?;
     let open: Vec<Condition> = match balance.target {
-        None => balance.active.to_vec(),
+        None => balance.active.clone(),
         Some(target) => {
-            let valid = valid_counts(&mut tx, &arrival.study_id, arrival.mode).await?;
+            let valid = valid_counts(tx, &arrival.study_id, arrival.mode).await?;
             balance
                 .active
                 .iter()
@@ -207,11 +269,9 @@ pub async fn assign_participant(
         }
     };
     if open.is_empty() {
-        tx.rollback().await?;
         return Ok(Assignment::Full);
     }
-    let counts =
-        balance_counts(&mut tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
+    let counts = balance_counts(tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
     let fewest = open
         .iter()
         .map(|&c| count_in(&counts, c))
@@ -258,29 +318,34 @@ pub async fn assign_participant(
     .bind(arrival.plan_id)
     .fetch_one(&mut *tx)
     .await?;
-    tx.commit().await?;
     Ok(Assignment::Created(p))
 }
 
-/// Records, once, when a step was first shown; returns that time. A reload
-/// only reads.
-pub async fn mark_step_shown(
-    pools: &super::Pools,
+/// When step `step` was first shown to a participant, if it was.
+pub async fn step_shown_at(
+    pool: &SqlitePool,
+    participant_id: i64,
+    step: u32,
+) -> sqlx::Result<Option<i64>> {
+    let shown: Option<(i64,)> =
+        sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
+            .bind(participant_id)
+            .bind(step)
+            .fetch_optional(pool)
+            .await?;
+    Ok(shown.map(|(t,)| t))
+}
+
+/// Records, once, when a step was first shown, inside the caller's write
+/// transaction; returns that time (an earlier one if it was recorded
+/// already).
+pub async fn mark_shown_in(
+    tx: &mut SqliteConnection,
     participant_id: i64,
     step: u32,
     kind: StepKind,
     now_ms: i64,
 ) -> sqlx::Result<i64> {
-    let shown: Option<(i64,)> =
-        sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
-            .bind(participant_id)
-            .bind(step)
-            .fetch_optional(&pools.read)
-            .await?;
-    if let Some((t,)) = shown {
-        return Ok(t);
-    }
-    let pool = &pools.write;
     sqlx::query(
         "INSERT INTO step_events (participant_id, step, kind, shown_at) VALUES (?, ?, ?, ?)
          ON CONFLICT (participant_id, step) DO NOTHING",
@@ -289,13 +354,13 @@ pub async fn mark_step_shown(
     .bind(step)
     .bind(kind.name())
     .bind(now_ms)
-    .execute(pool)
+    .execute(&mut *tx)
     .await?;
     let (shown,): (i64,) =
         sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
             .bind(participant_id)
             .bind(step)
-            .fetch_one(pool)
+            .fetch_one(&mut *tx)
             .await?;
     Ok(shown)
 }

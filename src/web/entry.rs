@@ -190,7 +190,7 @@ pub async fn enter(
     };
     let now = store::now_ms();
     let balance = Balance {
-        active: &state.config.study.active_conditions,
+        active: state.config.study.active_conditions.clone(),
         questions: ready.plan.questions.len(),
         study_seed: state.config.study.seed,
         cutoff_ms: now - state.config.in_progress_cutoff().as_millis() as i64,
@@ -198,7 +198,8 @@ pub async fn enter(
         // Debug sessions never fill the study, nor are refused when it is full.
         target: (arrival.mode != Mode::Debug).then_some(state.config.study.target_per_condition),
     };
-    match store::assign_participant(&state.writer, &arrival, &balance).await? {
+    let admitted = state.writes.assign(arrival.clone(), balance).await?;
+    match admitted {
         Assignment::Created(p) => {
             tracing::info!(condition = %p.condition, mode = %p.mode, platform = %p.platform, "participant admitted");
             Ok(Redirect::to(&format!("/s/{}", p.token)).into_response())

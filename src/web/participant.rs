@@ -4,7 +4,10 @@
 //! for a later step is refused, one for an earlier step is harmless if it
 //! repeats the stored answer and refused if it would change it.
 
+use std::sync::Arc;
+
 use axum::extract::State;
+use axum::http::{HeaderMap, HeaderValue, header};
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use serde::Deserialize;
 
@@ -12,6 +15,7 @@ use askama::Template;
 
 use super::error::WebError;
 use super::extract::{Form, Path};
+use super::gzip::{self, Part, Piece};
 use super::templates::{
     ConsentPage, ControlPage, DemographicsPage, DonePage, InstructionsPage, MturkSubmit,
     OptionView, TestPage, TrainingPage,
@@ -25,7 +29,7 @@ use crate::study::{Condition, Platform};
 
 /// A participant with what their journey looks like.
 struct Session<'a> {
-    p: Participant,
+    p: Arc<Participant>,
     ready: &'a Ready,
     condition: Condition,
     journey: Journey,
@@ -37,7 +41,9 @@ impl<'a> Session<'a> {
         if !super::tokens::is_session_token(token) {
             return Err(WebError::UnknownParticipant);
         }
-        let p = store::participant_by_token(&state.pool, token)
+        let p = state
+            .writes
+            .participant(token)
             .await?
             .ok_or(WebError::UnknownParticipant)?;
         if p.plan_id.is_some_and(|id| id != ready.plan_id) {
@@ -101,7 +107,7 @@ impl<'a> Session<'a> {
         Ok((q, self.plan().shown_options(self.p.seed(), q)))
     }
 
-    fn scene(&self, id: &str, env_id: usize, h: usize) -> Result<String, WebError> {
+    fn scene(&self, id: &str, env_id: usize, h: usize) -> Result<Arc<Piece>, WebError> {
         Ok(self.ready.scene(id, env_id, h)?)
     }
 }
@@ -113,21 +119,74 @@ fn goal_text(env_id: usize) -> &'static str {
     }
 }
 
+/// Where a scene goes in a rendered page (the scenes are joined in
+/// afterwards, compressed once: `web::gzip`).
+const SCENE_PLACE: &str = "<!--exemplar:scene-->";
+
+/// A page with its scenes in their places: gzipped from the scenes'
+/// blocks for a client that takes gzip, plain otherwise.
+fn page_with_scenes(
+    html: &str,
+    scenes: &[Arc<Piece>],
+    headers: &HeaderMap,
+) -> Result<Response, WebError> {
+    let texts: Vec<&str> = html.split(SCENE_PLACE).collect();
+    if texts.len() != scenes.len() + 1 {
+        return Err(anyhow::anyhow!(
+            "the page has {} places for {} scenes",
+            texts.len() - 1,
+            scenes.len()
+        )
+        .into());
+    }
+    let mut parts = Vec::with_capacity(texts.len() + scenes.len());
+    for (i, text) in texts.iter().enumerate() {
+        parts.push(Part::Text(text));
+        if let Some(scene) = scenes.get(i) {
+            parts.push(Part::Piece(scene));
+        }
+    }
+    let vary = (header::VARY, HeaderValue::from_static("accept-encoding"));
+    let accept = headers
+        .get(header::ACCEPT_ENCODING)
+        .and_then(|v| v.to_str().ok());
+    Ok(if gzip::accepts_gzip(accept) {
+        (
+            [
+                (
+                    header::CONTENT_TYPE,
+                    HeaderValue::from_static("text/html; charset=utf-8"),
+                ),
+                (header::CONTENT_ENCODING, HeaderValue::from_static("gzip")),
+                vary,
+            ],
+            gzip::join_gzip(&parts),
+        )
+            .into_response()
+    } else {
+        ([vary], Html(gzip::join_plain(&parts))).into_response()
+    })
+}
+
 /// `GET /s/{token}`: the participant's current step.
 pub async fn show_current_step(
     State(state): State<AppState>,
     Path(token): Path<String>,
+    headers: HeaderMap,
 ) -> Result<Response, WebError> {
     let s = Session::load(&state, &token).await?;
     let number = s.p.step as u32;
     let step = s.journey.step(number);
     if step != Step::Done {
-        store::mark_step_shown(&state.pools(), s.p.id, number, step.kind(), store::now_ms())
+        state
+            .writes
+            .step_shown(&s.p, step.kind(), store::now_ms())
             .await?;
     }
     let nonce = state.keys.form_nonce(&token, number);
     let progress = s.progress(number);
     let action = s.action(step);
+    let mut scenes = Vec::new();
     let html = match step {
         Step::Consent => ConsentPage {
             progress,
@@ -151,7 +210,10 @@ pub async fn show_current_step(
                 number: k + 1,
                 total: s.journey.training,
                 goal: goal_text(env_id),
-                svg: s.scene(super::TRAINING_SCENE, env_id, star)?,
+                svg: {
+                    scenes.push(s.scene(super::TRAINING_SCENE, env_id, star)?);
+                    SCENE_PLACE
+                },
             }
             .render()?
         }
@@ -161,10 +223,11 @@ pub async fn show_current_step(
             let mut options = Vec::with_capacity(4);
             for (position, &h) in shown.iter().enumerate() {
                 let letter = super::OPTION_LETTERS[position];
+                scenes.push(s.scene(&super::option_scene_id(letter), env_id, h)?);
                 options.push(OptionView {
                     position,
                     letter,
-                    svg: s.scene(&super::option_scene_id(letter), env_id, h)?,
+                    svg: SCENE_PLACE,
                 });
             }
             TestPage {
@@ -194,7 +257,11 @@ pub async fn show_current_step(
         .render()?,
         Step::Done => done_page(&state, &s.p)?,
     };
-    Ok(Html(html).into_response())
+    if scenes.is_empty() {
+        Ok(Html(html).into_response())
+    } else {
+        page_with_scenes(&html, &scenes, &headers)
+    }
 }
 
 fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
@@ -255,15 +322,10 @@ async fn submit(
     })?;
     if number == current {
         let last = step == Step::Demographics;
-        match store::record_answer(
-            &state.writer,
-            s.p.id,
-            number,
-            &answer,
-            last,
-            store::now_ms(),
-        )
-        .await?
+        match state
+            .writes
+            .record_answer(s.p.id, number, answer.clone(), last, store::now_ms())
+            .await?
         {
             Recorded::Stored => return Ok(Redirect::to(&resume).into_response()),
             Recorded::StepMoved => {}

@@ -751,10 +751,10 @@ async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_th
         // those cannot be told apart, by the page or by a participant).
         for (j, letter) in ['A', 'B', 'C', 'D'].into_iter().enumerate() {
             let id = format!("option{letter}");
-            let own = ready.scene(&id, env, shown[j]).unwrap();
+            let own = ready.scene(&id, env, shown[j]).unwrap().text.clone();
             assert!(html.contains(&own), "question {k}, option {letter}");
             for (i, &h) in shown.iter().enumerate() {
-                let other = ready.scene(&id, env, h).unwrap();
+                let other = ready.scene(&id, env, h).unwrap().text.clone();
                 if i != j && other != own {
                     told_apart += 1;
                     assert!(

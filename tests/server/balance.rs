@@ -25,7 +25,7 @@ fn arrival(i: usize) -> Arrival {
 async fn admit(pools: &store::Pools, i: usize, now_ms: i64, cutoff_ms: i64) -> Participant {
     let active = [Condition::Exact, Condition::Random];
     let balance = Balance {
-        active: &active,
+        active: active.to_vec(),
         questions: 6,
         study_seed: 1,
         cutoff_ms,
@@ -83,7 +83,7 @@ async fn expired_in_progress_and_invalid_completed_participants_stop_counting() 
         &pools.write,
         &arrival(0),
         &Balance {
-            active: &active,
+            active: active.to_vec(),
             questions: 6,
             study_seed: 1,
             cutoff_ms: 0,
@@ -94,5 +94,122 @@ async fn expired_in_progress_and_invalid_completed_participants_stop_counting() 
     .await
     .unwrap();
     assert!(matches!(again, Assignment::Existing(p) if p.id == p0.id));
+    pools.close().await;
+}
+
+/// The trigger-kept tallies the assignment reads agree with full counts of
+/// the participants after a random history of arrivals in three modes,
+/// completions with and without the control question, exclusions and
+/// re-inclusions, at every step and for several cutoffs.
+#[tokio::test]
+async fn tallies_agree_with_full_counts_after_random_histories() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let pools = store::connect(&dir.path().join("t.db")).await.unwrap();
+    let active = [
+        Condition::Exact,
+        Condition::Random,
+        Condition::CoverageNoise,
+    ];
+    let modes = [Mode::Live, Mode::Sandbox, Mode::Debug];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    let mut ids: Vec<i64> = Vec::new();
+    let actor = store::Actor("test".into());
+    for i in 0..300 {
+        let now = i as i64 * 1_000;
+        match rng.random_range(0..10) {
+            0..=3 => {
+                let mut a = arrival(i);
+                a.mode = modes[rng.random_range(0..3)];
+                let balance = Balance {
+                    active: active.to_vec(),
+                    questions: 6,
+                    study_seed: 3,
+                    cutoff_ms: now - 50_000,
+                    now_ms: now,
+                    target: Some(40),
+                };
+                if let Assignment::Created(p) =
+                    store::assign_participant(&pools.write, &a, &balance)
+                        .await
+                        .unwrap()
+                {
+                    ids.push(p.id);
+                }
+            }
+            4..=6 if !ids.is_empty() => {
+                let id = ids[rng.random_range(0..ids.len())];
+                let passed: Option<bool> = [None, Some(true), Some(false)][rng.random_range(0..3)];
+                let status = if rng.random_bool(0.7) {
+                    "completed"
+                } else {
+                    "in_progress"
+                };
+                sqlx::query(
+                    "UPDATE participants SET status = ?, control_passed = ?, last_active_at = ?
+                     WHERE id = ?",
+                )
+                .bind(status)
+                .bind(passed)
+                .bind(now)
+                .bind(id)
+                .execute(&pools.write)
+                .await
+                .unwrap();
+            }
+            7..=9 if !ids.is_empty() => {
+                let id = ids[rng.random_range(0..ids.len())];
+                store::set_excluded(
+                    &pools.write,
+                    "s",
+                    id,
+                    rng.random_bool(0.6),
+                    &actor,
+                    "r",
+                    now,
+                )
+                .await
+                .unwrap();
+            }
+            _ => {}
+        }
+        let mut conn = pools.read.acquire().await.unwrap();
+        let arrivals = store::arrivals_so_far(&mut conn, "s").await.unwrap();
+        assert_eq!(arrivals, ids.len() as i64, "arrival number after step {i}");
+        for mode in modes {
+            for cutoff in [0, now - 50_000, now] {
+                let (mut by_scan, mut valid_by_scan) =
+                    store::balance_counts_by_scan(&mut conn, "s", mode, cutoff)
+                        .await
+                        .unwrap();
+                let mut balance = store::balance_counts(&mut conn, "s", mode, cutoff)
+                    .await
+                    .unwrap();
+                let mut valid = store::valid_counts(&mut conn, "s", mode).await.unwrap();
+                balance.retain(|(_, n)| *n > 0);
+                balance.sort();
+                valid.sort();
+                by_scan.sort();
+                valid_by_scan.sort();
+                assert_eq!(
+                    balance, by_scan,
+                    "balance, step {i}, {mode:?}, cutoff {cutoff}"
+                );
+                assert_eq!(valid, valid_by_scan, "valid, step {i}, {mode:?}");
+            }
+        }
+    }
+    // The history did exercise every branch.
+    let mut conn = pools.read.acquire().await.unwrap();
+    let (_, valid) = store::balance_counts_by_scan(&mut conn, "s", Mode::Live, 0)
+        .await
+        .unwrap();
+    assert!(valid.iter().map(|(_, n)| n).sum::<i64>() > 0);
+    let (excluded,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM exclusions")
+        .fetch_one(&pools.read)
+        .await
+        .unwrap();
+    assert!(excluded > 0);
+    drop(conn);
     pools.close().await;
 }

@@ -49,7 +49,7 @@ async fn database_rows(app: &TestApp) -> BTreeMap<String, Vec<String>> {
         let rows: Vec<(String,)> =
             // Table and column names come from the schema itself.
             sqlx::query_as(sqlx::AssertSqlSafe(format!(
-                "SELECT {row} FROM \"{table}\" ORDER BY rowid"
+                "SELECT {row} FROM \"{table}\" ORDER BY 1"
             )))
                 .fetch_all(&pool)
                 .await

@@ -9,6 +9,7 @@ mod hardening;
 mod helpers;
 mod hostile;
 mod journey;
+mod pages;
 mod refusals;
 mod simulate;
 mod startup;

@@ -352,6 +352,8 @@ async fn a_participant_of_another_plan_is_refused_politely_and_nothing_is_stored
     .execute(&app.state.writer)
     .await
     .unwrap();
+    // A restart starts with an empty participant cache.
+    app.state.writes.cache().clear();
     let before = app.counts().await;
     let r = app.get(&path).await;
     assert_eq!(r.status(), StatusCode::CONFLICT);
