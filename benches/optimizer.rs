@@ -9,7 +9,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use exemplar::driving::env::{Environment, Goal, Lane};
 use exemplar::driving::features::Problem;
 use exemplar::driving::library::{
-    self, GoalOnlyTrajectories, PrecomputeSettings, Refinement, design_indices, specific_candidates,
+    self, GoalOnlyTrajectories, GoalOnlyView, PrecomputeSettings, Refinement, Selection,
+    SpecificContext, design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::{self, Lateral, SolverSettings};
 use exemplar::driving::params::TURN_SMOOTHING;
@@ -59,30 +60,33 @@ fn benches(c: &mut Criterion) {
     let goal_only = &domain.goal_only[env.goal.index()];
     let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(hyps, &settings);
+    let view = GoalOnlyView {
+        library: goal_only,
+        trajectories: &trajectories,
+    };
+    let ctx = SpecificContext {
+        hyps,
+        norm,
+        design: &design,
+        refine: Refinement::of(&settings),
+        solver: &solver,
+    };
+    let selection = Selection {
+        hyps,
+        norm,
+        coarse: &[],
+    };
     let mut group = c.benchmark_group("precompute_inner_loop");
     group.sample_size(10);
     group.bench_function("one_interacting_environment", |b| {
         b.iter(|| {
-            let (spec, solves, _, _) = specific_candidates(
-                &env,
-                goal_only,
-                &trajectories,
-                hyps,
-                norm,
-                &design,
-                Refinement::of(&settings),
-                &solver,
-            );
+            let found = specific_candidates(&env, view, &ctx);
             library::select_optima(
                 &env,
-                hyps,
-                norm,
-                goal_only,
-                &trajectories,
-                &spec,
-                &[],
-                hyps.star,
-                solves as u32,
+                view,
+                &found.candidates,
+                found.solves as u32,
+                &selection,
             )
         })
     });

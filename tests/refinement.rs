@@ -7,8 +7,8 @@ use exemplar::driving::dynamics;
 use exemplar::driving::env::{Environment, Goal, Lane};
 use exemplar::driving::features::{self, Features, Normalization, TURNING};
 use exemplar::driving::library::{
-    self, Domain, GoalOnlyTrajectories, PrecomputeSettings, Refinement, SpecificCandidate,
-    design_indices, specific_candidates,
+    self, Domain, GoalOnlyTrajectories, GoalOnlyView, PrecomputeSettings, Refinement,
+    SpecificCandidate, SpecificContext, design_indices, specific_candidates,
 };
 use exemplar::driving::optimize::SolverSettings;
 use exemplar::driving::params::FEASIBILITY_TOLERANCE;
@@ -60,20 +60,25 @@ fn run_under(
     let goal_only = &f.domain.goal_only[f.env.goal.index()];
     let trajectories = GoalOnlyTrajectories::of(goal_only);
     let design = design_indices(&f.domain.hypotheses, &f.settings);
-    let (c, solves, _, outside) = specific_candidates(
+    let solver = SolverSettings {
+        max_iterations: f.settings.max_iterations,
+        ..SolverSettings::default()
+    };
+    let found = specific_candidates(
         &f.env,
-        goal_only,
-        &trajectories,
-        &f.domain.hypotheses,
-        norm,
-        &design,
-        refine,
-        &SolverSettings {
-            max_iterations: f.settings.max_iterations,
-            ..SolverSettings::default()
+        GoalOnlyView {
+            library: goal_only,
+            trajectories: &trajectories,
+        },
+        &SpecificContext {
+            hyps: &f.domain.hypotheses,
+            norm,
+            design: &design,
+            refine,
+            solver: &solver,
         },
     );
-    (c, solves, outside)
+    (found.candidates, found.solves, found.outside_ranges)
 }
 
 fn best_rewards(f: &Fixture, c: &[SpecificCandidate]) -> Vec<f64> {
@@ -83,7 +88,7 @@ fn best_rewards(f: &Fixture, c: &[SpecificCandidate]) -> Vec<f64> {
         .iter()
         .map(|theta: &Features| {
             c.iter()
-                .map(|(_, raw)| f.domain.reward(f.env.goal, theta, raw))
+                .map(|c| f.domain.reward(f.env.goal, theta, &c.raw))
                 .fold(f64::NEG_INFINITY, f64::max)
         })
         .collect()
@@ -164,11 +169,11 @@ fn refinement_stops_after_patience_quiet_solves_and_blends_only_help() {
         with.len() > without.len(),
         "a merging environment gains some blends"
     );
-    for (u, raw) in &with[without.len()..] {
-        let states = dynamics::rollout(&u.map(|v| v as f64));
+    for c in &with[without.len()..] {
+        let states = dynamics::rollout(&c.controls.map(|v| v as f64));
         assert!(features::constraint_violation(&states) <= FEASIBILITY_TOLERANCE);
         let track = f.env.other_track();
-        assert_eq!(*raw, features::raw_features(f.env.goal, &states, &track));
+        assert_eq!(c.raw, features::raw_features(f.env.goal, &states, &track));
     }
     let (a, b) = (best_rewards(&f, &without), best_rewards(&f, &with));
     let improved = a.iter().zip(&b).filter(|(x, y)| y > x).count();
@@ -192,20 +197,24 @@ fn candidates_outside_the_normalisation_ranges_are_discarded() {
     // The turning range moved up to start at the candidates' median turning,
     // its width kept (so the weights, and the solves, stay the same): the
     // candidates that turn less fall outside it.
-    let mut turning: Vec<f64> = all.iter().map(|(_, raw)| raw[TURNING]).collect();
+    let mut turning: Vec<f64> = all.iter().map(|c| c.raw[TURNING]).collect();
     turning.sort_by(f64::total_cmp);
     let width = norm.range(goal, TURNING);
     let mut moved = norm;
     moved.min[g][TURNING] = turning[turning.len() / 2];
     moved.max[g][TURNING] = moved.min[g][TURNING] + width;
-    assert!(all.iter().any(|(_, raw)| !moved.contains(goal, raw)));
+    assert!(all.iter().any(|c| !moved.contains(goal, &c.raw)));
     let (kept, _, outside) = run_under(&f, &moved, Refinement::of(&f.settings));
     assert!(
         outside > 0,
         "candidates below the moved range are discarded"
     );
     assert!(!kept.is_empty());
-    for (_, raw) in &kept {
-        assert!(moved.contains(goal, raw), "{raw:?} outside the ranges");
+    for c in &kept {
+        assert!(
+            moved.contains(goal, &c.raw),
+            "{:?} outside the ranges",
+            c.raw
+        );
     }
 }

@@ -15,6 +15,11 @@
 //! | [`hypotheses`] | Θ and θ\* |
 //! | [`ilqr`], [`optimize`] | the control-limited iLQR solver and its entry point |
 //! | [`library`] | the precompute: per environment, candidates and every θ's optimum |
+//! | `library/goal_only.rs` | … the goal-only library, its rollouts, the normalisation's fixed point |
+//! | `library/specific.rs` | … one interacting environment's candidates (`SpecificSearch`) |
+//! | `library/specific/refine.rs` | … their refinement, blends and exact polish |
+//! | `library/select.rs` | … every θ's optimum in an environment |
+//! | `library/validate.rs` | … the checks of θ\*'s optimum |
 //! | [`strategy`] | classes and strategies (Fig. 1) |
 //! | [`progress`] | how the precompute reports its progress |
 //! | [`cache`] | the precompute's disk cache |

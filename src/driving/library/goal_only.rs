@@ -1,7 +1,96 @@
 //! The goal-only library: every hypothesis's optimum with no other car,
-//! by continuation over Θ, and the fixed point of the normalisation.
+//! by continuation over Θ, and the fixed point of the normalisation; its
+//! rollouts, whose envelope tells which environments interact.
 
-use super::*;
+use rayon::prelude::*;
+
+use crate::driving::dynamics::{self, Controls, States, round_controls};
+use crate::driving::env::{Goal, OtherTrack};
+use crate::driving::features::{self, Centres, Features, Normalization, Problem};
+use crate::driving::hypotheses::Hypotheses;
+use crate::driving::optimize::{self, SolverSettings};
+use crate::driving::params::{
+    DISTANCE_CUTOFF, EXACT_CONTINUATION, FINEST_TURN_SMOOTHING, N_FEATURES, SIGMA_ACROSS,
+    SIGMA_ALONG, STEPS, TURN_SMOOTHING,
+};
+use crate::driving::strategy;
+
+use super::GoalOnlyLibrary;
+
+/// Per step, the bounding box of the body centres of a set of trajectories.
+pub struct Envelope {
+    lo: Vec<(f64, f64)>,
+    hi: Vec<(f64, f64)>,
+}
+
+impl Envelope {
+    pub fn of(centres: &[Centres]) -> Self {
+        let n = STEPS + 1;
+        let mut lo = vec![(f64::INFINITY, f64::INFINITY); n];
+        let mut hi = vec![(f64::NEG_INFINITY, f64::NEG_INFINITY); n];
+        for c in centres {
+            for t in 0..n {
+                let (x, y) = c[t];
+                lo[t] = (lo[t].0.min(x), lo[t].1.min(y));
+                hi[t] = (hi[t].0.max(x), hi[t].1.max(y));
+            }
+        }
+        Envelope { lo, hi }
+    }
+
+    /// True when the other car is, at every step, farther from the box
+    /// than the Gaussian's support along one axis.
+    pub fn clear_of(&self, other: &OtherTrack) -> bool {
+        let reach_x = SIGMA_ACROSS * (2.0 * DISTANCE_CUTOFF).sqrt();
+        let reach_y = SIGMA_ALONG * (2.0 * DISTANCE_CUTOFF).sqrt();
+        (1..self.lo.len()).all(|t| {
+            let (x, y) = (other.x[t], other.y[t]);
+            x < self.lo[t].0 - reach_x
+                || x > self.hi[t].0 + reach_x
+                || y < self.lo[t].1 - reach_y
+                || y > self.hi[t].1 + reach_y
+        })
+    }
+}
+
+/// A goal's goal-only optima rolled out once: their states, body centres
+/// and the envelope of those, shared by every environment of the goal.
+pub struct GoalOnlyTrajectories {
+    pub states: Vec<States>,
+    pub centres: Vec<Centres>,
+    pub envelope: Envelope,
+}
+
+impl GoalOnlyTrajectories {
+    pub fn of(library: &GoalOnlyLibrary) -> Self {
+        let states: Vec<States> = library.controls.iter().map(dynamics::rollout).collect();
+        let centres: Vec<Centres> = states.iter().map(features::body_centres).collect();
+        let envelope = Envelope::of(&centres);
+        GoalOnlyTrajectories {
+            states,
+            centres,
+            envelope,
+        }
+    }
+
+    /// Whether some goal-only optimum enters the other car's field
+    /// (the environment is then "interacting").
+    pub fn any_interacts(&self, track: &OtherTrack) -> bool {
+        !self.envelope.clear_of(track)
+            && self
+                .centres
+                .iter()
+                .any(|c| strategy::first_interaction_of(c, track).is_some())
+    }
+}
+
+/// One goal's goal-only library with its rollouts: what every environment
+/// of the goal reads of it.
+#[derive(Clone, Copy)]
+pub struct GoalOnlyView<'a> {
+    pub library: &'a GoalOnlyLibrary,
+    pub trajectories: &'a GoalOnlyTrajectories,
+}
 
 /// Normalisation from the seed rollouts, used only to start the fixed point.
 pub(super) fn seed_normalization() -> Normalization {
@@ -214,4 +303,32 @@ pub(super) fn max_relative_change(a: &Normalization, b: &Normalization) -> f64 {
         }
     }
     worst
+}
+
+/// The best (least costly) of the solves from each start, and the number
+/// of solves.
+fn solve_from(p: &Problem, starts: &[Controls], settings: &SolverSettings) -> (Controls, usize) {
+    let mut best: Option<(f64, Controls)> = None;
+    for s in starts {
+        let sol = optimize::solve(p, s, settings);
+        let u = round_controls(&sol.controls);
+        let c = p.cost(&u);
+        if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+            best = Some((c, u));
+        }
+    }
+    (best.expect("at least one start").1, starts.len())
+}
+
+/// A warm solve at the finest ε of the continuation, from a start that is
+/// already (nearly) optimal for the exact objective: the better of the
+/// start and the solve under the exact objective.
+fn solve_fine(p: &Problem, start: &Controls, settings: &SolverSettings) -> Controls {
+    let fine = p.with_smoothing(FINEST_TURN_SMOOTHING);
+    let u = round_controls(&optimize::solve(&fine, start, settings).controls);
+    if p.exact_cost(&u) <= p.exact_cost(start) {
+        u
+    } else {
+        *start
+    }
 }

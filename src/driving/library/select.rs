@@ -1,89 +1,64 @@
-//! The optimum of every θ in every environment: the best under θ of its
-//! goal-only optimum, the environment's candidates and the coarse sub-grid's
-//! goal-only optima, wherever the goal-only optimum meets the other car.
+//! Step 3 of the precompute: the optimum of every θ in every environment:
+//! the best under θ of its goal-only optimum, the environment's candidates
+//! and the coarse sub-grid's goal-only optima, wherever the goal-only
+//! optimum meets the other car.
 
-use super::*;
+use std::collections::HashMap;
 
-/// Per step, the bounding box of the body centres of a set of trajectories.
-pub struct Envelope {
-    lo: Vec<(f64, f64)>,
-    hi: Vec<(f64, f64)>,
+use crate::driving::dynamics;
+use crate::driving::env::Environment;
+use crate::driving::features::{self, Features, Normalization};
+use crate::driving::hypotheses::Hypotheses;
+use crate::driving::strategy::{self, EnvClass};
+
+use super::goal_only::GoalOnlyView;
+use super::specific::{SpecificCandidate, ThetaColumns};
+use super::{Candidate, EnvLibrary, OWN_GOAL_ONLY, PrecomputeSettings, Source, exponent_index};
+
+/// What every environment's selection shares.
+#[derive(Clone, Copy)]
+pub struct Selection<'a> {
+    pub hyps: &'a Hypotheses,
+    /// The final normalisation.
+    pub norm: &'a Normalization,
+    /// Indices in Θ of the coarse sub-grid ([`coarse_indices`]).
+    pub coarse: &'a [usize],
 }
 
-impl Envelope {
-    pub fn of(centres: &[Centres]) -> Self {
-        let n = crate::driving::params::STEPS + 1;
-        let mut lo = vec![(f64::INFINITY, f64::INFINITY); n];
-        let mut hi = vec![(f64::NEG_INFINITY, f64::NEG_INFINITY); n];
-        for c in centres {
-            for t in 0..n {
-                let (x, y) = c[t];
-                lo[t] = (lo[t].0.min(x), lo[t].1.min(y));
-                hi[t] = (hi[t].0.max(x), hi[t].1.max(y));
+/// Indices in Θ of the coarse sub-grid: every combination of the settings'
+/// coarse exponents.
+pub fn coarse_indices(hyps: &Hypotheses, settings: &PrecomputeSettings) -> Vec<usize> {
+    let ex = &settings.coarse_exponents;
+    let mut v = Vec::new();
+    for &a in ex {
+        for &b in ex {
+            for &c in ex {
+                for &d in ex {
+                    if let Some(i) = exponent_index(hyps, [a, b, c, d]) {
+                        v.push(i);
+                    }
+                }
             }
         }
-        Envelope { lo, hi }
     }
-
-    /// True when the other car is, at every step, farther from the box
-    /// than the Gaussian's support along one axis.
-    pub fn clear_of(&self, other: &crate::driving::env::OtherTrack) -> bool {
-        use crate::driving::params::{DISTANCE_CUTOFF, SIGMA_ACROSS, SIGMA_ALONG};
-        let reach_x = SIGMA_ACROSS * (2.0 * DISTANCE_CUTOFF).sqrt();
-        let reach_y = SIGMA_ALONG * (2.0 * DISTANCE_CUTOFF).sqrt();
-        (1..self.lo.len()).all(|t| {
-            let (x, y) = (other.x[t], other.y[t]);
-            x < self.lo[t].0 - reach_x
-                || x > self.hi[t].0 + reach_x
-                || y < self.lo[t].1 - reach_y
-                || y > self.hi[t].1 + reach_y
-        })
-    }
+    v
 }
 
-/// A goal's goal-only optima rolled out once: their states, body centres
-/// and the envelope of those, shared by every environment of the goal.
-pub struct GoalOnlyTrajectories {
-    pub states: Vec<States>,
-    pub centres: Vec<Centres>,
-    pub envelope: Envelope,
-}
-
-impl GoalOnlyTrajectories {
-    pub fn of(library: &GoalOnlyLibrary) -> Self {
-        let states: Vec<States> = library.controls.iter().map(dynamics::rollout).collect();
-        let centres: Vec<Centres> = states.iter().map(features::body_centres).collect();
-        let envelope = Envelope::of(&centres);
-        GoalOnlyTrajectories {
-            states,
-            centres,
-            envelope,
-        }
-    }
-
-    /// Whether some goal-only optimum enters the other car's field
-    /// (the environment is then "interacting").
-    pub fn any_interacts(&self, track: &crate::driving::env::OtherTrack) -> bool {
-        !self.envelope.clear_of(track)
-            && self
-                .centres
-                .iter()
-                .any(|c| strategy::first_interaction_of(c, track).is_some())
-    }
-}
-
-/// Step 3 for one environment.
+/// Step 3 for one environment: its library, from its specific candidates
+/// (those of its physical twin) and the `solves` they took.
 pub fn select_optima(
     env: &Environment,
-    hyps: &Hypotheses,
-    norm: &Normalization,
-    goal_only: &GoalOnlyLibrary,
-    trajectories: &GoalOnlyTrajectories,
+    goal_only: GoalOnlyView<'_>,
     specific: &[SpecificCandidate],
-    coarse: &[usize],
-    star: usize,
     solves: u32,
+    selection: &Selection<'_>,
 ) -> EnvLibrary {
+    let Selection { hyps, norm, coarse } = *selection;
+    let GoalOnlyView {
+        library: goal_only,
+        trajectories,
+    } = goal_only;
+    let star = hyps.star;
     let track = env.other_track();
     let goal = env.goal;
     let goal_only_states = &trajectories.states;
@@ -112,13 +87,13 @@ pub fn select_optima(
     }
     let mut candidates: Vec<Candidate> = specific
         .iter()
-        .map(|(u, f)| Candidate {
-            source: Source::Specific(*u),
-            raw: *f,
+        .map(|c| Candidate {
+            source: Source::Specific(c.controls),
+            raw: c.raw,
             strategy: strategy::strategy_of(
                 class,
                 goal,
-                &dynamics::rollout(&u.map(|v| v as f64)),
+                &dynamics::rollout(&c.controls.map(|v| v as f64)),
                 &track,
             ),
         })

@@ -1,7 +1,16 @@
 //! Checks of a precomputed domain: θ*'s optimum on the road and clear of
 //! the other car, and the share of merges it finishes.
 
-use super::*;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::driving::dynamics;
+use crate::driving::env::Environment;
+use crate::driving::features;
+use crate::driving::params::{FEASIBILITY_TOLERANCE, STEPS};
+use crate::driving::strategy::{self, EnvClass, Strategy};
+
+use super::Domain;
 
 /// Checks of θ*'s optimum over every environment of a domain.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -93,8 +102,7 @@ pub fn merge_completion(domain: &Domain) -> MergeCompletion {
             let o = domain.optimum(i, star);
             let centres = features::body_centres(&dynamics::rollout(&o.controls));
             let finished = strategy::merge_finished(&centres);
-            let behind =
-                centres[crate::driving::params::STEPS].1 < track.y[crate::driving::params::STEPS];
+            let behind = centres[STEPS].1 < track.y[STEPS];
             let feasible = lib.class == EnvClass::Merging
                 && !finished
                 && lib.candidates.iter().any(|c| {
