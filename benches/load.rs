@@ -192,10 +192,15 @@ async fn prefill(app: &TestApp, n: usize) -> f64 {
 async fn balance_of(app: &TestApp) -> BTreeMap<Condition, i64> {
     let cutoff = exemplar::store::now_ms() - app.config.in_progress_cutoff().as_millis() as i64;
     let mut conn = app.state.pool.acquire().await.unwrap();
-    let counts =
-        exemplar::store::balance_counts(&mut conn, &app.config.study.id, Mode::Live, cutoff)
-            .await
-            .unwrap();
+    let counts = exemplar::store::balance_counts(
+        &mut conn,
+        &app.config.study.id,
+        Mode::Live,
+        cutoff,
+        &app.config.study.active_conditions,
+    )
+    .await
+    .unwrap();
     app.config
         .study
         .active_conditions

@@ -88,9 +88,9 @@ BEGIN
         ON CONFLICT (study_id, mode, condition) DO UPDATE SET valid = valid + 1;
 END;
 
--- In-progress participants active since a time, per condition: a range of
--- this index (covering: the count reads no table row), so that counting
--- them costs the number of recently active participants, not the study's
--- size.
+-- In-progress participants of one condition active since a time: a range
+-- of this index (covering: the count reads no table row, and needs no
+-- sort), so that counting them costs the number of recently active
+-- participants, not the study's size.
 CREATE INDEX participants_in_progress
-    ON participants (study_id, mode, status, last_active_at, condition);
+    ON participants (study_id, mode, status, condition, last_active_at);

@@ -116,40 +116,42 @@ async fn participant_by_worker(
     .await
 }
 
-/// Participants per condition who count for the balance: completed and
-/// valid (passed the control question, not excluded by hand), or in
-/// progress, not excluded, and active since the cutoff. Counted per study
-/// and mode (sandbox, live and debug apart).
+/// The query of [`balance_counts`] (its plan is checked by a test: every
+/// count a range of an index, no scan of the participants).
+pub const BALANCE_COUNTS_SQL: &str = "SELECT c.value,
+                COALESCE((SELECT valid FROM valid_tallies v
+                          WHERE v.study_id = ?1 AND v.mode = ?2 AND v.condition = c.value), 0)
+              + (SELECT COUNT(*) FROM participants p
+                 WHERE p.study_id = ?1 AND p.mode = ?2 AND p.status = 'in_progress'
+                   AND p.condition = c.value AND p.last_active_at >= ?3
+                   AND NOT EXISTS (SELECT 1 FROM exclusions e WHERE e.participant_id = p.id))
+         FROM json_each(?4) c";
+
+/// Participants of each of `conditions` who count for the balance:
+/// completed and valid (passed the control question, not excluded by
+/// hand), or in progress, not excluded, and active since the cutoff.
+/// Counted per study and mode (sandbox, live and debug apart).
 ///
-/// The valid ones come from the trigger-maintained tallies (one row per
-/// condition); the in-progress ones from a range of the
-/// `participants_in_progress` index, so that the cost is the number of
-/// recently active participants, not the study's size.
+/// The valid ones come from the trigger-kept tallies (one row per
+/// condition); the in-progress ones from one range of the
+/// `participants_in_progress` index per condition, so that the cost is the
+/// number of recently active participants, not the study's size.
 pub async fn balance_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
     mode: Mode,
     cutoff_ms: i64,
+    conditions: &[Condition],
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
-    let mut counts = valid_counts(conn, study_id, mode).await?;
-    let active: Vec<(Condition, i64)> = sqlx::query_as(
-        "SELECT condition, COUNT(*) FROM participants
-         WHERE study_id = ? AND mode = ? AND status = 'in_progress' AND last_active_at >= ?
-           AND NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = participants.id)
-         GROUP BY condition",
-    )
-    .bind(study_id)
-    .bind(mode)
-    .bind(cutoff_ms)
-    .fetch_all(conn)
-    .await?;
-    for (c, n) in active {
-        match counts.iter_mut().find(|(name, _)| *name == c) {
-            Some((_, m)) => *m += n,
-            None => counts.push((c, n)),
-        }
-    }
-    Ok(counts)
+    let names = serde_json::to_string(&conditions.iter().map(|c| c.name()).collect::<Vec<_>>())
+        .expect("names serialise");
+    sqlx::query_as(BALANCE_COUNTS_SQL)
+        .bind(study_id)
+        .bind(mode)
+        .bind(cutoff_ms)
+        .bind(names)
+        .fetch_all(conn)
+        .await
 }
 
 /// Participants per condition who completed, passed the control question
@@ -271,7 +273,14 @@ pub async fn assign_in(
     if open.is_empty() {
         return Ok(Assignment::Full);
     }
-    let counts = balance_counts(tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
+    let counts = balance_counts(
+        tx,
+        &arrival.study_id,
+        arrival.mode,
+        balance.cutoff_ms,
+        &open,
+    )
+    .await?;
     let fewest = open
         .iter()
         .map(|&c| count_in(&counts, c))

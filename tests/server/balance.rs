@@ -182,7 +182,7 @@ async fn tallies_agree_with_full_counts_after_random_histories() {
                     store::balance_counts_by_scan(&mut conn, "s", mode, cutoff)
                         .await
                         .unwrap();
-                let mut balance = store::balance_counts(&mut conn, "s", mode, cutoff)
+                let mut balance = store::balance_counts(&mut conn, "s", mode, cutoff, &active)
                     .await
                     .unwrap();
                 let mut valid = store::valid_counts(&mut conn, "s", mode).await.unwrap();
@@ -211,5 +211,46 @@ async fn tallies_agree_with_full_counts_after_random_histories() {
         .unwrap();
     assert!(excluded > 0);
     drop(conn);
+    pools.close().await;
+}
+
+/// Counting for the balance reads ranges of indexes only: no scan of the
+/// participants, no sort, whatever the study's size.
+#[tokio::test]
+async fn the_balance_counts_read_index_ranges_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let pools = store::connect(&dir.path().join("p.db")).await.unwrap();
+    let plan: Vec<(i64, i64, i64, String)> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "EXPLAIN QUERY PLAN {}",
+        store::BALANCE_COUNTS_SQL
+    )))
+    .bind("s")
+    .bind(Mode::Live)
+    .bind(0)
+    .bind("[\"exact\"]")
+    .fetch_all(&pools.read)
+    .await
+    .unwrap();
+    let lines: Vec<&str> = plan.iter().map(|r| r.3.as_str()).collect();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("COVERING INDEX participants_in_progress")),
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("SEARCH v USING PRIMARY KEY")),
+        "{lines:#?}"
+    );
+    for l in &lines {
+        // Only the list of conditions is scanned.
+        assert!(
+            !l.starts_with("SCAN") || l.starts_with("SCAN c VIRTUAL TABLE"),
+            "{lines:#?}"
+        );
+        assert!(!l.contains("TEMP B-TREE"), "{lines:#?}");
+    }
     pools.close().await;
 }
