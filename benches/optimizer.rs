@@ -7,10 +7,10 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use exemplar::driving::env::{Environment, Goal, Lane};
-use exemplar::driving::features::Problem;
 use exemplar::driving::library::{
     self, GoalOnlyTrajectories, PrecomputeSettings, Refinement, design_indices, specific_candidates,
 };
+use exemplar::driving::objective::Problem;
 use exemplar::driving::optimize::{self, Lateral, SolverSettings};
 use exemplar::driving::params::TURN_SMOOTHING;
 

@@ -1,11 +1,11 @@
 //! The five reward features of paper §4, φ(ξ) = Σ_t γᵗ φ(s_t, a_t, s_{t+1}),
-//! their min–max normalisation, and the optimizer's objective (the negative
-//! reward under given weights, plus exterior penalties for the hard
-//! constraints) with its analytic gradient.
+//! the hard constraints' violation, and the features' min–max
+//! normalisation. The optimizer's objective built on them is
+//! [`super::objective`].
 
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{Controls, H, S, State, States, V, X, Y};
+use super::dynamics::{H, S, State, States, V, X, Y};
 use super::env::{Goal, OtherTrack, body_offset};
 use super::params::{
     DISTANCE_CUTOFF, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, ROAD_LIMIT,
@@ -214,161 +214,9 @@ impl Normalization {
     }
 }
 
-/// One optimization problem: maximise w·φ(ξ) (raw features, weights from
-/// [`Normalization::raw_weights`]) in one environment, subject to the hard
-/// constraints.
-#[derive(Clone)]
-pub struct Problem<'a> {
-    pub goal: Goal,
-    pub weights: Features,
-    /// None: no other car (the goal-only problem).
-    pub other: Option<&'a OtherTrack>,
-    /// Also keep the body centre inside the centre lane (|x_c| ≤ w/2 − 1):
-    /// finds the best trajectory of the in-lane strategies (follow, speed
-    /// up) when the unconstrained optimizer would leave the lane.
-    pub keep_lane: bool,
-    /// ε of the optimizer's turning term sqrt(Δh² + ε²) − ε: the smoothed
-    /// solve uses [`super::params::TURN_SMOOTHING`], the continuation
-    /// towards the exact |Δh| smaller values ([`super::params::EXACT_CONTINUATION`]),
-    /// and 0 is the exact term (for costs only: it has no derivative at the kink).
-    pub turn_smoothing: f64,
-}
-
-/// Half-width of the band the body centre keeps to with `keep_lane`.
-pub const LANE_KEEP_LIMIT: f64 = LANE_WIDTH / 2.0 - 1.0;
-
-impl Problem<'_> {
-    /// The optimizer's cost (negative reward with smoothed turning, plus
-    /// penalties) and its gradient with respect to the controls: the
-    /// solver's own stage costs ([`super::ilqr`]) and their adjoint.
-    pub fn cost_and_gradient(&self, u: &Controls, grad: &mut Controls) -> f64 {
-        super::ilqr::cost_and_gradient(self, u, grad)
-    }
-
-    pub fn cost(&self, u: &Controls) -> f64 {
-        super::ilqr::total_cost(self, u)
-    }
-
-    /// The cost with the exact turning term |Δh| (what every reward uses),
-    /// penalties included.
-    pub fn exact_cost(&self, u: &Controls) -> f64 {
-        Problem {
-            turn_smoothing: 0.0,
-            ..self.clone()
-        }
-        .cost(u)
-    }
-
-    /// The same problem with another smoothing of the turning term.
-    pub fn with_smoothing(&self, turn_smoothing: f64) -> Self {
-        Problem {
-            turn_smoothing,
-            ..self.clone()
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::driving::dynamics::{self, controls_from_fn};
-    use crate::driving::env::Environment;
-    use crate::driving::params::THETA_STAR;
-    use crate::driving::params::{N_VARS, TURN_SMOOTHING};
-
-    /// A right lane change with a varying acceleration: stays on the road.
-    fn wiggly_controls() -> Controls {
-        let mut u =
-            crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
-        for k in 0..crate::driving::params::SEGMENTS {
-            u[2 * k + 1] = 4.0 * (0.7 * k as f64).cos() - 1.0;
-        }
-        u
-    }
-
-    fn check_gradient(p: &Problem, u: &Controls) {
-        let mut g = [0.0; N_VARS];
-        p.cost_and_gradient(u, &mut g);
-        for i in 0..N_VARS {
-            let h = 1e-6;
-            let mut up = *u;
-            let mut dn = *u;
-            up[i] += h;
-            dn[i] -= h;
-            let fd = (p.cost(&up) - p.cost(&dn)) / (2.0 * h);
-            let scale = fd.abs().max(g[i].abs()).max(1e-3);
-            assert!(
-                (fd - g[i]).abs() / scale < 1e-4,
-                "variable {i}: analytic {} vs finite difference {fd}",
-                g[i]
-            );
-        }
-    }
-
-    #[test]
-    fn analytic_gradient_matches_finite_differences() {
-        // An environment whose other car is close, so the Gaussian is active.
-        let env = Environment::all()
-            .find(|e| {
-                e.goal == Goal::MergeRight
-                    && e.gap == 100.0
-                    && e.lane == crate::driving::env::Lane::Right
-                    && e.initial_speed == 20.0
-                    && e.accel_time == 0.0
-            })
-            .unwrap();
-        let track = env.other_track();
-        let near = distance_feature(&dynamics::rollout(&wiggly_controls()), &track);
-        assert!(near > 0.05, "the Gaussian must be active: {near}");
-        let weights = [-64.0, -0.01, -0.003, -0.2, -0.001];
-        for goal in Goal::ALL {
-            let p = Problem {
-                goal,
-                weights,
-                other: Some(&track),
-                keep_lane: false,
-                turn_smoothing: TURN_SMOOTHING,
-            };
-            check_gradient(&p, &wiggly_controls());
-        }
-        let _ = THETA_STAR;
-    }
-
-    #[test]
-    fn penalties_have_correct_gradients_too() {
-        // Hard left turn and braking: leaves the road, exceeds the steering
-        // bound and reverses.
-        let u = controls_from_fn(|k| (0.6 + 0.05 * k as f64, -15.0 - k as f64));
-        let p = Problem {
-            goal: Goal::Forward,
-            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
-            other: None,
-            keep_lane: false,
-            turn_smoothing: TURN_SMOOTHING,
-        };
-        let states = dynamics::rollout(&u);
-        assert!(constraint_violation(&states) > 1.0);
-        check_gradient(&p, &u);
-    }
-
-    #[test]
-    fn exact_and_smoothed_turning_agree_away_from_the_kink() {
-        let u = wiggly_controls();
-        let states = dynamics::rollout(&u);
-        assert_eq!(constraint_violation(&states), 0.0);
-        let f = own_features(Goal::MergeRight, &states);
-        let p = Problem {
-            goal: Goal::MergeRight,
-            weights: [0.0, 0.0, 0.0, -1.0, 0.0],
-            other: None,
-            keep_lane: false,
-            turn_smoothing: TURN_SMOOTHING,
-        };
-        let smoothed = p.cost(&u);
-        // |sqrt(d² + ε²) − ε − |d|| ≤ ε per step.
-        assert!((smoothed - f[TURNING]).abs() <= STEPS as f64 * TURN_SMOOTHING);
-        assert!(f[TURNING] > 0.1, "the test must turn");
-    }
 
     #[test]
     fn normalisation_maps_extremes_to_zero_and_one() {

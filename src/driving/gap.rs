@@ -14,8 +14,9 @@ use serde::Serialize;
 
 use super::dynamics::{self, Controls, round_controls};
 use super::env::Environment;
-use super::features::{self, Problem};
+use super::features;
 use super::library::Domain;
+use super::objective::Problem;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 use super::strategy;

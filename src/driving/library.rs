@@ -34,8 +34,9 @@ use serde::Serialize;
 
 use super::dynamics::{self, Controls, States, round_controls};
 use super::env::{Environment, Goal, N_ENVIRONMENTS};
-use super::features::{self, Centres, Features, Normalization, Problem};
+use super::features::{self, Centres, Features, Normalization};
 use super::hypotheses::Hypotheses;
+use super::objective::Problem;
 use super::optimize::{self, SolverSettings};
 use super::params::{
     EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, FINEST_TURN_SMOOTHING, N_FEATURES, N_VARS,

@@ -10,9 +10,10 @@
 //! |---|---|
 //! | [`params`] | every constant, with its reason |
 //! | [`env`] | the 21,216 environments of Table 1 |
-//! | [`dynamics`] | the bicycle model and its integrator |
-//! | [`features`] | the five features, their normalisation, the objective |
+//! | [`dynamics`] | the bicycle model, its integrator and the step's Jacobians |
+//! | [`features`] | the five features, the constraints' violation, the normalisation |
 //! | [`hypotheses`] | Θ and θ\* |
+//! | [`objective`] | one problem: its stage costs, total cost and gradient |
 //! | [`ilqr`], [`optimize`] | the control-limited iLQR solver and its entry point |
 //! | [`library`] | the precompute: per environment, candidates and every θ's optimum |
 //! | [`strategy`] | classes and strategies (Fig. 1) |
@@ -30,6 +31,7 @@ pub mod gap;
 pub mod hypotheses;
 pub mod ilqr;
 pub mod library;
+pub mod objective;
 pub mod optimize;
 pub mod params;
 pub mod progress;

@@ -5,7 +5,7 @@
 //! lane, change left or right; brake, hold or speed up).
 
 use super::dynamics::{Controls, round_controls};
-use super::features::Problem;
+use super::objective::Problem;
 use super::params::{EXACT_CONTINUATION, N_VARS};
 
 pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};

@@ -1,0 +1,491 @@
+//! The optimizer's objective: one [`Problem`] (maximise w·φ(ξ) in one
+//! environment under the hard constraints), its stage costs with exact
+//! first and second derivatives, the total cost, and its gradient with
+//! respect to the controls. The cost is the negative reward with smoothed
+//! turning plus exterior penalties for the state constraints; the stage
+//! costs here are its one definition, used by [`Problem::cost`],
+//! [`Problem::cost_and_gradient`] and the solver ([`super::ilqr`]), and
+//! tests check them against the exact features ([`super::features`]) and
+//! finite differences.
+
+use super::dynamics::{
+    self, Controls, H, M2, M5, S, State, StepCache, V, V2, V5, X, Y, controls_at,
+};
+use super::env::{Goal, OtherTrack, body_offset};
+use super::features::{ACCELERATION, DISTANCE, Features, GOAL, SPEED_DEVIATION, TURNING};
+use super::params::{
+    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, PENALTY_WEIGHT,
+    ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS,
+};
+
+/// One optimization problem: maximise w·φ(ξ) (raw features, weights from
+/// [`super::features::Normalization::raw_weights`]) in one environment, subject to the hard
+/// constraints.
+#[derive(Clone)]
+pub struct Problem<'a> {
+    pub goal: Goal,
+    pub weights: Features,
+    /// None: no other car (the goal-only problem).
+    pub other: Option<&'a OtherTrack>,
+    /// Also keep the body centre inside the centre lane (|x_c| ≤ w/2 − 1):
+    /// finds the best trajectory of the in-lane strategies (follow, speed
+    /// up) when the unconstrained optimizer would leave the lane.
+    pub keep_lane: bool,
+    /// ε of the optimizer's turning term sqrt(Δh² + ε²) − ε: the smoothed
+    /// solve uses [`super::params::TURN_SMOOTHING`], the continuation
+    /// towards the exact |Δh| smaller values ([`super::params::EXACT_CONTINUATION`]),
+    /// and 0 is the exact term (for costs only: it has no derivative at the kink).
+    pub turn_smoothing: f64,
+}
+
+/// Half-width of the band the body centre keeps to with `keep_lane`.
+pub const LANE_KEEP_LIMIT: f64 = LANE_WIDTH / 2.0 - 1.0;
+
+impl Problem<'_> {
+    /// The optimizer's cost (negative reward with smoothed turning, plus
+    /// penalties) and its gradient with respect to the controls: the
+    /// stage costs the solver uses ([`super::ilqr`]) and their adjoint.
+    pub fn cost_and_gradient(&self, u: &Controls, grad: &mut Controls) -> f64 {
+        cost_and_gradient(self, u, grad)
+    }
+
+    pub fn cost(&self, u: &Controls) -> f64 {
+        total_cost(self, u)
+    }
+
+    /// The cost with the exact turning term |Δh| (what every reward uses),
+    /// penalties included.
+    pub fn exact_cost(&self, u: &Controls) -> f64 {
+        Problem {
+            turn_smoothing: 0.0,
+            ..self.clone()
+        }
+        .cost(u)
+    }
+
+    /// The same problem with another smoothing of the turning term.
+    pub fn with_smoothing(&self, turn_smoothing: f64) -> Self {
+        Problem {
+            turn_smoothing,
+            ..self.clone()
+        }
+    }
+}
+
+/// γ^t for t = 0..=STEPS.
+pub const GAMMA_POW: [f64; STEPS + 1] = {
+    let mut g = [1.0; STEPS + 1];
+    let mut t = 1;
+    while t <= STEPS {
+        g[t] = g[t - 1] * GAMMA;
+        t += 1;
+    }
+    g
+};
+
+/// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
+#[cfg(test)]
+fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
+    state_cost_with(p, t, s, s[H].sin_cos(), derivs)
+}
+
+/// [`state_cost`] with the heading's (sin, cos) already known.
+#[inline(always)]
+pub fn state_cost_with(
+    p: &Problem,
+    t: usize,
+    s: &State,
+    (sin_h, cos_h): (f64, f64),
+    derivs: Option<(&mut V5, &mut M5)>,
+) -> f64 {
+    let w = &p.weights;
+    let g = GAMMA_POW[t - 1];
+    let s0 = dynamics::initial_state();
+    let mut c = 0.0;
+    let mut lx = V5::zeros();
+    let mut lxx = M5::zeros();
+    // Speed deviation.
+    let dev = s[V] - s0[V];
+    c -= w[SPEED_DEVIATION] * g * dev * dev;
+    lx[V] -= w[SPEED_DEVIATION] * g * 2.0 * dev;
+    lxx[(V, V)] -= w[SPEED_DEVIATION] * g * 2.0;
+    // Turning, smoothed.
+    let dh = s[H] - s0[H];
+    let eps = p.turn_smoothing;
+    if eps > 0.0 {
+        let r = (dh * dh + eps * eps).sqrt();
+        c -= w[TURNING] * g * (r - eps);
+        lx[H] -= w[TURNING] * g * dh / r;
+        lxx[(H, H)] -= w[TURNING] * g * eps * eps / (r * r * r);
+    } else {
+        // The exact term: its derivative where it has one (costs only).
+        c -= w[TURNING] * g * dh.abs();
+        lx[H] -= w[TURNING] * g * dh.signum();
+    }
+    // Goal.
+    match p.goal {
+        Goal::MergeRight => {
+            let short = (s0[X] + LANE_WIDTH) - s[X];
+            // Undiscounted (see `params::GAMMA`).
+            let g = 1.0;
+            if short > 0.0 {
+                c -= w[GOAL] * g * short * short;
+                lx[X] += w[GOAL] * g * 2.0 * short;
+                lxx[(X, X)] -= w[GOAL] * g * 2.0;
+            }
+        }
+        Goal::Forward => {
+            // Σ γ^{t−1}(y_t − y_{t−1}) telescopes into a linear term per y_t.
+            let coef = if t == STEPS { g } else { g - g * GAMMA };
+            c += w[GOAL] * coef * s[Y];
+            lx[Y] += w[GOAL] * coef;
+        }
+    }
+    // Body centre and its derivatives with respect to (x, y, h).
+    let d = body_offset();
+    let cx = s[X] + d * cos_h;
+    let cy = s[Y] + d * sin_h;
+    // Adds a cost with gradient (gx, gy) and Hessian [[hxx, hxy], [hxy, hyy]]
+    // in the body centre to the state derivatives.
+    let add_centre = |gx: f64, gy: f64, hxx: f64, hxy: f64, hyy: f64, lx: &mut V5, lxx: &mut M5| {
+        // J = [[1, 0, −d sin h], [0, 1, d cos h]].
+        let jx = [1.0, 0.0, -d * sin_h];
+        let jy = [0.0, 1.0, d * cos_h];
+        let idx = [X, Y, H];
+        for a in 0..3 {
+            lx[idx[a]] += gx * jx[a] + gy * jy[a];
+            for b in 0..3 {
+                lxx[(idx[a], idx[b])] += hxx * jx[a] * jx[b]
+                    + hxy * (jx[a] * jy[b] + jy[a] * jx[b])
+                    + hyy * jy[a] * jy[b];
+            }
+        }
+        lxx[(H, H)] += gx * (-d * cos_h) + gy * (-d * sin_h);
+    };
+    if let Some(o) = p.other {
+        let dx = cx - o.x[t];
+        let dy = cy - o.y[t];
+        let (ax, ay) = (
+            1.0 / (SIGMA_ACROSS * SIGMA_ACROSS),
+            1.0 / (SIGMA_ALONG * SIGMA_ALONG),
+        );
+        let e = 0.5 * (dx * dx * ax + dy * dy * ay);
+        if e < DISTANCE_CUTOFF {
+            let ee = (-e).exp();
+            let ec = (-DISTANCE_CUTOFF).exp();
+            let f = ee - ec * (1.0 + DISTANCE_CUTOFF - e);
+            let f1 = ec - ee;
+            let f2 = ee;
+            let k = -w[DISTANCE] * g;
+            c += k * f;
+            let (ex, ey) = (dx * ax, dy * ay);
+            add_centre(
+                k * f1 * ex,
+                k * f1 * ey,
+                k * (f2 * ex * ex + f1 * ax),
+                k * f2 * ex * ey,
+                k * (f2 * ey * ey + f1 * ay),
+                &mut lx,
+                &mut lxx,
+            );
+        }
+    }
+    if p.keep_lane {
+        let over = cx.abs() - LANE_KEEP_LIMIT;
+        if over > 0.0 {
+            c += PENALTY_WEIGHT * over * over;
+            add_centre(
+                PENALTY_WEIGHT * 2.0 * over * cx.signum(),
+                0.0,
+                PENALTY_WEIGHT * 2.0,
+                0.0,
+                0.0,
+                &mut lx,
+                &mut lxx,
+            );
+        }
+    }
+    let over = cx.abs() - ROAD_LIMIT;
+    if over > 0.0 {
+        c += PENALTY_WEIGHT * over * over;
+        add_centre(
+            PENALTY_WEIGHT * 2.0 * over * cx.signum(),
+            0.0,
+            PENALTY_WEIGHT * 2.0,
+            0.0,
+            0.0,
+            &mut lx,
+            &mut lxx,
+        );
+    }
+    let over = s[S].abs() - MAX_STEER;
+    if over > 0.0 {
+        c += PENALTY_WEIGHT * over * over;
+        lx[S] += PENALTY_WEIGHT * 2.0 * over * s[S].signum();
+        lxx[(S, S)] += PENALTY_WEIGHT * 2.0;
+    }
+    if s[V] < MIN_SPEED {
+        let e = MIN_SPEED - s[V];
+        c += PENALTY_WEIGHT * e * e;
+        lx[V] -= PENALTY_WEIGHT * 2.0 * e;
+        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
+    } else if s[V] > MAX_SPEED {
+        let e = s[V] - MAX_SPEED;
+        c += PENALTY_WEIGHT * e * e;
+        lx[V] += PENALTY_WEIGHT * 2.0 * e;
+        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
+    }
+    if let Some((gx, hx)) = derivs {
+        *gx = lx;
+        *hx = lxx;
+    }
+    c
+}
+
+/// Cost of the control at step t (acceleration squared), with derivatives.
+pub fn control_cost(p: &Problem, t: usize, u: [f64; 2]) -> (f64, V2, M2) {
+    let k = -p.weights[ACCELERATION] * GAMMA_POW[t] * DT * DT;
+    let a = u[1];
+    (
+        k * a * a,
+        V2::new(0.0, 2.0 * k * a),
+        M2::new(0.0, 0.0, 0.0, 2.0 * k),
+    )
+}
+
+/// The cache of every step of a rollout (for the Jacobians).
+pub type Caches = [StepCache; STEPS];
+
+/// Rolls out and returns states, step caches and the total cost.
+pub fn rollout_cost(p: &Problem, u: &Controls) -> ([State; STEPS + 1], Caches, f64) {
+    let mut states = [[0.0; 5]; STEPS + 1];
+    let mut caches = [StepCache::default(); STEPS];
+    states[0] = dynamics::initial_state();
+    let mut cost = 0.0;
+    for t in 0..STEPS {
+        let ut = controls_at(u, t);
+        cost += control_cost(p, t, ut).0;
+        let (s, c) = dynamics::step(&states[t], ut[0], ut[1]);
+        states[t + 1] = s;
+        caches[t] = c;
+        cost += state_cost_with(p, t + 1, &s, (c.sin_h, c.cos_h), None);
+    }
+    (states, caches, cost)
+}
+
+/// Gradient and Hessian of the cost of the state after step t − 1 (zero
+/// for t = 0, the fixed initial state), from a rollout's states and caches.
+#[inline(always)]
+pub fn state_derivatives(
+    p: &Problem,
+    t: usize,
+    states: &[State; STEPS + 1],
+    caches: &Caches,
+) -> (V5, M5) {
+    let (mut lx, mut lxx) = (V5::zeros(), M5::zeros());
+    if t > 0 {
+        let c = &caches[t - 1];
+        state_cost_with(
+            p,
+            t,
+            &states[t],
+            (c.sin_h, c.cos_h),
+            Some((&mut lx, &mut lxx)),
+        );
+    }
+    (lx, lxx)
+}
+
+/// The problem's total cost: the negative reward with smoothed turning,
+/// plus the constraint penalties ([`Problem::cost`]).
+pub fn total_cost(p: &Problem, u: &Controls) -> f64 {
+    rollout_cost(p, u).2
+}
+
+/// The total cost and its gradient with respect to every control, by the
+/// first-order half of the backward pass (the adjoint of the rollout):
+/// the same stage costs and Jacobians the solver uses.
+pub fn cost_and_gradient(p: &Problem, u: &Controls, grad: &mut Controls) -> f64 {
+    let (states, caches, cost) = rollout_cost(p, u);
+    let mut vx = state_derivatives(p, STEPS, &states, &caches).0;
+    for t in (0..STEPS).rev() {
+        let jac = dynamics::sparse_jacobians(&caches[t]);
+        let (_, lu, _) = control_cost(p, t, controls_at(u, t));
+        let w = [vx[0], vx[1], vx[2], vx[3], vx[4]];
+        let gu = jac.fu_t(w);
+        let k = dynamics::segment_of(t);
+        grad[2 * k] = lu[0] + gu[0];
+        grad[2 * k + 1] = lu[1] + gu[1];
+        let lx = state_derivatives(p, t, &states, &caches).0;
+        vx = lx + V5::from(jac.fx_t(w));
+    }
+    cost
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::driving::dynamics::controls_from_fn;
+    use crate::driving::env::{Environment, Lane};
+    use crate::driving::features::{self, constraint_violation, distance_feature, own_features};
+    use crate::driving::optimize::{Lateral, seed};
+    use crate::driving::params::{N_VARS, TURN_SMOOTHING};
+
+    /// A merge with the other car in the target lane, 100 units ahead at
+    /// 20 units/s: the distance term is active along a right lane change.
+    pub(crate) fn merge_track() -> crate::driving::env::OtherTrack {
+        Environment::all()
+            .find(|e| {
+                e.goal == Goal::MergeRight
+                    && e.gap == 100.0
+                    && e.lane == Lane::Right
+                    && e.initial_speed == 20.0
+            })
+            .unwrap()
+            .other_track()
+    }
+
+    pub(crate) fn merge_problem(track: &crate::driving::env::OtherTrack) -> Problem<'_> {
+        Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+            other: Some(track),
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        }
+    }
+
+    /// A right lane change with a varying acceleration: stays on the road.
+    fn wiggly_controls() -> Controls {
+        let mut u =
+            crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
+        for k in 0..crate::driving::params::SEGMENTS {
+            u[2 * k + 1] = 4.0 * (0.7 * k as f64).cos() - 1.0;
+        }
+        u
+    }
+
+    fn check_gradient(p: &Problem, u: &Controls) {
+        let mut g = [0.0; N_VARS];
+        p.cost_and_gradient(u, &mut g);
+        for i in 0..N_VARS {
+            let h = 1e-6;
+            let mut up = *u;
+            let mut dn = *u;
+            up[i] += h;
+            dn[i] -= h;
+            let fd = (p.cost(&up) - p.cost(&dn)) / (2.0 * h);
+            let scale = fd.abs().max(g[i].abs()).max(1e-3);
+            assert!(
+                (fd - g[i]).abs() / scale < 1e-4,
+                "variable {i}: analytic {} vs finite difference {fd}",
+                g[i]
+            );
+        }
+    }
+
+    #[test]
+    fn analytic_gradient_matches_finite_differences() {
+        // An environment whose other car is close, so the Gaussian is active.
+        let env = Environment::all()
+            .find(|e| {
+                e.goal == Goal::MergeRight
+                    && e.gap == 100.0
+                    && e.lane == crate::driving::env::Lane::Right
+                    && e.initial_speed == 20.0
+                    && e.accel_time == 0.0
+            })
+            .unwrap();
+        let track = env.other_track();
+        let near = distance_feature(&dynamics::rollout(&wiggly_controls()), &track);
+        assert!(near > 0.05, "the Gaussian must be active: {near}");
+        let weights = [-64.0, -0.01, -0.003, -0.2, -0.001];
+        for goal in Goal::ALL {
+            let p = Problem {
+                goal,
+                weights,
+                other: Some(&track),
+                keep_lane: false,
+                turn_smoothing: TURN_SMOOTHING,
+            };
+            check_gradient(&p, &wiggly_controls());
+        }
+    }
+
+    #[test]
+    fn penalties_have_correct_gradients_too() {
+        // Hard left turn and braking: leaves the road, exceeds the steering
+        // bound and reverses.
+        let u = controls_from_fn(|k| (0.6 + 0.05 * k as f64, -15.0 - k as f64));
+        let p = Problem {
+            goal: Goal::Forward,
+            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        };
+        let states = dynamics::rollout(&u);
+        assert!(constraint_violation(&states) > 1.0);
+        check_gradient(&p, &u);
+    }
+
+    #[test]
+    fn exact_and_smoothed_turning_agree_away_from_the_kink() {
+        let u = wiggly_controls();
+        let states = dynamics::rollout(&u);
+        assert_eq!(constraint_violation(&states), 0.0);
+        let f = own_features(Goal::MergeRight, &states);
+        let p = Problem {
+            goal: Goal::MergeRight,
+            weights: [0.0, 0.0, 0.0, -1.0, 0.0],
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        };
+        let smoothed = p.cost(&u);
+        // |sqrt(d² + ε²) − ε − |d|| ≤ ε per step.
+        assert!((smoothed - f[TURNING]).abs() <= STEPS as f64 * TURN_SMOOTHING);
+        assert!(f[TURNING] > 0.1, "the test must turn");
+    }
+
+    #[test]
+    fn stage_cost_derivatives_match_finite_differences() {
+        let track = merge_track();
+        let p = merge_problem(&track);
+        let states = dynamics::rollout(&seed(Lateral::Right, 0.0, 0));
+        let mut checked_gaussian = false;
+        for t in 1..=STEPS {
+            let s = states[t];
+            let (mut gx, mut hx) = (V5::zeros(), M5::zeros());
+            state_cost(&p, t, &s, Some((&mut gx, &mut hx)));
+            let (cx, cy) = features::body_centre(&s);
+            checked_gaussian |= features::gaussian(cx - track.x[t], cy - track.y[t]) > 1e-3;
+            for i in 0..5 {
+                let h = 1e-5;
+                let mut up = s;
+                let mut dn = s;
+                up[i] += h;
+                dn[i] -= h;
+                let fd = (state_cost(&p, t, &up, None) - state_cost(&p, t, &dn, None)) / (2.0 * h);
+                assert!(
+                    (fd - gx[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "t {t} grad {i}: {} vs {fd}",
+                    gx[i]
+                );
+                let (mut gu, mut hd) = (V5::zeros(), M5::zeros());
+                let (mut gd, mut hu) = (V5::zeros(), M5::zeros());
+                state_cost(&p, t, &up, Some((&mut gu, &mut hu)));
+                state_cost(&p, t, &dn, Some((&mut gd, &mut hd)));
+                for j in 0..5 {
+                    let fd = (gu[j] - gd[j]) / (2.0 * h);
+                    assert!(
+                        (fd - hx[(j, i)]).abs() < 1e-4 * (1.0 + fd.abs()),
+                        "t {t} hess {j},{i}: {} vs {fd}",
+                        hx[(j, i)]
+                    );
+                }
+            }
+        }
+        assert!(checked_gaussian, "the test must exercise the Gaussian");
+    }
+}
