@@ -7,8 +7,7 @@
 //! ([`optimize::solve_exact`]), so it both optimizes and scores the reward
 //! the library is scored by.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -20,8 +19,14 @@ use super::objective::Problem;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 use super::strategy;
+use crate::seeded::{self, ChaCha8Rng};
 
 pub const REFERENCE_STARTS: usize = 32;
+
+/// The stream of the gap's draws: the pairs from `--gap-seed`'s, each
+/// pair's random starts from its own seed drawn there. Stream 0, the
+/// generator's default stream (the draws of `ChaCha8Rng::seed_from_u64`).
+const GAP_STREAM: u64 = 0;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GapSample {
@@ -178,7 +183,7 @@ pub fn check_gaps(
     interacting_only: bool,
     exact: bool,
 ) -> GapChecks {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut rng = seeded::stream(seed, GAP_STREAM);
     let mut picks: Vec<(usize, usize, u64)> = Vec::with_capacity(pairs);
     let mut draws = 0usize;
     while picks.len() < pairs && draws < 10_000_000 {
@@ -194,7 +199,7 @@ pub fn check_gaps(
     let measured: Vec<Measured> = picks
         .par_iter()
         .map(|&(i, h, s)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(s);
+            let mut rng = seeded::stream(s, GAP_STREAM);
             let env = Environment::from_id(domain.env_ids[i]).expect("valid");
             let o = domain.optimum(i, h);
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
