@@ -82,3 +82,75 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     assert!(!report.cache_used);
     assert_eq!(d.env_ids, vec![0, 1]);
 }
+
+#[test]
+fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
+    let dir = tempdir("format");
+    let settings = small();
+    let (good, _) = cache::load_or_compute(&dir, &settings, true);
+    let file = cache::path(&dir);
+    let mut bytes = fs::read(&file).unwrap();
+    // Format version 1 (the hand-written codec), after the magic.
+    bytes[8..12].copy_from_slice(&1u32.to_le_bytes());
+    fs::write(&file, &bytes).unwrap();
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Format(1))
+    ));
+    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, true);
+    assert!(!report.cache_used);
+    let problem = report.cache_problem.unwrap();
+    assert!(problem.contains("format version 1"), "{problem}");
+    assert_eq!(rebuilt.libraries, good.libraries);
+    assert!(
+        cache::load(&dir, &settings).is_ok(),
+        "rewritten in the new format"
+    );
+}
+
+#[test]
+fn a_well_formed_payload_with_inconsistent_contents_is_refused() {
+    let dir = tempdir("sizes");
+    let settings = small();
+    let (mut domain, _) = cache::load_or_compute(&dir, &settings, true);
+    let n = domain.goal_only[0].controls.len();
+    assert_eq!(n, domain.hypotheses.len());
+    domain.goal_only[0].controls.pop();
+    cache::store(&dir, &settings, &domain).unwrap();
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Malformed("goal-only library size"))
+    ));
+    domain.goal_only[0]
+        .controls
+        .push([0.0; exemplar::driving::params::N_VARS]);
+    domain.env_ids.pop();
+    cache::store(&dir, &settings, &domain).unwrap();
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Malformed("number of environments"))
+    ));
+}
+
+#[test]
+fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
+    let dir = tempdir("decode");
+    let settings = small();
+    cache::load_or_compute(&dir, &settings, true);
+    let file = cache::path(&dir);
+    let bytes = fs::read(&file).unwrap();
+    // Header: magic 8, version 4, key 32, length 8, checksum 32.
+    let (header, payload) = bytes.split_at(84);
+    // The payload cut short, with a header whose length and checksum match.
+    let short = &payload[..payload.len() / 2];
+    let mut forged = header.to_vec();
+    forged[44..52].copy_from_slice(&(short.len() as u64).to_le_bytes());
+    forged[52..84].copy_from_slice(blake3::hash(short).as_bytes());
+    forged.extend_from_slice(short);
+    fs::write(&file, &forged).unwrap();
+    let err = cache::load(&dir, &settings).unwrap_err();
+    assert!(matches!(err, CacheError::Decode(_)), "{err}");
+    let (_, report) = cache::load_or_compute(&dir, &settings, true);
+    assert!(!report.cache_used);
+    assert!(report.cache_problem.unwrap().contains("does not decode"));
+}

@@ -1,23 +1,32 @@
 //! The precompute's disk cache: one file, `domain.bin`, whose header holds a
 //! key (a BLAKE3 hash of every input: model constants, precompute settings,
-//! format and algorithm versions) and a checksum of the payload. A file that
-//! is truncated, corrupt, or built from other inputs is reported and never
-//! trusted. Writes go to a temporary file that is renamed into place.
+//! format and algorithm versions), the payload's length and its BLAKE3
+//! checksum; the payload is the domain in postcard (below). A file that is
+//! truncated, corrupt, of another format version, built from other inputs,
+//! or whose payload does not decode into a consistent domain is reported and
+//! never trusted. Writes go to a temporary file that is renamed into place.
+//!
+//! Header: `EXEMPLAR`, the format version (u32 LE), the key (32 bytes), the
+//! payload's length (u64 LE), its checksum (32 bytes); then the payload.
 
 use std::fs;
-use std::io::Write;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use super::dynamics::Controls;
 use super::features::{Features, Normalization};
 use super::hypotheses::Hypotheses;
 use super::library::{
     Candidate, Domain, EnvLibrary, GoalOnlyLibrary, PrecomputeSettings, PrecomputeStats, Source,
 };
-use super::params::{self, N_FEATURES, N_VARS};
+use super::params::{self, N_VARS};
 use super::strategy::{EnvClass, Strategy};
 
 const MAGIC: &[u8; 8] = b"EXEMPLAR";
-const FORMAT_VERSION: u32 = 1;
+/// 1: a codec written by hand field by field; 2: postcard (below).
+const FORMAT_VERSION: u32 = 2;
 /// Bump whenever the precompute's algorithm changes its results.
 pub const ALGORITHM_VERSION: u32 = 12;
 pub const FILE_NAME: &str = "domain.bin";
@@ -54,252 +63,214 @@ pub enum CacheError {
     Corrupt,
     #[error("cache file is malformed: {0}")]
     Malformed(&'static str),
+    #[error("cache file's payload does not decode: {0}")]
+    Decode(#[from] postcard::Error),
     #[error("cache file could not be read: {0}")]
     Io(#[from] std::io::Error),
 }
 
-struct Writer(Vec<u8>);
+// The payload: everything of a [`Domain`] but Θ, which the settings give,
+// in postcard (serde's compact binary format with a specified, stable wire
+// format: fields in order without names, integers as varints, floats as
+// their little-endian bytes). The library's types carry no serde
+// attributes: their shape on disk is declared here (serde's remote
+// definitions, which the compiler checks field by field against the types),
+// so a change to a stored type fails to compile until this file follows it
+// (and FORMAT_VERSION with it).
 
-impl Writer {
-    fn u8(&mut self, v: u8) {
-        self.0.push(v);
-    }
-    fn u16(&mut self, v: u16) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn u32(&mut self, v: u32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f32(&mut self, v: f32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64(&mut self, v: f64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn features(&mut self, f: &Features) {
-        for v in f {
-            self.f64(*v);
-        }
-    }
-    fn bytes(&mut self, b: &[u8]) {
-        self.u32(b.len() as u32);
-        self.0.extend_from_slice(b);
-    }
+/// The payload as written: borrowed from the domain.
+#[derive(Serialize)]
+struct PayloadOut<'a> {
+    normalization: &'a Normalization,
+    #[serde(serialize_with = "goal_only::serialize")]
+    goal_only: &'a [GoalOnlyLibrary],
+    env_ids: &'a [usize],
+    #[serde(serialize_with = "libraries::serialize")]
+    libraries: &'a [EnvLibrary],
+    stats: &'a PrecomputeStats,
 }
 
-struct Reader<'a> {
-    buf: &'a [u8],
-    pos: usize,
+/// The payload as read: [`PayloadOut`]'s fields, owned.
+#[derive(Deserialize)]
+struct PayloadIn {
+    normalization: Normalization,
+    #[serde(deserialize_with = "goal_only::deserialize")]
+    goal_only: Vec<GoalOnlyLibrary>,
+    env_ids: Vec<usize>,
+    #[serde(deserialize_with = "libraries::deserialize")]
+    libraries: Vec<EnvLibrary>,
+    stats: PrecomputeStats,
 }
 
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], CacheError> {
-        let end = self.pos.checked_add(n).ok_or(CacheError::Truncated)?;
-        let s = self.buf.get(self.pos..end).ok_or(CacheError::Truncated)?;
-        self.pos = end;
-        Ok(s)
-    }
-    fn u8(&mut self) -> Result<u8, CacheError> {
-        Ok(self.take(1)?[0])
-    }
-    fn u16(&mut self) -> Result<u16, CacheError> {
-        Ok(u16::from_le_bytes(
-            self.take(2)?.try_into().expect("2 bytes"),
-        ))
-    }
-    fn u32(&mut self) -> Result<u32, CacheError> {
-        Ok(u32::from_le_bytes(
-            self.take(4)?.try_into().expect("4 bytes"),
-        ))
-    }
-    fn u64(&mut self) -> Result<u64, CacheError> {
-        Ok(u64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
-    }
-    fn f32(&mut self) -> Result<f32, CacheError> {
-        Ok(f32::from_le_bytes(
-            self.take(4)?.try_into().expect("4 bytes"),
-        ))
-    }
-    fn f64(&mut self) -> Result<f64, CacheError> {
-        Ok(f64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
-    }
-    fn features(&mut self) -> Result<Features, CacheError> {
-        let mut f = [0.0; N_FEATURES];
-        for v in f.iter_mut() {
-            *v = self.f64()?;
-        }
-        Ok(f)
-    }
-    fn len(&mut self, max: usize) -> Result<usize, CacheError> {
-        let n = self.u32()? as usize;
-        if n > max {
-            return Err(CacheError::Malformed("length out of range"));
-        }
-        Ok(n)
-    }
-    fn bytes(&mut self) -> Result<&'a [u8], CacheError> {
-        let n = self.len(self.buf.len())?;
-        self.take(n)
-    }
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "GoalOnlyLibrary")]
+struct GoalOnlyDef {
+    #[serde(with = "controls")]
+    controls: Vec<Controls>,
+    own: Vec<Features>,
 }
 
-fn encode(domain: &Domain) -> Vec<u8> {
-    // Sized up front (an upper bound): growing by doubling would briefly
-    // hold twice the payload, which is most of the precompute's peak.
-    let per_env: usize = domain
-        .libraries
-        .iter()
-        .map(|l| 16 + l.candidates.len() * (3 + 4 * N_VARS + 8 * N_FEATURES) + 3 * l.best.len())
-        .sum();
-    let mut w = Writer(Vec::with_capacity((64 << 20) + per_env));
-    for g in 0..2 {
-        for k in 0..N_FEATURES {
-            w.f64(domain.normalization.min[g][k]);
-            w.f64(domain.normalization.max[g][k]);
-        }
-    }
-    for lib in &domain.goal_only {
-        w.u32(lib.controls.len() as u32);
-        for (u, f) in lib.controls.iter().zip(&lib.own) {
-            for v in u {
-                w.f32(*v as f32);
-            }
-            w.features(f);
-        }
-    }
-    w.u32(domain.env_ids.len() as u32);
-    for (&id, lib) in domain.env_ids.iter().zip(&domain.libraries) {
-        w.u32(id as u32);
-        w.u8(lib.class as u8);
-        w.u32(lib.solves);
-        w.u32(lib.candidates.len() as u32);
-        for c in &lib.candidates {
-            match c.source {
-                Source::GoalOnly(j) => {
-                    w.u8(0);
-                    w.u16(j);
-                }
-                Source::Specific(u) => {
-                    w.u8(1);
-                    for v in u {
-                        w.f32(v);
-                    }
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "EnvLibrary")]
+struct EnvLibraryDef {
+    class: EnvClass,
+    #[serde(with = "candidates")]
+    candidates: Vec<Candidate>,
+    best: Vec<u16>,
+    strategy: Vec<u8>,
+    solves: u32,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "Candidate")]
+struct CandidateDef {
+    #[serde(with = "SourceDef")]
+    source: Source,
+    raw: Features,
+    strategy: Strategy,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "Source")]
+#[allow(clippy::large_enum_variant)] // as `Source`
+enum SourceDef {
+    GoalOnly(u16),
+    Specific(#[serde(with = "array")] [f32; N_VARS]),
+}
+
+/// A module (de)serialising a `Vec` of `$ty` element by element through
+/// `$with` (a remote definition or a module with `serialize` and
+/// `deserialize`), for `#[serde(with = "...")]`.
+macro_rules! seq_with {
+    ($name:ident, $ty:ty, $with:ident) => {
+        mod $name {
+            use super::*;
+
+            struct Out<'a>(&'a $ty);
+
+            impl Serialize for Out<'_> {
+                fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                    $with::serialize(self.0, s)
                 }
             }
-            w.features(&c.raw);
-            w.u8(c.strategy as u8);
+
+            struct In($ty);
+
+            impl<'de> Deserialize<'de> for In {
+                fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                    $with::deserialize(d).map(In)
+                }
+            }
+
+            pub fn serialize<S: Serializer>(v: &[$ty], s: S) -> Result<S::Ok, S::Error> {
+                s.collect_seq(v.iter().map(Out))
+            }
+
+            pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<$ty>, D::Error> {
+                Ok(Vec::<In>::deserialize(d)?
+                    .into_iter()
+                    .map(|x| x.0)
+                    .collect())
+            }
         }
-        w.u32(lib.best.len() as u32);
-        for &b in &lib.best {
-            w.u16(b);
+    };
+}
+
+seq_with!(goal_only, GoalOnlyLibrary, GoalOnlyDef);
+seq_with!(libraries, EnvLibrary, EnvLibraryDef);
+seq_with!(candidates, Candidate, CandidateDef);
+seq_with!(controls, Controls, array);
+
+/// Fixed-size arrays of any length, as tuples (serde's own impls stop at 32).
+mod array {
+    use std::fmt;
+    use std::marker::PhantomData;
+
+    use serde::de::{self, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer, T: Serialize, const N: usize>(
+        a: &[T; N],
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(N)?;
+        for x in a {
+            t.serialize_element(x)?;
         }
-        w.bytes(&lib.strategy);
+        t.end()
     }
-    w.bytes(
-        serde_json::to_string(&domain.stats)
-            .expect("stats serialise")
-            .as_bytes(),
-    );
-    w.0
+
+    pub fn deserialize<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de> + Copy + Default,
+    {
+        struct Array<T, const N: usize>(PhantomData<T>);
+
+        impl<'de, T: Deserialize<'de> + Copy + Default, const N: usize> Visitor<'de> for Array<T, N> {
+            type Value = [T; N];
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "an array of {N} elements")
+            }
+
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[T; N], A::Error> {
+                let mut a = [T::default(); N];
+                for (i, x) in a.iter_mut().enumerate() {
+                    *x = seq
+                        .next_element()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                Ok(a)
+            }
+        }
+
+        d.deserialize_tuple(N, Array(PhantomData))
+    }
 }
 
 fn decode(payload: &[u8], settings: &PrecomputeSettings) -> Result<Domain, CacheError> {
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-    };
-    let hypotheses = Hypotheses::grid(settings.theta_half_width);
-    let mut normalization = Normalization::identity();
-    for g in 0..2 {
-        for k in 0..N_FEATURES {
-            normalization.min[g][k] = r.f64()?;
-            normalization.max[g][k] = r.f64()?;
-        }
-    }
-    let mut goal_only = Vec::new();
-    for _ in 0..2 {
-        let n = r.len(hypotheses.len())?;
-        if n != hypotheses.len() {
-            return Err(CacheError::Malformed("goal-only library size"));
-        }
-        let mut controls = Vec::with_capacity(n);
-        let mut own = Vec::with_capacity(n);
-        for _ in 0..n {
-            let mut u = [0.0; N_VARS];
-            for v in u.iter_mut() {
-                *v = r.f32()? as f64;
-            }
-            controls.push(u);
-            own.push(r.features()?);
-        }
-        goal_only.push(GoalOnlyLibrary { controls, own });
-    }
-    let n_env = r.len(super::env::N_ENVIRONMENTS)?;
-    let mut env_ids = Vec::with_capacity(n_env);
-    let mut libraries = Vec::with_capacity(n_env);
-    for _ in 0..n_env {
-        env_ids.push(r.u32()? as usize);
-        let class = *EnvClass::ALL
-            .get(r.u8()? as usize)
-            .ok_or(CacheError::Malformed("class"))?;
-        let solves = r.u32()?;
-        let nc = r.len(u16::MAX as usize)?;
-        let mut candidates = Vec::with_capacity(nc);
-        for _ in 0..nc {
-            let source = match r.u8()? {
-                0 => Source::GoalOnly(r.u16()?),
-                1 => {
-                    let mut u = [0.0f32; N_VARS];
-                    for v in u.iter_mut() {
-                        *v = r.f32()?;
-                    }
-                    Source::Specific(u)
-                }
-                _ => return Err(CacheError::Malformed("candidate source")),
-            };
-            let raw = r.features()?;
-            let strategy =
-                Strategy::from_index(r.u8()? as usize).ok_or(CacheError::Malformed("strategy"))?;
-            candidates.push(Candidate {
-                source,
-                raw,
-                strategy,
-            });
-        }
-        let nb = r.len(hypotheses.len())?;
-        let mut best = Vec::with_capacity(nb);
-        for _ in 0..nb {
-            best.push(r.u16()?);
-        }
-        let strategy = r.bytes()?.to_vec();
-        libraries.push(EnvLibrary {
-            class,
-            candidates,
-            best,
-            strategy,
-            solves,
-        });
-    }
-    let stats: PrecomputeStats =
-        serde_json::from_slice(r.bytes()?).map_err(|_| CacheError::Malformed("statistics"))?;
-    if r.pos != payload.len() {
+    let (p, rest): (PayloadIn, _) = postcard::take_from_bytes(payload)?;
+    if !rest.is_empty() {
         return Err(CacheError::Malformed("trailing bytes"));
+    }
+    let hypotheses = Hypotheses::grid(settings.theta_half_width);
+    let goal_only: [GoalOnlyLibrary; 2] = p
+        .goal_only
+        .try_into()
+        .map_err(|_| CacheError::Malformed("goals"))?;
+    if goal_only
+        .iter()
+        .any(|l| l.controls.len() != hypotheses.len() || l.own.len() != hypotheses.len())
+    {
+        return Err(CacheError::Malformed("goal-only library size"));
+    }
+    if p.env_ids.len() > super::env::N_ENVIRONMENTS || p.env_ids.len() != p.libraries.len() {
+        return Err(CacheError::Malformed("number of environments"));
+    }
+    for lib in &p.libraries {
+        if lib.candidates.len() > u16::MAX as usize
+            || lib.best.len() > hypotheses.len()
+            || lib.strategy.len() > hypotheses.len()
+        {
+            return Err(CacheError::Malformed("environment library size"));
+        }
     }
     Ok(Domain {
         hypotheses,
-        normalization,
-        goal_only: goal_only
-            .try_into()
-            .map_err(|_| CacheError::Malformed("goals"))?,
-        env_ids,
-        libraries,
-        stats,
+        normalization: p.normalization,
+        goal_only,
+        env_ids: p.env_ids,
+        libraries: p.libraries,
+        stats: p.stats,
     })
 }
+
+/// Offset of the payload's length in the header (after the magic, the
+/// format version and the key); the checksum follows it, then the payload.
+const LENGTH_OFFSET: usize = 8 + 4 + 32;
+const HEADER_LEN: usize = LENGTH_OFFSET + 8 + 32;
 
 /// Loads the cached domain for these settings.
 pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheError> {
@@ -309,42 +280,92 @@ pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheEr
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(CacheError::Missing),
         Err(e) => return Err(e.into()),
     };
-    let mut r = Reader { buf: &data, pos: 0 };
-    if r.take(8).map_err(|_| CacheError::BadMagic)? != MAGIC {
+    if data.get(..8) != Some(MAGIC) {
         return Err(CacheError::BadMagic);
     }
-    let version = r.u32()?;
+    let header = data.get(..HEADER_LEN).ok_or(CacheError::Truncated)?;
+    let version = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
     if version != FORMAT_VERSION {
         return Err(CacheError::Format(version));
     }
-    if r.take(32)? != key(settings) {
+    if header[12..LENGTH_OFFSET] != key(settings) {
         return Err(CacheError::Stale);
     }
-    let len = r.u64()? as usize;
-    let checksum: [u8; 32] = r.take(32)?.try_into().expect("32 bytes");
-    let payload = r.take(len)?;
-    if r.pos != data.len() {
-        return Err(CacheError::Malformed("trailing bytes after payload"));
+    let len = u64::from_le_bytes(
+        header[LENGTH_OFFSET..LENGTH_OFFSET + 8]
+            .try_into()
+            .expect("8 bytes"),
+    );
+    let checksum = &header[LENGTH_OFFSET + 8..];
+    let payload = &data[HEADER_LEN..];
+    match (payload.len() as u64).cmp(&len) {
+        std::cmp::Ordering::Less => return Err(CacheError::Truncated),
+        std::cmp::Ordering::Greater => {
+            return Err(CacheError::Malformed("trailing bytes after payload"));
+        }
+        std::cmp::Ordering::Equal => {}
     }
-    if *blake3::hash(payload).as_bytes() != checksum {
+    if blake3::hash(payload).as_bytes() != checksum {
         return Err(CacheError::Corrupt);
     }
     decode(payload, settings)
 }
 
-/// Writes the domain atomically.
+/// A writer that also counts and hashes what passes through it.
+struct Hashing<W> {
+    inner: W,
+    hasher: blake3::Hasher,
+    len: u64,
+}
+
+impl<W: Write> Write for Hashing<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.hasher.update(&buf[..n]);
+        self.len += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Writes the domain atomically. The payload is streamed to the file (no
+/// copy of it in memory), hashed on the way; its length and checksum are
+/// then written into the header.
 pub fn store(dir: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std::io::Result<()> {
     fs::create_dir_all(dir)?;
-    let payload = encode(domain);
     let tmp = dir.join(format!("{FILE_NAME}.tmp{}", std::process::id()));
     {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(MAGIC)?;
         f.write_all(&FORMAT_VERSION.to_le_bytes())?;
         f.write_all(&key(settings))?;
-        f.write_all(&(payload.len() as u64).to_le_bytes())?;
-        f.write_all(blake3::hash(&payload).as_bytes())?;
-        f.write_all(&payload)?;
+        f.write_all(&[0; HEADER_LEN - LENGTH_OFFSET])?;
+        let payload = PayloadOut {
+            normalization: &domain.normalization,
+            goal_only: &domain.goal_only,
+            env_ids: &domain.env_ids,
+            libraries: &domain.libraries,
+            stats: &domain.stats,
+        };
+        let out = BufWriter::with_capacity(
+            1 << 20,
+            Hashing {
+                inner: f,
+                hasher: blake3::Hasher::new(),
+                len: 0,
+            },
+        );
+        let out = postcard::to_io(&payload, out).map_err(std::io::Error::other)?;
+        let Hashing {
+            inner: mut f,
+            hasher,
+            len,
+        } = out.into_inner().map_err(|e| e.into_error())?;
+        f.seek(SeekFrom::Start(LENGTH_OFFSET as u64))?;
+        f.write_all(&len.to_le_bytes())?;
+        f.write_all(hasher.finalize().as_bytes())?;
         f.sync_all()?;
     }
     fs::rename(&tmp, path(dir))

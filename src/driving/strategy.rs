@@ -15,14 +15,14 @@
 //!   the centre lane (|x| ≥ w/2), else *follow*; tailgating — *yield* if it
 //!   ever leaves the centre lane, else *speed up*; other — the goal.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::dynamics::States;
 use super::env::{Goal, OtherTrack};
 use super::features::{self, Centres, body_centre, gaussian};
 use super::params::{LANE_WIDTH, STEPS};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum EnvClass {
     Merging,
@@ -31,7 +31,7 @@ pub enum EnvClass {
     Other,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum Strategy {
     MergeAhead,
