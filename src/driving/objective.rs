@@ -190,8 +190,11 @@ pub fn state_cost_with(
             );
         }
     }
-    if p.keep_lane {
-        let over = cx.abs() - LANE_KEEP_LIMIT;
+    // The body centre's lateral bands: the centre lane with `keep_lane`,
+    // then the road; each a one-sided quadratic penalty beyond its limit.
+    let lane = p.keep_lane.then_some(LANE_KEEP_LIMIT);
+    for limit in lane.into_iter().chain([ROAD_LIMIT]) {
+        let over = cx.abs() - limit;
         if over > 0.0 {
             c += PENALTY_WEIGHT * over * over;
             add_centre(
@@ -204,19 +207,6 @@ pub fn state_cost_with(
                 &mut lxx,
             );
         }
-    }
-    let over = cx.abs() - ROAD_LIMIT;
-    if over > 0.0 {
-        c += PENALTY_WEIGHT * over * over;
-        add_centre(
-            PENALTY_WEIGHT * 2.0 * over * cx.signum(),
-            0.0,
-            PENALTY_WEIGHT * 2.0,
-            0.0,
-            0.0,
-            &mut lx,
-            &mut lxx,
-        );
     }
     let over = s[S].abs() - MAX_STEER;
     if over > 0.0 {
@@ -386,17 +376,8 @@ pub(crate) mod tests {
 
     #[test]
     fn analytic_gradient_matches_finite_differences() {
-        // An environment whose other car is close, so the Gaussian is active.
-        let env = Environment::all()
-            .find(|e| {
-                e.goal == Goal::MergeRight
-                    && e.gap == 100.0
-                    && e.lane == crate::driving::env::Lane::Right
-                    && e.initial_speed == 20.0
-                    && e.accel_time == 0.0
-            })
-            .unwrap();
-        let track = env.other_track();
+        // The other car is close, so the Gaussian is active.
+        let track = merge_track();
         let near = distance_feature(&dynamics::rollout(&wiggly_controls()), &track);
         assert!(near > 0.05, "the Gaussian must be active: {near}");
         let weights = [-64.0, -0.01, -0.003, -0.2, -0.001];
@@ -414,19 +395,33 @@ pub(crate) mod tests {
 
     #[test]
     fn penalties_have_correct_gradients_too() {
-        // Hard left turn and braking: leaves the road, exceeds the steering
-        // bound and reverses.
+        // Hard left turn and braking: leaves the lane and the road, exceeds
+        // the steering bound and reverses.
         let u = controls_from_fn(|k| (0.6 + 0.05 * k as f64, -15.0 - k as f64));
-        let p = Problem {
-            goal: Goal::Forward,
-            weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
-            other: None,
-            keep_lane: false,
-            turn_smoothing: TURN_SMOOTHING,
-        };
         let states = dynamics::rollout(&u);
         assert!(constraint_violation(&states) > 1.0);
-        check_gradient(&p, &u);
+        for keep_lane in [false, true] {
+            let p = Problem {
+                goal: Goal::Forward,
+                weights: [-64.0, -0.01, -0.003, -0.2, -0.01],
+                other: None,
+                keep_lane,
+                turn_smoothing: TURN_SMOOTHING,
+            };
+            check_gradient(&p, &u);
+        }
+        // The lane's band adds to the road's.
+        let with_lane = |keep_lane| {
+            Problem {
+                goal: Goal::Forward,
+                weights: [0.0; 5],
+                other: None,
+                keep_lane,
+                turn_smoothing: TURN_SMOOTHING,
+            }
+            .cost(&u)
+        };
+        assert!(with_lane(true) > with_lane(false));
     }
 
     #[test]
