@@ -190,24 +190,27 @@ pub fn state_cost_with(
             );
         }
     }
-    // The body centre's lateral bands: the centre lane with `keep_lane`,
-    // then the road; each a one-sided quadratic penalty beyond its limit.
-    let lane = p.keep_lane.then_some(LANE_KEEP_LIMIT);
-    for limit in lane.into_iter().chain([ROAD_LIMIT]) {
+    // A lateral band of the body centre: a one-sided quadratic penalty
+    // beyond |x_c| = limit.
+    let band = |limit: f64, c: &mut f64, lx: &mut V5, lxx: &mut M5| {
         let over = cx.abs() - limit;
         if over > 0.0 {
-            c += PENALTY_WEIGHT * over * over;
+            *c += PENALTY_WEIGHT * over * over;
             add_centre(
                 PENALTY_WEIGHT * 2.0 * over * cx.signum(),
                 0.0,
                 PENALTY_WEIGHT * 2.0,
                 0.0,
                 0.0,
-                &mut lx,
-                &mut lxx,
+                lx,
+                lxx,
             );
         }
+    };
+    if p.keep_lane {
+        band(LANE_KEEP_LIMIT, &mut c, &mut lx, &mut lxx);
     }
+    band(ROAD_LIMIT, &mut c, &mut lx, &mut lxx);
     let over = s[S].abs() - MAX_STEER;
     if over > 0.0 {
         c += PENALTY_WEIGHT * over * over;
