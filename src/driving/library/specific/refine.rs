@@ -4,7 +4,8 @@
 //! reward scan they (and the selection) share.
 
 use crate::driving::dynamics::{self, round_controls};
-use crate::driving::features::{self, Features, Problem};
+use crate::driving::features::{self, Features};
+use crate::driving::objective::Problem;
 use crate::driving::hypotheses::Hypotheses;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{
