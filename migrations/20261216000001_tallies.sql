@@ -16,20 +16,36 @@ CREATE TABLE study_arrivals (
 INSERT INTO study_arrivals (study_id, arrivals)
     SELECT study_id, COUNT(*) FROM participants GROUP BY study_id;
 
--- Valid participants per study, mode and condition: completed, passed the
--- control question, not excluded by hand (store::valid_counts).
-CREATE TABLE valid_tallies (
+-- How far the in-progress cutoff has been swept, per study and mode: the
+-- participants in progress last active before `watermark` are counted as
+-- expired in `condition_tallies` (store::sweep_expired moves it forward at
+-- each arrival, counting only those who expired since the last sweep).
+CREATE TABLE expiry_sweeps (
+    study_id TEXT NOT NULL,
+    mode TEXT NOT NULL,
+    watermark INTEGER NOT NULL,
+    PRIMARY KEY (study_id, mode)
+) WITHOUT ROWID;
+
+-- Per study, mode and condition, of the participants not excluded by hand:
+-- `valid`, completed and passed the control question; `in_progress`; and
+-- `expired`, in progress and last active before the mode's watermark.
+-- The balance counts valid + in_progress - expired (store::balance_counts).
+CREATE TABLE condition_tallies (
     study_id TEXT NOT NULL,
     mode TEXT NOT NULL,
     condition TEXT NOT NULL,
     valid INTEGER NOT NULL CHECK (valid >= 0),
+    in_progress INTEGER NOT NULL CHECK (in_progress >= 0),
+    expired INTEGER NOT NULL CHECK (expired >= 0 AND expired <= in_progress),
     PRIMARY KEY (study_id, mode, condition)
 ) WITHOUT ROWID;
 
-INSERT INTO valid_tallies (study_id, mode, condition, valid)
-    SELECT study_id, mode, condition, COUNT(*) FROM participants
-    WHERE status = 'completed' AND control_passed = 1
-      AND id NOT IN (SELECT participant_id FROM exclusions)
+INSERT INTO condition_tallies (study_id, mode, condition, valid, in_progress, expired)
+    SELECT study_id, mode, condition,
+           SUM(status = 'completed' AND control_passed IS 1), SUM(status = 'in_progress'), 0
+    FROM participants
+    WHERE id NOT IN (SELECT participant_id FROM exclusions)
     GROUP BY study_id, mode, condition;
 
 -- What a participant counts under never changes once admitted.
@@ -39,58 +55,95 @@ WHEN NEW.study_id IS NOT OLD.study_id OR NEW.mode IS NOT OLD.mode
   OR NEW.condition IS NOT OLD.condition
 BEGIN SELECT RAISE(ABORT, 'a participant''s study, mode and condition are fixed'); END;
 
+-- A row's contributions, for a participant not excluded: valid
+-- (status = 'completed' AND control_passed IS 1), in progress
+-- (status = 'in_progress'), expired (in progress and last_active_at below
+-- the watermark; no watermark yet: nothing is expired).
+
 CREATE TRIGGER participants_tally_insert AFTER INSERT ON participants
 BEGIN
     INSERT INTO study_arrivals (study_id, arrivals) VALUES (NEW.study_id, 1)
         ON CONFLICT (study_id) DO UPDATE SET arrivals = arrivals + 1;
-    INSERT INTO valid_tallies (study_id, mode, condition, valid)
-        SELECT NEW.study_id, NEW.mode, NEW.condition, 1
-        WHERE NEW.status = 'completed' AND NEW.control_passed = 1
-        ON CONFLICT (study_id, mode, condition) DO UPDATE SET valid = valid + 1;
+    INSERT INTO condition_tallies (study_id, mode, condition, valid, in_progress, expired)
+        VALUES (NEW.study_id, NEW.mode, NEW.condition,
+            NEW.status = 'completed' AND NEW.control_passed IS 1,
+            NEW.status = 'in_progress',
+            NEW.status = 'in_progress' AND NEW.last_active_at < COALESCE(
+                (SELECT watermark FROM expiry_sweeps
+                 WHERE study_id = NEW.study_id AND mode = NEW.mode), -9223372036854775808))
+        ON CONFLICT (study_id, mode, condition) DO UPDATE SET
+            valid = valid + excluded.valid,
+            in_progress = in_progress + excluded.in_progress,
+            expired = expired + excluded.expired;
 END;
 
 CREATE TRIGGER participants_tally_delete AFTER DELETE ON participants
+WHEN NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = OLD.id)
 BEGIN
     UPDATE study_arrivals SET arrivals = arrivals - 1 WHERE study_id = OLD.study_id;
-    UPDATE valid_tallies SET valid = valid - 1
-        WHERE study_id = OLD.study_id AND mode = OLD.mode AND condition = OLD.condition
-          AND OLD.status = 'completed' AND OLD.control_passed = 1
-          AND NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = OLD.id);
+    UPDATE condition_tallies SET
+        valid = valid - (OLD.status = 'completed' AND OLD.control_passed IS 1),
+        in_progress = in_progress - (OLD.status = 'in_progress'),
+        expired = expired - (OLD.status = 'in_progress' AND OLD.last_active_at < COALESCE(
+            (SELECT watermark FROM expiry_sweeps
+             WHERE study_id = OLD.study_id AND mode = OLD.mode), -9223372036854775808))
+    WHERE study_id = OLD.study_id AND mode = OLD.mode AND condition = OLD.condition;
 END;
 
-CREATE TRIGGER participants_tally_update AFTER UPDATE OF status, control_passed ON participants
-WHEN COALESCE(NEW.status = 'completed' AND NEW.control_passed = 1, 0)
-     != COALESCE(OLD.status = 'completed' AND OLD.control_passed = 1, 0)
-  AND NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = NEW.id)
+CREATE TRIGGER participants_tally_delete_excluded AFTER DELETE ON participants
+WHEN EXISTS (SELECT 1 FROM exclusions WHERE participant_id = OLD.id)
 BEGIN
-    INSERT INTO valid_tallies (study_id, mode, condition, valid)
-        SELECT NEW.study_id, NEW.mode, NEW.condition, 1
-        WHERE NEW.status = 'completed' AND NEW.control_passed = 1
-        ON CONFLICT (study_id, mode, condition) DO UPDATE SET valid = valid + 1;
-    UPDATE valid_tallies SET valid = valid - 1
-        WHERE study_id = OLD.study_id AND mode = OLD.mode AND condition = OLD.condition
-          AND OLD.status = 'completed' AND OLD.control_passed = 1;
+    UPDATE study_arrivals SET arrivals = arrivals - 1 WHERE study_id = OLD.study_id;
+END;
+
+-- Old contributions out and new ones in, in one statement (the expired
+-- terms apart first, so that `expired <= in_progress` holds throughout).
+CREATE TRIGGER participants_tally_update
+AFTER UPDATE OF status, control_passed, last_active_at ON participants
+WHEN NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = NEW.id)
+BEGIN
+    UPDATE condition_tallies SET
+        valid = valid - (OLD.status = 'completed' AND OLD.control_passed IS 1)
+                      + (NEW.status = 'completed' AND NEW.control_passed IS 1),
+        in_progress = in_progress - (OLD.status = 'in_progress') + (NEW.status = 'in_progress'),
+        expired = expired
+            - (OLD.status = 'in_progress' AND OLD.last_active_at < COALESCE(
+                (SELECT watermark FROM expiry_sweeps
+                 WHERE study_id = OLD.study_id AND mode = OLD.mode), -9223372036854775808))
+            + (NEW.status = 'in_progress' AND NEW.last_active_at < COALESCE(
+                (SELECT watermark FROM expiry_sweeps
+                 WHERE study_id = NEW.study_id AND mode = NEW.mode), -9223372036854775808))
+    WHERE study_id = NEW.study_id AND mode = NEW.mode AND condition = NEW.condition;
 END;
 
 CREATE TRIGGER exclusions_tally_insert AFTER INSERT ON exclusions
 BEGIN
-    UPDATE valid_tallies SET valid = valid - 1
-        WHERE (study_id, mode, condition) IN (
-            SELECT study_id, mode, condition FROM participants
-            WHERE id = NEW.participant_id AND status = 'completed' AND control_passed = 1);
+    UPDATE condition_tallies SET
+        valid = valid - (p.status = 'completed' AND p.control_passed IS 1),
+        in_progress = in_progress - (p.status = 'in_progress'),
+        expired = expired - (p.status = 'in_progress' AND p.last_active_at < COALESCE(
+            (SELECT watermark FROM expiry_sweeps s
+             WHERE s.study_id = p.study_id AND s.mode = p.mode), -9223372036854775808))
+    FROM (SELECT * FROM participants WHERE id = NEW.participant_id) AS p
+    WHERE condition_tallies.study_id = p.study_id AND condition_tallies.mode = p.mode
+      AND condition_tallies.condition = p.condition;
 END;
 
 CREATE TRIGGER exclusions_tally_delete AFTER DELETE ON exclusions
 BEGIN
-    INSERT INTO valid_tallies (study_id, mode, condition, valid)
-        SELECT study_id, mode, condition, 1 FROM participants
-        WHERE id = OLD.participant_id AND status = 'completed' AND control_passed = 1
-        ON CONFLICT (study_id, mode, condition) DO UPDATE SET valid = valid + 1;
+    UPDATE condition_tallies SET
+        valid = valid + (p.status = 'completed' AND p.control_passed IS 1),
+        in_progress = in_progress + (p.status = 'in_progress'),
+        expired = expired + (p.status = 'in_progress' AND p.last_active_at < COALESCE(
+            (SELECT watermark FROM expiry_sweeps s
+             WHERE s.study_id = p.study_id AND s.mode = p.mode), -9223372036854775808))
+    FROM (SELECT * FROM participants WHERE id = OLD.participant_id) AS p
+    WHERE condition_tallies.study_id = p.study_id AND condition_tallies.mode = p.mode
+      AND condition_tallies.condition = p.condition;
 END;
 
--- In-progress participants of one condition active since a time: a range
--- of this index (covering: the count reads no table row, and needs no
--- sort), so that counting them costs the number of recently active
--- participants, not the study's size.
+-- In-progress participants by last activity: the sweep's range (those who
+-- expired since the last sweep) and, when a cutoff is below the watermark,
+-- the gap between them (covering: the counts read no table row).
 CREATE INDEX participants_in_progress
-    ON participants (study_id, mode, status, condition, last_active_at);
+    ON participants (study_id, mode, status, last_active_at, condition);

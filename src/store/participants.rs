@@ -116,26 +116,92 @@ async fn participant_by_worker(
     .await
 }
 
-/// The query of [`balance_counts`] (its plan is checked by a test: every
-/// count a range of an index, no scan of the participants).
-pub const BALANCE_COUNTS_SQL: &str = "SELECT c.value,
-                COALESCE((SELECT valid FROM valid_tallies v
-                          WHERE v.study_id = ?1 AND v.mode = ?2 AND v.condition = c.value), 0)
-              + (SELECT COUNT(*) FROM participants p
-                 WHERE p.study_id = ?1 AND p.mode = ?2 AND p.status = 'in_progress'
-                   AND p.condition = c.value AND p.last_active_at >= ?3
-                   AND NOT EXISTS (SELECT 1 FROM exclusions e WHERE e.participant_id = p.id))
-         FROM json_each(?4) c";
+/// In-progress participants per condition, not excluded, last active in
+/// `[?3, ?4)`: a range of the `participants_in_progress` index (its plan
+/// is checked by a test).
+pub const IN_PROGRESS_RANGE_SQL: &str = "SELECT condition, COUNT(*) FROM participants
+     WHERE study_id = ?1 AND mode = ?2 AND status = 'in_progress'
+       AND last_active_at >= ?3 AND last_active_at < ?4
+       AND NOT EXISTS (SELECT 1 FROM exclusions WHERE participant_id = participants.id)
+     GROUP BY condition";
+
+async fn in_progress_between(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    mode: Mode,
+    from_ms: i64,
+    to_ms: i64,
+) -> sqlx::Result<Vec<(Condition, i64)>> {
+    sqlx::query_as(IN_PROGRESS_RANGE_SQL)
+        .bind(study_id)
+        .bind(mode)
+        .bind(from_ms)
+        .bind(to_ms)
+        .fetch_all(conn)
+        .await
+}
+
+/// How far the in-progress cutoff has been swept (`expiry_sweeps`).
+async fn watermark(conn: &mut SqliteConnection, study_id: &str, mode: Mode) -> sqlx::Result<Option<i64>> {
+    let row: Option<(i64,)> =
+        sqlx::query_as("SELECT watermark FROM expiry_sweeps WHERE study_id = ? AND mode = ?")
+            .bind(study_id)
+            .bind(mode)
+            .fetch_optional(conn)
+            .await?;
+    Ok(row.map(|(w,)| w))
+}
+
+/// Moves the watermark of the in-progress cutoff forward to `cutoff_ms`,
+/// counting as expired those who were last active between the old
+/// watermark and the new one: the participants who expired since the
+/// last arrival, not the study's size. Inside the caller's write
+/// transaction (the triggers keep the counts true between sweeps).
+pub async fn sweep_expired(
+    tx: &mut SqliteConnection,
+    study_id: &str,
+    mode: Mode,
+    cutoff_ms: i64,
+) -> sqlx::Result<()> {
+    let from = match watermark(tx, study_id, mode).await? {
+        Some(w) if cutoff_ms <= w => return Ok(()),
+        Some(w) => w,
+        None => i64::MIN,
+    };
+    let newly = in_progress_between(tx, study_id, mode, from, cutoff_ms).await?;
+    sqlx::query(
+        "INSERT INTO expiry_sweeps (study_id, mode, watermark) VALUES (?, ?, ?)
+         ON CONFLICT (study_id, mode) DO UPDATE SET watermark = excluded.watermark",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .bind(cutoff_ms)
+    .execute(&mut *tx)
+    .await?;
+    for (condition, n) in newly {
+        sqlx::query(
+            "UPDATE condition_tallies SET expired = expired + ?
+             WHERE study_id = ? AND mode = ? AND condition = ?",
+        )
+        .bind(n)
+        .bind(study_id)
+        .bind(mode)
+        .bind(condition)
+        .execute(&mut *tx)
+        .await?;
+    }
+    Ok(())
+}
 
 /// Participants of each of `conditions` who count for the balance:
 /// completed and valid (passed the control question, not excluded by
 /// hand), or in progress, not excluded, and active since the cutoff.
 /// Counted per study and mode (sandbox, live and debug apart).
 ///
-/// The valid ones come from the trigger-kept tallies (one row per
-/// condition); the in-progress ones from one range of the
-/// `participants_in_progress` index per condition, so that the cost is the
-/// number of recently active participants, not the study's size.
+/// From the trigger-kept tallies: valid + in progress − expired before the
+/// watermark, corrected by the in-progress participants between the
+/// watermark and `cutoff_ms` (none right after a sweep, as at an arrival).
+/// Read only: any connection.
 pub async fn balance_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
@@ -143,19 +209,40 @@ pub async fn balance_counts(
     cutoff_ms: i64,
     conditions: &[Condition],
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
-    let names = serde_json::to_string(&conditions.iter().map(|c| c.name()).collect::<Vec<_>>())
-        .expect("names serialise");
-    sqlx::query_as(BALANCE_COUNTS_SQL)
-        .bind(study_id)
-        .bind(mode)
-        .bind(cutoff_ms)
-        .bind(names)
-        .fetch_all(conn)
-        .await
+    let w = watermark(conn, study_id, mode).await?.unwrap_or(i64::MIN);
+    let tallies: Vec<(Condition, i64, i64, i64)> = sqlx::query_as(
+        "SELECT condition, valid, in_progress, expired FROM condition_tallies
+         WHERE study_id = ? AND mode = ?",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(&mut *conn)
+    .await?;
+    // Above the watermark: more have expired than counted; below it, fewer.
+    let (from, to, sign) = if cutoff_ms >= w {
+        (w, cutoff_ms, -1)
+    } else {
+        (cutoff_ms, w, 1)
+    };
+    let between = if from < to {
+        in_progress_between(conn, study_id, mode, from, to).await?
+    } else {
+        Vec::new()
+    };
+    Ok(conditions
+        .iter()
+        .map(|&c| {
+            let (valid, in_progress, expired) = tallies
+                .iter()
+                .find(|t| t.0 == c)
+                .map_or((0, 0, 0), |t| (t.1, t.2, t.3));
+            (c, valid + in_progress - expired + sign * count_in(&between, c))
+        })
+        .collect())
 }
 
 /// Participants per condition who completed, passed the control question
-/// and were not excluded by hand (the `valid_tallies` the triggers of
+/// and were not excluded by hand (the `condition_tallies` the triggers of
 /// migration 20261216000001 keep).
 pub async fn valid_counts(
     conn: &mut SqliteConnection,
@@ -163,7 +250,7 @@ pub async fn valid_counts(
     mode: Mode,
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
     sqlx::query_as(
-        "SELECT condition, valid FROM valid_tallies
+        "SELECT condition, valid FROM condition_tallies
          WHERE study_id = ? AND mode = ? AND valid > 0",
     )
     .bind(study_id)
@@ -273,6 +360,7 @@ pub async fn assign_in(
     if open.is_empty() {
         return Ok(Assignment::Full);
     }
+    sweep_expired(tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
     let counts = balance_counts(
         tx,
         &arrival.study_id,

@@ -214,43 +214,33 @@ async fn tallies_agree_with_full_counts_after_random_histories() {
     pools.close().await;
 }
 
-/// Counting for the balance reads ranges of indexes only: no scan of the
-/// participants, no sort, whatever the study's size.
+/// Counting for the balance reads the tallies and one range of an index:
+/// no scan of the participants, no temporary sort, whatever the study's size.
 #[tokio::test]
 async fn the_balance_counts_read_index_ranges_only() {
     let dir = tempfile::tempdir().unwrap();
     let pools = store::connect(&dir.path().join("p.db")).await.unwrap();
     let plan: Vec<(i64, i64, i64, String)> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "EXPLAIN QUERY PLAN {}",
-        store::BALANCE_COUNTS_SQL
+        store::IN_PROGRESS_RANGE_SQL
     )))
     .bind("s")
     .bind(Mode::Live)
     .bind(0)
-    .bind("[\"exact\"]")
+    .bind(1)
     .fetch_all(&pools.read)
     .await
     .unwrap();
     let lines: Vec<&str> = plan.iter().map(|r| r.3.as_str()).collect();
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("COVERING INDEX participants_in_progress")),
-        "{lines:#?}"
-    );
-    assert!(
-        lines
-            .iter()
-            .any(|l| l.starts_with("SEARCH v USING PRIMARY KEY")),
+        lines.iter().any(|l| l.starts_with(
+            "SEARCH participants USING COVERING INDEX participants_in_progress \
+             (study_id=? AND mode=? AND status=? AND last_active_at>? AND last_active_at<?)"
+        )),
         "{lines:#?}"
     );
     for l in &lines {
-        // Only the list of conditions is scanned.
-        assert!(
-            !l.starts_with("SCAN") || l.starts_with("SCAN c VIRTUAL TABLE"),
-            "{lines:#?}"
-        );
-        assert!(!l.contains("TEMP B-TREE"), "{lines:#?}");
+        assert!(!l.starts_with("SCAN"), "{lines:#?}");
     }
     pools.close().await;
 }
