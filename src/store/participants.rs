@@ -142,7 +142,11 @@ async fn in_progress_between(
 }
 
 /// How far the in-progress cutoff has been swept (`expiry_sweeps`).
-async fn watermark(conn: &mut SqliteConnection, study_id: &str, mode: Mode) -> sqlx::Result<Option<i64>> {
+async fn watermark(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    mode: Mode,
+) -> sqlx::Result<Option<i64>> {
     let row: Option<(i64,)> =
         sqlx::query_as("SELECT watermark FROM expiry_sweeps WHERE study_id = ? AND mode = ?")
             .bind(study_id)
@@ -236,7 +240,10 @@ pub async fn balance_counts(
                 .iter()
                 .find(|t| t.0 == c)
                 .map_or((0, 0, 0), |t| (t.1, t.2, t.3));
-            (c, valid + in_progress - expired + sign * count_in(&between, c))
+            (
+                c,
+                valid + in_progress - expired + sign * count_in(&between, c),
+            )
         })
         .collect())
 }

@@ -87,6 +87,7 @@ impl Writer {
         let (queue, jobs) = mpsc::channel(QUEUE);
         let cache = Arc::new(ParticipantCache::new(capacity));
         tokio::spawn(run(pools.write.clone(), jobs, cache.clone()));
+        tokio::spawn(checkpoints(pools.write.clone()));
         Writer {
             queue,
             cache,
@@ -183,6 +184,43 @@ impl Writer {
     /// back, and must then forget as a restart would).
     pub fn cache(&self) -> &ParticipantCache {
         &self.cache
+    }
+}
+
+/// How often the log is copied into the database, off the write path.
+const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// SQLite copies the write-ahead log back into the database (a
+/// checkpoint, with its syncs) inside whichever commit finds the log past
+/// 1,000 pages, which then takes several times as long as the others. The
+/// server's writer turns that off and checkpoints from a connection of its
+/// own instead, passively (never waiting for, nor holding up, the writer
+/// or readers). If that connection fails, the writer's automatic
+/// checkpoints are turned back on.
+async fn checkpoints(write: SqlitePool) {
+    use sqlx::{ConnectOptions, Executor};
+    let options = write.connect_options();
+    let mut conn = match options.connect().await {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::warn!(error = %e, "no checkpoint connection: checkpoints stay in the commits");
+            return;
+        }
+    };
+    if let Err(e) = write.execute("PRAGMA wal_autocheckpoint = 0").await {
+        tracing::warn!(error = %e, "could not move checkpoints off the write path");
+        return;
+    }
+    loop {
+        tokio::time::sleep(CHECKPOINT_EVERY).await;
+        if write.is_closed() {
+            return;
+        }
+        if let Err(e) = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").await {
+            tracing::warn!(error = %e, "checkpoint failed: checkpoints go back into the commits");
+            let _ = write.execute("PRAGMA wal_autocheckpoint = 1000").await;
+            return;
+        }
     }
 }
 
