@@ -1,0 +1,63 @@
+//! `study.json`: what the study was, its configuration, its model and
+//! every plan it served.
+
+use serde::Serialize;
+use sqlx::SqliteConnection;
+
+use super::super::iso_time;
+use super::ExportFilter;
+use crate::store;
+use crate::study::snapshot::PlanSnapshot;
+
+/// What `study.json` holds.
+#[derive(Debug, Serialize)]
+pub struct StudyDescription {
+    pub software: &'static str,
+    pub software_version: &'static str,
+    pub exported_at: String,
+    pub study_id: String,
+    pub filter: serde_json::Value,
+    /// The study configuration (None offline, where only the database is read).
+    pub configuration: Option<serde_json::Value>,
+    /// The model constants, Θ, θ* and the normalisation of the served
+    /// domain (None offline).
+    pub model: Option<serde_json::Value>,
+    /// Every plan the server has served, by id (`plan_id` in the CSVs),
+    /// each with its domain's cache key and software version.
+    pub plans: Vec<PlanEntry>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct PlanEntry {
+    pub id: i64,
+    pub plan: PlanSnapshot,
+}
+
+/// Builds `study.json` from the database (plans) and what the server knows.
+pub async fn study_description(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    filter: &ExportFilter,
+    configuration: Option<serde_json::Value>,
+    model: Option<serde_json::Value>,
+) -> anyhow::Result<StudyDescription> {
+    // In id order (a BTreeMap's).
+    let plans: Vec<PlanEntry> = store::plan_snapshots(conn)
+        .await?
+        .into_iter()
+        .map(|(id, plan)| PlanEntry { id, plan })
+        .collect();
+    Ok(StudyDescription {
+        software: env!("CARGO_PKG_NAME"),
+        software_version: env!("CARGO_PKG_VERSION"),
+        exported_at: iso_time(store::now_ms()),
+        study_id: study_id.to_string(),
+        filter: serde_json::json!({
+            "mode": filter.mode.map_or("all", |m| m.name()),
+            "excluded": if filter.include_excluded { "include" } else { "omit" },
+        }),
+        configuration,
+        model,
+        plans,
+    })
+}
