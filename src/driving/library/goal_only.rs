@@ -7,8 +7,8 @@ use rayon::prelude::*;
 use crate::driving::dynamics::{self, Controls, States, round_controls};
 use crate::driving::env::{Goal, OtherTrack};
 use crate::driving::features::{self, Centres, Features, Normalization};
-use crate::driving::objective::Problem;
 use crate::driving::hypotheses::Hypotheses;
+use crate::driving::objective::Problem;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{
     DISTANCE_CUTOFF, EXACT_CONTINUATION, FINEST_TURN_SMOOTHING, N_FEATURES, SIGMA_ACROSS,

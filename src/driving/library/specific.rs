@@ -18,8 +18,8 @@
 use crate::driving::dynamics::{self, Controls, States, round_controls};
 use crate::driving::env::{Environment, OtherTrack};
 use crate::driving::features::{self, Centres, Features, Normalization};
-use crate::driving::objective::Problem;
 use crate::driving::hypotheses::Hypotheses;
+use crate::driving::objective::Problem;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{
     EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, N_VARS, STEPS, TURN_SMOOTHING, WARM_TURN_SMOOTHING,

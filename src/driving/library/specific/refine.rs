@@ -5,8 +5,8 @@
 
 use crate::driving::dynamics::{self, round_controls};
 use crate::driving::features::{self, Features};
-use crate::driving::objective::Problem;
 use crate::driving::hypotheses::Hypotheses;
+use crate::driving::objective::Problem;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{
     EXACT_CONTINUATION, N_FEATURES, N_VARS, TURN_SMOOTHING, WARM_TURN_SMOOTHING,
