@@ -95,6 +95,17 @@ mod tests {
     use crate::driving::env::Goal;
     use crate::driving::params::{LANE_WIDTH, STEPS, TURN_SMOOTHING};
 
+    /// A goal-only merge under weights of the size the normalisation gives.
+    fn goal_only_merge() -> Problem<'static> {
+        Problem {
+            goal: Goal::MergeRight,
+            weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        }
+    }
+
     #[test]
     fn right_seed_changes_one_lane_to_the_right() {
         let s = rollout(&seed(Lateral::Right, 0.0, 0));
@@ -106,13 +117,7 @@ mod tests {
 
     #[test]
     fn solver_lowers_the_cost_of_a_merge() {
-        let p = Problem {
-            goal: Goal::MergeRight,
-            weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
-            other: None,
-            keep_lane: false,
-            turn_smoothing: TURN_SMOOTHING,
-        };
+        let p = goal_only_merge();
         let start = seed(Lateral::Keep, 0.0, 0);
         let before = p.cost(&start);
         let sol = solve(&p, &start, &SolverSettings::default());
@@ -126,13 +131,7 @@ mod tests {
     /// heading, which the exact |Δh| charges; the continuation removes it.
     #[test]
     fn continuing_towards_the_exact_turning_term_lowers_the_exact_cost() {
-        let p = Problem {
-            goal: Goal::MergeRight,
-            weights: [-64.0, -0.1 / 100.0, -1.0 / 5e4, -0.1 / 10.0, -0.5 / 5000.0],
-            other: None,
-            keep_lane: false,
-            turn_smoothing: TURN_SMOOTHING,
-        };
+        let p = goal_only_merge();
         let start = seed(Lateral::Right, 0.0, 0);
         let settings = SolverSettings::default();
         let smoothed = round_controls(&solve(&p, &start, &settings).controls);

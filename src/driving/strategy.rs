@@ -84,16 +84,16 @@ impl EnvClass {
 
 impl Strategy {
     /// The paper's eight strategies (Fig. 1, Fig. 2), two per class.
-    pub const ALL: [Strategy; 8] = [
-        Strategy::MergeAhead,
-        Strategy::MergeBehind,
-        Strategy::BrakeFollow,
-        Strategy::BrakePass,
-        Strategy::TailgateSpeedUp,
-        Strategy::TailgateYield,
-        Strategy::OtherMerge,
-        Strategy::OtherForward,
-    ];
+    /// (The first eight of [`Strategy::LABELS`].)
+    pub const ALL: [Strategy; 8] = {
+        let mut all = [Strategy::MergeAhead; 8];
+        let mut i = 0;
+        while i < all.len() {
+            all[i] = Strategy::LABELS[i];
+            i += 1;
+        }
+        all
+    };
     /// Every label a trajectory can get: the eight strategies, then the
     /// abandoned merge. `index()` is the position here.
     pub const LABELS: [Strategy; 9] = [

@@ -98,6 +98,27 @@ fn message_of(reply: &Reply) -> String {
 
 const GAVE_UP: &str = "gave up: the server was unreachable or failing for the whole retry budget";
 
+/// GETs `url`, retrying failures of the connection with `backoff`; `None`,
+/// with `out.stopped` set, once it gives up.
+async fn get_retrying(
+    shared: &Shared,
+    url: &reqwest::Url,
+    backoff: &mut Backoff,
+    out: &mut ParticipantOutcome,
+) -> Option<Reply> {
+    loop {
+        match shared.send(shared.client.get(url.clone())).await {
+            Ok(r) => return Some(r),
+            Err(Failure(_)) => {
+                if !backoff.wait(shared, None).await {
+                    out.stopped = Some(GAVE_UP.into());
+                    return None;
+                }
+            }
+        }
+    }
+}
+
 /// Takes part; `out` records how far it got (also when the caller drops
 /// this future at the deadline). An error ends the whole run (a broken
 /// record file).
@@ -107,15 +128,8 @@ pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> 
     let entry = entry_url(shared, out);
     let mut backoff = Backoff::default();
     let resume = loop {
-        let reply = match shared.send(shared.client.get(entry.clone())).await {
-            Ok(r) => r,
-            Err(Failure(_)) => {
-                if !backoff.wait(shared, None).await {
-                    out.stopped = Some(GAVE_UP.into());
-                    return Ok(());
-                }
-                continue;
-            }
+        let Some(reply) = get_retrying(shared, &entry, &mut backoff, out).await else {
+            return Ok(());
         };
         if reply.status.is_redirection() {
             match reply.location.clone() {
@@ -176,15 +190,8 @@ pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> 
     let mut paused_for: Option<StepKind> = None;
     let mut refused_in_a_row = 0;
     loop {
-        let reply = match shared.send(shared.client.get(page_url.clone())).await {
-            Ok(r) => r,
-            Err(Failure(_)) => {
-                if !backoff.wait(shared, None).await {
-                    out.stopped = Some(GAVE_UP.into());
-                    return Ok(());
-                }
-                continue;
-            }
+        let Some(reply) = get_retrying(shared, &page_url, &mut backoff, out).await else {
+            return Ok(());
         };
         if reply.status == StatusCode::TOO_MANY_REQUESTS {
             wait_limited(&reply).await;

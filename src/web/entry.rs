@@ -226,13 +226,7 @@ pub async fn enter(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn params(pairs: &[(&str, &str)]) -> HashMap<String, String> {
-        pairs
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect()
-    }
+    use crate::web::extract::params;
 
     #[test]
     fn mturk_parameters_give_sandbox_or_live_from_turk_submit_to() {

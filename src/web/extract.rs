@@ -17,3 +17,13 @@ pub struct Query<T>(pub T);
 #[derive(FromRequestParts)]
 #[from_request(via(axum::extract::Path), rejection(WebError))]
 pub struct Path<T>(pub T);
+
+/// Query parameters from `(name, value)` pairs, for the tests of the
+/// handlers' parsers.
+#[cfg(test)]
+pub(crate) fn params(pairs: &[(&str, &str)]) -> std::collections::HashMap<String, String> {
+    pairs
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect()
+}

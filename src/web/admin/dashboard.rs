@@ -600,13 +600,7 @@ pub async fn include_participant(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn params(pairs: &[(&str, &str)]) -> HashMap<String, String> {
-        pairs
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect()
-    }
+    use crate::web::extract::params;
 
     #[test]
     fn the_list_defaults_to_live_and_names_a_bad_filter() {

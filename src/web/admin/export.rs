@@ -96,23 +96,20 @@ impl ExportFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::web::extract::params;
 
     #[test]
     fn export_filters_default_to_live_with_excluded_and_name_bad_values() {
-        let p = |pairs: &[(&str, &str)]| -> HashMap<String, String> {
-            pairs
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect()
-        };
         assert_eq!(
-            ExportFilter::parse(&p(&[])).unwrap(),
+            ExportFilter::parse(&params(&[])).unwrap(),
             ExportFilter::default()
         );
-        let f = ExportFilter::parse(&p(&[("mode", "all"), ("excluded", "omit")])).unwrap();
+        let f = ExportFilter::parse(&params(&[("mode", "all"), ("excluded", "omit")])).unwrap();
         assert_eq!((f.mode, f.include_excluded), (None, false));
         for (k, v) in [("mode", "prod"), ("excluded", "yes"), ("format", "xlsx")] {
-            let e = ExportFilter::parse(&p(&[(k, v)])).unwrap_err().to_string();
+            let e = ExportFilter::parse(&params(&[(k, v)]))
+                .unwrap_err()
+                .to_string();
             assert!(e.starts_with(k), "{e}");
         }
     }
