@@ -8,12 +8,14 @@ mod admin;
 mod answers;
 pub mod cache;
 mod participants;
+mod reads;
 mod types;
 mod writer;
 
 pub use admin::*;
 pub use answers::*;
 pub use participants::*;
+pub use reads::*;
 pub use writer::{MAX_GROUP, Writer};
 
 use std::path::Path;
