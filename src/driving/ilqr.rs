@@ -358,7 +358,7 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
 mod tests {
     use super::*;
     use crate::driving::objective::tests::{merge_problem, merge_track};
-    use crate::driving::optimize::{Lateral, seed};
+    use crate::driving::seeds::{Lateral, seed};
 
     #[test]
     fn sparse_backward_products_equal_the_dense_ones() {

@@ -488,3 +488,45 @@ pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progres
         stats,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::driving::progress::Progress;
+    use std::sync::Mutex;
+
+    /// Counts what it is told, to check the precompute's progress calls.
+    #[derive(Default)]
+    pub struct Counting(pub Mutex<Vec<(&'static str, usize, usize)>>);
+
+    impl Progress for Counting {
+        fn begin(&self, stage: &'static str, total: usize) {
+            self.0.lock().unwrap().push((stage, total, 0));
+        }
+        fn advance(&self) {
+            self.0.lock().unwrap().last_mut().expect("begun").2 += 1;
+        }
+        fn end(&self) {}
+    }
+
+    #[test]
+    fn every_stage_of_a_small_precompute_is_reported_to_its_end() {
+        use crate::driving::env::N_ENVIRONMENTS;
+        let settings = PrecomputeSettings {
+            theta_half_width: 1,
+            environments: Some(
+                (0..N_ENVIRONMENTS)
+                    .step_by(N_ENVIRONMENTS / 12 + 1)
+                    .collect(),
+            ),
+            ..Default::default()
+        };
+        let seen = Counting::default();
+        let _ = precompute_observed(&settings, &seen);
+        let stages = seen.0.into_inner().unwrap();
+        assert!(!stages.is_empty(), "no stage was reported");
+        for (stage, total, done) in stages {
+            assert_eq!(done, total, "{stage}: {done} of {total}");
+        }
+    }
+}

@@ -14,6 +14,7 @@
 //! | [`features`] | the five features, the constraints' violation, the normalisation |
 //! | [`hypotheses`] | Θ and θ\* |
 //! | [`objective`] | one problem: its stage costs, total cost and gradient |
+//! | [`seeds`] | the optimizer's seeds, one per strategy |
 //! | [`ilqr`], [`optimize`] | the control-limited iLQR solver and its entry point |
 //! | [`library`] | the precompute: per environment, candidates and every θ's optimum |
 //! | `library/goal_only.rs` | … the goal-only library, its rollouts, the normalisation's fixed point |
@@ -40,4 +41,5 @@ pub mod objective;
 pub mod optimize;
 pub mod params;
 pub mod progress;
+pub mod seeds;
 pub mod strategy;

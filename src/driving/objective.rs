@@ -321,8 +321,8 @@ pub(crate) mod tests {
     use crate::driving::dynamics::controls_from_fn;
     use crate::driving::env::{Environment, Lane};
     use crate::driving::features::{self, constraint_violation, distance_feature, own_features};
-    use crate::driving::optimize::{Lateral, seed};
     use crate::driving::params::{N_VARS, TURN_SMOOTHING};
+    use crate::driving::seeds::{Lateral, seed};
 
     /// A merge with the other car in the target lane, 100 units ahead at
     /// 20 units/s: the distance term is active along a right lane change.
@@ -350,8 +350,7 @@ pub(crate) mod tests {
 
     /// A right lane change with a varying acceleration: stays on the road.
     fn wiggly_controls() -> Controls {
-        let mut u =
-            crate::driving::optimize::seed(crate::driving::optimize::Lateral::Right, 0.0, 1);
+        let mut u = seed(Lateral::Right, 0.0, 1);
         for k in 0..crate::driving::params::SEGMENTS {
             u[2 * k + 1] = 4.0 * (0.7 * k as f64).cos() - 1.0;
         }
@@ -452,8 +451,7 @@ pub(crate) mod tests {
         let p = merge_problem(&track);
         let states = dynamics::rollout(&seed(Lateral::Right, 0.0, 0));
         let mut checked_gaussian = false;
-        for t in 1..=STEPS {
-            let s = states[t];
+        for (t, &s) in states.iter().enumerate().skip(1) {
             let (mut gx, mut hx) = (V5::zeros(), M5::zeros());
             state_cost(&p, t, &s, Some((&mut gx, &mut hx)));
             let (cx, cy) = features::body_centre(&s);

@@ -1,4 +1,5 @@
-//! The trajectory optimizer's entry point and its seeds. The solver is
+//! The trajectory optimizer's entry point (its seeds are in `seeds.rs`,
+//! re-exported here). The solver is
 //! control-limited iLQR (`ilqr.rs`): the control bounds hold exactly; the
 //! state constraints (road, steering angle, speed) are exterior penalties in
 //! the cost and checked afterwards. Seeds cover every strategy (keep the
@@ -6,9 +7,10 @@
 
 use super::dynamics::{Controls, round_controls};
 use super::objective::Problem;
-use super::params::{EXACT_CONTINUATION, N_VARS};
+use super::params::EXACT_CONTINUATION;
 
 pub use super::ilqr::{IlqrSettings as SolverSettings, IlqrSolution as Solution};
+pub use super::seeds::{Lateral, SEED_ACCELS, seed, standard_seeds};
 
 /// Minimises the problem's cost from the given initial controls, by
 /// control-limited iLQR (see [`super::ilqr`]).
@@ -33,59 +35,6 @@ pub fn solve_exact(p: &Problem, start: &Controls, settings: &SolverSettings) -> 
         }
     }
     best
-}
-
-/// Lateral manoeuvre of a seed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Lateral {
-    Keep,
-    Left,
-    Right,
-}
-
-/// Longitudinal manoeuvre of a seed (constant acceleration).
-pub const SEED_ACCELS: [f64; 4] = [-15.0, -6.0, 0.0, 8.0];
-
-/// Open-loop controls that change one lane (about 12 units) in ~2 s,
-/// starting after `start` half-seconds, with a constant acceleration.
-pub fn seed(lateral: Lateral, accel: f64, start: usize) -> Controls {
-    let sign = match lateral {
-        Lateral::Keep => 0.0,
-        Lateral::Left => 1.0,
-        Lateral::Right => -1.0,
-    };
-    // Steering-rate pulses +r, −r, −r, +r over four half-seconds give a
-    // heading bump and return the steering angle to zero.
-    let r = 0.16;
-    let half = 0.5 / super::params::DT;
-    let mut u = [0.0; N_VARS];
-    for t in 0..super::params::STEPS {
-        let phase = (t as f64 / half).floor() as i64 - start as i64;
-        let w = match phase {
-            0 | 3 => r,
-            1 | 2 => -r,
-            _ => 0.0,
-        };
-        let k = super::dynamics::segment_of(t);
-        u[2 * k] = sign * w;
-        u[2 * k + 1] = accel;
-    }
-    u
-}
-
-/// The standard seed set: every lateral manoeuvre × every acceleration,
-/// lane changes starting at once and after one second.
-pub fn standard_seeds() -> Vec<Controls> {
-    let mut seeds = Vec::new();
-    for lat in [Lateral::Keep, Lateral::Left, Lateral::Right] {
-        for &a in &SEED_ACCELS {
-            seeds.push(seed(lat, a, 0));
-            if lat != Lateral::Keep {
-                seeds.push(seed(lat, a, 2));
-            }
-        }
-    }
-    seeds
 }
 
 #[cfg(test)]

@@ -413,12 +413,8 @@ mod tests {
                 let mut bits = vec![0u64; t.words()];
                 m.likelihood_row(&t, p, &mut row);
                 m.consistent_bits(&t, p, &mut bits);
-                for h in 0..3 {
-                    assert_eq!(
-                        row[h] == 1.0,
-                        bits[0] >> h & 1 == 1,
-                        "{m:?} profile {p} θ{h}"
-                    );
+                for (h, &r) in row.iter().enumerate() {
+                    assert_eq!(r == 1.0, bits[0] >> h & 1 == 1, "{m:?} profile {p} θ{h}");
                 }
             }
         }

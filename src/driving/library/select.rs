@@ -155,9 +155,9 @@ pub fn select_optima(
     let mut index_of_goal_only: HashMap<usize, u16> = HashMap::new();
     let mut best = Vec::with_capacity(hyps.len());
     let mut strat = Vec::with_capacity(hyps.len());
-    for h in 0..hyps.len() {
+    for (h, &dist_h) in dist.iter().enumerate().take(hyps.len()) {
         let mut pick: Option<(f64, usize)> = None; // (reward, goal-only index)
-        if dist[h] > 0.0 {
+        if dist_h > 0.0 {
             let i = next_active;
             next_active += 1;
             let c = best_at[i] as usize;
@@ -181,7 +181,7 @@ pub fn select_optima(
         }
         let j = pick.map(|p| p.1).unwrap_or(h);
         let s = strategy::strategy_of_centres(class, goal, &trajectories.centres[j], &track);
-        if j == h && dist[h] == 0.0 {
+        if j == h && dist_h == 0.0 {
             best.push(OWN_GOAL_ONLY);
         } else {
             let idx = *index_of_goal_only.entry(j).or_insert_with(|| {
