@@ -18,7 +18,7 @@ INSERT INTO study_arrivals (study_id, arrivals)
 
 -- How far the in-progress cutoff has been swept, per study and mode: the
 -- participants in progress last active before `watermark` are counted as
--- expired in `condition_tallies` (store::sweep_expired moves it forward at
+-- expired in `condition_tallies` (store::participants, `Tallies::sweep`, moves it forward at
 -- each arrival, counting only those who expired since the last sweep).
 CREATE TABLE expiry_sweeps (
     study_id TEXT NOT NULL,

@@ -64,26 +64,10 @@ pub enum Recorded {
 
 /// Stores the answer of step `step` and advances the participant to the
 /// next step, if and only if they are at `step`. `last` marks the final
-/// answer, which completes the participation. (The server records through
-/// [`super::Writer`], which runs [`record_answer_in`] in a group commit.)
-pub async fn record_answer(
-    pool: &SqlitePool,
-    participant_id: i64,
-    step: u32,
-    answer: &Answer,
-    last: bool,
-    now_ms: i64,
-) -> sqlx::Result<Recorded> {
-    let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
-    let (recorded, _) =
-        record_answer_in(&mut tx, participant_id, step, answer, last, now_ms).await?;
-    tx.commit().await?;
-    Ok(recorded)
-}
-
-/// The statements of [`record_answer`], inside a write transaction the
-/// caller holds; with the participant as they are after it when stored
-/// (nothing is written when the step moved).
+/// answer, which completes the participation. Inside a write transaction
+/// the caller holds (the server's is [`super::Writer`]'s group commit).
+/// Returns the participant as stored after it, or None if they were no
+/// longer at `step` (a concurrent submit won): then nothing was written.
 pub async fn record_answer_in(
     tx: &mut SqliteConnection,
     participant_id: i64,
@@ -91,7 +75,7 @@ pub async fn record_answer_in(
     answer: &Answer,
     last: bool,
     now_ms: i64,
-) -> sqlx::Result<(Recorded, Option<Participant>)> {
+) -> sqlx::Result<Option<Participant>> {
     let control_passed = match answer {
         Answer::Control { passed, .. } => Some(*passed),
         _ => None,
@@ -112,7 +96,7 @@ pub async fn record_answer_in(
     .fetch_optional(&mut *tx)
     .await?;
     let Some(participant) = moved else {
-        return Ok((Recorded::StepMoved, None));
+        return Ok(None);
     };
     // The time the step was first shown (now, if its showing was never
     // recorded), kept; its answer time set.
@@ -202,7 +186,7 @@ pub async fn record_answer_in(
             .await?;
         }
     }
-    Ok((Recorded::Stored, Some(participant)))
+    Ok(Some(participant))
 }
 
 /// A stored test answer.

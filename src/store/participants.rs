@@ -141,71 +141,136 @@ async fn in_progress_between(
         .await
 }
 
-/// How far the in-progress cutoff has been swept (`expiry_sweeps`).
-async fn watermark(
-    conn: &mut SqliteConnection,
-    study_id: &str,
-    mode: Mode,
-) -> sqlx::Result<Option<i64>> {
-    let row: Option<(i64,)> =
-        sqlx::query_as("SELECT watermark FROM expiry_sweeps WHERE study_id = ? AND mode = ?")
-            .bind(study_id)
-            .bind(mode)
-            .fetch_optional(conn)
-            .await?;
-    Ok(row.map(|(w,)| w))
+/// A study and mode's `condition_tallies` as read, with the watermark
+/// their `expired` counts are taken at (`expiry_sweeps`; none yet: nothing
+/// is counted as expired).
+struct Tallies {
+    watermark: i64,
+    /// (condition, valid, in progress, expired)
+    rows: Vec<(Condition, i64, i64, i64)>,
 }
 
-/// Moves the watermark of the in-progress cutoff forward to `cutoff_ms`,
-/// counting as expired those who were last active between the old
-/// watermark and the new one: the participants who expired since the
-/// last arrival, not the study's size. Inside the caller's write
-/// transaction (the triggers keep the counts true between sweeps).
-pub async fn sweep_expired(
-    tx: &mut SqliteConnection,
-    study_id: &str,
-    mode: Mode,
-    cutoff_ms: i64,
-) -> sqlx::Result<()> {
-    let from = match watermark(tx, study_id, mode).await? {
-        Some(w) if cutoff_ms <= w => return Ok(()),
-        Some(w) => w,
-        None => i64::MIN,
-    };
-    let newly = in_progress_between(tx, study_id, mode, from, cutoff_ms).await?;
-    sqlx::query(
-        "INSERT INTO expiry_sweeps (study_id, mode, watermark) VALUES (?, ?, ?)
-         ON CONFLICT (study_id, mode) DO UPDATE SET watermark = excluded.watermark",
-    )
-    .bind(study_id)
-    .bind(mode)
-    .bind(cutoff_ms)
-    .execute(&mut *tx)
-    .await?;
-    for (condition, n) in newly {
-        sqlx::query(
-            "UPDATE condition_tallies SET expired = expired + ?
-             WHERE study_id = ? AND mode = ? AND condition = ?",
+impl Tallies {
+    async fn read(
+        conn: &mut SqliteConnection,
+        study_id: &str,
+        mode: Mode,
+    ) -> sqlx::Result<Tallies> {
+        let watermark: Option<(i64,)> =
+            sqlx::query_as("SELECT watermark FROM expiry_sweeps WHERE study_id = ? AND mode = ?")
+                .bind(study_id)
+                .bind(mode)
+                .fetch_optional(&mut *conn)
+                .await?;
+        let rows = sqlx::query_as(
+            "SELECT condition, valid, in_progress, expired FROM condition_tallies
+             WHERE study_id = ? AND mode = ?",
         )
-        .bind(n)
         .bind(study_id)
         .bind(mode)
-        .bind(condition)
+        .fetch_all(conn)
+        .await?;
+        Ok(Tallies {
+            watermark: watermark.map_or(i64::MIN, |(w,)| w),
+            rows,
+        })
+    }
+
+    fn row(&self, c: Condition) -> (i64, i64, i64) {
+        self.rows
+            .iter()
+            .find(|t| t.0 == c)
+            .map_or((0, 0, 0), |t| (t.1, t.2, t.3))
+    }
+
+    fn valid(&self, c: Condition) -> i64 {
+        self.row(c).0
+    }
+
+    /// Moves the watermark forward to `cutoff_ms`, counting as expired
+    /// those last active between the old watermark and the new one: the
+    /// participants who expired since the last arrival, not the study's
+    /// size. Inside the caller's write transaction (the triggers keep the
+    /// counts true between sweeps); the tallies read are kept in step.
+    async fn sweep(
+        &mut self,
+        tx: &mut SqliteConnection,
+        study_id: &str,
+        mode: Mode,
+        cutoff_ms: i64,
+    ) -> sqlx::Result<()> {
+        if cutoff_ms <= self.watermark {
+            return Ok(());
+        }
+        let newly = in_progress_between(tx, study_id, mode, self.watermark, cutoff_ms).await?;
+        sqlx::query(
+            "INSERT INTO expiry_sweeps (study_id, mode, watermark) VALUES (?, ?, ?)
+             ON CONFLICT (study_id, mode) DO UPDATE SET watermark = excluded.watermark",
+        )
+        .bind(study_id)
+        .bind(mode)
+        .bind(cutoff_ms)
         .execute(&mut *tx)
         .await?;
+        self.watermark = cutoff_ms;
+        for (condition, n) in newly {
+            sqlx::query(
+                "UPDATE condition_tallies SET expired = expired + ?
+                 WHERE study_id = ? AND mode = ? AND condition = ?",
+            )
+            .bind(n)
+            .bind(study_id)
+            .bind(mode)
+            .bind(condition)
+            .execute(&mut *tx)
+            .await?;
+            if let Some(row) = self.rows.iter_mut().find(|t| t.0 == condition) {
+                row.3 += n;
+            }
+        }
+        Ok(())
     }
-    Ok(())
+
+    /// The balance counts of `conditions` at `cutoff_ms`: valid + in
+    /// progress − expired before the watermark, corrected by the
+    /// in-progress participants between the watermark and the cutoff
+    /// (none right after a sweep to that cutoff, as at an arrival).
+    async fn balance(
+        &self,
+        conn: &mut SqliteConnection,
+        study_id: &str,
+        mode: Mode,
+        cutoff_ms: i64,
+        conditions: &[Condition],
+    ) -> sqlx::Result<Vec<(Condition, i64)>> {
+        // Above the watermark: more have expired than counted; below it, fewer.
+        let (from, to, sign) = if cutoff_ms >= self.watermark {
+            (self.watermark, cutoff_ms, -1)
+        } else {
+            (cutoff_ms, self.watermark, 1)
+        };
+        let between = if from < to {
+            in_progress_between(conn, study_id, mode, from, to).await?
+        } else {
+            Vec::new()
+        };
+        Ok(conditions
+            .iter()
+            .map(|&c| {
+                let (valid, in_progress, expired) = self.row(c);
+                let count = valid + in_progress - expired + sign * count_in(&between, c);
+                (c, count)
+            })
+            .collect())
+    }
 }
 
 /// Participants of each of `conditions` who count for the balance:
 /// completed and valid (passed the control question, not excluded by
 /// hand), or in progress, not excluded, and active since the cutoff.
-/// Counted per study and mode (sandbox, live and debug apart).
-///
-/// From the trigger-kept tallies: valid + in progress − expired before the
-/// watermark, corrected by the in-progress participants between the
-/// watermark and `cutoff_ms` (none right after a sweep, as at an arrival).
-/// Read only: any connection.
+/// Counted per study and mode (sandbox, live and debug apart), from the
+/// trigger-kept tallies (migration 20261216000001). Read only: any
+/// connection.
 pub async fn balance_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
@@ -213,57 +278,26 @@ pub async fn balance_counts(
     cutoff_ms: i64,
     conditions: &[Condition],
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
-    let w = watermark(conn, study_id, mode).await?.unwrap_or(i64::MIN);
-    let tallies: Vec<(Condition, i64, i64, i64)> = sqlx::query_as(
-        "SELECT condition, valid, in_progress, expired FROM condition_tallies
-         WHERE study_id = ? AND mode = ?",
-    )
-    .bind(study_id)
-    .bind(mode)
-    .fetch_all(&mut *conn)
-    .await?;
-    // Above the watermark: more have expired than counted; below it, fewer.
-    let (from, to, sign) = if cutoff_ms >= w {
-        (w, cutoff_ms, -1)
-    } else {
-        (cutoff_ms, w, 1)
-    };
-    let between = if from < to {
-        in_progress_between(conn, study_id, mode, from, to).await?
-    } else {
-        Vec::new()
-    };
-    Ok(conditions
-        .iter()
-        .map(|&c| {
-            let (valid, in_progress, expired) = tallies
-                .iter()
-                .find(|t| t.0 == c)
-                .map_or((0, 0, 0), |t| (t.1, t.2, t.3));
-            (
-                c,
-                valid + in_progress - expired + sign * count_in(&between, c),
-            )
-        })
-        .collect())
+    Tallies::read(conn, study_id, mode)
+        .await?
+        .balance(conn, study_id, mode, cutoff_ms, conditions)
+        .await
 }
 
 /// Participants per condition who completed, passed the control question
-/// and were not excluded by hand (the `condition_tallies` the triggers of
-/// migration 20261216000001 keep).
+/// and were not excluded by hand.
 pub async fn valid_counts(
     conn: &mut SqliteConnection,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<(Condition, i64)>> {
-    sqlx::query_as(
-        "SELECT condition, valid FROM condition_tallies
-         WHERE study_id = ? AND mode = ? AND valid > 0",
-    )
-    .bind(study_id)
-    .bind(mode)
-    .fetch_all(conn)
-    .await
+    let tallies = Tallies::read(conn, study_id, mode).await?;
+    Ok(tallies
+        .rows
+        .into_iter()
+        .filter(|t| t.1 > 0)
+        .map(|t| (t.0, t.1))
+        .collect())
 }
 
 /// The same two counts as [`balance_counts`] and [`valid_counts`], by
@@ -352,30 +386,31 @@ pub async fn assign_in(
         return Ok(Assignment::Paused);
     }
     let arrivals = arrivals_so_far(tx, &arrival.study_id).await?;
+    let mut tallies = Tallies::read(tx, &arrival.study_id, arrival.mode).await?;
     let open: Vec<Condition> = match balance.target {
         None => balance.active.clone(),
-        Some(target) => {
-            let valid = valid_counts(tx, &arrival.study_id, arrival.mode).await?;
-            balance
-                .active
-                .iter()
-                .copied()
-                .filter(|&c| count_in(&valid, c) < i64::from(target))
-                .collect()
-        }
+        Some(target) => balance
+            .active
+            .iter()
+            .copied()
+            .filter(|&c| tallies.valid(c) < i64::from(target))
+            .collect(),
     };
     if open.is_empty() {
         return Ok(Assignment::Full);
     }
-    sweep_expired(tx, &arrival.study_id, arrival.mode, balance.cutoff_ms).await?;
-    let counts = balance_counts(
-        tx,
-        &arrival.study_id,
-        arrival.mode,
-        balance.cutoff_ms,
-        &open,
-    )
-    .await?;
+    tallies
+        .sweep(tx, &arrival.study_id, arrival.mode, balance.cutoff_ms)
+        .await?;
+    let counts = tallies
+        .balance(
+            tx,
+            &arrival.study_id,
+            arrival.mode,
+            balance.cutoff_ms,
+            &open,
+        )
+        .await?;
     let fewest = open
         .iter()
         .map(|&c| count_in(&counts, c))

@@ -59,8 +59,13 @@ enum Job {
 #[derive(Debug)]
 enum Outcome {
     Assign(Assignment),
-    Answer(Recorded, Option<Participant>),
-    Shown { token: String, step: u32, at: i64 },
+    /// The participant as stored, or None if the step had moved.
+    Answer(Option<Participant>),
+    Shown {
+        token: String,
+        step: u32,
+        at: i64,
+    },
 }
 
 struct Request {
@@ -80,12 +85,8 @@ impl Writer {
     /// Starts the writing task on `write` (the one-connection pool); reads
     /// that fill the cache go to `read`.
     pub fn start(pools: &super::Pools) -> Writer {
-        Writer::with_capacity(pools, CAPACITY)
-    }
-
-    pub fn with_capacity(pools: &super::Pools, capacity: usize) -> Writer {
         let (queue, jobs) = mpsc::channel(QUEUE);
-        let cache = Arc::new(ParticipantCache::new(capacity));
+        let cache = Arc::new(ParticipantCache::new(CAPACITY));
         tokio::spawn(run(pools.write.clone(), jobs, cache.clone()));
         tokio::spawn(checkpoints(pools.write.clone()));
         Writer {
@@ -130,7 +131,8 @@ impl Writer {
             now_ms,
         };
         match self.send(job).await? {
-            Outcome::Answer(r, _) => Ok(r),
+            Outcome::Answer(Some(_)) => Ok(Recorded::Stored),
+            Outcome::Answer(None) => Ok(Recorded::StepMoved),
             other => unreachable!("an answer answered with {other:?}"),
         }
     }
@@ -250,7 +252,7 @@ async fn run(pool: SqlitePool, mut jobs: mpsc::Receiver<Request>, cache: Arc<Par
 fn learn(cache: &ParticipantCache, outcome: &Outcome) {
     match outcome {
         Outcome::Assign(Assignment::Created(p)) => cache.committed(p.clone()),
-        Outcome::Answer(Recorded::Stored, Some(p)) => cache.committed(p.clone()),
+        Outcome::Answer(Some(p)) => cache.committed(p.clone()),
         Outcome::Shown { token, step, at } => cache.shown(token, i64::from(*step), *at),
         _ => {}
     }
@@ -297,11 +299,9 @@ async fn run_job(tx: &mut SqliteConnection, job: &Job) -> sqlx::Result<Outcome> 
             answer,
             last,
             now_ms,
-        } => {
-            let (recorded, p) =
-                record_answer_in(tx, *participant_id, *step, answer, *last, *now_ms).await?;
-            Outcome::Answer(recorded, p)
-        }
+        } => Outcome::Answer(
+            record_answer_in(tx, *participant_id, *step, answer, *last, *now_ms).await?,
+        ),
         Job::Shown {
             participant_id,
             token,

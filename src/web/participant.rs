@@ -119,8 +119,8 @@ fn goal_text(env_id: usize) -> &'static str {
     }
 }
 
-/// Where a scene goes in a rendered page (the scenes are joined in
-/// afterwards, compressed once: `web::gzip`).
+/// Where a scene goes in `training.html` and `test.html` (the scenes are
+/// joined in afterwards, compressed once: `web::gzip`).
 const SCENE_PLACE: &str = "<!--exemplar:scene-->";
 
 /// A page with its scenes in their places: gzipped from the scenes'
@@ -203,6 +203,7 @@ pub async fn show_current_step(
         Step::Training(k) => {
             let env_id = s.plan().training_of(s.condition)[k];
             let star = s.ready.domain.hypotheses.star;
+            scenes.push(s.scene(super::TRAINING_SCENE, env_id, star)?);
             TrainingPage {
                 progress,
                 action,
@@ -210,10 +211,6 @@ pub async fn show_current_step(
                 number: k + 1,
                 total: s.journey.training,
                 goal: goal_text(env_id),
-                svg: {
-                    scenes.push(s.scene(super::TRAINING_SCENE, env_id, star)?);
-                    SCENE_PLACE
-                },
             }
             .render()?
         }
@@ -224,11 +221,7 @@ pub async fn show_current_step(
             for (position, &h) in shown.iter().enumerate() {
                 let letter = super::OPTION_LETTERS[position];
                 scenes.push(s.scene(&super::option_scene_id(letter), env_id, h)?);
-                options.push(OptionView {
-                    position,
-                    letter,
-                    svg: SCENE_PLACE,
-                });
+                options.push(OptionView { position, letter });
             }
             TestPage {
                 progress,

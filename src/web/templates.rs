@@ -57,15 +57,11 @@ pub struct TrainingPage {
     pub number: usize,
     pub total: usize,
     pub goal: &'static str,
-    /// The scene's place (the scene is joined in compressed: `web::gzip`).
-    pub svg: &'static str,
 }
 
 pub struct OptionView {
     pub position: usize,
     pub letter: char,
-    /// The scene's place, as in [`TrainingPage`].
-    pub svg: &'static str,
 }
 
 #[derive(Template)]
