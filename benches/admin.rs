@@ -27,6 +27,11 @@
 #[allow(dead_code)]
 mod helpers;
 
+#[path = "support/latency.rs"]
+mod latency;
+
+use latency::summary;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -58,24 +63,6 @@ fn text_arg(name: &str) -> Option<String> {
         .position(|a| a == name)
         .and_then(|i| args.get(i + 1))
         .cloned()
-}
-
-fn percentile(sorted: &[Duration], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[i].as_secs_f64() * 1e3
-}
-
-fn summary(mut v: Vec<Duration>) -> serde_json::Value {
-    v.sort();
-    serde_json::json!({
-        "count": v.len(),
-        "p50_ms": percentile(&v, 0.50),
-        "p99_ms": percentile(&v, 0.99),
-        "max_ms": percentile(&v, 1.0),
-    })
 }
 
 fn max_ms(v: &[Duration]) -> f64 {

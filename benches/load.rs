@@ -27,6 +27,11 @@
 #[allow(dead_code)]
 mod helpers;
 
+#[path = "support/latency.rs"]
+mod latency;
+
+use latency::summary;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -70,24 +75,6 @@ fn options() -> Options {
         journeys: arg("--journeys", 200, 30),
         think_ms: arg("--think-ms", 300, 100) as u64,
     }
-}
-
-fn percentile(sorted: &[Duration], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[i].as_secs_f64() * 1e3
-}
-
-fn summary(mut v: Vec<Duration>) -> serde_json::Value {
-    v.sort();
-    serde_json::json!({
-        "count": v.len(),
-        "p50_ms": percentile(&v, 0.50),
-        "p99_ms": percentile(&v, 0.99),
-        "max_ms": percentile(&v, 1.0),
-    })
 }
 
 /// `count` requests made `connections` at a time by `request(i)`; returns
