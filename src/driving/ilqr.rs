@@ -87,6 +87,7 @@ fn sparse_products(j: &SparseJacobians, vx: &V5, vxx: &M5) -> (V5, V2, M5, M2, M
 
 /// Minimises 0.5 dᵀQd + qᵀd over lo ≤ d ≤ hi for 2-D d, exactly, by
 /// enumerating the active sets. Returns d and which components are free.
+#[inline(always)]
 fn box_qp(q_uu: &M2, q_inv: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [bool; 2]) {
     let obj = |d: &V2| 0.5 * d.dot(&(q_uu * d)) + q_u.dot(d);
     let inside = |d: &V2| (0..2).all(|i| d[i] >= lo[i] - 1e-12 && d[i] <= hi[i] + 1e-12);
@@ -134,6 +135,7 @@ fn box_qp(q_uu: &M2, q_inv: &M2, q_u: &V2, lo: [f64; 2], hi: [f64; 2]) -> (V2, [
 /// The backward pass: feedforward and feedback gains into `k_ff`, `k_fb`,
 /// and the expected decrease's linear and quadratic parts, or None when a
 /// regularised Q_uu is not positive definite.
+#[inline(always)]
 fn backward(
     p: &Problem,
     u: &Controls,
@@ -220,7 +222,32 @@ fn backward(
 }
 
 /// Solves the problem from the given controls (one pair per step).
+///
+/// On an x86-64 CPU with AVX2 and FMA (about every one since 2015) the
+/// solver runs as code compiled for them, found at run time so that the
+/// binary still runs everywhere: about 8 % less precompute time. The
+/// results are the same to the bit either way (Rust never fuses a
+/// multiply and an add unless told to, and the vectorised loops keep the
+/// order of every sum), so the domain does not depend on the machine.
 pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has the features the function is compiled for.
+        #[allow(unsafe_code)]
+        return unsafe { solve_avx2(p, start, settings) };
+    }
+    solve_here(p, start, settings)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn solve_avx2(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
+    solve_here(p, start, settings)
+}
+
+/// [`solve`], compiled for whatever its caller is compiled for.
+#[inline(always)]
+fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
     assert_eq!(
         super::params::STEPS_PER_SEGMENT,
         1,

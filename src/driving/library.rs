@@ -44,6 +44,7 @@ use super::params::N_VARS;
 use super::progress::Progress;
 use super::strategy::{self, EnvClass, Strategy};
 
+mod columns;
 mod goal_only;
 mod select;
 mod specific;

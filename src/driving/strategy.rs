@@ -239,8 +239,13 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
     // Two 14 × 6 rectangles overlap only if their centres are closer than
     // the sum of their half-diagonals; the half-step between two steps is
     // within half a step's relative motion (≤ 10: speeds are ≤ 100) of them.
+    // (Squared distances: the test is a margin of 10 beyond where an
+    // overlap is possible, so rounding at its edge decides nothing.)
     let reach = (CAR_LENGTH * CAR_LENGTH + CAR_WIDTH * CAR_WIDTH).sqrt();
-    let far = |cx: f64, cy: f64, ox: f64, oy: f64| (cx - ox).hypot(cy - oy) > reach + 10.0;
+    let far_enough = (reach + 10.0) * (reach + 10.0);
+    let far = |cx: f64, cy: f64, ox: f64, oy: f64| {
+        (cx - ox) * (cx - ox) + (cy - oy) * (cy - oy) > far_enough
+    };
     (1..=STEPS).any(|t| {
         let (cx, cy) = body_centre(&states[t]);
         let (px, py) = body_centre(&states[t - 1]);

@@ -17,6 +17,7 @@ use crate::driving::params::{
 use crate::driving::strategy;
 
 use super::GoalOnlyLibrary;
+use super::columns::Columns;
 
 /// Per step, the bounding box of the body centres of a set of trajectories.
 pub struct Envelope {
@@ -245,16 +246,23 @@ pub(super) fn polish_goal_only(
     };
     let mut solves = 0;
     for _ in 0..5 {
+        // Each optimum normalised once per sweep, not once per hypothesis,
+        // and held in columns, so that one hypothesis's rewards of all of
+        // them are a loop that vectorises: `Normalization::reward`'s to
+        // the bit (the same products summed in the same order; an f64
+        // sum starts from −0, which adds nothing).
+        let normed: Vec<Features> = lib.own.iter().map(|f| norm.normalize(goal, f)).collect();
+        let columns = Columns::of(normed.iter());
         let fixes: Vec<(usize, Controls, Features)> = (0..hyps.len())
             .into_par_iter()
-            .filter_map(|h| {
+            .map_init(Vec::new, |rewards, h| {
                 let theta = &hyps.thetas[h];
-                let own = norm.reward(goal, theta, &lib.own[h]);
-                let (best, r) = lib
-                    .own
+                columns.rewards_into(theta, rewards);
+                let own = rewards[h];
+                let (best, r) = rewards
                     .iter()
+                    .copied()
                     .enumerate()
-                    .map(|(j, f)| (j, norm.reward(goal, theta, f)))
                     .max_by(|a, b| a.1.total_cmp(&b.1))
                     .expect("non-empty");
                 if r <= own + 1e-9 * own.abs().max(1e-6) {
@@ -276,6 +284,7 @@ pub(super) fn polish_goal_only(
                     Some((h, lib.controls[best], lib.own[best]))
                 }
             })
+            .flatten()
             .collect();
         solves += fixes.len();
         tracing::debug!(

@@ -11,8 +11,9 @@ use crate::driving::features::{self, Features, Normalization};
 use crate::driving::hypotheses::Hypotheses;
 use crate::driving::strategy::{self, EnvClass};
 
+use super::columns::Columns;
 use super::goal_only::GoalOnlyView;
-use super::specific::{SpecificCandidate, ThetaColumns};
+use super::specific::SpecificCandidate;
 use super::{Candidate, EnvLibrary, OWN_GOAL_ONLY, PrecomputeSettings, Source, exponent_index};
 
 /// What every environment's selection shares.
@@ -120,7 +121,7 @@ pub fn select_optima(
     // scanning the candidates hypothesis by hypothesis, in a loop that
     // vectorises.
     let active: Vec<usize> = (0..hyps.len()).filter(|&h| dist[h] > 0.0).collect();
-    let columns = ThetaColumns::of(active.iter().map(|&h| &hyps.thetas[h]));
+    let columns = Columns::of(active.iter().map(|&h| &hyps.thetas[h]));
     let mut rewards = Vec::with_capacity(active.len());
     let mut best_r: Vec<f64> = active
         .iter()

@@ -31,7 +31,6 @@ use super::{PrecomputeSettings, exponent_index};
 
 mod refine;
 
-pub(super) use refine::ThetaColumns;
 use refine::{Grid, Served};
 
 /// A candidate optimized in one environment: its controls (at f32

@@ -8,50 +8,11 @@ use crate::driving::features::{self, Features};
 use crate::driving::hypotheses::Hypotheses;
 use crate::driving::objective::Problem;
 use crate::driving::optimize::{self, SolverSettings};
-use crate::driving::params::{
-    EXACT_CONTINUATION, N_FEATURES, N_VARS, TURN_SMOOTHING, WARM_TURN_SMOOTHING,
-};
+use crate::driving::params::{EXACT_CONTINUATION, N_VARS, TURN_SMOOTHING, WARM_TURN_SMOOTHING};
 use crate::driving::strategy;
 
+use super::super::columns::{Columns, dot};
 use super::{Kept, SpecificSearch};
-
-/// A dot product: the reward of normalised features under a θ (the
-/// arithmetic of `Normalization::reward`).
-pub(in crate::driving::library) fn dot(a: &Features, b: &Features) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// A list of hypotheses' θ held in columns, to take one candidate's reward
-/// under all of them in a loop that vectorises. Each reward is summed in
-/// the order of [`dot`] (so compares the same; only a zero's sign can
-/// differ).
-pub(in crate::driving::library) struct ThetaColumns([Vec<f64>; N_FEATURES]);
-
-impl ThetaColumns {
-    pub(in crate::driving::library) fn of<'a>(
-        thetas: impl Iterator<Item = &'a Features> + Clone,
-    ) -> Self {
-        ThetaColumns(std::array::from_fn(|f| {
-            thetas.clone().map(|t| t[f]).collect()
-        }))
-    }
-
-    /// The reward of normalised features `nf` under each hypothesis, into `out`.
-    pub(in crate::driving::library) fn rewards_into(&self, nf: &Features, out: &mut Vec<f64>) {
-        let [t0, t1, t2, t3, t4] = &self.0;
-        out.clear();
-        out.extend(
-            t0.iter()
-                .zip(t1)
-                .zip(t2)
-                .zip(t3)
-                .zip(t4)
-                .map(|((((a, b), c), d), e)| {
-                    a * nf[0] + b * nf[1] + c * nf[2] + d * nf[3] + e * nf[4]
-                }),
-        );
-    }
-}
 
 /// Hypothesis indices as coordinates on the exponent grid of Θ.
 pub(super) struct Grid {
@@ -130,7 +91,7 @@ impl Entry {
 /// candidate last scored under each.
 pub(super) struct Served {
     entries: Vec<Entry>,
-    columns: ThetaColumns,
+    columns: Columns,
     rewards: Vec<f64>,
 }
 
@@ -208,7 +169,7 @@ impl SpecificSearch<'_> {
                 e
             })
             .collect();
-        let columns = ThetaColumns::of(entries.iter().map(|e| &self.hyps.thetas[e.h]));
+        let columns = Columns::of(entries.iter().map(|e| &self.hyps.thetas[e.h]));
         let rewards = Vec::with_capacity(entries.len());
         Served {
             entries,
