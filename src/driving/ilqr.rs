@@ -403,6 +403,59 @@ mod tests {
         assert!((e - fu.transpose() * vxx * fx).norm() < 1e-12);
     }
 
+    /// The solver built for AVX2 and FMA gives the generic build's
+    /// solution to the bit, so the domain does not depend on the CPU.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_of_the_solver_solves_to_the_same_bits() {
+        if !(std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma"))
+        {
+            eprintln!("skipped: this CPU has no AVX2 and FMA");
+            return;
+        }
+        let track = merge_track();
+        let merge = merge_problem(&track);
+        let keep_lane = Problem {
+            keep_lane: true,
+            turn_smoothing: 1e-4,
+            ..merge.clone()
+        };
+        let no_car = Problem {
+            other: None,
+            goal: crate::driving::env::Goal::Forward,
+            ..merge.clone()
+        };
+        let settings = IlqrSettings {
+            max_iterations: 60,
+            tolerance: 1e-10,
+            target: None,
+        };
+        let mut compared = 0;
+        for p in [&merge, &keep_lane, &no_car] {
+            for (lat, a, start) in [
+                (Lateral::Keep, -15.0, 0),
+                (Lateral::Right, 0.0, 0),
+                (Lateral::Left, 8.0, 1),
+            ] {
+                let u = seed(lat, a, start);
+                let generic = solve_here(p, &u, &settings);
+                // SAFETY: the CPU was checked for the features above.
+                #[allow(unsafe_code)]
+                let avx2 = unsafe { solve_avx2(p, &u, &settings) };
+                assert!(generic.iterations > 3, "the solve must do some work");
+                assert_eq!(generic.cost.to_bits(), avx2.cost.to_bits());
+                assert_eq!(generic.iterations, avx2.iterations);
+                assert_eq!(generic.rollouts, avx2.rollouts);
+                for (g, v) in generic.controls.iter().zip(&avx2.controls) {
+                    assert_eq!(g.to_bits(), v.to_bits());
+                }
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 9);
+    }
+
     #[test]
     fn a_solve_that_cannot_reach_its_target_is_abandoned_and_one_that_can_is_not() {
         let track = merge_track();
