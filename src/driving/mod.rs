@@ -15,12 +15,13 @@
 //! | [`hypotheses`] | Θ and θ\* |
 //! | [`objective`] | one problem: its stage costs, total cost and gradient |
 //! | [`seeds`] | the optimizer's seeds, one per strategy |
-//! | [`ilqr`], [`optimize`] | the control-limited iLQR solver and its entry point |
+//! | [`ilqr`], [`optimize`] | the control-limited iLQR solver (with a build for AVX2 + FMA, chosen at run time) and its entry point |
 //! | [`library`] | the precompute: per environment, candidates and every θ's optimum |
 //! | `library/goal_only.rs` | … the goal-only library, its rollouts, the normalisation's fixed point |
 //! | `library/specific.rs` | … one interacting environment's candidates (`SpecificSearch`) |
 //! | `library/specific/refine.rs` | … their refinement, blends and exact polish |
 //! | `library/select.rs` | … every θ's optimum in an environment |
+//! | `library/columns.rs` | … many rewards at once: 5-vectors held in columns |
 //! | `library/validate.rs` | … the checks of θ\*'s optimum |
 //! | [`strategy`] | classes and strategies (Fig. 1) |
 //! | [`progress`] | how the precompute reports its progress |
