@@ -62,12 +62,77 @@ pub enum Recorded {
     StepMoved,
 }
 
+/// The first statements of every answer's SQL: the participant advanced
+/// from `step` (?5) to the next, if and only if they are at it, returned
+/// as stored; then, only if that row changed, the step's event: its first
+/// showing kept (now, ?1, if it was never recorded) and its answer time
+/// set. `changes()` is the row count of the statement before, so a
+/// participant no longer at `step` gets nothing written at all.
+macro_rules! advance_sql {
+    () => {
+        "UPDATE participants SET step = step + 1, last_active_at = ?1,
+             control_passed = COALESCE(?2, control_passed),
+             status = CASE WHEN ?3 THEN 'completed' ELSE status END,
+             completed_at = CASE WHEN ?3 THEN ?1 ELSE completed_at END
+         WHERE id = ?4 AND step = ?5
+         RETURNING *;
+         INSERT INTO step_events (participant_id, step, kind, shown_at, answered_at)
+             SELECT ?4, ?5, ?6, ?1, ?1 WHERE changes() = 1
+             ON CONFLICT (participant_id, step) DO UPDATE SET answered_at = excluded.answered_at;"
+    };
+}
+
+/// The step's first showing, for the answer rows that keep it.
+macro_rules! shown_at_sql {
+    () => {
+        "(SELECT shown_at FROM step_events WHERE participant_id = ?4 AND step = ?5)"
+    };
+}
+
+/// Each answer kind's SQL: [`advance_sql`], then the answer's own row,
+/// written only if the step's event was (`changes()` again). One string,
+/// so the whole answer is one round trip to the connection's thread
+/// (parameters ?7 on are the answer's).
+const ADVANCE_ONLY: &str = advance_sql!();
+const TRAINING: &str = concat!(
+    advance_sql!(),
+    "INSERT INTO training_views (participant_id, position, environment_id, shown_at,
+         finished_at, replays)
+     SELECT ?4, ?7, ?8, ",
+    shown_at_sql!(),
+    ", ?1, ?9 WHERE changes() = 1;"
+);
+const TEST: &str = concat!(
+    advance_sql!(),
+    "INSERT INTO test_answers (participant_id, position, question_index, environment_id,
+         option_order, choice_position, chosen_hypothesis, correct, confidence, shown_at,
+         answered_at)
+     SELECT ?4, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ",
+    shown_at_sql!(),
+    ", ?1 WHERE changes() = 1;"
+);
+const CONTROL: &str = concat!(
+    advance_sql!(),
+    "INSERT INTO control_answers (participant_id, choice, passed, answered_at)
+     SELECT ?4, ?7, ?8, ?1 WHERE changes() = 1;"
+);
+const DEMOGRAPHICS: &str = concat!(
+    advance_sql!(),
+    "INSERT INTO demographics (participant_id, age, gender, answered_at)
+     SELECT ?4, ?7, ?8, ?1 WHERE changes() = 1;"
+);
+
 /// Stores the answer of step `step` and advances the participant to the
 /// next step, if and only if they are at `step`. `last` marks the final
 /// answer, which completes the participation. Inside a write transaction
 /// the caller holds (the server's is [`super::Writer`]'s group commit).
 /// Returns the participant as stored after it, or None if they were no
 /// longer at `step` (a concurrent submit won): then nothing was written.
+///
+/// All of it is one query of several statements ([`advance_sql`] and the
+/// answer's row), so one round trip to SQLite's thread: the writer, which
+/// runs every save in turn, spends its time in SQLite rather than in
+/// switching threads (docs/server.md).
 pub async fn record_answer_in(
     tx: &mut SqliteConnection,
     participant_id: i64,
@@ -80,58 +145,30 @@ pub async fn record_answer_in(
         Answer::Control { passed, .. } => Some(*passed),
         _ => None,
     };
-    let moved = sqlx::query_as::<_, Participant>(
-        "UPDATE participants SET step = step + 1, last_active_at = ?1,
-             control_passed = COALESCE(?2, control_passed),
-             status = CASE WHEN ?3 THEN 'completed' ELSE status END,
-             completed_at = CASE WHEN ?3 THEN ?1 ELSE completed_at END
-         WHERE id = ?4 AND step = ?5
-         RETURNING *",
-    )
-    .bind(now_ms)
-    .bind(control_passed)
-    .bind(last)
-    .bind(participant_id)
-    .bind(step)
-    .fetch_optional(&mut *tx)
-    .await?;
-    let Some(participant) = moved else {
-        return Ok(None);
+    let sql = match answer {
+        Answer::Consent | Answer::Instructions => ADVANCE_ONLY,
+        Answer::Training { .. } => TRAINING,
+        Answer::Test { .. } => TEST,
+        Answer::Control { .. } => CONTROL,
+        Answer::Demographics { .. } => DEMOGRAPHICS,
     };
-    // The time the step was first shown (now, if its showing was never
-    // recorded), kept; its answer time set.
-    let (shown_at,): (i64,) = sqlx::query_as(
-        "INSERT INTO step_events (participant_id, step, kind, shown_at, answered_at)
-         VALUES (?1, ?2, ?3, ?4, ?4)
-         ON CONFLICT (participant_id, step) DO UPDATE SET answered_at = excluded.answered_at
-         RETURNING shown_at",
-    )
-    .bind(participant_id)
-    .bind(step)
-    .bind(answer.kind().name())
-    .bind(now_ms)
-    .fetch_one(&mut *tx)
-    .await?;
-    match answer {
-        Answer::Consent | Answer::Instructions => {}
+    let query = sqlx::query_as::<_, Participant>(sql)
+        .bind(now_ms)
+        .bind(control_passed)
+        .bind(last)
+        .bind(participant_id)
+        .bind(step)
+        .bind(answer.kind().name());
+    let query = match answer {
+        Answer::Consent | Answer::Instructions => query,
         Answer::Training {
             position,
             environment_id,
             replays,
-        } => {
-            sqlx::query(
-                "INSERT INTO training_views (participant_id, position, environment_id, shown_at,
-                     finished_at, replays) VALUES (?, ?, ?, ?, ?, ?)",
-            )
-            .bind(participant_id)
+        } => query
             .bind(*position as i64)
             .bind(*environment_id as i64)
-            .bind(shown_at)
-            .bind(now_ms)
-            .bind(*replays)
-            .execute(&mut *tx)
-            .await?;
-        }
+            .bind(*replays),
         Answer::Test {
             position,
             question_index,
@@ -141,13 +178,7 @@ pub async fn record_answer_in(
             chosen_hypothesis,
             correct,
             confidence,
-        } => {
-            sqlx::query(
-                "INSERT INTO test_answers (participant_id, position, question_index,
-                     environment_id, option_order, choice_position, chosen_hypothesis, correct,
-                     confidence, shown_at, answered_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(participant_id)
+        } => query
             .bind(*position as i64)
             .bind(*question_index as i64)
             .bind(*environment_id as i64)
@@ -155,38 +186,15 @@ pub async fn record_answer_in(
             .bind(*choice_position as i64)
             .bind(*chosen_hypothesis as i64)
             .bind(*correct)
-            .bind(*confidence)
-            .bind(shown_at)
-            .bind(now_ms)
-            .execute(&mut *tx)
-            .await?;
-        }
-        Answer::Control { choice, passed } => {
-            sqlx::query(
-                "INSERT INTO control_answers (participant_id, choice, passed, answered_at)
-                 VALUES (?, ?, ?, ?)",
-            )
-            .bind(participant_id)
-            .bind(choice)
-            .bind(*passed)
-            .bind(now_ms)
-            .execute(&mut *tx)
-            .await?;
-        }
-        Answer::Demographics { age, gender } => {
-            sqlx::query(
-                "INSERT INTO demographics (participant_id, age, gender, answered_at)
-                 VALUES (?, ?, ?, ?)",
-            )
-            .bind(participant_id)
-            .bind(*age)
-            .bind(gender)
-            .bind(now_ms)
-            .execute(&mut *tx)
-            .await?;
-        }
-    }
-    Ok(Some(participant))
+            .bind(*confidence),
+        Answer::Control { choice, passed } => query.bind(choice.clone()).bind(*passed),
+        Answer::Demographics { age, gender } => query.bind(*age).bind(gender.clone()),
+    };
+    // Every statement runs to its end (`fetch_all`: a row limit would stop
+    // the query after the participant's row); only the UPDATE returns rows.
+    let mut advanced = query.fetch_all(&mut *tx).await?;
+    debug_assert!(advanced.len() <= 1, "one participant per id");
+    Ok(advanced.pop())
 }
 
 /// A stored test answer.

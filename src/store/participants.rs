@@ -485,22 +485,18 @@ pub async fn mark_shown_in(
     kind: StepKind,
     now_ms: i64,
 ) -> sqlx::Result<i64> {
-    sqlx::query(
-        "INSERT INTO step_events (participant_id, step, kind, shown_at) VALUES (?, ?, ?, ?)
-         ON CONFLICT (participant_id, step) DO NOTHING",
+    // One query of two statements, so one round trip to SQLite's thread.
+    let (shown,): (i64,) = sqlx::query_as(
+        "INSERT INTO step_events (participant_id, step, kind, shown_at) VALUES (?1, ?2, ?3, ?4)
+             ON CONFLICT (participant_id, step) DO NOTHING;
+         SELECT shown_at FROM step_events WHERE participant_id = ?1 AND step = ?2;",
     )
     .bind(participant_id)
     .bind(step)
     .bind(kind.name())
     .bind(now_ms)
-    .execute(&mut *tx)
+    .fetch_one(&mut *tx)
     .await?;
-    let (shown,): (i64,) =
-        sqlx::query_as("SELECT shown_at FROM step_events WHERE participant_id = ? AND step = ?")
-            .bind(participant_id)
-            .bind(step)
-            .fetch_one(&mut *tx)
-            .await?;
     Ok(shown)
 }
 

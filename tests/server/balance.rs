@@ -5,7 +5,7 @@
 use exemplar::store::{self, Arrival, Assignment, Balance, Participant};
 use exemplar::study::{Condition, Mode, Platform};
 
-fn arrival(i: usize) -> Arrival {
+pub(crate) fn arrival(i: usize) -> Arrival {
     Arrival {
         study_id: "s".into(),
         platform: Platform::Mturk,
@@ -22,7 +22,12 @@ fn arrival(i: usize) -> Arrival {
     }
 }
 
-async fn admit(pools: &store::Pools, i: usize, now_ms: i64, cutoff_ms: i64) -> Participant {
+pub(crate) async fn admit(
+    pools: &store::Pools,
+    i: usize,
+    now_ms: i64,
+    cutoff_ms: i64,
+) -> Participant {
     let active = [Condition::Exact, Condition::Random];
     let balance = Balance {
         active: active.to_vec(),
