@@ -89,7 +89,7 @@ macro_rules! shown_at_sql {
     };
 }
 
-/// Each answer kind's SQL: [`advance_sql`], then the answer's own row,
+/// Each answer kind's SQL: `advance_sql!`, then the answer's own row,
 /// written only if the step's event was (`changes()` again). One string,
 /// so the whole answer is one round trip to the connection's thread
 /// (parameters ?7 on are the answer's).
@@ -129,7 +129,7 @@ const DEMOGRAPHICS: &str = concat!(
 /// Returns the participant as stored after it, or None if they were no
 /// longer at `step` (a concurrent submit won): then nothing was written.
 ///
-/// All of it is one query of several statements ([`advance_sql`] and the
+/// All of it is one query of several statements (`advance_sql!` and the
 /// answer's row), so one round trip to SQLite's thread: the writer, which
 /// runs every save in turn, spends its time in SQLite rather than in
 /// switching threads (docs/server.md).
