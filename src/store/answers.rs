@@ -187,8 +187,8 @@ pub async fn record_answer_in(
             .bind(*chosen_hypothesis as i64)
             .bind(*correct)
             .bind(*confidence),
-        Answer::Control { choice, passed } => query.bind(choice.clone()).bind(*passed),
-        Answer::Demographics { age, gender } => query.bind(*age).bind(gender.clone()),
+        Answer::Control { choice, passed } => query.bind(choice.as_str()).bind(*passed),
+        Answer::Demographics { age, gender } => query.bind(*age).bind(gender.as_str()),
     };
     // Every statement runs to its end (`fetch_all`: a row limit would stop
     // the query after the participant's row); only the UPDATE returns rows.

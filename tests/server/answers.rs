@@ -187,7 +187,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
 }
 
 /// A failing statement late in an answer's query (here the test answer's
-/// CHECK on the confidence) rolls the whole answer back with the
+/// CHECK on the choice position) rolls the whole answer back with the
 /// transaction: the participant stays at the step, with no event.
 #[tokio::test]
 async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were() {

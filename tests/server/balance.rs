@@ -5,7 +5,7 @@
 use exemplar::store::{self, Arrival, Assignment, Balance, Participant};
 use exemplar::study::{Condition, Mode, Platform};
 
-pub(crate) fn arrival(i: usize) -> Arrival {
+fn arrival(i: usize) -> Arrival {
     Arrival {
         study_id: "s".into(),
         platform: Platform::Mturk,
