@@ -4,16 +4,19 @@
 Usage: scripts/compare-domain.py A/domain.bin B/domain.bin  (exit 0: same)
 
 Two precomputes of the same settings differ only by the statistics'
-seconds_* fields, which change the stats JSON's length and so the payload
-length and checksum too; this checks everything else is equal to the bit.
+seconds_* fields, and so by the checksum; this checks everything else is
+equal to the bit.
 
 Layout (src/driving/cache.rs): MAGIC(8) FORMAT(u32) KEY(32) LEN(u64) BLAKE3(32)
-PAYLOAD(LEN). The payload ends with the stats as JSON behind a u32 length
-prefix (Writer::bytes), the last field. Everything before that prefix is the
-binary part (normalisation, goal-only library, every environment's library),
-compared byte for byte; the stats JSON is compared as parsed values with
-exactly the seconds_* keys removed. Each file's own checksum is verified when the `blake3` Python package is
-installed (pip install blake3); the output says whether it was."""
+PAYLOAD(LEN). Format 2 (postcard): the payload ends with the stats, whose
+last three fields are seconds_goal_only, seconds_specific and
+seconds_selection, each an f64 as its 8 little-endian bytes; everything
+before those 24 bytes is compared byte for byte. Format 1 (the codec
+written by hand): the stats are JSON behind a u32 length prefix, the last
+field; everything before that prefix is compared byte for byte and the JSON
+as parsed values with exactly the seconds_* keys removed. Each file's own
+checksum is verified when the `blake3` Python package is installed (pip
+install blake3); the output says whether it was."""
 import json, struct, sys, hashlib
 
 def parse(path):
@@ -31,12 +34,17 @@ def parse(path):
         checked = True
     except ImportError:
         checked = False
-    start = payload.rfind(b'{"environments":')
-    assert start >= 4
-    slen, = struct.unpack_from('<I', payload, start - 4)
-    assert start + slen == len(payload), 'stats JSON is not the last field'
-    stats = json.loads(payload[start:])
-    return version, key, payload[:start - 4], stats, checked
+    if version == 1:
+        start = payload.rfind(b'{"environments":')
+        assert start >= 4
+        slen, = struct.unpack_from('<I', payload, start - 4)
+        assert start + slen == len(payload), 'stats JSON is not the last field'
+        stats = json.loads(payload[start:])
+        return version, key, payload[:start - 4], stats, checked
+    assert version == 2, f'format {version}'
+    names = ['seconds_goal_only', 'seconds_specific', 'seconds_selection']
+    stats = dict(zip(names, struct.unpack_from('<3d', payload, len(payload) - 24)))
+    return version, key, payload[:-24], stats, checked
 
 a, b = parse(sys.argv[1]), parse(sys.argv[2])
 timing = lambda s: {k: v for k, v in s.items() if not k.startswith('seconds_')}
@@ -50,6 +58,8 @@ if a[2] != b[2]:
 if timing(a[3]) != timing(b[3]):
     print('stats differ:', timing(a[3]), timing(b[3])); ok = False
 dropped = sorted(set(a[3]) - set(timing(a[3])))
+print('timings:', {k: round(v, 2) for k, v in a[3].items() if k in dropped},
+      {k: round(v, 2) for k, v in b[3].items() if k in dropped})
 print(f'binary part: {len(a[2])} bytes, sha256 {hashlib.sha256(a[2]).hexdigest()[:16]}; '
       f'stats compared without {dropped}; checksums verified: {a[4] and b[4]}')
 print('SAME' if ok else 'DIFFERENT')
