@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{H, S, State, States, V, X, Y};
+use super::dynamics::{self, Controls, H, S, State, States, V, X, Y};
 use super::env::{Goal, OtherTrack, body_offset};
 use super::params::{
     DISTANCE_CUTOFF, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, N_FEATURES, ROAD_LIMIT,
@@ -92,6 +92,25 @@ pub fn body_centres(states: &States) -> Centres {
     std::array::from_fn(|t| body_centre(&states[t]))
 }
 
+/// The controls' rollout ([`dynamics::rollout`]) and its body centres, the
+/// centres from the sines and cosines of the headings that the rollout's
+/// steps computed: [`body_centres`]'s values to the bit (a test checks),
+/// without computing them again.
+pub fn rollout_with_centres(u: &Controls) -> (States, Centres) {
+    let d = body_offset();
+    let mut states = [[0.0; 5]; STEPS + 1];
+    let mut centres = [(0.0, 0.0); STEPS + 1];
+    states[0] = dynamics::initial_state();
+    centres[0] = body_centre(&states[0]);
+    for t in 0..STEPS {
+        let k = dynamics::segment_of(t);
+        let (s, c) = dynamics::step(&states[t], u[2 * k], u[2 * k + 1]);
+        states[t + 1] = s;
+        centres[t + 1] = (s[X] + d * c.cos_h, s[Y] + d * c.sin_h);
+    }
+    (states, centres)
+}
+
 /// The distance feature against the other car's track.
 pub fn distance_feature(states: &States, other: &OtherTrack) -> f64 {
     distance_of_centres(&body_centres(states), other)
@@ -111,16 +130,30 @@ pub fn distance_of_centres(centres: &Centres, other: &OtherTrack) -> f64 {
 }
 
 pub fn raw_features(goal: Goal, states: &States, other: &OtherTrack) -> Features {
+    raw_features_of_centres(goal, states, &body_centres(states), other)
+}
+
+/// [`raw_features`] of a trajectory whose body centres are known.
+pub fn raw_features_of_centres(
+    goal: Goal,
+    states: &States,
+    centres: &Centres,
+    other: &OtherTrack,
+) -> Features {
     let mut f = own_features(goal, states);
-    f[DISTANCE] = distance_feature(states, other);
+    f[DISTANCE] = distance_of_centres(centres, other);
     f
 }
 
 /// Largest violation of a hard constraint (0 when feasible).
 pub fn constraint_violation(states: &States) -> f64 {
+    constraint_violation_of_centres(states, &body_centres(states))
+}
+
+/// [`constraint_violation`] of a trajectory whose body centres are known.
+pub fn constraint_violation_of_centres(states: &States, centres: &Centres) -> f64 {
     let mut worst: f64 = 0.0;
-    for s in &states[1..] {
-        let (cx, _) = body_centre(s);
+    for (s, &(cx, _)) in states[1..].iter().zip(&centres[1..]) {
         worst = worst
             .max(cx.abs() - ROAD_LIMIT)
             .max(s[S].abs() - MAX_STEER)
@@ -217,6 +250,31 @@ impl Normalization {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The centres kept from a rollout's own sines and cosines are
+    /// [`body_centres`] of its states, bit for bit, over every strategy's
+    /// seed (straight, changing lanes either way, braking and speeding up).
+    #[test]
+    fn a_rollouts_kept_centres_are_its_states_body_centres_to_the_bit() {
+        use crate::driving::optimize::{Lateral, seed};
+        let mut compared = 0;
+        for lat in [Lateral::Keep, Lateral::Left, Lateral::Right] {
+            for a in [-15.0, -4.0, 0.0, 3.0, 8.0] {
+                for start in 0..3 {
+                    let (states, centres) = rollout_with_centres(&seed(lat, a, start));
+                    assert_eq!(states, dynamics::rollout(&seed(lat, a, start)));
+                    for (c, b) in centres.iter().zip(&body_centres(&states)) {
+                        assert_eq!(
+                            (c.0.to_bits(), c.1.to_bits()),
+                            (b.0.to_bits(), b.1.to_bits())
+                        );
+                        compared += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(compared, 45 * (STEPS + 1));
+    }
 
     #[test]
     fn normalisation_maps_extremes_to_zero_and_one() {

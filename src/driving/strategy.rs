@@ -219,6 +219,11 @@ pub fn strategy_of_centres(
 /// around the body centres; ours turned by its heading, the other's along
 /// +y) overlap at some step or half-step.
 pub fn collides(states: &States, other: &OtherTrack) -> bool {
+    collides_with_centres(states, &features::body_centres(states), other)
+}
+
+/// [`collides`] for a trajectory whose body centres are known.
+pub fn collides_with_centres(states: &States, centres: &Centres, other: &OtherTrack) -> bool {
     use super::params::{CAR_LENGTH, CAR_WIDTH};
     let overlap = |cx: f64, cy: f64, h: f64, ox: f64, oy: f64| {
         // Separating-axis test of two rectangles.
@@ -247,8 +252,8 @@ pub fn collides(states: &States, other: &OtherTrack) -> bool {
         (cx - ox) * (cx - ox) + (cy - oy) * (cy - oy) > far_enough
     };
     (1..=STEPS).any(|t| {
-        let (cx, cy) = body_centre(&states[t]);
-        let (px, py) = body_centre(&states[t - 1]);
+        let (cx, cy) = centres[t];
+        let (px, py) = centres[t - 1];
         if far(cx, cy, other.x[t], other.y[t]) && far(px, py, other.x[t - 1], other.y[t - 1]) {
             return false;
         }

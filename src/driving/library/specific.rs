@@ -249,13 +249,13 @@ impl<'a> SpecificSearch<'a> {
     /// A trajectory's raw features if it is a candidate. A trajectory
     /// through the other car is none, whatever its reward: the Gaussian
     /// under weight −64 does not rule it out alone.
-    fn features_of(&self, states: &States) -> Result<Features, Rejected> {
-        if features::constraint_violation(states) > FEASIBILITY_TOLERANCE
-            || strategy::collides(states, self.track)
+    fn features_of(&self, states: &States, centres: &Centres) -> Result<Features, Rejected> {
+        if features::constraint_violation_of_centres(states, centres) > FEASIBILITY_TOLERANCE
+            || strategy::collides_with_centres(states, centres, self.track)
         {
             return Err(Rejected::Infeasible);
         }
-        let f = features::raw_features(self.env.goal, states, self.track);
+        let f = features::raw_features_of_centres(self.env.goal, states, centres, self.track);
         if self.refine.within_ranges && !self.norm.contains(self.env.goal, &f) {
             return Err(Rejected::OutsideRanges);
         }
@@ -265,10 +265,10 @@ impl<'a> SpecificSearch<'a> {
     /// Keeps solution `u`, optimized for hypothesis `h`, if it is a
     /// candidate (counting it as discarded if not).
     fn keep(&mut self, u: Controls, h: usize) -> bool {
-        let states = dynamics::rollout(&u);
-        match self.features_of(&states) {
+        let (states, centres) = features::rollout_with_centres(&u);
+        match self.features_of(&states, &centres) {
             Ok(f) => {
-                let slot = self.slot_of(&states);
+                let slot = self.slot_of_centres(&centres);
                 self.out.push(Kept {
                     controls: u,
                     raw: f,

@@ -3,7 +3,7 @@
 //! other car's field), the blends and the exact polish; and the columnar
 //! reward scan they (and the selection) share.
 
-use crate::driving::dynamics::{self, round_controls};
+use crate::driving::dynamics::round_controls;
 use crate::driving::features::{self, Features};
 use crate::driving::hypotheses::Hypotheses;
 use crate::driving::objective::Problem;
@@ -326,8 +326,8 @@ impl SpecificSearch<'_> {
                     *v = 0.5 * (self.out[a].controls[k] + self.out[b].controls[k]);
                 }
                 let u = round_controls(&u);
-                let states = dynamics::rollout(&u);
-                let Ok(f) = self.features_of(&states) else {
+                let (states, centres) = features::rollout_with_centres(&u);
+                let Ok(f) = self.features_of(&states, &centres) else {
                     continue;
                 };
                 let nf = self.norm.normalize(self.env.goal, &f);
@@ -344,7 +344,7 @@ impl SpecificSearch<'_> {
                 if !served.scored_wins() {
                     continue;
                 }
-                let sl = self.slot_of(&states);
+                let sl = self.slot_of_centres(&centres);
                 served.offer_scored(self.out.len(), sl);
                 self.out.push(Kept {
                     controls: u,
@@ -397,12 +397,12 @@ impl SpecificSearch<'_> {
                 u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &polish).controls);
                 self.solves += 1;
             }
-            let states = dynamics::rollout(&u);
-            let Ok(f) = self.features_of(&states) else {
+            let (states, centres) = features::rollout_with_centres(&u);
+            let Ok(f) = self.features_of(&states, &centres) else {
                 continue;
             };
             let nf = self.norm.normalize(self.env.goal, &f);
-            let sl = self.slot_of(&states);
+            let sl = self.slot_of_centres(&centres);
             served.offer(&nf, self.out.len(), sl);
             self.out.push(Kept {
                 controls: u,
