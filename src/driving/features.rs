@@ -111,13 +111,9 @@ pub fn rollout_with_centres(u: &Controls) -> (States, Centres) {
     (states, centres)
 }
 
-/// The distance feature against the other car's track.
-pub fn distance_feature(states: &States, other: &OtherTrack) -> f64 {
-    distance_of_centres(&body_centres(states), other)
-}
-
-/// [`distance_feature`] from the trajectory's body centres (the same
-/// arithmetic, for trajectories whose centres are kept).
+/// The distance feature against the other car's track, from the
+/// trajectory's body centres ([`body_centres`], or kept from its rollout:
+/// [`rollout_with_centres`]).
 pub fn distance_of_centres(centres: &Centres, other: &OtherTrack) -> f64 {
     let mut total = 0.0;
     let mut g = 1.0;

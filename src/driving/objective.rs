@@ -320,7 +320,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::driving::dynamics::controls_from_fn;
     use crate::driving::env::{Environment, Lane};
-    use crate::driving::features::{self, constraint_violation, distance_feature, own_features};
+    use crate::driving::features::{self, constraint_violation, own_features};
     use crate::driving::params::{N_VARS, TURN_SMOOTHING};
     use crate::driving::seeds::{Lateral, seed};
 
@@ -380,7 +380,10 @@ pub(crate) mod tests {
     fn analytic_gradient_matches_finite_differences() {
         // The other car is close, so the Gaussian is active.
         let track = merge_track();
-        let near = distance_feature(&dynamics::rollout(&wiggly_controls()), &track);
+        let near = features::distance_of_centres(
+            &features::body_centres(&dynamics::rollout(&wiggly_controls())),
+            &track,
+        );
         assert!(near > 0.05, "the Gaussian must be active: {near}");
         let weights = [-64.0, -0.01, -0.003, -0.2, -0.001];
         for goal in Goal::ALL {

@@ -5,7 +5,6 @@
 
 use std::collections::HashMap;
 
-use crate::driving::dynamics;
 use crate::driving::env::Environment;
 use crate::driving::features::{self, Features, Normalization};
 use crate::driving::hypotheses::Hypotheses;
@@ -91,10 +90,10 @@ pub fn select_optima(
         .map(|c| Candidate {
             source: Source::Specific(c.controls),
             raw: c.raw,
-            strategy: strategy::strategy_of(
+            strategy: strategy::strategy_of_centres(
                 class,
                 goal,
-                &dynamics::rollout(&c.controls.map(|v| v as f64)),
+                &features::rollout_with_centres(&c.controls.map(|v| v as f64)).1,
                 &track,
             ),
         })
@@ -137,7 +136,10 @@ pub fn select_optima(
     } else {
         coarse
             .iter()
-            .map(|&j| !strategy::collides(&goal_only_states[j], &track))
+            .map(|&j| {
+                let centres = &trajectories.centres[j];
+                !strategy::collides_with_centres(&goal_only_states[j], centres, &track)
+            })
             .collect()
     };
     for (c, nf) in normed.iter().chain(&coarse_normed).enumerate() {
