@@ -14,15 +14,19 @@ fn small() -> PrecomputeSettings {
     }
 }
 
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("exemplar-cache-test-{name}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&d);
-    d
+/// A new empty directory, removed (with the cache in it) when the guard drops.
+fn tempdir(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let guard = tempfile::Builder::new()
+        .prefix(&format!("exemplar-cache-test-{name}-"))
+        .tempdir()
+        .expect("a temporary directory");
+    let path = guard.path().to_path_buf();
+    (guard, path)
 }
 
 #[test]
 fn second_load_uses_the_cache_and_returns_the_same_domain() {
-    let dir = tempdir("roundtrip");
+    let (_guard, dir) = tempdir("roundtrip");
     let (a, first) = cache::load_or_compute(&dir, &small(), true);
     assert!(!first.cache_used);
     let (b, second) = cache::load_or_compute(&dir, &small(), true);
@@ -35,7 +39,7 @@ fn second_load_uses_the_cache_and_returns_the_same_domain() {
 
 #[test]
 fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
-    let dir = tempdir("bad");
+    let (_guard, dir) = tempdir("bad");
     let settings = small();
     let (good, _) = cache::load_or_compute(&dir, &settings, true);
     let file = cache::path(&dir);
@@ -85,7 +89,7 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
 
 #[test]
 fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
-    let dir = tempdir("format");
+    let (_guard, dir) = tempdir("format");
     let settings = small();
     let (good, _) = cache::load_or_compute(&dir, &settings, true);
     let file = cache::path(&dir);
@@ -110,7 +114,7 @@ fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
 
 #[test]
 fn a_well_formed_payload_with_inconsistent_contents_is_refused() {
-    let dir = tempdir("sizes");
+    let (_guard, dir) = tempdir("sizes");
     let settings = small();
     let (mut domain, _) = cache::load_or_compute(&dir, &settings, true);
     let n = domain.goal_only[0].controls.len();
@@ -134,7 +138,7 @@ fn a_well_formed_payload_with_inconsistent_contents_is_refused() {
 
 #[test]
 fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
-    let dir = tempdir("decode");
+    let (_guard, dir) = tempdir("decode");
     let settings = small();
     cache::load_or_compute(&dir, &settings, true);
     let file = cache::path(&dir);
