@@ -10,7 +10,7 @@ use super::dynamics::{
     self, Controls, M2, M5, SparseJacobians, State, StepCache, V2, V5, controls_at,
 };
 use super::objective::{
-    Caches, Problem, control_cost, rollout_cost, state_cost_with, state_derivatives,
+    Caches, CostFloor, Problem, control_cost, rollout_cost, state_cost_with, state_derivatives,
 };
 use super::params::{MAX_ACCEL, MAX_STEER_RATE, STEPS};
 
@@ -51,6 +51,9 @@ pub struct IlqrSolution {
     pub cost: f64,
     pub iterations: usize,
     pub rollouts: usize,
+    /// Line-search rollouts stopped part-way because the step was already
+    /// sure to be rejected ([`CostFloor`]).
+    pub cut_short: usize,
     /// Stopped early because it could not have reached its target.
     pub abandoned: bool,
 }
@@ -237,18 +240,25 @@ pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolu
         #[allow(unsafe_code)]
         return unsafe { solve_avx2(p, start, settings) };
     }
-    solve_here(p, start, settings)
+    solve_here::<true>(p, start, settings)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn solve_avx2(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
-    solve_here(p, start, settings)
+    solve_here::<true>(p, start, settings)
 }
 
-/// [`solve`], compiled for whatever its caller is compiled for.
+/// [`solve`], compiled for whatever its caller is compiled for. With
+/// `EARLY_REJECTION`, a line-search rollout stops as soon as its step is
+/// sure to be rejected; the solution is the same to the bit without it (a
+/// test compares them).
 #[inline(always)]
-fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
+fn solve_here<const EARLY_REJECTION: bool>(
+    p: &Problem,
+    start: &Controls,
+    settings: &IlqrSettings,
+) -> IlqrSolution {
     assert_eq!(
         super::params::STEPS_PER_SEGMENT,
         1,
@@ -266,6 +276,12 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
     let mut last_alpha: usize = 0;
     let mut k_ff = [V2::zeros(); STEPS];
     let mut k_fb = [M25::zeros(); STEPS];
+    let floor = if EARLY_REJECTION {
+        CostFloor::of(p)
+    } else {
+        None
+    };
+    let mut cut_short = 0;
     while iterations < settings.max_iterations {
         if let Some(target) = settings.target
             && iterations >= 3
@@ -278,6 +294,7 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
                     cost,
                     iterations,
                     rollouts,
+                    cut_short,
                     abandoned: true,
                 };
             }
@@ -295,6 +312,7 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
                             cost,
                             iterations,
                             rollouts,
+                            cut_short,
                             abandoned: false,
                         };
                     }
@@ -311,11 +329,20 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
         // Start one step above the last accepted step length.
         let first = last_alpha.saturating_sub(1);
         for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
+            let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
+            // The step is taken when it lowers the cost by a share of what
+            // the model predicted. Monotone in the new cost (each operation
+            // is), so a lower bound that fails it rejects the step.
+            let accepts = |cn: f64| {
+                let actual = cost - cn;
+                actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4)
+            };
             let mut un = u;
             let mut cn_caches = [StepCache::default(); STEPS];
             let mut sn = [[0.0; 5]; STEPS + 1];
             sn[0] = states[0];
             let mut cn = 0.0;
+            let mut rejected = false;
             for t in 0..STEPS {
                 let dx = V5::from_fn(|i, _| sn[t][i] - states[t][i]);
                 let du = k_ff[t] * alpha + k_fb[t] * dx;
@@ -332,11 +359,29 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
                 sn[t + 1] = st;
                 cn_caches[t] = sc;
                 cn += state_cost_with(p, t + 1, &st, (sc.sin_h, sc.cos_h), None);
+                // Rejected already if even the least the rest can add fails
+                // the test: the rest is not rolled out (about a third of
+                // each rejected step; the outcome is the same to the bit).
+                // The margin is far above the rounding of the sums still to
+                // come, which cannot take the total below the bound.
+                if let Some(floor) = &floor {
+                    let rest = floor.rest(t + 1, &st);
+                    let least = cn + rest - CostFloor::MARGIN * (cn.abs() + rest.abs() + 1.0);
+                    let sure = if least.is_nan() {
+                        cn.is_nan()
+                    } else {
+                        !accepts(least)
+                    };
+                    if sure {
+                        rejected = true;
+                        cut_short += 1;
+                        break;
+                    }
+                }
             }
             rollouts += 1;
-            let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
-            let actual = cost - cn;
-            if actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4) {
+            if !rejected && accepts(cn) {
+                let actual = cost - cn;
                 let done = actual < settings.tolerance * (1.0 + cost.abs());
                 u = un;
                 states = sn;
@@ -359,6 +404,7 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
                         cost,
                         iterations,
                         rollouts,
+                        cut_short,
                         abandoned: false,
                     };
                 }
@@ -378,6 +424,7 @@ fn solve_here(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
         cost,
         iterations,
         rollouts,
+        cut_short,
         abandoned: false,
     }
 }
@@ -402,6 +449,52 @@ mod tests {
         assert!((cc - fx.transpose() * vxx * fx).norm() < 1e-12);
         assert!((d - fu.transpose() * vxx * fu).norm() < 1e-12);
         assert!((e - fu.transpose() * vxx * fx).norm() < 1e-12);
+    }
+
+    /// Stopping a line-search rollout once its step is sure to be rejected
+    /// changes nothing: the solves with and without it agree to the bit,
+    /// over merging, lane-keeping and forward problems from several seeds,
+    /// and the early stop did happen.
+    #[test]
+    fn early_rejection_solves_to_the_same_bits() {
+        let track = merge_track();
+        let merge = merge_problem(&track);
+        let keep_lane = Problem {
+            keep_lane: true,
+            turn_smoothing: 1e-4,
+            ..merge.clone()
+        };
+        let forward = Problem {
+            goal: crate::driving::env::Goal::Forward,
+            ..merge.clone()
+        };
+        let settings = IlqrSettings {
+            max_iterations: 60,
+            tolerance: 1e-10,
+            target: None,
+        };
+        let mut cut_short = 0;
+        for p in [&merge, &keep_lane, &forward] {
+            for (lat, a, start) in [
+                (Lateral::Keep, -15.0, 0),
+                (Lateral::Right, 0.0, 0),
+                (Lateral::Left, 8.0, 1),
+            ] {
+                let u = seed(lat, a, start);
+                let early = solve_here::<true>(p, &u, &settings);
+                let full = solve_here::<false>(p, &u, &settings);
+                assert!(full.iterations > 3, "the solve must do some work");
+                assert_eq!(full.cut_short, 0);
+                assert_eq!(early.cost.to_bits(), full.cost.to_bits());
+                assert_eq!(early.iterations, full.iterations);
+                assert_eq!(early.rollouts, full.rollouts);
+                for (e, f) in early.controls.iter().zip(&full.controls) {
+                    assert_eq!(e.to_bits(), f.to_bits());
+                }
+                cut_short += early.cut_short;
+            }
+        }
+        assert!(cut_short > 0, "no rollout was stopped early");
     }
 
     /// The solver built for AVX2 and FMA gives the generic build's
@@ -440,7 +533,7 @@ mod tests {
                 (Lateral::Left, 8.0, 1),
             ] {
                 let u = seed(lat, a, start);
-                let generic = solve_here(p, &u, &settings);
+                let generic = solve_here::<true>(p, &u, &settings);
                 // SAFETY: the CPU was checked for the features above.
                 #[allow(unsafe_code)]
                 let avx2 = unsafe { solve_avx2(p, &u, &settings) };

@@ -14,8 +14,8 @@ use super::dynamics::{
 use super::env::{Goal, OtherTrack, body_offset};
 use super::features::{ACCELERATION, DISTANCE, Features, GOAL, SPEED_DEVIATION, TURNING};
 use super::params::{
-    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_SPEED, MAX_STEER, MIN_SPEED, PENALTY_WEIGHT,
-    ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS,
+    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_ACCEL, MAX_SPEED, MAX_STEER, MIN_SPEED,
+    PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS,
 };
 
 /// One optimization problem: maximise w·φ(ξ) (raw features, weights from
@@ -233,6 +233,75 @@ pub fn state_cost_with(
         *hx = lxx;
     }
     c
+}
+
+/// A lower bound on the cost a rollout can still add, for the line
+/// search's early rejection ([`super::ilqr`]). Every stage cost is a sum of
+/// terms that are each at least zero when no weight is positive (the
+/// penalties, the control cost, the distance, speed and turning terms, the
+/// merge goal's shortfall), except the forward goal's progress: its terms
+/// w·c_τ·y_τ are negative. They are bounded through y_τ's largest value: no
+/// faster than full acceleration from the current speed, straight ahead.
+#[derive(Debug, Clone, Copy)]
+pub struct CostFloor {
+    /// The forward goal's weight (0 for the merge goal: nothing to bound).
+    progress_weight: f64,
+}
+
+/// Sums over τ = n+1..=STEPS of the forward goal's coefficients c_τ, of
+/// c_τ·j and of c_τ·j(j+1)/2 (j = τ − n), for n = 0..=STEPS.
+const PROGRESS_SUMS: [[f64; 3]; STEPS + 1] = {
+    let mut sums = [[0.0; 3]; STEPS + 1];
+    let mut n = 0;
+    while n <= STEPS {
+        let mut tau = n + 1;
+        while tau <= STEPS {
+            let g = GAMMA_POW[tau - 1];
+            let coef = if tau == STEPS { g } else { g - g * GAMMA };
+            let j = (tau - n) as f64;
+            sums[n][0] += coef;
+            sums[n][1] += coef * j;
+            sums[n][2] += coef * j * (j + 1.0) / 2.0;
+            tau += 1;
+        }
+        n += 1;
+    }
+    sums
+};
+
+impl CostFloor {
+    /// The relative margin kept below the bound: far above the rounding of
+    /// the sums still to come (relative 1e-16 per addition), so that the
+    /// rounded total cannot fall below the bound less the margin.
+    pub const MARGIN: f64 = 1e-9;
+
+    /// None when some weight is positive: a stage cost could then be
+    /// negative in ways this bound does not follow.
+    pub fn of(p: &Problem) -> Option<Self> {
+        if p.weights.iter().all(|&w| w <= 0.0) {
+            Some(CostFloor {
+                progress_weight: match p.goal {
+                    Goal::Forward => p.weights[GOAL],
+                    Goal::MergeRight => 0.0,
+                },
+            })
+        } else {
+            None
+        }
+    }
+
+    /// At most what the costs of the controls of steps n.. and the states
+    /// n+1..=STEPS add to a rollout whose state n is `s`. Each step moves y
+    /// by at most DT·|v| and changes v by at most DT·MAX_ACCEL (the
+    /// controls are clamped), so y_{n+j} ≤ y + DT·(j|v| + DT·MAX_ACCEL·j(j+1)/2).
+    #[inline]
+    pub fn rest(&self, n: usize, s: &State) -> f64 {
+        if self.progress_weight == 0.0 {
+            return 0.0;
+        }
+        let [c, cj, cjj] = PROGRESS_SUMS[n];
+        self.progress_weight * (c * s[Y] + DT * (cj * s[V].abs() + DT * MAX_ACCEL * cjj))
+    }
 }
 
 /// Cost of the control at step t (acceleration squared), with derivatives.
@@ -486,5 +555,87 @@ pub(crate) mod tests {
             }
         }
         assert!(checked_gaussian, "the test must exercise the Gaussian");
+    }
+
+    /// What a rollout still adds after state n is never below the cost
+    /// floor's bound, for either goal, at every n, over controls drawn at
+    /// random within their bounds. Every term but the forward goal's is at
+    /// least zero, and the forward goal's terms are bounded by the floor:
+    /// exactly (to the margin) when the car drives straight at full
+    /// acceleration. A positive weight has no floor.
+    #[test]
+    fn no_rollout_adds_less_than_the_cost_floor() {
+        use crate::driving::params::{MAX_ACCEL, MAX_STEER_RATE};
+        use rand::Rng;
+        let track = merge_track();
+        let mut rng = crate::seeded::stream(11, 0);
+        let mut checked = 0;
+        for goal in [Goal::Forward, Goal::MergeRight] {
+            let p = Problem {
+                goal,
+                ..merge_problem(&track)
+            };
+            let floor = CostFloor::of(&p).expect("no positive weight");
+            // The same problem without its goal term.
+            let no_goal = Problem {
+                weights: [p.weights[0], p.weights[1], p.weights[2], p.weights[3], 0.0],
+                ..p.clone()
+            };
+            for draw in 0..40 {
+                let mut u = [0.0; N_VARS];
+                for k in 0..crate::driving::params::SEGMENTS {
+                    (u[2 * k], u[2 * k + 1]) = match draw {
+                        0 => (0.0, MAX_ACCEL),
+                        _ => (
+                            rng.random_range(-MAX_STEER_RATE..=MAX_STEER_RATE),
+                            rng.random_range(-MAX_ACCEL..=MAX_ACCEL),
+                        ),
+                    };
+                }
+                let (states, caches, total) = rollout_cost(&p, &u);
+                // The terms in the order the rollout adds them, and the
+                // forward goal's own terms.
+                let mut terms = Vec::new();
+                let mut progress = vec![0.0; STEPS + 1];
+                for t in 0..STEPS {
+                    let c = &caches[t];
+                    let sc = (c.sin_h, c.cos_h);
+                    let others = control_cost(&p, t, controls_at(&u, t)).0
+                        + state_cost_with(&no_goal, t + 1, &states[t + 1], sc, None);
+                    assert!(others >= 0.0, "{goal:?}, draw {draw}, step {t}: {others}");
+                    terms.push(control_cost(&p, t, controls_at(&u, t)).0);
+                    terms.push(state_cost_with(&p, t + 1, &states[t + 1], sc, None));
+                    if goal == Goal::Forward {
+                        let g = GAMMA_POW[t];
+                        let coef = if t + 1 == STEPS { g } else { g - g * GAMMA };
+                        progress[t + 1] = p.weights[GOAL] * coef * states[t + 1][Y];
+                    }
+                }
+                assert_eq!(terms.iter().sum::<f64>().to_bits(), total.to_bits());
+                for n in 0..=STEPS {
+                    let rest: f64 = terms[2 * n..].iter().sum();
+                    let bound = floor.rest(n, &states[n]);
+                    let margin = CostFloor::MARGIN * (bound.abs() + 1.0);
+                    assert!(
+                        rest >= bound - margin,
+                        "{goal:?}, draw {draw}, n = {n}: the rest {rest} is below the floor {bound}"
+                    );
+                    let progress_rest: f64 = progress[n + 1..].iter().sum();
+                    assert!(progress_rest >= bound - margin, "{goal:?}, n = {n}");
+                    if draw == 0 {
+                        assert!(
+                            progress_rest <= bound + margin,
+                            "{goal:?}, n = {n}: straight at full acceleration, the \
+                             progress {progress_rest} should meet the floor {bound}"
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 2 * 40 * (STEPS + 1));
+        let mut positive = merge_problem(&track);
+        positive.weights[SPEED_DEVIATION] = 0.01;
+        assert!(CostFloor::of(&positive).is_none());
     }
 }
