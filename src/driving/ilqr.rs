@@ -331,11 +331,19 @@ fn solve_here<const EARLY_REJECTION: bool>(
         for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
             let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
             // The step is taken when it lowers the cost by a share of what
-            // the model predicted. Monotone in the new cost (each operation
-            // is), so a lower bound that fails it rejects the step.
+            // the model predicted. The test is monotone in the new cost (each
+            // of its operations is), so a lower bound on the new cost that
+            // fails it rejects the step. A decrease of at most `sure_to_fail`
+            // fails it for sure (a hair under 1e-4 of the prediction, so that
+            // the rounded division cannot reach 1e-4), without a division.
             let accepts = |cn: f64| {
                 let actual = cost - cn;
                 actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4)
+            };
+            let sure_to_fail = if predicted > 0.0 {
+                predicted * (1e-4 * (1.0 - 1e-12))
+            } else {
+                0.0
             };
             let mut un = u;
             let mut cn_caches = [StepCache::default(); STEPS];
@@ -359,20 +367,15 @@ fn solve_here<const EARLY_REJECTION: bool>(
                 sn[t + 1] = st;
                 cn_caches[t] = sc;
                 cn += state_cost_with(p, t + 1, &st, (sc.sin_h, sc.cos_h), None);
-                // Rejected already if even the least the rest can add fails
-                // the test: the rest is not rolled out (about a third of
-                // each rejected step; the outcome is the same to the bit).
-                // The margin is far above the rounding of the sums still to
-                // come, which cannot take the total below the bound.
+                // Rejected already if even the least the rest can add leaves
+                // too small a decrease: the rest is not rolled out (about a
+                // third of each rejected rollout; the outcome is the same to
+                // the bit). The margin is far above the rounding of the sums
+                // still to come, which cannot take the total below it.
                 if let Some(floor) = &floor {
                     let rest = floor.rest(t + 1, &st);
                     let least = cn + rest - CostFloor::MARGIN * (cn.abs() + rest.abs() + 1.0);
-                    let sure = if least.is_nan() {
-                        cn.is_nan()
-                    } else {
-                        !accepts(least)
-                    };
-                    if sure {
+                    if cost - least <= sure_to_fail {
                         rejected = true;
                         cut_short += 1;
                         break;
