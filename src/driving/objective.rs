@@ -242,6 +242,8 @@ pub fn state_cost_with(
 /// merge goal's shortfall), except the forward goal's progress: its terms
 /// w·c_τ·y_τ are negative. They are bounded through y_τ's largest value: no
 /// faster than full acceleration from the current speed, straight ahead.
+/// (The distance taper, rounded, can dip below zero by about 10⁻²⁰ near
+/// its cutoff: far inside [`CostFloor::MARGIN`].)
 #[derive(Debug, Clone, Copy)]
 pub struct CostFloor {
     /// The forward goal's weight (0 for the merge goal: nothing to bound).
