@@ -375,8 +375,13 @@ pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progres
             solver: &solver,
         };
         progress.begin(what, ids.len());
+        // One environment per job: a search takes about 30 ms, and rayon
+        // otherwise runs the last few dozen of a thread's share as one
+        // job that cannot be stolen, while the other core waits (about
+        // 1.5 s at the main run's end).
         let out: Vec<(usize, SpecificCandidates)> = ids
             .par_iter()
+            .with_max_len(1)
             .map(|&i| {
                 let g = envs[i].goal.index();
                 let view = GoalOnlyView {
