@@ -6,9 +6,7 @@
 //! Levenberg–Marquardt regularisation. The solver only: what it minimises
 //! is the objective module's.
 
-use super::dynamics::{
-    self, Controls, M2, M5, SparseJacobians, State, StepCache, V2, V5, controls_at,
-};
+use super::dynamics::{self, Controls, M2, M5, SparseJacobians, State, V2, V5, controls_at};
 use super::objective::{
     Caches, CostFloor, Problem, control_cost, rollout_cost, state_cost_with, state_derivatives,
 };
@@ -282,6 +280,9 @@ fn solve_here<const EARLY_REJECTION: bool>(
         None
     };
     let mut cut_short = 0;
+    // The line search's trial: every trial rollout writes each of its
+    // controls, states and steps (the controls are per step).
+    let (mut un, mut sn, mut cn_caches) = (u, states, caches);
     while iterations < settings.max_iterations {
         if let Some(target) = settings.target
             && iterations >= 3
@@ -345,10 +346,6 @@ fn solve_here<const EARLY_REJECTION: bool>(
             } else {
                 0.0
             };
-            let mut un = u;
-            let mut cn_caches = [StepCache::default(); STEPS];
-            let mut sn = [[0.0; 5]; STEPS + 1];
-            sn[0] = states[0];
             let mut cn = 0.0;
             let mut rejected = false;
             for t in 0..STEPS {
