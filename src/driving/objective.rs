@@ -83,6 +83,20 @@ pub const GAMMA_POW: [f64; STEPS + 1] = {
     g
 };
 
+/// The forward goal's coefficient of y_t (t = 1..=STEPS; 0 at t = 0):
+/// Σ γ^{t−1}(y_t − y_{t−1}) telescopes into γ^{t−1} − γ^t per y_t, and
+/// γ^{STEPS−1} for the last.
+pub const PROGRESS_COEF: [f64; STEPS + 1] = {
+    let mut c = [0.0; STEPS + 1];
+    let mut t = 1;
+    while t <= STEPS {
+        let g = GAMMA_POW[t - 1];
+        c[t] = if t == STEPS { g } else { g - g * GAMMA };
+        t += 1;
+    }
+    c
+};
+
 /// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
 #[cfg(test)]
 fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
@@ -136,7 +150,7 @@ pub fn state_cost_with(
         }
         Goal::Forward => {
             // Σ γ^{t−1}(y_t − y_{t−1}) telescopes into a linear term per y_t.
-            let coef = if t == STEPS { g } else { g - g * GAMMA };
+            let coef = PROGRESS_COEF[t];
             c += w[GOAL] * coef * s[Y];
             lx[Y] += w[GOAL] * coef;
         }
@@ -258,8 +272,7 @@ const PROGRESS_SUMS: [[f64; 3]; STEPS + 1] = {
     while n <= STEPS {
         let mut tau = n + 1;
         while tau <= STEPS {
-            let g = GAMMA_POW[tau - 1];
-            let coef = if tau == STEPS { g } else { g - g * GAMMA };
+            let coef = PROGRESS_COEF[tau];
             let j = (tau - n) as f64;
             sums[n][0] += coef;
             sums[n][1] += coef * j;
@@ -608,9 +621,7 @@ pub(crate) mod tests {
                     terms.push(control_cost(&p, t, controls_at(&u, t)).0);
                     terms.push(state_cost_with(&p, t + 1, &states[t + 1], sc, None));
                     if goal == Goal::Forward {
-                        let g = GAMMA_POW[t];
-                        let coef = if t + 1 == STEPS { g } else { g - g * GAMMA };
-                        progress[t + 1] = p.weights[GOAL] * coef * states[t + 1][Y];
+                        progress[t + 1] = p.weights[GOAL] * PROGRESS_COEF[t + 1] * states[t + 1][Y];
                     }
                 }
                 assert_eq!(terms.iter().sum::<f64>().to_bits(), total.to_bits());
