@@ -332,15 +332,12 @@ fn solve_here<const EARLY_REJECTION: bool>(
         for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
             let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
             // The step is taken when it lowers the cost by a share of what
-            // the model predicted. The test is monotone in the new cost (each
-            // of its operations is), so a lower bound on the new cost that
-            // fails it rejects the step. A decrease of at most `sure_to_fail`
-            // fails it for sure (a hair under 1e-4 of the prediction, so that
-            // the rounded division cannot reach 1e-4), without a division.
-            let accepts = |cn: f64| {
-                let actual = cost - cn;
-                actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4)
-            };
+            // the model predicted. That test is monotone in the new cost
+            // (each of its operations is), so a lower bound on the new cost
+            // that fails it rejects the step. A decrease of at most
+            // `sure_to_fail` fails it for sure (a hair under 1e-4 of the
+            // prediction, so that the rounded division cannot reach 1e-4),
+            // without a division.
             let sure_to_fail = if predicted > 0.0 {
                 predicted * (1e-4 * (1.0 - 1e-12))
             } else {
@@ -380,8 +377,8 @@ fn solve_here<const EARLY_REJECTION: bool>(
                 }
             }
             rollouts += 1;
-            if !rejected && accepts(cn) {
-                let actual = cost - cn;
+            let actual = cost - cn;
+            if !rejected && actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4) {
                 let done = actual < settings.tolerance * (1.0 + cost.abs());
                 u = un;
                 states = sn;
@@ -451,6 +448,29 @@ mod tests {
         assert!((e - fu.transpose() * vxx * fx).norm() < 1e-12);
     }
 
+    /// The settings and seeds of the bit-for-bit comparisons of two builds
+    /// or two modes of the solver.
+    const COMPARED_SETTINGS: IlqrSettings = IlqrSettings {
+        max_iterations: 60,
+        tolerance: 1e-10,
+        target: None,
+    };
+    const COMPARED_SEEDS: [(Lateral, f64, usize); 3] = [
+        (Lateral::Keep, -15.0, 0),
+        (Lateral::Right, 0.0, 0),
+        (Lateral::Left, 8.0, 1),
+    ];
+
+    /// Two solves of one problem from one start agree to the bit.
+    fn assert_same_solution(a: &IlqrSolution, b: &IlqrSolution) {
+        assert_eq!(a.cost.to_bits(), b.cost.to_bits());
+        assert_eq!(a.iterations, b.iterations);
+        assert_eq!(a.rollouts, b.rollouts);
+        for (x, y) in a.controls.iter().zip(&b.controls) {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+    }
+
     /// Stopping a line-search rollout once its step is sure to be rejected
     /// changes nothing: the solves with and without it agree to the bit,
     /// over merging, lane-keeping and forward problems from several seeds,
@@ -468,29 +488,16 @@ mod tests {
             goal: crate::driving::env::Goal::Forward,
             ..merge.clone()
         };
-        let settings = IlqrSettings {
-            max_iterations: 60,
-            tolerance: 1e-10,
-            target: None,
-        };
+        let settings = COMPARED_SETTINGS;
         let mut cut_short = 0;
         for p in [&merge, &keep_lane, &forward] {
-            for (lat, a, start) in [
-                (Lateral::Keep, -15.0, 0),
-                (Lateral::Right, 0.0, 0),
-                (Lateral::Left, 8.0, 1),
-            ] {
+            for (lat, a, start) in COMPARED_SEEDS {
                 let u = seed(lat, a, start);
                 let early = solve_here::<true>(p, &u, &settings);
                 let full = solve_here::<false>(p, &u, &settings);
                 assert!(full.iterations > 3, "the solve must do some work");
                 assert_eq!(full.cut_short, 0);
-                assert_eq!(early.cost.to_bits(), full.cost.to_bits());
-                assert_eq!(early.iterations, full.iterations);
-                assert_eq!(early.rollouts, full.rollouts);
-                for (e, f) in early.controls.iter().zip(&full.controls) {
-                    assert_eq!(e.to_bits(), f.to_bits());
-                }
+                assert_same_solution(&early, &full);
                 cut_short += early.cut_short;
             }
         }
@@ -520,30 +527,17 @@ mod tests {
             goal: crate::driving::env::Goal::Forward,
             ..merge.clone()
         };
-        let settings = IlqrSettings {
-            max_iterations: 60,
-            tolerance: 1e-10,
-            target: None,
-        };
+        let settings = COMPARED_SETTINGS;
         let mut compared = 0;
         for p in [&merge, &keep_lane, &no_car] {
-            for (lat, a, start) in [
-                (Lateral::Keep, -15.0, 0),
-                (Lateral::Right, 0.0, 0),
-                (Lateral::Left, 8.0, 1),
-            ] {
+            for (lat, a, start) in COMPARED_SEEDS {
                 let u = seed(lat, a, start);
                 let generic = solve_here::<true>(p, &u, &settings);
                 // SAFETY: the CPU was checked for the features above.
                 #[allow(unsafe_code)]
                 let avx2 = unsafe { solve_avx2(p, &u, &settings) };
                 assert!(generic.iterations > 3, "the solve must do some work");
-                assert_eq!(generic.cost.to_bits(), avx2.cost.to_bits());
-                assert_eq!(generic.iterations, avx2.iterations);
-                assert_eq!(generic.rollouts, avx2.rollouts);
-                for (g, v) in generic.controls.iter().zip(&avx2.controls) {
-                    assert_eq!(g.to_bits(), v.to_bits());
-                }
+                assert_same_solution(&generic, &avx2);
                 compared += 1;
             }
         }
