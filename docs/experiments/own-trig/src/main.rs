@@ -7,8 +7,8 @@
 //! bit and counts the fallbacks; `bench` times both, per call and in a
 //! dependent chain like a rollout's step. Findings: docs/model.md.
 mod tables;
-use tables::*;
 use std::time::Instant;
+use tables::*;
 
 const ROUND: f64 = 6755399441055744.0; // 1.5 * 2^52
 
@@ -38,7 +38,10 @@ pub fn sc_parts(x: f64) -> ((f64, f64), (f64, f64)) {
     let r2 = r * r;
     // sin r = r + r^3 P, cos r = 1 + r^2 Q
     let p = (r2.mul_add(-1.0 / 5040.0, 1.0 / 120.0)).mul_add(r2, -1.0 / 6.0);
-    let q = (r2.mul_add(1.0 / 40320.0, -1.0 / 720.0).mul_add(r2, 1.0 / 24.0)).mul_add(r2, -0.5);
+    let q = (r2
+        .mul_add(1.0 / 40320.0, -1.0 / 720.0)
+        .mul_add(r2, 1.0 / 24.0))
+    .mul_add(r2, -0.5);
     let r3p = r2 * r * p;
     let r2q = r2 * q;
     let sr_rest = HP1 + r3p; // sin r - r_hi
@@ -72,19 +75,30 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
         if sok && cok {
             return (sh, ch);
         }
-        return (if sok { sh } else { libm_sin(x) }, if cok { ch } else { libm_cos(x) });
+        return (
+            if sok { sh } else { libm_sin(x) },
+            if cok { ch } else { libm_cos(x) },
+        );
     }
     libm_sc(x)
 }
 
 #[inline(never)]
-fn libm_sin(x: f64) -> f64 { x.sin() }
+fn libm_sin(x: f64) -> f64 {
+    x.sin()
+}
 #[inline(never)]
-fn libm_cos(x: f64) -> f64 { x.cos() }
+fn libm_cos(x: f64) -> f64 {
+    x.cos()
+}
 #[inline(never)]
-fn libm_sc(x: f64) -> (f64, f64) { x.sin_cos() }
+fn libm_sc(x: f64) -> (f64, f64) {
+    x.sin_cos()
+}
 #[inline(never)]
-fn libm_tan(x: f64) -> f64 { x.tan() }
+fn libm_tan(x: f64) -> f64 {
+    x.tan()
+}
 
 #[inline(always)]
 pub fn tan_parts(x: f64) -> (f64, f64) {
@@ -95,7 +109,8 @@ pub fn tan_parts(x: f64) -> (f64, f64) {
     let [t_hi, t_lo, k_hi, k_lo] = TK[(k + 32) as usize];
     let r2 = r * r;
     // tan r = r + r^3 P
-    let p = ((r2.mul_add(62.0 / 2835.0, 17.0 / 315.0)).mul_add(r2, 2.0 / 15.0)).mul_add(r2, 1.0 / 3.0);
+    let p =
+        ((r2.mul_add(62.0 / 2835.0, 17.0 / 315.0)).mul_add(r2, 2.0 / 15.0)).mul_add(r2, 1.0 / 3.0);
     let r3p = r2 * r * p;
     let tr = r + r3p;
     let frac = t_hi * tr * tr / (1.0 - t_hi * tr);
@@ -120,59 +135,114 @@ pub fn tan(x: f64) -> f64 {
 
 struct Rng(u64);
 impl Rng {
-    fn next(&mut self) -> u64 { self.0 ^= self.0 << 13; self.0 ^= self.0 >> 7; self.0 ^= self.0 << 17; self.0 }
-    fn unif(&mut self) -> f64 { (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64) }
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn unif(&mut self) -> f64 {
+        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let n: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(10_000_000);
+    let n: usize = args
+        .get(2)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(10_000_000);
     match args[1].as_str() {
         "check" => {
             let mut rng = Rng(0x9E3779B97F4A7C15);
             let (mut bad, mut fb_s, mut fb_c, mut fb_t) = (0usize, 0usize, 0usize, 0usize);
             for i in 0..n {
                 // headings: 1.0..2.2 uniform, and dense near pi/2
-                let h = if i % 2 == 0 { 1.0 + 1.2 * rng.unif() } else { HP0 + (rng.unif() - 0.5) * 0.02 };
+                let h = if i % 2 == 0 {
+                    1.0 + 1.2 * rng.unif()
+                } else {
+                    HP0 + (rng.unif() - 0.5) * 0.02
+                };
                 let (s, c) = sin_cos(h);
                 let (gs, gc) = libm_sc(h);
                 let ((sh, sl), (ch, cl)) = sc_parts(h);
-                if !clear(sh, sl, D_SIN) { fb_s += 1 }
-                if !clear(ch, cl, D_COS) { fb_c += 1 }
+                if !clear(sh, sl, D_SIN) {
+                    fb_s += 1
+                }
+                if !clear(ch, cl, D_COS) {
+                    fb_c += 1
+                }
                 if s.to_bits() != gs.to_bits() || c.to_bits() != gc.to_bits() {
                     bad += 1;
-                    if bad < 10 { println!("sincos mismatch {h:e}: {s:e} {gs:e} {c:e} {gc:e}"); }
+                    if bad < 10 {
+                        println!("sincos mismatch {h:e}: {s:e} {gs:e} {c:e} {gc:e}");
+                    }
                 }
-                let st = if i % 2 == 0 { (rng.unif() - 0.5) * 0.6 } else { (rng.unif() - 0.5) * 0.02 };
+                let st = if i % 2 == 0 {
+                    (rng.unif() - 0.5) * 0.6
+                } else {
+                    (rng.unif() - 0.5) * 0.02
+                };
                 let tt = tan(st);
                 let gt = libm_tan(st);
                 let (th, tl) = tan_parts(st);
-                if !clear(th, tl, D_TAN) { fb_t += 1 }
+                if !clear(th, tl, D_TAN) {
+                    fb_t += 1
+                }
                 if tt.to_bits() != gt.to_bits() {
                     bad += 1;
-                    if bad < 10 { println!("tan mismatch {st:e}: {tt:e} {gt:e}"); }
+                    if bad < 10 {
+                        println!("tan mismatch {st:e}: {tt:e} {gt:e}");
+                    }
                 }
             }
-            println!("n={n} bad={bad} fallback sin {:.3}% cos {:.3}% tan {:.3}%", 100.0 * fb_s as f64 / n as f64, 100.0 * fb_c as f64 / n as f64, 100.0 * fb_t as f64 / n as f64);
+            println!(
+                "n={n} bad={bad} fallback sin {:.3}% cos {:.3}% tan {:.3}%",
+                100.0 * fb_s as f64 / n as f64,
+                100.0 * fb_c as f64 / n as f64,
+                100.0 * fb_t as f64 / n as f64
+            );
         }
         "margin" => {
             // where glibc differs from round(hi+lo): how far from the midpoint
             let mut rng = Rng(12345);
             let (mut ms, mut mc, mut mt) = (0.0f64, 0.0f64, 0.0f64);
             let (mut ds, mut dc, mut dt) = (0usize, 0usize, 0usize);
-            let dist = |hi: f64, lo: f64| { let e = f64::from_bits(hi.to_bits() & 0x7ff0_0000_0000_0000) * f64::EPSILON; 0.5 - lo.abs() / e };
+            let dist = |hi: f64, lo: f64| {
+                let e = f64::from_bits(hi.to_bits() & 0x7ff0_0000_0000_0000) * f64::EPSILON;
+                0.5 - lo.abs() / e
+            };
             for i in 0..n {
-                let h = if i % 2 == 0 { 1.0 + 1.2 * rng.unif() } else { HP0 + (rng.unif() - 0.5) * 0.02 };
+                let h = if i % 2 == 0 {
+                    1.0 + 1.2 * rng.unif()
+                } else {
+                    HP0 + (rng.unif() - 0.5) * 0.02
+                };
                 let ((sh, sl), (ch, cl)) = sc_parts(h);
                 let (gs, gc) = libm_sc(h);
-                if gs != sh { ds += 1; ms = ms.max(dist(sh, sl)); }
-                if gc != ch { dc += 1; mc = mc.max(dist(ch, cl)); }
-                let st = if i % 2 == 0 { (rng.unif() - 0.5) * 0.6 } else { (rng.unif() - 0.5) * 0.02 };
+                if gs != sh {
+                    ds += 1;
+                    ms = ms.max(dist(sh, sl));
+                }
+                if gc != ch {
+                    dc += 1;
+                    mc = mc.max(dist(ch, cl));
+                }
+                let st = if i % 2 == 0 {
+                    (rng.unif() - 0.5) * 0.6
+                } else {
+                    (rng.unif() - 0.5) * 0.02
+                };
                 let (th, tl) = tan_parts(st);
                 let gt = libm_tan(st);
-                if gt != th { dt += 1; mt = mt.max(dist(th, tl)); }
+                if gt != th {
+                    dt += 1;
+                    mt = mt.max(dist(th, tl));
+                }
             }
-            println!("n={n} differ sin {ds} (max dist {ms:.4} ulp) cos {dc} ({mc:.4}) tan {dt} ({mt:.4})");
+            println!(
+                "n={n} differ sin {ds} (max dist {ms:.4} ulp) cos {dc} ({mc:.4}) tan {dt} ({mt:.4})"
+            );
         }
         "bench" => {
             let mut rng = Rng(777);
@@ -182,41 +252,116 @@ fn main() {
             for round in 0..2 {
                 let t0 = Instant::now();
                 let mut acc = 0.0;
-                for _ in 0..n / 1024 { for &h in &hs { let (s, c) = libm_sc(h); acc += s + c; } }
+                for _ in 0..n / 1024 {
+                    for &h in &hs {
+                        let (s, c) = libm_sc(h);
+                        acc += s + c;
+                    }
+                }
                 let g = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 let t0 = Instant::now();
-                for _ in 0..n / 1024 { for &h in &hs { let (s, c) = sin_cos(h); acc += s + c; } }
+                for _ in 0..n / 1024 {
+                    for &h in &hs {
+                        let (s, c) = sin_cos(h);
+                        acc += s + c;
+                    }
+                }
                 let f = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 let t0 = Instant::now();
-                for _ in 0..n / 1024 { for &s in &ss { acc += libm_tan(s); } }
+                for _ in 0..n / 1024 {
+                    for &s in &ss {
+                        acc += libm_tan(s);
+                    }
+                }
                 let gt = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 let t0 = Instant::now();
-                for _ in 0..n / 1024 { for &s in &ss { acc += tan(s); } }
+                for _ in 0..n / 1024 {
+                    for &s in &ss {
+                        acc += tan(s);
+                    }
+                }
                 let ft = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 // dependent chain like a rollout step
                 let t0 = Instant::now();
                 let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n { let w = ss[i & 1023] * 0.5; let steer = st[4] * 0.9 + 0.1 * w; let v = st[3]; let ts = steer.tan(); let mut h = st[2] + 0.1 * v * ts / 8.0; if h > 1.9 { h -= 0.7 } else if h < 1.2 { h += 0.7 } let (sh, ch) = h.sin_cos(); st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer]; }
+                for i in 0..n {
+                    let w = ss[i & 1023] * 0.5;
+                    let steer = st[4] * 0.9 + 0.1 * w;
+                    let v = st[3];
+                    let ts = steer.tan();
+                    let mut h = st[2] + 0.1 * v * ts / 8.0;
+                    if h > 1.9 {
+                        h -= 0.7
+                    } else if h < 1.2 {
+                        h += 0.7
+                    }
+                    let (sh, ch) = h.sin_cos();
+                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
+                }
                 let gchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 acc += st[0];
                 let t0 = Instant::now();
                 let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n { let w = ss[i & 1023] * 0.5; let steer = st[4] * 0.9 + 0.1 * w; let v = st[3]; let ts = tan(steer); let mut h = st[2] + 0.1 * v * ts / 8.0; if h > 1.9 { h -= 0.7 } else if h < 1.2 { h += 0.7 } let (sh, ch) = sin_cos(h); st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer]; }
+                for i in 0..n {
+                    let w = ss[i & 1023] * 0.5;
+                    let steer = st[4] * 0.9 + 0.1 * w;
+                    let v = st[3];
+                    let ts = tan(steer);
+                    let mut h = st[2] + 0.1 * v * ts / 8.0;
+                    if h > 1.9 {
+                        h -= 0.7
+                    } else if h < 1.2 {
+                        h += 0.7
+                    }
+                    let (sh, ch) = sin_cos(h);
+                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
+                }
                 let fchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 acc += st[0];
                 let t0 = Instant::now();
-                for _ in 0..n / 1024 { for &h in &hs { let ((s, _), (c, _)) = sc_parts(h); acc += s + c; } }
+                for _ in 0..n / 1024 {
+                    for &h in &hs {
+                        let ((s, _), (c, _)) = sc_parts(h);
+                        acc += s + c;
+                    }
+                }
                 let fp = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 let t0 = Instant::now();
-                for _ in 0..n / 1024 { for &s in &ss { acc += tan_parts(s).0; } }
+                for _ in 0..n / 1024 {
+                    for &s in &ss {
+                        acc += tan_parts(s).0;
+                    }
+                }
                 let ftp = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 let t0 = Instant::now();
                 let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n { let w = ss[i & 1023] * 0.5; let steer = st[4] * 0.9 + 0.1 * w; let v = st[3]; let ts = tan_parts(steer).0; let mut h = st[2] + 0.1 * v * ts / 8.0; if h > 1.9 { h -= 0.7 } else if h < 1.2 { h += 0.7 } let ((sh, _), (ch, _)) = sc_parts(h); st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer]; }
+                for i in 0..n {
+                    let w = ss[i & 1023] * 0.5;
+                    let steer = st[4] * 0.9 + 0.1 * w;
+                    let v = st[3];
+                    let ts = tan_parts(steer).0;
+                    let mut h = st[2] + 0.1 * v * ts / 8.0;
+                    if h > 1.9 {
+                        h -= 0.7
+                    } else if h < 1.2 {
+                        h += 0.7
+                    }
+                    let ((sh, _), (ch, _)) = sc_parts(h);
+                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
+                }
                 let pchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
                 acc += st[0];
-                if round == 1 { println!("parts only: sincos {fp:.2} tan {ftp:.2} chain {pchain:.2} final heading {}", st[2]); }
-                if round == 1 { println!("ns/call: sincos glibc {g:.2} ours {f:.2}; tan glibc {gt:.2} ours {ft:.2}; chain step glibc {gchain:.2} ours {fchain:.2}  ({acc:e})"); }
+                if round == 1 {
+                    println!(
+                        "parts only: sincos {fp:.2} tan {ftp:.2} chain {pchain:.2} final heading {}",
+                        st[2]
+                    );
+                }
+                if round == 1 {
+                    println!(
+                        "ns/call: sincos glibc {g:.2} ours {f:.2}; tan glibc {gt:.2} ours {ft:.2}; chain step glibc {gchain:.2} ours {fchain:.2}  ({acc:e})"
+                    );
+                }
             }
         }
         _ => {}
