@@ -63,6 +63,19 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
         "the rebuilt cache is valid"
     );
 
+    // A payload that neither matches its checksum nor decodes (the
+    // checksum is computed while the payload is decoded): corrupt, not a
+    // decoding error.
+    let mut garbage = bytes.clone();
+    let header = garbage.len() - good_payload_len(&bytes);
+    garbage[header..].fill(0xff);
+    fs::write(&file, &garbage).unwrap();
+    assert!(matches!(
+        cache::load(&dir, &settings),
+        Err(CacheError::Corrupt)
+    ));
+    fs::write(&file, &bytes).unwrap();
+
     // Truncated.
     fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
     assert!(matches!(
@@ -157,4 +170,11 @@ fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
     let (_, report) = cache::load_or_compute(&dir, &settings, true);
     assert!(!report.cache_used);
     assert!(report.cache_problem.unwrap().contains("does not decode"));
+}
+
+/// The payload's length as the header gives it (after the magic, the
+/// format version and the key).
+fn good_payload_len(file: &[u8]) -> usize {
+    const LENGTH_OFFSET: usize = 8 + 4 + 32;
+    u64::from_le_bytes(file[LENGTH_OFFSET..LENGTH_OFFSET + 8].try_into().unwrap()) as usize
 }

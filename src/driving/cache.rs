@@ -305,10 +305,19 @@ pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheEr
         }
         std::cmp::Ordering::Equal => {}
     }
-    if blake3::hash(payload).as_bytes() != checksum {
+    // The checksum is computed on a second thread while the payload is
+    // decoded (a warm start's two largest pieces of work after the read);
+    // a payload whose checksum does not match is corrupt whatever its
+    // decoding gave.
+    let (sum_matches, decoded) = std::thread::scope(|scope| {
+        let sum = scope.spawn(|| blake3::hash(payload).as_bytes() == checksum);
+        let decoded = decode(payload, settings);
+        (sum.join().expect("hashing does not panic"), decoded)
+    });
+    if !sum_matches {
         return Err(CacheError::Corrupt);
     }
-    decode(payload, settings)
+    decoded
 }
 
 /// A writer that also counts and hashes what passes through it.
