@@ -26,14 +26,21 @@ fn clear(hi: f64, lo: f64, delta: f64) -> bool {
     (bits & 0x000f_ffff_ffff_ffff) != 0 && lo.abs() < e * ((0.5 - delta) * f64::EPSILON)
 }
 
-/// (sin, cos, sin_clear, cos_clear) with the accurate hi+lo
+/// The nearest k/64 to x, as k, and x - k/64 (exact: both are multiples of
+/// x's ulp, or of k/64's, and the difference is at most 1/128).
+#[inline(always)]
+fn reduce(x: f64) -> (i32, f64) {
+    let t = x.mul_add(64.0, ROUND);
+    let k = (t.to_bits() as u32) as i32;
+    (k, x - (t - ROUND) * (1.0 / 64.0))
+}
+
+/// ((sin hi, sin lo), (cos hi, cos lo)): sin x and cos x as unevaluated sums,
+/// through d = pi/2 - x (exact for x in 0.82..2.32) and the table at d's
+/// nearest k/64.
 #[inline(always)]
 pub fn sc_parts(x: f64) -> ((f64, f64), (f64, f64)) {
-    let d = HP0 - x;
-    let t = d.mul_add(64.0, ROUND);
-    let kf = t - ROUND;
-    let k = (t.to_bits() as u32) as i32;
-    let r = d - kf * (1.0 / 64.0);
+    let (k, r) = reduce(HP0 - x);
     let [s_hi, s_lo, c_hi, c_lo] = SC[(k + 48) as usize];
     let r2 = r * r;
     // sin r = r + r^3 P, cos r = 1 + r^2 Q
@@ -100,12 +107,11 @@ fn libm_tan(x: f64) -> f64 {
     x.tan()
 }
 
+/// (tan hi, tan lo): tan x as an unevaluated sum, through the table at x's
+/// nearest k/64 (|x| <= 0.5).
 #[inline(always)]
 pub fn tan_parts(x: f64) -> (f64, f64) {
-    let t = x.mul_add(64.0, ROUND);
-    let kf = t - ROUND;
-    let k = (t.to_bits() as u32) as i32;
-    let r = x - kf * (1.0 / 64.0);
+    let (k, r) = reduce(x);
     let [t_hi, t_lo, k_hi, k_lo] = TK[(k + 32) as usize];
     let r2 = r * r;
     // tan r = r + r^3 P
@@ -248,122 +254,85 @@ fn main() {
             let mut rng = Rng(777);
             let hs: Vec<f64> = (0..1024).map(|_| 1.2 + 0.7 * rng.unif()).collect();
             let ss: Vec<f64> = (0..1024).map(|_| (rng.unif() - 0.5) * 0.4).collect();
-            // throughput
             for round in 0..2 {
-                let t0 = Instant::now();
-                let mut acc = 0.0;
-                for _ in 0..n / 1024 {
-                    for &h in &hs {
-                        let (s, c) = libm_sc(h);
-                        acc += s + c;
-                    }
-                }
-                let g = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                let t0 = Instant::now();
-                for _ in 0..n / 1024 {
-                    for &h in &hs {
-                        let (s, c) = sin_cos(h);
-                        acc += s + c;
-                    }
-                }
-                let f = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                let t0 = Instant::now();
-                for _ in 0..n / 1024 {
-                    for &s in &ss {
-                        acc += libm_tan(s);
-                    }
-                }
-                let gt = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                let t0 = Instant::now();
-                for _ in 0..n / 1024 {
-                    for &s in &ss {
-                        acc += tan(s);
-                    }
-                }
-                let ft = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                // dependent chain like a rollout step
-                let t0 = Instant::now();
-                let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n {
-                    let w = ss[i & 1023] * 0.5;
-                    let steer = st[4] * 0.9 + 0.1 * w;
-                    let v = st[3];
-                    let ts = steer.tan();
-                    let mut h = st[2] + 0.1 * v * ts / 8.0;
-                    if h > 1.9 {
-                        h -= 0.7
-                    } else if h < 1.2 {
-                        h += 0.7
-                    }
-                    let (sh, ch) = h.sin_cos();
-                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
-                }
-                let gchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                acc += st[0];
-                let t0 = Instant::now();
-                let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n {
-                    let w = ss[i & 1023] * 0.5;
-                    let steer = st[4] * 0.9 + 0.1 * w;
-                    let v = st[3];
-                    let ts = tan(steer);
-                    let mut h = st[2] + 0.1 * v * ts / 8.0;
-                    if h > 1.9 {
-                        h -= 0.7
-                    } else if h < 1.2 {
-                        h += 0.7
-                    }
-                    let (sh, ch) = sin_cos(h);
-                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
-                }
-                let fchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                acc += st[0];
-                let t0 = Instant::now();
-                for _ in 0..n / 1024 {
-                    for &h in &hs {
+                // Per call, over independent inputs.
+                let g = per_call(n, &hs, |h| {
+                    let (s, c) = libm_sc(h);
+                    s + c
+                });
+                let f = per_call(n, &hs, |h| {
+                    let (s, c) = sin_cos(h);
+                    s + c
+                });
+                let fp = per_call(n, &hs, |h| {
+                    let ((s, _), (c, _)) = sc_parts(h);
+                    s + c
+                });
+                let gt = per_call(n, &ss, libm_tan);
+                let ft = per_call(n, &ss, tan);
+                let ftp = per_call(n, &ss, |s| tan_parts(s).0);
+                // A dependent chain like a rollout's step.
+                let gchain = chain(n, &ss, f64::tan, f64::sin_cos);
+                let fchain = chain(n, &ss, tan, sin_cos);
+                let pchain = chain(
+                    n,
+                    &ss,
+                    |s| tan_parts(s).0,
+                    |h| {
                         let ((s, _), (c, _)) = sc_parts(h);
-                        acc += s + c;
-                    }
-                }
-                let fp = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                let t0 = Instant::now();
-                for _ in 0..n / 1024 {
-                    for &s in &ss {
-                        acc += tan_parts(s).0;
-                    }
-                }
-                let ftp = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                let t0 = Instant::now();
-                let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
-                for i in 0..n {
-                    let w = ss[i & 1023] * 0.5;
-                    let steer = st[4] * 0.9 + 0.1 * w;
-                    let v = st[3];
-                    let ts = tan_parts(steer).0;
-                    let mut h = st[2] + 0.1 * v * ts / 8.0;
-                    if h > 1.9 {
-                        h -= 0.7
-                    } else if h < 1.2 {
-                        h += 0.7
-                    }
-                    let ((sh, _), (ch, _)) = sc_parts(h);
-                    st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
-                }
-                let pchain = t0.elapsed().as_secs_f64() / n as f64 * 1e9;
-                acc += st[0];
+                        (s, c)
+                    },
+                );
                 if round == 1 {
+                    println!("parts only: sincos {fp:.2} tan {ftp:.2} chain {pchain:.2}");
                     println!(
-                        "parts only: sincos {fp:.2} tan {ftp:.2} chain {pchain:.2} final heading {}",
-                        st[2]
-                    );
-                }
-                if round == 1 {
-                    println!(
-                        "ns/call: sincos glibc {g:.2} ours {f:.2}; tan glibc {gt:.2} ours {ft:.2}; chain step glibc {gchain:.2} ours {fchain:.2}  ({acc:e})"
+                        "ns/call: sincos glibc {g:.2} ours {f:.2}; tan glibc {gt:.2} ours {ft:.2}; chain step glibc {gchain:.2} ours {fchain:.2}"
                     );
                 }
             }
         }
         _ => {}
     }
+}
+
+/// Nanoseconds a call of `f` over `inputs`, n calls in all.
+#[inline(always)]
+fn per_call(n: usize, inputs: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let t0 = Instant::now();
+    let mut acc = 0.0;
+    for _ in 0..n / inputs.len() {
+        for &x in inputs {
+            acc += f(x);
+        }
+    }
+    std::hint::black_box(acc);
+    t0.elapsed().as_secs_f64() / n as f64 * 1e9
+}
+
+/// Nanoseconds a step of n rollout-like steps, each heading depending on the
+/// last through `tan` and `sin_cos` (kept within 1.2..1.9).
+#[inline(always)]
+fn chain(
+    n: usize,
+    steering: &[f64],
+    tan: impl Fn(f64) -> f64,
+    sin_cos: impl Fn(f64) -> (f64, f64),
+) -> f64 {
+    let t0 = Instant::now();
+    let mut st = [0.0, 0.0, HP0, 50.0, 0.0];
+    for i in 0..n {
+        let w = steering[i % steering.len()] * 0.5;
+        let steer = st[4] * 0.9 + 0.1 * w;
+        let v = st[3];
+        let mut h = st[2] + 0.1 * v * tan(steer) / 8.0;
+        if h > 1.9 {
+            h -= 0.7
+        } else if h < 1.2 {
+            h += 0.7
+        }
+        let (sh, ch) = sin_cos(h);
+        st = [st[0] + 0.1 * v * ch, st[1] + 0.1 * v * sh, h, v, steer];
+    }
+    std::hint::black_box(st);
+    t0.elapsed().as_secs_f64() / n as f64 * 1e9
 }
