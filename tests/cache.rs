@@ -67,8 +67,7 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     // checksum is computed while the payload is decoded): corrupt, not a
     // decoding error.
     let mut garbage = bytes.clone();
-    let header = garbage.len() - good_payload_len(&bytes);
-    garbage[header..].fill(0xff);
+    garbage[cache::HEADER_LEN..].fill(0xff);
     fs::write(&file, &garbage).unwrap();
     assert!(matches!(
         cache::load(&dir, &settings),
@@ -156,13 +155,13 @@ fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
     cache::load_or_compute(&dir, &settings, true);
     let file = cache::path(&dir);
     let bytes = fs::read(&file).unwrap();
-    // Header: magic 8, version 4, key 32, length 8, checksum 32.
-    let (header, payload) = bytes.split_at(84);
+    let (header, payload) = bytes.split_at(cache::HEADER_LEN);
     // The payload cut short, with a header whose length and checksum match.
     let short = &payload[..payload.len() / 2];
     let mut forged = header.to_vec();
-    forged[44..52].copy_from_slice(&(short.len() as u64).to_le_bytes());
-    forged[52..84].copy_from_slice(blake3::hash(short).as_bytes());
+    forged[cache::LENGTH_OFFSET..cache::CHECKSUM_OFFSET]
+        .copy_from_slice(&(short.len() as u64).to_le_bytes());
+    forged[cache::CHECKSUM_OFFSET..].copy_from_slice(blake3::hash(short).as_bytes());
     forged.extend_from_slice(short);
     fs::write(&file, &forged).unwrap();
     let err = cache::load(&dir, &settings).unwrap_err();
@@ -170,11 +169,4 @@ fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
     let (_, report) = cache::load_or_compute(&dir, &settings, true);
     assert!(!report.cache_used);
     assert!(report.cache_problem.unwrap().contains("does not decode"));
-}
-
-/// The payload's length as the header gives it (after the magic, the
-/// format version and the key).
-fn good_payload_len(file: &[u8]) -> usize {
-    const LENGTH_OFFSET: usize = 8 + 4 + 32;
-    u64::from_le_bytes(file[LENGTH_OFFSET..LENGTH_OFFSET + 8].try_into().unwrap()) as usize
 }

@@ -267,10 +267,14 @@ fn decode(payload: &[u8], settings: &PrecomputeSettings) -> Result<Domain, Cache
     })
 }
 
-/// Offset of the payload's length in the header (after the magic, the
-/// format version and the key); the checksum follows it, then the payload.
-const LENGTH_OFFSET: usize = 8 + 4 + 32;
-const HEADER_LEN: usize = LENGTH_OFFSET + 8 + 32;
+/// Offset of the payload's length (u64) in the header, after the magic (8
+/// bytes), the format version (4) and the key (32); the checksum (32)
+/// follows it, then the payload.
+pub const LENGTH_OFFSET: usize = 8 + 4 + 32;
+/// Offset of the checksum in the header.
+pub const CHECKSUM_OFFSET: usize = LENGTH_OFFSET + 8;
+/// The header's length: where the payload starts.
+pub const HEADER_LEN: usize = CHECKSUM_OFFSET + 32;
 
 /// Loads the cached domain for these settings.
 pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheError> {
@@ -292,11 +296,11 @@ pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheEr
         return Err(CacheError::Stale);
     }
     let len = u64::from_le_bytes(
-        header[LENGTH_OFFSET..LENGTH_OFFSET + 8]
+        header[LENGTH_OFFSET..CHECKSUM_OFFSET]
             .try_into()
             .expect("8 bytes"),
     );
-    let checksum = &header[LENGTH_OFFSET + 8..];
+    let checksum = &header[CHECKSUM_OFFSET..];
     let payload = &data[HEADER_LEN..];
     match (payload.len() as u64).cmp(&len) {
         std::cmp::Ordering::Less => return Err(CacheError::Truncated),
