@@ -63,6 +63,10 @@ pub struct Ready {
     /// Every scene the plan can show, rendered and compressed once:
     /// (element id, environment id, hypothesis) → SVG.
     scenes: HashMap<(String, usize, usize), Arc<gzip::Piece>>,
+    /// The frame of each test question's environment (fitted to its four
+    /// options, shared by them) and of each training example's (fitted to
+    /// θ*'s trajectory): environment id → frame.
+    frames: HashMap<usize, svg::Frame>,
 }
 
 impl Ready {
@@ -70,7 +74,9 @@ impl Ready {
     /// trajectory), and each test option under each of the four letters.
     /// The plan is checked against the domain first (its environments and
     /// hypotheses; which conditions run is checked at installation), and a
-    /// scene that cannot be rendered is an error: the plan cannot be served.
+    /// scene that cannot be rendered, or framed with both cars in view, is
+    /// an error naming the environment and hypothesis: the plan cannot be
+    /// served.
     pub fn new(domain: Arc<Domain>, plan: StudyPlan) -> anyhow::Result<Ready> {
         Ready::with_domain_key(domain, plan, None)
     }
@@ -90,8 +96,29 @@ impl Ready {
             snapshot,
             plan_id: 0,
             scenes: HashMap::new(),
+            frames: HashMap::new(),
         };
         let star = ready.domain.hypotheses.star;
+        let mut frames = HashMap::new();
+        for q in &ready.plan.questions {
+            let e = q.environment_id;
+            let frame = ready.fit_frame(e, &q.options).with_context(|| {
+                format!(
+                    "framing test question of environment {e} with hypotheses {:?}",
+                    q.options
+                )
+            })?;
+            frames.insert(e, frame);
+        }
+        for &e in ready.plan.training.values().flatten() {
+            if let std::collections::hash_map::Entry::Vacant(slot) = frames.entry(e) {
+                let frame = ready.fit_frame(e, &[star]).with_context(|| {
+                    format!("framing the training example of environment {e}, hypothesis {star}")
+                })?;
+                slot.insert(frame);
+            }
+        }
+        ready.frames = frames;
         let mut wanted: Vec<(String, usize, usize)> = Vec::new();
         for &e in ready.plan.training.values().flatten() {
             wanted.push((TRAINING_SCENE.to_string(), e, star));
@@ -117,6 +144,32 @@ impl Ready {
         Ok(ready)
     }
 
+    /// The frame that keeps the other car and every one of `hypotheses`'
+    /// optima in environment `env_id` in view.
+    fn fit_frame(&self, env_id: usize, hypotheses: &[usize]) -> anyhow::Result<svg::Frame> {
+        let i = self
+            .domain
+            .index_of(env_id)
+            .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
+        let env = Environment::from_id(env_id)?;
+        let states: Vec<_> = hypotheses
+            .iter()
+            .map(|&h| rollout(&self.domain.optimum(i, h).controls))
+            .collect();
+        let refs: Vec<_> = states.iter().collect();
+        Ok(svg::Frame::fit(&env.other_track(), &refs)?)
+    }
+
+    /// The frame scenes of environment `env_id` are shown in: the plan's
+    /// (a test question's, shared by its options, or a training
+    /// example's), else one fitted to hypothesis `h`'s optimum alone.
+    pub fn frame(&self, env_id: usize, h: usize) -> anyhow::Result<svg::Frame> {
+        match self.frames.get(&env_id) {
+            Some(frame) => Ok(frame.clone()),
+            None => self.fit_frame(env_id, &[h]),
+        }
+    }
+
     /// The SVG of hypothesis `h`'s optimal trajectory in environment
     /// `env_id`, with its compressed blocks (rendered now if the plan does
     /// not show it).
@@ -130,7 +183,8 @@ impl Ready {
     }
 
     /// Renders hypothesis `h`'s optimum in environment `env_id` afresh, as
-    /// element `id` (ids must be unique on a page: the replay refers to them).
+    /// element `id` (ids must be unique on a page: the replay refers to
+    /// them), in the environment's frame ([`Ready::frame`]).
     pub fn render_scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
         let i = self
             .domain
@@ -138,11 +192,23 @@ impl Ready {
             .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
         let env = Environment::from_id(env_id)?;
         let states = rollout(&self.domain.optimum(i, h).controls);
-        let label = match id.strip_prefix("option") {
-            Some(letter) => format!("option {letter}"),
-            None => "the self-driving car's trajectory".to_string(),
+        let frame = self.frame(env_id, h)?;
+        // Options are "option{letter}" on the participant's pages and
+        // "q{k}{letter}" on the admin's replay.
+        let letter = id.chars().last().filter(|c| OPTION_LETTERS.contains(c));
+        let what = match letter {
+            Some(letter) if id.starts_with("option") || id.starts_with('q') => {
+                format!("Option {letter}")
+            }
+            _ => "The self-driving car's drive".to_string(),
         };
-        Ok(svg::trajectory_svg(id, &env, &states, &label))
+        Ok(svg::trajectory_svg(
+            id,
+            &env,
+            &states,
+            &frame,
+            &svg::describe(&env, &what),
+        ))
     }
 }
 

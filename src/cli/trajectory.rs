@@ -98,10 +98,13 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
     );
     let raw = out.raw_features;
     if args.svg {
-        let label = format!("environment {} trajectory", env.id);
+        use crate::web::svg;
+        let frame = svg::Frame::fit(&track, &[&states])
+            .map_err(|e| anyhow::anyhow!("environment {}, this trajectory: {e}", env.id))?;
+        let label = svg::describe(&env, &format!("Environment {}", env.id));
         println!(
             "{}",
-            crate::web::svg::trajectory_svg("scene", &env, &states, &label)
+            svg::trajectory_svg("scene", &env, &states, &frame, &label)
         );
     } else if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);

@@ -28,6 +28,8 @@ pub enum Answer {
         chosen_hypothesis: usize,
         correct: bool,
         confidence: u8,
+        /// How the options were watched (None without the page's script).
+        viewing: OptionViewing,
     },
     Control {
         choice: String,
@@ -37,6 +39,27 @@ pub enum Answer {
         age: u8,
         gender: String,
     },
+}
+
+/// How a test page's four options were watched, in the order shown, as the
+/// page's script counted it: `None` where the script did not run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OptionViewing {
+    /// Replays of each option.
+    pub replays: Option<[u32; 4]>,
+    /// Whether each option was played to its end before the answer.
+    pub played: Option<[bool; 4]>,
+}
+
+impl OptionViewing {
+    fn replays_json(&self) -> Option<String> {
+        self.replays
+            .map(|r| serde_json::to_string(&r).expect("numbers serialise"))
+    }
+    fn played_json(&self) -> Option<String> {
+        self.played
+            .map(|p| serde_json::to_string(&p.map(u8::from)).expect("numbers serialise"))
+    }
 }
 
 impl Answer {
@@ -106,10 +129,10 @@ const TEST: &str = concat!(
     advance_sql!(),
     "INSERT INTO test_answers (participant_id, position, question_index, environment_id,
          option_order, choice_position, chosen_hypothesis, correct, confidence, shown_at,
-         answered_at)
+         answered_at, option_replays, options_played)
      SELECT ?4, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ",
     shown_at_sql!(),
-    ", ?1 WHERE changes() = 1;"
+    ", ?1, ?15, ?16 WHERE changes() = 1;"
 );
 const CONTROL: &str = concat!(
     advance_sql!(),
@@ -178,6 +201,7 @@ pub async fn record_answer_in(
             chosen_hypothesis,
             correct,
             confidence,
+            viewing,
         } => query
             .bind(*position as i64)
             .bind(*question_index as i64)
@@ -186,7 +210,9 @@ pub async fn record_answer_in(
             .bind(*choice_position as i64)
             .bind(*chosen_hypothesis as i64)
             .bind(*correct)
-            .bind(*confidence),
+            .bind(*confidence)
+            .bind(viewing.replays_json())
+            .bind(viewing.played_json()),
         Answer::Control { choice, passed } => query.bind(choice.as_str()).bind(*passed),
         Answer::Demographics { age, gender } => query.bind(*age).bind(gender.as_str()),
     };
@@ -210,6 +236,9 @@ pub struct TestAnswerRow {
     pub confidence: i64,
     pub shown_at: i64,
     pub answered_at: i64,
+    /// JSON arrays of four (replays; played 0/1), NULL without the script.
+    pub option_replays: Option<String>,
+    pub options_played: Option<String>,
 }
 
 pub async fn test_answer_at(
@@ -219,7 +248,8 @@ pub async fn test_answer_at(
 ) -> sqlx::Result<Option<TestAnswerRow>> {
     sqlx::query_as::<_, TestAnswerRow>(
         "SELECT position, question_index, environment_id, option_order, choice_position,
-                chosen_hypothesis, correct, confidence, shown_at, answered_at
+                chosen_hypothesis, correct, confidence, shown_at, answered_at,
+                option_replays, options_played
          FROM test_answers WHERE participant_id = ? AND position = ?",
     )
     .bind(participant_id)
@@ -234,7 +264,8 @@ pub async fn test_answers_of(
 ) -> sqlx::Result<Vec<TestAnswerRow>> {
     sqlx::query_as::<_, TestAnswerRow>(
         "SELECT position, question_index, environment_id, option_order, choice_position,
-                chosen_hypothesis, correct, confidence, shown_at, answered_at
+                chosen_hypothesis, correct, confidence, shown_at, answered_at,
+                option_replays, options_played
          FROM test_answers WHERE participant_id = ? ORDER BY position",
     )
     .bind(participant_id)

@@ -264,6 +264,9 @@ pub struct ResponseRow {
     pub confidence: i64,
     pub shown_at: i64,
     pub answered_at: i64,
+    /// JSON arrays of four (see the migration `option_viewing`), or NULL.
+    pub option_replays: Option<String>,
+    pub options_played: Option<String>,
 }
 
 /// `CROSS JOIN` keeps the answers' primary key as the outer loop, so that
@@ -273,7 +276,8 @@ pub const RESPONSE_ROW_SELECT: &str = "SELECT a.participant_id, p.mode, p.condit
         (p.status = 'completed' AND COALESCE(p.control_passed, 0) = 1
             AND e.participant_id IS NULL) AS valid,
         a.position, a.question_index, a.environment_id, a.option_order, a.choice_position,
-        a.chosen_hypothesis, a.correct, a.confidence, a.shown_at, a.answered_at
+        a.chosen_hypothesis, a.correct, a.confidence, a.shown_at, a.answered_at,
+        a.option_replays, a.options_played
      FROM test_answers a CROSS JOIN participants p ON p.id = a.participant_id
      LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";

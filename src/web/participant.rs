@@ -112,6 +112,13 @@ impl<'a> Session<'a> {
     }
 }
 
+/// The instructions' figure, drawn once.
+fn legend_figure() -> &'static str {
+    static FIGURE: std::sync::LazyLock<String> =
+        std::sync::LazyLock::new(super::svg::legend_figure);
+    &FIGURE
+}
+
 fn goal_text(env_id: usize) -> &'static str {
     match Environment::from_id(env_id).map(|e| e.goal) {
         Ok(Goal::MergeRight) => "merge into the right lane",
@@ -198,6 +205,7 @@ pub async fn show_current_step(
             progress,
             action,
             nonce,
+            figure: legend_figure(),
         }
         .render()?,
         Step::Training(k) => {
@@ -211,6 +219,7 @@ pub async fn show_current_step(
                 number: k + 1,
                 total: s.journey.training,
                 goal: goal_text(env_id),
+                zoom: s.ready.frame(env_id, star)?.zoom_factor(),
             }
             .render()?
         }
@@ -231,6 +240,7 @@ pub async fn show_current_step(
                 total: s.journey.questions,
                 goal: goal_text(env_id),
                 options,
+                zoom: s.ready.frame(env_id, shown[0])?.zoom_factor(),
             }
             .render()?
         }
@@ -444,6 +454,52 @@ pub struct TestForm {
     nonce: String,
     choice: Option<String>,
     confidence: Option<String>,
+    /// Replays of the four options as shown, "a,b,c,d" (the page's script).
+    #[serde(default)]
+    replays: Option<String>,
+    /// Whether each option was played to its end, "1,0,1,1" (the script).
+    #[serde(default)]
+    played: Option<String>,
+}
+
+/// Four comma-separated values of the page's script (absent or empty
+/// without JavaScript), each parsed by `one`.
+fn parse_four<T: Copy + Default>(
+    raw: Option<&str>,
+    what: &str,
+    one: impl Fn(&str) -> Option<T>,
+) -> Result<Option<[T; 4]>, String> {
+    let Some(raw) = raw.map(str::trim).filter(|s| !s.is_empty()) else {
+        return Ok(None);
+    };
+    let values: Vec<Option<T>> = raw.split(',').map(|v| one(v.trim())).collect();
+    if values.len() != 4 || values.iter().any(Option::is_none) {
+        return Err(format!("{what}, not {raw:?}"));
+    }
+    let mut four = [T::default(); 4];
+    for (slot, v) in four.iter_mut().zip(values) {
+        *slot = v.expect("checked");
+    }
+    Ok(Some(four))
+}
+
+fn parse_viewing(form: &TestForm) -> Result<store::OptionViewing, String> {
+    Ok(store::OptionViewing {
+        replays: parse_four(
+            form.replays.as_deref(),
+            "replays must be four whole numbers from 0 to 10000, one per option",
+            |v| v.parse::<u32>().ok().filter(|&n| n <= 10_000),
+        )?,
+        played: parse_four(
+            form.played.as_deref(),
+            "played must be four flags 0 or 1, one per option",
+            |v| match v {
+                "0" => Some(false),
+                "1" => Some(true),
+                _ => None,
+            },
+        )?,
+    })
 }
 
 pub async fn record_test_answer(
@@ -472,6 +528,7 @@ pub async fn record_test_answer(
             .ok()
             .filter(|c| (1..=5).contains(c))
             .ok_or_else(|| format!("confidence must be 1, 2, 3, 4 or 5, not {confidence:?}"))?;
+        let viewing = parse_viewing(&form)?;
         let (q, shown) = s.question_at(k).map_err(|e| e.to_string())?;
         let question = &s.plan().questions[q];
         let chosen = shown[choice_position];
@@ -484,6 +541,7 @@ pub async fn record_test_answer(
             chosen_hypothesis: chosen,
             correct: chosen == question.options[question.correct],
             confidence,
+            viewing,
         })
     })
     .await

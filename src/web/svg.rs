@@ -1,66 +1,197 @@
 //! The animated SVG of one trajectory (paper Fig. 1), rendered from the
 //! domain's states: a three-lane road seen from above with forward to the
-//! right, the autonomous car yellow, the other car gray, the goal blue.
-//! Both cars move with their true positions and headings in real time by
-//! SMIL (no JavaScript); at the end each car leaves a trail of poses, more
-//! opaque later in time. The replay control is an SVG element whose click
-//! restarts the animation (SMIL `begin="….click"`).
+//! right, the self-driving ("robot") car yellow, the other car gray, the
+//! goal blue. Both cars move with their true positions and headings in real
+//! time by SMIL (no JavaScript needed). Each car drops an outline of itself
+//! every second as it goes; when the motion ends both cars stay where they
+//! finished and their paths are drawn.
+//!
+//! **The frame** ([`Frame`]): a window of fixed width that moves along the
+//! road and keeps both cars in view at every moment. Its width is
+//! [`BASE_WIDTH`] units, or twice or four times that when the cars are
+//! farther apart than it holds (the page says "zoomed out" then); it moves
+//! at constant speed wherever a constant speed keeps both cars inside it,
+//! which keeps the road's motion steady so that braking and speeding up
+//! look as they are. The four options of a test question share one frame
+//! (fitted to all four robot trajectories and the other car): the same
+//! scale and the same visible region at every moment, so a distance on
+//! screen means the same distance in every option. The scale never changes
+//! within a scene: the view does not zoom out at the end (a still of the
+//! whole drive was too small to read on a phone: docs/server.md, "Scenes").
+//!
+//! **The contract** other tools rely on (DESIGN §6): the robot car's
+//! element carries `data-car="robot"`, the other car's `data-car="other"`;
+//! the scene restarts when the HTML element with id `{id}_replay` is
+//! clicked (SMIL `begin="….click"`, so without scripts too); it can be
+//! paused and seeked (`pauseAnimations`, `setCurrentTime`).
 
 use std::fmt::Write;
 
 use crate::driving::dynamics::{H, States};
-use crate::driving::env::{Environment, Goal};
+use crate::driving::env::{Environment, Goal, Lane, OtherTrack};
 use crate::driving::features::body_centre;
 use crate::driving::params::{CAR_LENGTH, CAR_WIDTH, DT, LANE_WIDTH, ROAD_HALF_WIDTH, STEPS};
 
+/// Width of the moving window at zoom level 0 (units): about 17 car
+/// lengths, so that on a 360 px phone a car is still about 20 px long. Every
+/// test question of the default plan fits it (docs/server.md, "Scenes").
+pub const BASE_WIDTH: f64 = 240.0;
+/// The widest window is `BASE_WIDTH · 2^MAX_ZOOM_LEVEL` (960 units).
+pub const MAX_ZOOM_LEVEL: u32 = 2;
 /// Margin above and below the road (units).
 const MARGIN: f64 = 2.0;
-/// Height of the strip under the road that holds the replay control.
-const CONTROLS: f64 = 8.0;
-/// Space kept ahead of and behind the autonomous car's path.
-const AHEAD: f64 = 16.0;
-/// Width of the camera window that follows the car while it moves (units):
-/// about 8 car lengths, so that on a phone a car is still ~40 px long.
-const CAMERA: f64 = 120.0;
-/// Where in the window the car sits (fraction from the left): it sees ahead.
-const CAMERA_AT: f64 = 0.35;
-/// Duration of the zoom-out to the whole scene at the end (s).
-const ZOOM_OUT: f64 = 0.8;
-/// Road drawn beyond the scene on both sides, for the camera's margins.
-const BEYOND: f64 = CAMERA;
-/// Steps between two poses of a trail (0.5 s).
-const TRAIL_EVERY: usize = 5;
+/// Room kept between a car's body centre and the window's edge: half a car
+/// and a little road ahead of it.
+const EDGE: f64 = CAR_LENGTH / 2.0 + 4.0;
+/// Road drawn beyond the outermost window on both sides.
+const BEYOND: f64 = 40.0;
+/// Steps between two outlines a car drops (1 s).
+const OUTLINE_EVERY: usize = 10;
+/// Spacing of the forward goal's chevrons along the road edges (units).
+const CHEVRON_EVERY: f64 = 40.0;
 
 const EGO_FILL: &str = "#f5c400";
 const OTHER_FILL: &str = "#9b9b9b";
+/// The other car's outlines and path: lighter than its body, dashed, so
+/// that they read apart from the robot's solid yellow ones on the road.
+const OTHER_TRAIL: &str = "#e4e4e4";
 const GOAL_FILL: &str = "#2f6fde";
+const ROAD_FILL: &str = "#4a4a4a";
+
+/// Height of a scene in units: the road and its margins.
+pub const SCENE_HEIGHT: f64 = 2.0 * (ROAD_HALF_WIDTH + MARGIN);
+
+/// A scene that cannot be framed: the cars are farther apart at some moment
+/// than the widest window holds. Does not happen on the grid's plans (the
+/// largest spread of the default plan is 417 units); an error at plan
+/// installation rather than a page with a car missing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "the cars are up to {spread:.0} units apart (with room for their bodies): no window of at most {widest:.0} units keeps both in view"
+)]
+pub struct FrameError {
+    pub spread: f64,
+    pub widest: f64,
+}
+
+/// Where the camera looks at every step: a window `width` units wide along
+/// the road, its left edge at world `y = left[t]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// 0: [`BASE_WIDTH`]; k: `BASE_WIDTH · 2^k` ("zoomed out ×2^k").
+    pub level: u32,
+    pub width: f64,
+    left: Vec<f64>,
+    /// Whether the window moves at constant speed (else it follows the
+    /// cars' midpoint).
+    pub steady: bool,
+}
+
+/// The along-road position (world y) of every car's body centre at every
+/// step: the other car's, then each robot trajectory's.
+fn positions(track: &OtherTrack, robots: &[&States]) -> Vec<Vec<f64>> {
+    let mut cars = vec![track.y.to_vec()];
+    for states in robots {
+        cars.push(states.iter().map(|s| body_centre(s).1).collect());
+    }
+    cars
+}
+
+impl Frame {
+    /// The frame that keeps the other car and every one of `robots` (one
+    /// trajectory, or a test question's four) in view at every step.
+    pub fn fit(track: &OtherTrack, robots: &[&States]) -> Result<Frame, FrameError> {
+        let cars = positions(track, robots);
+        let steps = STEPS + 1;
+        let lo: Vec<f64> = (0..steps)
+            .map(|t| cars.iter().map(|c| c[t]).fold(f64::INFINITY, f64::min))
+            .collect();
+        let hi: Vec<f64> = (0..steps)
+            .map(|t| cars.iter().map(|c| c[t]).fold(f64::NEG_INFINITY, f64::max))
+            .collect();
+        let spread = (0..steps)
+            .map(|t| hi[t] - lo[t] + 2.0 * EDGE)
+            .fold(0.0, f64::max);
+        let widest = BASE_WIDTH * f64::from(1u32 << MAX_ZOOM_LEVEL);
+        let level = (0..=MAX_ZOOM_LEVEL)
+            .find(|&k| BASE_WIDTH * f64::from(1u32 << k) >= spread)
+            .ok_or(FrameError { spread, widest })?;
+        let width = BASE_WIDTH * f64::from(1u32 << level);
+        // The window's left edge at t must lie in [a(t), b(t)]: the last car
+        // inside the right edge, the first inside the left one.
+        let a: Vec<f64> = hi.iter().map(|h| h + EDGE - width).collect();
+        let b: Vec<f64> = lo.iter().map(|l| l - EDGE).collect();
+        let (left, steady) = match steady_window(&a, &b) {
+            Some(left) => (left, true),
+            None => (
+                (0..steps)
+                    .map(|t| (0.5 * (lo[t] + hi[t]) - 0.5 * width).clamp(a[t], b[t]))
+                    .collect(),
+                false,
+            ),
+        };
+        Ok(Frame {
+            level,
+            width,
+            left,
+            steady,
+        })
+    }
+
+    /// 1, 2 or 4: how much farther out than the base scale this frame is.
+    pub fn zoom_factor(&self) -> u32 {
+        1 << self.level
+    }
+
+    /// The window's extent along the road (world y) at step `t`.
+    pub fn window(&self, t: usize) -> (f64, f64) {
+        (self.left[t], self.left[t] + self.width)
+    }
+
+    /// The along-road extent (world y) the window sweeps over the scene.
+    pub fn sweep(&self) -> (f64, f64) {
+        let lo = self.left.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        let hi = self.left.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+        (lo, hi + self.width)
+    }
+}
+
+/// A window moving at constant speed with its left edge inside [a(t), b(t)]
+/// at every step, as far from both bounds as possible (the largest least
+/// slack over speeds from −40 to 140 units/s in steps of 0.25), if any.
+fn steady_window(a: &[f64], b: &[f64]) -> Option<Vec<f64>> {
+    let mut best: Option<(f64, f64, f64)> = None; // (slack, speed, start)
+    for k in 0..=720 {
+        let v = -40.0 + 0.25 * k as f64;
+        let mut lower = f64::NEG_INFINITY;
+        let mut upper = f64::INFINITY;
+        for t in 0..a.len() {
+            let s = v * t as f64 * DT;
+            lower = lower.max(a[t] - s);
+            upper = upper.min(b[t] - s);
+        }
+        let slack = 0.5 * (upper - lower);
+        if slack >= 0.0 && best.is_none_or(|(s, _, _)| slack > s) {
+            best = Some((slack, v, 0.5 * (lower + upper)));
+        }
+    }
+    let (_, v, start) = best?;
+    Some((0..a.len()).map(|t| start + v * t as f64 * DT).collect())
+}
 
 /// Maps world coordinates (x right, y forward) to the scene's (u right =
-/// forward, v down = the car's right).
+/// forward, v down = the car's right), with u = 0 where the window starts
+/// sweeping.
 struct View {
-    y_min: f64,
-    width: f64,
+    origin: f64,
 }
 
 impl View {
-    fn of(states: &States) -> View {
-        let ys = states.iter().map(|s| body_centre(s).1);
-        let lo = ys.clone().fold(f64::INFINITY, f64::min);
-        let hi = ys.fold(f64::NEG_INFINITY, f64::max);
-        let y_min = lo - CAR_LENGTH / 2.0 - AHEAD / 2.0;
-        View {
-            y_min,
-            width: (hi + CAR_LENGTH / 2.0 + AHEAD) - y_min,
-        }
-    }
     fn u(&self, y: f64) -> f64 {
-        y - self.y_min
+        y - self.origin
     }
     fn v(&self, x: f64) -> f64 {
         x + ROAD_HALF_WIDTH + MARGIN
-    }
-    fn road_height(&self) -> f64 {
-        2.0 * (ROAD_HALF_WIDTH + MARGIN)
     }
 }
 
@@ -87,8 +218,7 @@ fn ego_poses(view: &View, states: &States) -> Vec<Pose> {
         .collect()
 }
 
-fn other_poses(view: &View, env: &Environment) -> Vec<Pose> {
-    let track = env.other_track();
+fn other_poses(view: &View, track: &OtherTrack) -> Vec<Pose> {
     (0..=STEPS)
         .map(|t| Pose {
             u: view.u(track.y[t]),
@@ -104,99 +234,128 @@ fn motion_begin(id: &str) -> String {
     format!("0s;{id}_replay.click")
 }
 
-/// The SVG of `states` (the autonomous car's trajectory) in `env`. `id`
+/// The SVG of `states` (the robot car's trajectory) in `env`, seen through
+/// `frame` (fitted to these states, or to a test question's four). `id`
 /// must be unique on the page and made of letters, digits and '_' (it
-/// prefixes the element ids that SMIL uses).
-///
-/// Layout: an outer SVG of fixed size holds the replay control and a nested
-/// SVG, the camera, whose viewBox follows the autonomous car while it moves
-/// and then zooms out to the whole scene, where the trails appear.
-pub fn trajectory_svg(id: &str, env: &Environment, states: &States, label: &str) -> String {
+/// prefixes the element ids that SMIL uses); the page's Replay button has
+/// id `{id}_replay`. `label` is the text alternative.
+pub fn trajectory_svg(
+    id: &str,
+    env: &Environment,
+    states: &States,
+    frame: &Frame,
+    label: &str,
+) -> String {
     debug_assert!(id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
-    let view = View::of(states);
-    let road_h = view.road_height();
-    let outer_h = road_h + CONTROLS;
+    let view = View {
+        origin: frame.sweep().0,
+    };
+    let track = env.other_track();
     let ego = ego_poses(&view, states);
-    let other = other_poses(&view, env);
+    let other = other_poses(&view, &track);
     let dur = DT * STEPS as f64;
-    let mut s = String::with_capacity(24 * 1024);
+    let mut s = String::with_capacity(12 * 1024);
+    // The scene's own viewBox is the camera: one SVG, one timeline (a
+    // nested <svg> keeps a clock of its own in Chromium, which the scene's
+    // pauseAnimations and setCurrentTime would not reach).
     let _ = write!(
         s,
-        r#"<svg class="scene" id="{id}" viewBox="0 0 {CAMERA} {outer_h:.1}" preserveAspectRatio="xMidYMid meet" role="img" aria-label="{label}" xmlns="http://www.w3.org/2000/svg">"#
+        r#"<svg class="scene" id="{id}" viewBox="{first}" preserveAspectRatio="xMidYMid meet" role="img" aria-label="{label}" data-zoom="{zoom}" xmlns="http://www.w3.org/2000/svg">"#,
+        first = camera_window(&view, frame, 0),
+        zoom = frame.zoom_factor()
     );
-    let _ = write!(s, "<title>{label}</title>");
-    camera(&mut s, id, &view, &ego, dur);
-    road(&mut s, &view);
-    goal(&mut s, &view, env.goal);
-    // Trails: hidden while the cars move, shown when the motion ends.
+    camera(&mut s, id, &view, frame, dur);
+    let extent = road_extent(&view, frame);
+    road(&mut s, extent, view.origin);
+    goal(&mut s, &view, env.goal, extent);
+    // The paths: hidden while the cars move, drawn when the motion ends.
     let _ = write!(
         s,
-        r#"<g class="trails" opacity="0"><set attributeName="opacity" to="0" begin="{id}_play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}_play.end" fill="freeze"/>"#
+        r#"<g class="paths" opacity="0"><set attributeName="opacity" to="0" begin="{id}_play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}_play.end" fill="freeze"/>"#
     );
-    for t in (0..=STEPS).step_by(TRAIL_EVERY) {
-        let alpha = 0.12 + 0.7 * t as f64 / STEPS as f64;
-        car_body(&mut s, other[t], OTHER_FILL, alpha);
-        car_body(&mut s, ego[t], EGO_FILL, alpha);
-    }
+    path(&mut s, &other, OTHER_TRAIL, 0.8, Some("2 2"));
+    path(&mut s, &ego, EGO_FILL, 1.0, None);
     s.push_str("</g>");
+    // Every second each car drops an outline of itself where it is.
+    for t in (OUTLINE_EVERY..STEPS).step_by(OUTLINE_EVERY) {
+        let at = t as f64 * DT;
+        let _ = write!(
+            s,
+            r#"<g class="outlines" opacity="0"><set attributeName="opacity" to="0" begin="{id}_play.begin" fill="freeze"/><set attributeName="opacity" to="1" begin="{id}_play.begin+{at}s" fill="freeze"/>"#
+        );
+        outline(&mut s, other[t], OTHER_TRAIL, Some("1.5 1"));
+        outline(&mut s, ego[t], EGO_FILL, None);
+        s.push_str("</g>");
+    }
     animated_car(&mut s, id, "other", &other, OTHER_FILL, dur, false);
-    animated_car(&mut s, id, "ego", &ego, EGO_FILL, dur, true);
-    s.push_str("</svg>");
-    controls(&mut s, id, road_h, env.goal);
+    animated_car(&mut s, id, "robot", &ego, EGO_FILL, dur, true);
     s.push_str("</svg>");
     s
 }
 
-/// The nested SVG whose viewBox is the camera.
-fn camera(s: &mut String, id: &str, view: &View, ego: &[Pose], dur: f64) {
-    let road_h = view.road_height();
-    let window = |p: &Pose| format!("{:.2} 0 {CAMERA} {road_h:.1}", p.u - CAMERA_AT * CAMERA);
-    let n = ego.len() - 1;
-    let key_times: Vec<String> = (0..=n)
-        .map(|t| format!("{:.4}", t as f64 / n as f64))
-        .collect();
-    let follow: Vec<String> = ego.iter().map(window).collect();
-    let whole = format!("0 0 {:.1} {road_h:.1}", view.width);
+/// The along-road extent (scene u) that the road must cover: every window,
+/// with some road beyond.
+fn road_extent(view: &View, frame: &Frame) -> (f64, f64) {
+    let (lo, hi) = frame.sweep();
+    (view.u(lo) - BEYOND, view.u(hi) + BEYOND)
+}
+
+/// The viewBox of the window at step `t`.
+fn camera_window(view: &View, frame: &Frame, t: usize) -> String {
+    format!(
+        "{:.2} 0 {} {SCENE_HEIGHT}",
+        view.u(frame.left[t]),
+        frame.width
+    )
+}
+
+/// The animation of the scene's viewBox: the camera.
+fn camera(s: &mut String, id: &str, view: &View, frame: &Frame, dur: f64) {
+    let window = |t: usize| camera_window(view, frame, t);
+    // A steady window needs only its two ends; else one key per step
+    // (evenly spaced in time, SMIL's default: no keyTimes).
+    let keys: Vec<usize> = if frame.steady {
+        vec![0, STEPS]
+    } else {
+        (0..=STEPS).collect()
+    };
+    let values: Vec<String> = keys.iter().map(|&t| window(t)).collect();
     let _ = write!(
         s,
-        r#"<svg class="camera" x="0" y="0" width="{CAMERA}" height="{road_h:.1}" viewBox="{first}" preserveAspectRatio="xMidYMid meet"><animate attributeName="viewBox" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{kt}" values="{vals}"/><animate class="zoom" attributeName="viewBox" begin="{id}_play.end" dur="{ZOOM_OUT}s" fill="freeze" values="{last};{whole}"/>"#,
-        first = follow[0],
+        r#"<animate class="camera" attributeName="viewBox" begin="{begin}" dur="{dur}s" fill="freeze" values="{vals}"/>"#,
         begin = motion_begin(id),
-        kt = key_times.join(";"),
-        vals = follow.join(";"),
-        last = follow[n],
+        vals = values.join(";"),
     );
 }
 
-fn road(s: &mut String, view: &View) {
-    let (x0, w) = (-BEYOND, view.width + 2.0 * BEYOND);
+fn road(s: &mut String, (x0, x1): (f64, f64), origin: f64) {
+    let w = x1 - x0;
+    let view = View { origin };
     let top = view.v(-ROAD_HALF_WIDTH);
     let bottom = view.v(ROAD_HALF_WIDTH);
     let _ = write!(
         s,
-        r##"<rect x="{x0:.1}" y="0" width="{w:.1}" height="{h:.1}" fill="#6d9b58"/><rect x="{x0:.1}" y="{top:.1}" width="{w:.1}" height="{rh:.1}" fill="#4a4a4a"/>"##,
-        h = bottom + MARGIN,
+        r##"<rect x="{x0:.1}" y="0" width="{w:.1}" height="{SCENE_HEIGHT}" fill="#6d9b58"/><rect x="{x0:.1}" y="{top:.1}" width="{w:.1}" height="{rh:.1}" fill="{ROAD_FILL}"/>"##,
         rh = bottom - top
     );
     for edge in [top, bottom] {
         let _ = write!(
             s,
             r##"<line x1="{x0:.1}" y1="{edge:.2}" x2="{x1:.1}" y2="{edge:.2}" stroke="#ffffff" stroke-width="0.6"/>"##,
-            x1 = x0 + w
         );
     }
+    // Lane markings dashed in world coordinates, so they scroll with the road.
     for x in [-LANE_WIDTH / 2.0, LANE_WIDTH / 2.0] {
         let v = view.v(x);
         let _ = write!(
             s,
             r##"<line x1="{x0:.1}" y1="{v:.2}" x2="{x1:.1}" y2="{v:.2}" stroke="#ffffff" stroke-width="0.5" stroke-dasharray="6 6" stroke-dashoffset="{off:.1}"/>"##,
-            x1 = x0 + w,
-            off = (view.y_min - BEYOND).rem_euclid(12.0)
+            off = (origin + x0).rem_euclid(12.0)
         );
     }
 }
 
-fn goal(s: &mut String, view: &View, goal: Goal) {
+fn goal(s: &mut String, view: &View, goal: Goal, (x0, x1): (f64, f64)) {
     match goal {
         Goal::MergeRight => {
             // The right lane, all along.
@@ -204,29 +363,56 @@ fn goal(s: &mut String, view: &View, goal: Goal) {
             let _ = write!(
                 s,
                 r#"<rect class="goal" x="{x0:.1}" y="{v0:.2}" width="{w:.1}" height="{LANE_WIDTH}" fill="{GOAL_FILL}" fill-opacity="0.35"/>"#,
-                x0 = -BEYOND,
-                w = view.width + 2.0 * BEYOND
+                w = x1 - x0
             );
         }
         Goal::Forward => {
-            // Ahead: an arrow across the centre lane at the far end.
-            let w = view.width;
-            let u = w - 7.0;
-            let (a, b) = (view.v(-LANE_WIDTH / 2.0), view.v(LANE_WIDTH / 2.0));
-            let _ = write!(
-                s,
-                r#"<polygon class="goal" points="{u:.1},{a:.1} {tip:.1},{mid:.1} {u:.1},{b:.1}" fill="{GOAL_FILL}" fill-opacity="0.8"/>"#,
-                tip = w - 1.0,
-                mid = view.v(0.0)
-            );
+            // Chevrons pointing ahead along both road edges, all along: the
+            // goal is progress, in whichever lane.
+            let _ = write!(s, r#"<g class="goal" fill="{GOAL_FILL}">"#);
+            let mut u = (x0 / CHEVRON_EVERY).ceil() * CHEVRON_EVERY;
+            while u < x1 {
+                for edge in [view.v(-ROAD_HALF_WIDTH), view.v(ROAD_HALF_WIDTH)] {
+                    let _ = write!(
+                        s,
+                        r#"<polygon points="{a:.1},{t:.1} {b:.1},{edge:.1} {a:.1},{d:.1}"/>"#,
+                        a = u - 3.0,
+                        b = u + 3.0,
+                        t = edge - 1.8,
+                        d = edge + 1.8,
+                    );
+                }
+                u += CHEVRON_EVERY;
+            }
+            s.push_str("</g>");
         }
     }
 }
 
-fn car_body(s: &mut String, p: Pose, fill: &str, opacity: f64) {
+/// A car's path through its body centres.
+fn path(s: &mut String, poses: &[Pose], stroke: &str, width: f64, dash: Option<&str>) {
+    let points: Vec<String> = poses
+        .iter()
+        .map(|p| format!("{:.1},{:.1}", p.u, p.v))
+        .collect();
+    let dash = dash
+        .map(|d| format!(r#" stroke-dasharray="{d}""#))
+        .unwrap_or_default();
     let _ = write!(
         s,
-        r##"<rect x="{x:.2}" y="{y:.2}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.3" opacity="{opacity:.2}" transform="rotate({a:.2} {u:.2} {v:.2})"/>"##,
+        r#"<polyline points="{}" fill="none" stroke="{stroke}" stroke-width="{width}"{dash}/>"#,
+        points.join(" ")
+    );
+}
+
+/// The outline of a car's body at a pose.
+fn outline(s: &mut String, p: Pose, stroke: &str, dash: Option<&str>) {
+    let dash = dash
+        .map(|d| format!(r#" stroke-dasharray="{d}""#))
+        .unwrap_or_default();
+    let _ = write!(
+        s,
+        r#"<rect x="{x:.2}" y="{y:.2}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="none" stroke="{stroke}" stroke-width="0.7"{dash} transform="rotate({a:.1} {u:.2} {v:.2})"/>"#,
         x = p.u - CAR_LENGTH / 2.0,
         y = p.v - CAR_WIDTH / 2.0,
         a = p.angle,
@@ -244,28 +430,35 @@ fn animated_car(
     dur: f64,
     leader: bool,
 ) {
-    let n = poses.len() - 1;
-    let mut key_times = String::new();
+    // Keyframes are evenly spaced in time, SMIL's default: no keyTimes.
     let mut translate = String::new();
     let mut rotate = String::new();
     for (t, p) in poses.iter().enumerate() {
         let sep = if t == 0 { "" } else { ";" };
-        let _ = write!(key_times, "{sep}{:.4}", t as f64 / n as f64);
-        let _ = write!(translate, "{sep}{:.2},{:.2}", p.u, p.v);
-        let _ = write!(rotate, "{sep}{:.2}", p.angle);
+        let _ = write!(translate, "{sep}{:.1},{:.1}", p.u, p.v);
+        let _ = write!(rotate, "{sep}{:.1}", p.angle);
     }
     let first = poses[0];
     let begin = motion_begin(id);
-    // The leader's animation carries the id that the trails and the zoom
-    // synchronise to.
+    // The leader's animation carries the id that the outlines and the
+    // paths synchronise to.
     let play_id = if leader {
         format!(r#"id="{id}_play" "#)
     } else {
         String::new()
     };
+    // The other car keeps its lane and heading: it only moves.
+    let turns = poses.iter().any(|p| p.angle != first.angle);
+    let rotation = if turns {
+        format!(
+            r#"<animateTransform attributeName="transform" type="rotate" additive="sum" begin="{begin}" dur="{dur}s" fill="freeze" values="{rotate}"/>"#
+        )
+    } else {
+        String::new()
+    };
     let _ = write!(
         s,
-        r##"<g class="car {which}" transform="translate({u:.2},{v:.2}) rotate({a:.2})"><animateTransform {play_id}attributeName="transform" type="translate" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{translate}"/><animateTransform attributeName="transform" type="rotate" additive="sum" begin="{begin}" dur="{dur}s" fill="freeze" calcMode="linear" keyTimes="{key_times}" values="{rotate}"/><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        r##"<g class="car {which}" data-car="{which}" transform="translate({u:.1},{v:.1}) rotate({a:.1})"><animateTransform {play_id}attributeName="transform" type="translate" begin="{begin}" dur="{dur}s" fill="freeze" values="{translate}"/>{rotation}<rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
         u = first.u,
         v = first.v,
         a = first.angle,
@@ -278,24 +471,149 @@ fn animated_car(
     );
 }
 
-/// The strip under the road: the replay control and the goal in words.
-fn controls(s: &mut String, id: &str, road_h: f64, goal: Goal) {
-    let y = road_h + 1.2;
-    let _ = write!(
-        s,
-        r##"<g id="{id}_replay" class="replay" data-replay="{id}" role="button" tabindex="0" aria-label="Replay"><rect x="1" y="{y:.1}" width="18" height="5.8" rx="1.5" fill="#ffffff" stroke="#555" stroke-width="0.3"/><text x="10" y="{ty:.1}" font-size="3.4" text-anchor="middle" font-family="sans-serif" fill="#222">&#x21bb; Replay</text></g>"##,
-        ty = y + 4.1
-    );
-    let text = match goal {
-        Goal::MergeRight => "goal: merge into the right lane (blue)",
-        Goal::Forward => "goal: drive forward (blue arrow)",
+/// The instructions' figure: one labelled still drawn as the scenes are
+/// (the same road, cars, outlines and paths, from the dynamics): the
+/// yellow car driving straight on at speed 50 in the centre lane with a
+/// faster gray car passing in the right lane, seen 4 s into the drive, with
+/// the goal "merge right" shown in blue. It is not a study example: neither
+/// car avoids or follows the other (nothing to learn from it).
+pub fn legend_figure() -> String {
+    use crate::driving::dynamics::{controls_from_fn, rollout};
+    // Merge right; the gray car 100 behind in the right lane at 80.
+    let env = Environment::all()
+        .find(|e| {
+            e.goal == Goal::MergeRight
+                && e.lane == Lane::Right
+                && e.gap == -100.0
+                && e.initial_speed == 80.0
+                && e.accel_time == 0.0
+        })
+        .expect("in the grid");
+    let states = rollout(&controls_from_fn(|_| (0.0, 0.0)));
+    let track = env.other_track();
+    let at = 40; // 4 s
+    // Two rows of labels above the road and two below.
+    let row = 7.0;
+    let band = 2.0 * row + 2.0;
+    let width = 170.0;
+    let ahead = body_centre(&states[at]).1.max(track.y[at]);
+    let view = View {
+        origin: ahead + 12.0 - width,
     };
+    let shift = |v: f64| v + band;
+    let ego: Vec<Pose> = ego_poses(&view, &states)
+        .into_iter()
+        .map(|p| Pose { v: shift(p.v), ..p })
+        .collect();
+    let other: Vec<Pose> = other_poses(&view, &track)
+        .into_iter()
+        .map(|p| Pose { v: shift(p.v), ..p })
+        .collect();
+    let height = SCENE_HEIGHT + 2.0 * band;
+    let mut s = String::with_capacity(6 * 1024);
     let _ = write!(
         s,
-        r##"<text x="{x}" y="{ty:.1}" font-size="3.4" text-anchor="end" font-family="sans-serif" fill="{GOAL_FILL}">{text}</text>"##,
-        x = CAMERA - 1.0,
-        ty = y + 4.1
+        r##"<svg class="legend-figure" viewBox="0 0 {width} {height}" role="img" aria-label="A labelled example: the yellow self-driving car and the gray car on the road, each with its outlines of earlier seconds and its path; the blue right lane is the goal." xmlns="http://www.w3.org/2000/svg"><rect width="{width}" height="{height}" fill="#ffffff"/><g transform="translate(0 {band})">"##
     );
+    road(&mut s, (-BEYOND, width + BEYOND), view.origin);
+    goal(&mut s, &view, env.goal, (-BEYOND, width + BEYOND));
+    s.push_str("</g>");
+    path(&mut s, &other[..=at], OTHER_TRAIL, 0.8, Some("2 2"));
+    path(&mut s, &ego[..=at], EGO_FILL, 1.0, None);
+    for t in (OUTLINE_EVERY..at).step_by(OUTLINE_EVERY) {
+        outline(&mut s, other[t], OTHER_TRAIL, Some("1.5 1"));
+        outline(&mut s, ego[t], EGO_FILL, None);
+    }
+    still_car(&mut s, other[at], OTHER_FILL);
+    still_car(&mut s, ego[at], EGO_FILL);
+    // (what it points at, the row: −1/−2 above the road, 1/2 below, the
+    // text and its anchor): each with a line from the row to what it names.
+    let e1 = ego[at - OUTLINE_EVERY];
+    let g1 = other[at - OUTLINE_EVERY];
+    let top = ego[at].v - CAR_WIDTH / 2.0;
+    let bottom = other[at].v + CAR_WIDTH / 2.0;
+    let path_u = 0.5 * (ego[at - 3 * OUTLINE_EVERY].u + ego[at - 2 * OUTLINE_EVERY].u);
+    let callouts: [(f64, f64, i32, &str, &str); 6] = [
+        (ego[at].u, top, -2, "self-driving car (yellow)", "end"),
+        (e1.u, e1.v - CAR_WIDTH / 2.0, -1, "1 s earlier", "middle"),
+        (path_u, ego[at].v - 0.6, -1, "its path", "middle"),
+        (other[at].u, bottom, 1, "gray car", "end"),
+        (g1.u, g1.v + CAR_WIDTH / 2.0, 1, "1 s earlier", "middle"),
+        (
+            8.0,
+            shift(view.v(LANE_WIDTH)) + LANE_WIDTH / 2.0 - 1.0,
+            2,
+            "goal: the right lane (blue)",
+            "start",
+        ),
+    ];
+    for (u, v, r, text, anchor) in callouts {
+        // Text baselines: rows 1 and 2 from the road's edge outwards.
+        let (ty, end) = if r < 0 {
+            let ty = band - 2.5 - row * f64::from(-r - 1);
+            (ty - 1.2, ty + 0.3)
+        } else {
+            let ty = band + SCENE_HEIGHT + row * f64::from(r) - 0.5;
+            (ty, ty - 4.5)
+        };
+        let _ = write!(
+            s,
+            r##"<line x1="{u:.1}" y1="{v:.1}" x2="{u:.1}" y2="{end:.1}" stroke="#1d1d1d" stroke-width="0.4"/><text x="{tx:.1}" y="{ty:.1}" font-size="5" font-family="sans-serif" text-anchor="{anchor}" fill="#1d1d1d">{text}</text>"##,
+            tx = match anchor {
+                "end" => u + 1.0,
+                "start" => u - 1.0,
+                _ => u,
+            }
+        );
+    }
+    s.push_str("</svg>");
+    s
+}
+
+/// A car standing at a pose (the figure's still).
+fn still_car(s: &mut String, p: Pose, fill: &str) {
+    let _ = write!(
+        s,
+        r##"<g transform="translate({u:.2},{v:.2}) rotate({a:.2})"><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        u = p.u,
+        v = p.v,
+        a = p.angle,
+        x = -CAR_LENGTH / 2.0,
+        y = -CAR_WIDTH / 2.0,
+        wx = CAR_LENGTH / 2.0 - 5.0,
+        wy = -CAR_WIDTH / 2.0 + 0.8,
+        ww = CAR_WIDTH - 1.6
+    );
+}
+
+/// The scene's text alternative: what the animation shows, the goal and
+/// where the other car starts, without what the robot car does (that is
+/// the question).
+pub fn describe(env: &Environment, what: &str) -> String {
+    let lane = match env.lane {
+        Lane::Left => "left",
+        Lane::Center => "centre",
+        Lane::Right => "right",
+    };
+    let lengths = (env.gap.abs() / CAR_LENGTH).round();
+    let place = if env.gap > 0.0 { "ahead of" } else { "behind" };
+    let speed = if env.accel_time > 0.0 && env.final_speed != env.initial_speed {
+        let change = if env.final_speed > env.initial_speed {
+            "speeding up"
+        } else {
+            "slowing down"
+        };
+        format!("{change} from {} to {}", env.initial_speed, env.final_speed)
+    } else {
+        format!("at a steady {}", env.initial_speed)
+    };
+    let goal = match env.goal {
+        Goal::MergeRight => "merge into the right lane",
+        Goal::Forward => "drive forward",
+    };
+    format!(
+        "{what}: a 5-second animation seen from above. The yellow self-driving car starts in the centre lane at speed 50; the gray car starts about {lengths} car lengths {place} it in the {lane} lane, {speed}. Goal: {goal}."
+    )
 }
 
 #[cfg(test)]
@@ -310,28 +628,43 @@ mod tests {
         }))
     }
 
+    fn env(goal: Goal) -> Environment {
+        Environment::all()
+            .find(|e| e.goal == goal && e.gap == 100.0 && e.lane == Lane::Right)
+            .unwrap()
+    }
+
     fn scene(goal: Goal) -> String {
-        let env = Environment::all()
-            .find(|e| {
-                e.goal == goal && e.gap == 100.0 && e.lane == crate::driving::env::Lane::Right
-            })
-            .unwrap();
-        trajectory_svg("q0", &env, &right_turn(), "option A")
+        let env = env(goal);
+        let states = right_turn();
+        let frame = Frame::fit(&env.other_track(), &[&states]).unwrap();
+        trajectory_svg("q0", &env, &states, &frame, "option A")
     }
 
     #[test]
-    fn the_scene_animates_both_cars_with_keyframes_and_replays_on_click() {
+    fn the_scene_animates_both_cars_marks_them_and_replays_on_the_buttons_click() {
         let s = scene(Goal::MergeRight);
         assert!(s.starts_with("<svg") && s.ends_with("</svg>"));
-        assert_eq!(s.matches("<animateTransform").count(), 4);
+        // The robot's translation and rotation, the other car's translation
+        // (it keeps its heading).
+        assert_eq!(s.matches("<animateTransform").count(), 3);
         assert!(s.contains(r#"id="q0_play""#));
         assert!(s.contains(r#"begin="0s;q0_replay.click""#));
-        assert!(s.contains(r#"id="q0_replay""#));
-        // The camera follows the car, then zooms out when it stops.
-        assert!(s.contains(r#"<animate attributeName="viewBox" begin="0s;q0_replay.click""#));
-        assert!(s.contains(r#"attributeName="viewBox" begin="q0_play.end""#));
-        // 51 keyframes per animation.
+        assert!(s.contains(r#"data-car="robot""#) && s.contains(r#"data-car="other""#));
+        // Nothing interactive inside the image: the Replay is the page's.
+        assert!(!s.contains("tabindex") && !s.contains(r#"role="button""#));
+        assert!(s.contains(
+            r#"<animate class="camera" attributeName="viewBox" begin="0s;q0_replay.click""#
+        ));
+        // One SVG, one timeline: no nested <svg> with a clock of its own.
+        assert_eq!(s.matches("<svg").count(), 1);
+        // One scale all through: no zoom at the end.
+        assert_eq!(s.matches(r#"attributeName="viewBox""#).count(), 1);
+        // 51 keyframes per car animation, evenly spaced.
         let values = s
+            .split("type=\"translate\"")
+            .nth(1)
+            .unwrap()
             .split("values=\"")
             .nth(1)
             .unwrap()
@@ -343,28 +676,130 @@ mod tests {
     }
 
     #[test]
-    fn trails_appear_at_the_end_more_opaque_later() {
+    fn each_car_drops_an_outline_every_second_and_the_paths_appear_at_the_end() {
         let s = scene(Goal::Forward);
-        let trails = s.split(r#"<g class="trails""#).nth(1).unwrap();
-        assert!(trails.contains(r#"begin="q0_play.end""#));
-        let opacities: Vec<f64> = trails
-            .split("opacity=\"")
-            .skip(2) // the text before, and the group itself
-            .filter_map(|p| p.split('"').next()?.parse().ok())
-            .take(2 * (STEPS / TRAIL_EVERY + 1))
-            .collect();
-        assert_eq!(opacities.len(), 22);
-        assert!(opacities.windows(3).step_by(2).all(|w| w[0] <= w[2]));
-        assert!(opacities[0] < opacities[opacities.len() - 1]);
+        for at in ["1s", "2s", "3s", "4s"] {
+            assert!(
+                s.contains(&format!(r#"begin="q0_play.begin+{at}""#)),
+                "{at}"
+            );
+        }
+        assert_eq!(s.matches(r#"class="outlines""#).count(), 4);
+        assert_eq!(s.matches("<polyline").count(), 2);
+        let paths = s.split(r#"<g class="paths""#).nth(1).unwrap();
+        assert!(paths.contains(r#"begin="q0_play.end""#));
+        // The other car's are dashed, the robot's solid.
+        assert!(paths.contains(&format!(
+            r#"stroke="{OTHER_TRAIL}" stroke-width="0.8" stroke-dasharray"#
+        )));
     }
 
     #[test]
     fn a_right_turn_moves_the_car_down_the_screen_and_rotates_it_clockwise() {
         let states = right_turn();
-        let view = View::of(&states);
-        let poses = ego_poses(&view, &states);
+        let poses = ego_poses(&View { origin: 0.0 }, &states);
         assert!(poses[STEPS].v > poses[0].v + 1.0);
         assert!(poses[10].angle > 0.0);
         assert!(poses[0].angle.abs() < 1e-9);
+    }
+
+    /// Every car's body centre inside the window, `EDGE` from its edges.
+    fn all_in_view(frame: &Frame, track: &OtherTrack, robots: &[&States]) -> bool {
+        let cars = positions(track, robots);
+        (0..=STEPS).all(|t| {
+            let (a, b) = frame.window(t);
+            cars.iter()
+                .all(|c| c[t] >= a + EDGE - 1e-9 && c[t] <= b - EDGE + 1e-9)
+        })
+    }
+
+    #[test]
+    fn the_frame_keeps_both_cars_in_view_at_every_step_on_a_spread_of_the_grid() {
+        let states = right_turn();
+        let mut levels = [0usize; 3];
+        let mut steady = 0;
+        let envs: Vec<Environment> = Environment::all().step_by(97).collect();
+        for env in &envs {
+            let track = env.other_track();
+            let frame = Frame::fit(&track, &[&states]).unwrap();
+            assert!(all_in_view(&frame, &track, &[&states]), "env {}", env.id);
+            assert_eq!(frame.width, BASE_WIDTH * f64::from(frame.zoom_factor()));
+            levels[frame.level as usize] += 1;
+            steady += usize::from(frame.steady);
+        }
+        // (A robot at a constant 50 is far from the other car in many
+        // environments: every zoom level occurs.)
+        assert!(levels.iter().all(|&n| n > 0), "{levels:?}");
+        assert!(steady > envs.len() / 2, "{steady} of {}", envs.len());
+    }
+
+    #[test]
+    fn four_options_share_one_frame_that_holds_all_of_them() {
+        let env = env(Goal::MergeRight);
+        let track = env.other_track();
+        let plans: Vec<States> = [0.0, -0.1, 0.1, -0.25]
+            .iter()
+            .map(|&steer| {
+                rollout(&controls_from_fn(|k| {
+                    if k < 5 { (steer, 5.0) } else { (0.0, -3.0) }
+                }))
+            })
+            .collect();
+        let refs: Vec<&States> = plans.iter().collect();
+        let frame = Frame::fit(&track, &refs).unwrap();
+        assert!(all_in_view(&frame, &track, &refs));
+        // The same frame for each option: the same viewBox animation.
+        let camera = |s: &String| {
+            let after = s.split("<animate ").nth(1).unwrap();
+            after[..after.find("/>").unwrap()].to_string()
+        };
+        let svgs: Vec<String> = plans
+            .iter()
+            .map(|p| trajectory_svg("optionA", &env, p, &frame, "option A"))
+            .collect();
+        assert!(svgs.windows(2).all(|w| camera(&w[0]) == camera(&w[1])));
+    }
+
+    #[test]
+    fn cars_too_far_apart_for_the_widest_window_are_an_error_naming_the_spread() {
+        // The other car drives away ahead while the robot brakes to a stop:
+        // about 580 units apart at the end, framed zoomed out.
+        let env = Environment::all()
+            .find(|e| e.gap == 240.0 && e.initial_speed == 80.0 && e.accel_time == 0.0)
+            .unwrap();
+        let track = env.other_track();
+        let stopped = rollout(&controls_from_fn(|_| (0.0, -20.0)));
+        let frame = Frame::fit(&track, &[&stopped]).unwrap();
+        assert_eq!(frame.level, 2, "{frame:?}");
+        assert!(all_in_view(&frame, &track, &[&stopped]));
+        // A trajectory 800 units further back cannot be framed with it.
+        let mut behind = stopped;
+        for state in behind.iter_mut() {
+            state[crate::driving::dynamics::Y] -= 800.0;
+        }
+        let e = Frame::fit(&track, &[&behind]).unwrap_err();
+        assert!(e.spread > e.widest && e.widest == 960.0, "{e}");
+        assert!(
+            e.to_string().contains("no window of at most 960 units"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_text_alternative_names_the_goal_and_the_cars_but_not_the_robots_choice() {
+        let env = env(Goal::MergeRight);
+        let text = describe(&env, "Option A");
+        assert!(text.contains("yellow self-driving car") && text.contains("gray car"));
+        assert!(text.contains("Goal: merge into the right lane"));
+        assert!(text.contains("ahead of it in the right lane"));
+        for giveaway in [
+            "merges",
+            "brakes",
+            "passes",
+            "behind the gray",
+            "ahead of the gray",
+        ] {
+            assert!(!text.contains(giveaway), "{text}");
+        }
     }
 }

@@ -46,6 +46,8 @@ pub struct InstructionsPage {
     pub progress: u32,
     pub action: String,
     pub nonce: String,
+    /// The labelled example figure (`web::svg::legend_figure`).
+    pub figure: &'static str,
 }
 
 #[derive(Template)]
@@ -57,6 +59,8 @@ pub struct TrainingPage {
     pub number: usize,
     pub total: usize,
     pub goal: &'static str,
+    /// 1, or 2 or 4 when the scene is zoomed out to keep both cars in view.
+    pub zoom: u32,
 }
 
 pub struct OptionView {
@@ -74,6 +78,8 @@ pub struct TestPage {
     pub total: usize,
     pub goal: &'static str,
     pub options: Vec<OptionView>,
+    /// 1, or 2 or 4 when the question's frame is zoomed out.
+    pub zoom: u32,
 }
 
 #[derive(Template)]

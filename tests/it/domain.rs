@@ -88,6 +88,14 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
         domain.normalization
     );
 
+    // The study's plan on the whole grid: every scene framed with both cars
+    // in view at every step (docs/server.md, "Scenes").
+    let plan = exemplar::teaching::plan(&domain, &exemplar::teaching::TeachingConfig::default())
+        .expect("the default plan");
+    let (checked, zoomed) =
+        crate::scenes::assert_every_scene_keeps_both_cars_in_view(domain.clone(), &plan);
+    eprintln!("the default plan's scenes: {checked} framed, {zoomed} zoomed out");
+
     // A small sample of the optimality gap against the 32-start reference.
     let gap = check_gap(&domain, 40, 7, false);
     assert!(gap.median <= 1e-3, "median gap {}", gap.median);

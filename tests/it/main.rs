@@ -1,5 +1,5 @@
 //! The integration tests, one binary (one link instead of nine): a module
-//! per area. The headless-browser tests are apart, in `tests/browser.rs`.
+//! per area. The headless-browser tests are apart, in `tests/browser/`.
 //!
 //! Tiers: `cargo test --release` runs everything here but the tests marked
 //! `#[ignore = "slow: …"]` (the full grid, the large crash test, …);
@@ -13,6 +13,7 @@ mod crash;
 mod domain;
 mod every5;
 mod refinement;
+mod scenes;
 mod server;
 mod stats;
 mod teaching;

@@ -569,3 +569,19 @@ fn pilot_of_the_study_plan_equals_the_pilot_of_teachings_plan() {
         .unwrap();
     assert_eq!(direct, served);
 }
+
+#[test]
+fn every_scene_of_the_plan_is_framed_with_both_cars_in_view_at_every_step() {
+    let f = fixture();
+    let (checked, zoomed) =
+        crate::scenes::assert_every_scene_keeps_both_cars_in_view(f.domain.clone(), &f.plan);
+    // Every condition's examples and the 24 options.
+    let training: usize = f
+        .plan
+        .conditions
+        .iter()
+        .map(|c| c.environment_ids.len())
+        .sum();
+    assert_eq!(checked, training + 24);
+    assert!(zoomed < checked / 2, "{zoomed} of {checked} zoomed out");
+}

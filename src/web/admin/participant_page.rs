@@ -36,6 +36,8 @@ pub struct TrainingView {
     pub strategy: String,
     pub seconds: String,
     pub replays: i64,
+    /// The scene's element id (its Replay button is `{scene}_replay`).
+    pub scene: String,
     pub svg: String,
 }
 
@@ -45,6 +47,7 @@ pub struct OptionView {
     pub strategy: String,
     pub chosen: bool,
     pub correct: bool,
+    pub scene: String,
     pub svg: String,
 }
 
@@ -140,6 +143,7 @@ pub async fn show_participant(
             strategy,
             seconds: seconds(t.shown_at, t.finished_at),
             replays: t.replays,
+            scene: format!("t{}", t.position),
             svg: ready.render_scene(
                 &format!("t{}", t.position),
                 t.environment_id as usize,
@@ -171,6 +175,7 @@ pub async fn show_participant(
                     .unwrap_or_default(),
                 chosen: k as i64 == a.choice_position,
                 correct: h == star as i64,
+                scene: format!("q{}{letter}", a.position),
                 svg: ready.render_scene(
                     &format!("q{}{letter}", a.position),
                     a.environment_id as usize,

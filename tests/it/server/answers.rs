@@ -120,6 +120,10 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         chosen_hypothesis: 4,
         correct: true,
         confidence: 5,
+        viewing: store::OptionViewing {
+            replays: Some([0, 2, 0, 1]),
+            played: Some([true, true, false, true]),
+        },
     };
     record(&pools, &p, 2, &test, false, 12_000)
         .await
@@ -140,6 +144,13 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
             stored.answered_at
         ),
         (3, "[9,1,4,2]", 2, 4, true, 5, 10_000, 12_000)
+    );
+    assert_eq!(
+        (
+            stored.option_replays.as_deref(),
+            stored.options_played.as_deref()
+        ),
+        (Some("[0,2,0,1]"), Some("[1,1,0,1]"))
     );
     assert!(record(&pools, &p, 2, &test, false, 12_001).await.is_none());
     assert_eq!(rows(&pools, "test_answers", &p).await, 1);
@@ -203,6 +214,7 @@ async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were()
         chosen_hypothesis: 4,
         correct: true,
         confidence: 3,
+        viewing: store::OptionViewing::default(),
     };
     let mut tx = pools.write.begin().await.unwrap();
     let refused = store::record_answer_in(&mut tx, p.id, 0, &bad, false, 1_000).await;

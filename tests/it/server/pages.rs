@@ -40,8 +40,11 @@ async fn gzipped_pages_decompress_to_the_plain_page_at_every_step() {
             .read_to_string(&mut unzipped)
             .unwrap();
         assert_eq!(unzipped, plain);
-        if plain.contains("<svg") {
+        let form = page_form(&plain);
+        let is_step = |a: &str| a.contains("/training/") || a.contains("/test/");
+        if form.as_ref().is_some_and(|f| is_step(&f.action)) {
             with_scenes += 1;
+            assert!(plain.contains("data-car=\"robot\""), "a scene drawn");
             assert!(!plain.contains("exemplar:scene"), "a scene place left");
             assert!(
                 gz.len() * 3 < plain.len(),
@@ -50,7 +53,7 @@ async fn gzipped_pages_decompress_to_the_plain_page_at_every_step() {
                 plain.len()
             );
         }
-        let Some(form) = page_form(&plain) else {
+        let Some(form) = form else {
             break;
         };
         let mut body = vec![("nonce", form.nonce.as_str())];
@@ -67,6 +70,10 @@ async fn gzipped_pages_decompress_to_the_plain_page_at_every_step() {
         );
     }
     let training = app.training_len(&app.participant(&path).await.condition.to_string());
-    assert_eq!(with_scenes, training + 6, "every training and test page");
+    assert_eq!(
+        with_scenes,
+        training + 6,
+        "every training and test page was checked"
+    );
     app.stop().await;
 }

@@ -597,7 +597,10 @@ async fn learners_answer_as_the_pilot_predicts_for_what_each_participant_is_show
 async fn participants_limited_on_arrival_wait_their_turn_and_all_complete() {
     // 30 arrivals a minute from one address, one more every 2 s after.
     let app = spawn_app_with(|c| c.server.arrivals_per_minute_per_address = 30, true).await;
-    let mut c = config(&app.address, 32, 8);
+    // All 32 arrive at once, so the 31st finds the burst spent however
+    // slowly the machine runs (with 8 at a time, a loaded machine spread
+    // the arrivals past the refill and none waited).
+    let mut c = config(&app.address, 32, 32);
     // The budget is for a failing server, not for a limited one.
     c.retry_budget = Duration::from_secs(1);
     let summary = simulate::run(c, None).await.unwrap();

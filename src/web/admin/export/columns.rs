@@ -404,6 +404,20 @@ pub const RESPONSE_COLUMNS: &[Column] = &[
         "answered_at − shown_at",
         "≥ 0",
     ),
+    col(
+        "option_replays",
+        "list",
+        "replays",
+        "Replays of options A;B;C;D as shown (counted by the page's script; empty without JavaScript)",
+        "4 counts ≥ 0 or empty",
+    ),
+    col(
+        "options_played",
+        "list",
+        "",
+        "Whether options A;B;C;D were each played to their end before the answer (the page's script; empty without JavaScript, when every scene plays at load)",
+        "4 of 0; 1 or empty",
+    ),
 ];
 
 pub const TRAINING_COLUMNS: &[Column] = &[

@@ -255,11 +255,27 @@ async fn write_responses(
             iso_time(a.shown_at),
             iso_time(a.answered_at),
             secs(Some(a.answered_at - a.shown_at)),
+            json_list(a.option_replays.as_deref()),
+            json_list(a.options_played.as_deref()),
         ];
         debug_assert_eq!(record.len(), RESPONSE_COLUMNS.len());
         Ok(record)
     })
     .await
+}
+
+/// A stored JSON array of numbers as the export's `;` list (empty for NULL,
+/// and for what does not parse, which the store never writes).
+fn json_list(stored: Option<&str>) -> String {
+    stored
+        .and_then(|s| serde_json::from_str::<Vec<i64>>(s).ok())
+        .map(|v| {
+            v.iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join(";")
+        })
+        .unwrap_or_default()
 }
 
 async fn write_training(
