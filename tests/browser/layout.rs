@@ -14,8 +14,16 @@ use crate::support::{
     set_viewport, size_spread, small_targets, wait_for_next_page,
 };
 
+/// What the audits saw: the scenes checked, and the largest difference
+/// between the four robot cars' sizes on a test page (reported).
+#[derive(Default)]
+struct Seen {
+    scenes: usize,
+    widest_spread: f64,
+}
+
 /// The problems found on the page now, each naming the page and the screen.
-async fn audit(c: &Client, page: &str, axe: &[(u32, u32)], scenes_seen: &mut usize) -> Vec<String> {
+async fn audit(c: &Client, page: &str, axe: &[(u32, u32)], seen: &mut Seen) -> Vec<String> {
     let mut problems = Vec::new();
     for screen in SCREENS {
         set_viewport(c, screen).await;
@@ -36,7 +44,7 @@ async fn audit(c: &Client, page: &str, axe: &[(u32, u32)], scenes_seen: &mut usi
         set_viewport(c, screen).await;
         let at = format!("{page} at {}×{}", screen.0, screen.1);
         let scenes = check_scenes(c).await;
-        *scenes_seen += scenes.scenes;
+        seen.scenes += scenes.scenes;
         problems.extend(scenes.out_of_view.iter().map(|o| format!("{at}: {o}")));
         if scenes.robot_moves.iter().any(|&m| m < 1.0) {
             problems.push(format!(
@@ -46,6 +54,7 @@ async fn audit(c: &Client, page: &str, axe: &[(u32, u32)], scenes_seen: &mut usi
         }
         if scenes.scenes == 4 {
             let spread = size_spread(&scenes.robot_sizes);
+            seen.widest_spread = seen.widest_spread.max(spread);
             if spread > 0.03 {
                 problems.push(format!(
                     "{at}: the four robot cars' sizes differ by {:.1} % ({:?})",
@@ -102,13 +111,13 @@ async fn audit_journey(every_page: bool) {
     let c = &b.c;
     let mut problems = Vec::new();
     let mut audited = Vec::new();
-    let mut scenes = 0;
+    let mut seen = Seen::default();
 
     // The MTurk preview, and a refusal (an unknown session).
     c.goto(&app.url("/?assignmentId=ASSIGNMENT_ID_NOT_AVAILABLE&hitId=H1&turkSubmitTo=https%3A%2F%2Fwww.mturk.com"))
         .await
         .unwrap();
-    problems.extend(audit(c, "the preview", &AXE_SCREENS, &mut scenes).await);
+    problems.extend(audit(c, "the preview", &AXE_SCREENS, &mut seen).await);
     audited.push("preview".to_string());
     c.goto(&app.url("/s/00000000000000000000000000000000"))
         .await
@@ -118,7 +127,7 @@ async fn audit_journey(every_page: bool) {
             c,
             "the refusal of an unknown link",
             &AXE_SCREENS,
-            &mut scenes,
+            &mut seen,
         )
         .await,
     );
@@ -139,7 +148,7 @@ async fn audit_journey(every_page: bool) {
             || page.starts_with("Example 1 ")
             || page.starts_with("Question 1 ");
         if every_page || first_of_its_kind {
-            problems.extend(audit(c, &page, &AXE_SCREENS, &mut scenes).await);
+            problems.extend(audit(c, &page, &AXE_SCREENS, &mut seen).await);
             audited.push(page.clone());
         }
         if page == "Thank you!" {
@@ -172,7 +181,14 @@ async fn audit_journey(every_page: bool) {
     }
     // Every audited training scene and option, at two sizes.
     let training = audited.iter().filter(|p| p.starts_with("Example")).count();
-    assert_eq!(scenes, 2 * (training + 4 * questions), "scenes checked");
+    assert_eq!(seen.scenes, 2 * (training + 4 * questions), "scenes checked");
+    eprintln!(
+        "layout: {} pages audited at {} screens, {} scenes seeked to 9 moments, the four robot cars' sizes within {:.2} %",
+        audited.len(),
+        SCREENS.len(),
+        seen.scenes,
+        100.0 * seen.widest_spread
+    );
     b.c.clone().close().await.unwrap();
     assert!(
         problems.is_empty(),

@@ -257,7 +257,15 @@ async fn crash_study(participants: usize, cycles: usize, pace: f64) {
     let pool_of = |db: PathBuf| async move { exemplar::store::open_read_only(&db).await.unwrap() };
     let mut checked_at_restart = Vec::new();
     for cycle in 0..cycles {
-        // Let some answers through, then kill mid-stream.
+        // Let some answers through, then kill mid-stream: first wait for
+        // an answer acknowledged since the last start (on a loaded machine
+        // 200 arrivals can take longer than the pause below), then a
+        // while more.
+        let acknowledged = recorded(&record).len();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+        while recorded(&record).len() == acknowledged && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
         let wait = Duration::from_millis(700 + 500 * (cycle as u64 % 3));
         tokio::time::sleep(wait).await;
         let before = recorded(&record);
@@ -284,8 +292,8 @@ async fn crash_study(participants: usize, cycles: usize, pace: f64) {
         summary.errors
     );
     assert!(
-        checked_at_restart.iter().all(|&n| n > 0),
-        "a kill came before any answer: {checked_at_restart:?}"
+        checked_at_restart[0] > 0 && checked_at_restart.windows(2).all(|w| w[1] > w[0]),
+        "a kill came before any new answer: {checked_at_restart:?}"
     );
     assert!(
         summary.answers_acknowledged > *checked_at_restart.last().unwrap(),
