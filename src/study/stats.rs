@@ -28,7 +28,8 @@ pub use anova::{
     AnovaTerm, FTest, OneWayAnova, Residual, TwoWayAnova, one_way_anova, two_way_anova,
 };
 pub use power::{
-    MAX_NONCENTRALITY, SampleSize, noncentral_t_cdf, noncentral_t_sf, power, sample_size,
+    MAX_N, MAX_NONCENTRALITY, MAX_POWER, MIN_ALPHA, MIN_DF, SampleSize, noncentral_t_cdf,
+    noncentral_t_sf, power, sample_size,
 };
 
 /// The confidence level of every interval in this module.
@@ -73,8 +74,16 @@ pub enum NotComputable {
         value: f64,
         allowed: &'static str,
     },
-    #[error("the power is not reached below {max_n} per group")]
-    PowerNotReached { max_n: f64 },
+    /// The planner's bound: an effect this small is reported, not searched
+    /// for (the normal approximation of its n is above `max_n`).
+    #[error(
+        "an effect of d = {effect_size} needs about {n_normal:.0} participants per condition, more than the {max_n} any study here can reach"
+    )]
+    EffectTooSmall {
+        effect_size: f64,
+        n_normal: f64,
+        max_n: f64,
+    },
 }
 
 /// A statistic, or why it cannot be computed.

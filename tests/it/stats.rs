@@ -4,13 +4,12 @@
 //! Tolerance: relative, |got − want| ≤ 1e-9 · |want|, for every statistic
 //! and p-value however small (a reference value of exactly 0 would need
 //! |got| ≤ 1e-12; none is). The one exception is the planner's noncentral t
-//! itself, whose values below 1e-3 are checked to 1e-12 absolute: in the tail
-//! opposite its noncentrality the series cancels (see `noncentral_t_sf`),
-//! which costs relative digits there but not absolute ones, and the power
-//! (a sum of both tails) only needs absolute ones. Degrees of freedom and
-//! counts must be equal. The planner's n is checked to 1e-6
-//! absolute against `solve_power`, whose own root finder stops at 1e-5, and
-//! to 1e-10 relative against the exact root of its power function.
+//! itself, whose values below 1e-3 are checked to 1e-12 absolute: SciPy's
+//! own values lose relative digits there (its upper tail is 1 − cdf), ours
+//! do not. Degrees of freedom and counts must be equal. The planner's n is
+//! checked to 1e-5 absolute against `solve_power`, where its own root
+//! finder stops, and to 1e-10 relative against the exact roots of
+//! statsmodels' t-test and F-test power functions.
 
 use std::path::PathBuf;
 
@@ -306,6 +305,13 @@ fn pearson_matches_scipy_pearsonr() {
     }
 }
 
+/// The planner over d from 0.002 (about four million per group) to 3, at
+/// several α and powers: n to 1e-5 of statsmodels' `solve_power` (the
+/// tolerance at which its own root finder stops) and to 1e-10 relative of
+/// the exact root of its power function, through the t test and through the
+/// two-group F test (`FTestAnovaPower`); the same ⌈n⌉, and the power
+/// reached there to 1e-9 of both. An effect whose n would pass ten
+/// million per group is refused as too small, not searched for.
 #[test]
 fn planner_matches_statsmodels_solve_power() {
     let mut check = Check::new("planner");
@@ -319,34 +325,47 @@ fn planner_matches_statsmodels_solve_power() {
         );
         if refused(&case) {
             assert!(got.is_err(), "{n}: should be not computable, got {got:?}");
+            if case["not_computable"]
+                .as_str()
+                .unwrap()
+                .starts_with("effect too small")
+            {
+                assert!(
+                    matches!(got, Err(NotComputable::EffectTooSmall { .. })),
+                    "{n}: {got:?}"
+                );
+            }
             continue;
         }
         let want = &case["expected"];
         let plan = got.unwrap_or_else(|e| panic!("{n}: {e}"));
         let solve_power = num(want, "n_exact");
         worst_vs_solve_power = worst_vs_solve_power.max((plan.n_exact - solve_power).abs());
-        worst_vs_root = worst_vs_root.max((plan.n_exact / num(want, "root") - 1.0).abs());
         assert!(
-            (plan.n_exact - solve_power).abs() <= 1e-6,
+            (plan.n_exact - solve_power).abs() <= 1e-5,
             "{n}: n {} vs solve_power {solve_power}",
             plan.n_exact
         );
-        assert!(
-            (plan.n_exact - num(want, "root")).abs() <= 1e-10 * num(want, "root"),
-            "{n}: n {} vs exact root {}",
-            plan.n_exact,
-            num(want, "root")
-        );
+        for root in ["root", "anova_root"] {
+            let root_n = num(want, root);
+            worst_vs_root = worst_vs_root.max((plan.n_exact / root_n - 1.0).abs());
+            assert!(
+                (plan.n_exact - root_n).abs() <= 1e-10 * root_n,
+                "{n}: n {} vs {root} {root_n}",
+                plan.n_exact,
+            );
+        }
         assert_eq!(plan.n_per_group, count(want, "n_per_group"), "{n}");
-        check.close(
-            n,
-            "achieved_power",
-            plan.achieved_power,
-            num(want, "achieved_power"),
+        assert!(
+            plan.achieved_power >= num(&case, "power"),
+            "{n}: {plan:?} falls short of the target"
         );
+        for key in ["achieved_power", "anova_achieved_power"] {
+            check.close(n, key, plan.achieved_power, num(want, key));
+        }
     }
     println!(
-        "planner: n within {worst_vs_solve_power:.2e} of solve_power, {worst_vs_root:.2e} relative of the exact root"
+        "planner: n within {worst_vs_solve_power:.2e} of solve_power, {worst_vs_root:.2e} relative of the exact roots"
     );
 }
 
@@ -362,6 +381,7 @@ fn power_matches_statsmodels_ttest_ind_power() {
         )
         .unwrap_or_else(|e| panic!("{n}: {e}"));
         check.close(n, "power", got, num(&case["expected"], "power"));
+        check.close(n, "anova_power", got, num(&case["expected"], "anova_power"));
     }
 }
 
