@@ -37,12 +37,22 @@ pub struct AnswerOutcome {
     pub helpful_environments: Option<i64>,
 }
 
-/// A statistic, or why it cannot be computed yet.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(untagged)]
+/// A statistic, or why it cannot be computed yet. In JSON the value
+/// itself, or `{"not_computable": "<sentence>", "reason": "<name>", …}`
+/// (the one form of [`NotComputable`], also inside the statistics).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Computed<T> {
     Value(T),
-    NotComputable { not_computable: String },
+    NotComputable { not_computable: NotComputable },
+}
+
+impl<T: Serialize> Serialize for Computed<T> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Computed::Value(v) => v.serialize(serializer),
+            Computed::NotComputable { not_computable } => not_computable.serialize(serializer),
+        }
+    }
 }
 
 impl<T> Computed<T> {
@@ -52,11 +62,11 @@ impl<T> Computed<T> {
             Computed::NotComputable { .. } => None,
         }
     }
-    /// The reason it is not computable (None if it is).
-    pub fn reason(&self) -> Option<&str> {
+    /// The sentence saying why it is not computable (None if it is).
+    pub fn reason(&self) -> Option<String> {
         match self {
             Computed::Value(_) => None,
-            Computed::NotComputable { not_computable } => Some(not_computable),
+            Computed::NotComputable { not_computable } => Some(not_computable.to_string()),
         }
     }
 }
@@ -65,16 +75,8 @@ impl<T> From<stats::Result<T>> for Computed<T> {
     fn from(r: stats::Result<T>) -> Self {
         match r {
             Ok(v) => Computed::Value(v),
-            Err(e) => Computed::NotComputable {
-                not_computable: e.to_string(),
-            },
+            Err(not_computable) => Computed::NotComputable { not_computable },
         }
-    }
-}
-
-fn not_computable<T>(why: impl Into<String>) -> Computed<T> {
-    Computed::NotComputable {
-        not_computable: why.into(),
     }
 }
 
@@ -93,15 +95,11 @@ fn mean_with_interval(x: &[f64]) -> MeanWithInterval {
             sd: s.sd.into(),
             ci95: s.ci95.into(),
         },
-        Err(e) => {
-            let c: Computed<f64> = Err::<f64, NotComputable>(e).into();
-            let why = c.reason().unwrap_or_default().to_string();
-            MeanWithInterval {
-                mean: c,
-                sd: not_computable(why.clone()),
-                ci95: not_computable(why),
-            }
-        }
+        Err(e) => MeanWithInterval {
+            mean: Err(e.clone()).into(),
+            sd: Err(e.clone()).into(),
+            ci95: Err(e).into(),
+        },
     }
 }
 
@@ -186,8 +184,8 @@ impl Default for PlannerInput {
 pub struct Planner {
     pub input: PlannerInput,
     pub sample_size: Computed<stats::SampleSize>,
-    /// For each comparison: the effect observed so far (|d|) and the n per
-    /// condition it would need at the same α and power.
+    /// For each comparison: the effect observed so far (signed d, a − b)
+    /// and the n per condition it would need at the same α and power.
     pub observed: Vec<ObservedEffect>,
 }
 
@@ -396,11 +394,12 @@ pub fn analyse(
     let observed = comparisons
         .iter()
         .filter_map(|c| {
-            let d = c.welch.value()?.cohens_d.abs();
+            let d = c.welch.value()?.cohens_d;
             Some(ObservedEffect {
                 a: c.a,
                 b: c.b,
                 cohens_d: d,
+                // The two-sided test's n does not depend on the sign.
                 sample_size: stats::sample_size(d, planner.alpha, planner.power).into(),
             })
         })
@@ -507,6 +506,167 @@ mod tests {
             assert!(c.p_holm.unwrap() >= c.welch.value().unwrap().p);
         }
         assert_eq!(a.planner.observed.len(), 3);
+    }
+
+    /// Six answers whose confidence scores add up to `total` (one of the
+    /// totals below).
+    fn answers_totalling(total: i32) -> Vec<(bool, u8)> {
+        let base = match total.abs() {
+            30 => vec![(true, 5); 6],
+            10 => vec![
+                (true, 5),
+                (true, 5),
+                (true, 1),
+                (false, 1),
+                (true, 1),
+                (false, 1),
+            ],
+            1 => vec![
+                (true, 2),
+                (false, 1),
+                (true, 1),
+                (false, 1),
+                (true, 1),
+                (false, 1),
+            ],
+            0 => vec![
+                (true, 1),
+                (false, 1),
+                (true, 1),
+                (false, 1),
+                (true, 1),
+                (false, 1),
+            ],
+            other => panic!("no answers for {other}"),
+        };
+        if total < 0 {
+            base.into_iter().map(|(c, k)| (!c, k)).collect()
+        } else {
+            base
+        }
+    }
+
+    /// The case: 13 valid participants whose condition means are
+    /// 1/6 and 1/7. Their observed d is tiny; the planner sizes it when a
+    /// study could reach it and says it is too small when not, at once
+    /// either way (it used to search for minutes).
+    #[test]
+    fn observed_effects_of_nearly_equal_means_are_sized_or_reported_too_small() {
+        for (spread, too_small) in [(10, false), (30, true)] {
+            let det_euclid = [spread, -spread, spread, -spread, 1, 0];
+            let exact = [spread, -spread, spread, -spread, 1, 0, 0];
+            let mut ps = Vec::new();
+            for (c, totals) in [
+                (Condition::DetEuclid, &det_euclid[..]),
+                (Condition::Exact, &exact[..]),
+            ] {
+                for &t in totals {
+                    ps.push(outcome(ps.len() as i64, c, &answers_totalling(t)));
+                }
+            }
+            let a = analyse(&Condition::ALL, &ps, &[], PlannerInput::default());
+            let mean = |c: Condition| {
+                let s = a.conditions.iter().find(|s| s.condition == c).unwrap();
+                *s.score.mean.value().unwrap()
+            };
+            assert!((mean(Condition::Exact) - 1.0 / 7.0).abs() < 1e-15);
+            assert!((mean(Condition::DetEuclid) - 1.0 / 6.0).abs() < 1e-15);
+            let observed = &a.planner.observed[0];
+            assert_eq!(
+                (observed.a, observed.b),
+                (Condition::DetEuclid, Condition::Exact)
+            );
+            // Signed: det-euclid's mean is the larger.
+            assert!(
+                observed.cohens_d > 0.0 && observed.cohens_d < 0.01,
+                "{observed:?}"
+            );
+            match &observed.sample_size {
+                Computed::Value(s) => {
+                    assert!(!too_small, "{s:?}");
+                    assert!(
+                        s.n_per_group > 1_000_000 && s.achieved_power >= 0.8,
+                        "{s:?}"
+                    );
+                }
+                Computed::NotComputable { not_computable } => {
+                    assert!(too_small, "{not_computable}");
+                    assert!(
+                        matches!(not_computable, NotComputable::EffectTooSmall { .. }),
+                        "{not_computable:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Every statistic that cannot be computed, wherever it sits in the
+    /// analysis (a summary's interval, an ANOVA term's test, a whole test),
+    /// serialises as `{"not_computable": sentence, "reason": name, …}`;
+    /// nothing as serde's `Ok`/`Err`.
+    #[test]
+    fn a_statistic_that_cannot_be_computed_has_one_json_form() {
+        fn walk(v: &serde_json::Value, path: &str, seen: &mut usize) {
+            match v {
+                serde_json::Value::Object(m) => {
+                    assert!(
+                        !m.contains_key("Ok") && !m.contains_key("Err"),
+                        "{path}: {v}"
+                    );
+                    if let Some(sentence) = m.get("not_computable") {
+                        *seen += 1;
+                        assert!(sentence.as_str().is_some_and(|s| !s.is_empty()), "{path}");
+                        let reason = m["reason"].as_str().unwrap_or_else(|| panic!("{path}"));
+                        assert!(
+                            reason.chars().all(|c| c.is_ascii_lowercase() || c == '_'),
+                            "{path}: {reason}"
+                        );
+                    } else {
+                        assert!(!m.contains_key("reason"), "{path}: {v}");
+                    }
+                    for (k, v) in m {
+                        walk(v, &format!("{path}.{k}"), seen);
+                    }
+                }
+                serde_json::Value::Array(a) => {
+                    for (i, v) in a.iter().enumerate() {
+                        walk(v, &format!("{path}[{i}]"), seen);
+                    }
+                }
+                _ => {}
+            }
+        }
+        // One participant per cell but for the strategy condition: the
+        // ANOVAs have terms without tests, means without intervals.
+        let ps: Vec<ParticipantOutcome> = [
+            (Condition::DetReward, 10),
+            (Condition::ProbReward, -10),
+            (Condition::DetEuclid, 30),
+            (Condition::DetEuclid, 10),
+            (Condition::ProbEuclid, 0),
+            (Condition::Random, 1),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, &(c, t))| outcome(i as i64, c, &answers_totalling(t)))
+        .collect();
+        let a = analyse(&Condition::ALL, &ps, &[], PlannerInput::default());
+        let json = serde_json::to_value(&a).unwrap();
+        let mut seen = 0;
+        walk(&json, "analysis", &mut seen);
+        assert!(seen >= 10, "only {seen} not computable");
+        let det_reward = json["conditions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["condition"] == "det-reward")
+            .unwrap();
+        let one = &det_reward["score"]["ci95"];
+        assert_eq!(one["reason"], "too_few_observations", "{one}");
+        assert_eq!(
+            (one["needed"].as_u64(), one["got"].as_u64()),
+            (Some(2), Some(1))
+        );
     }
 
     #[test]

@@ -37,8 +37,15 @@ pub const CONFIDENCE_LEVEL: f64 = 0.95;
 
 /// Why a statistic cannot be computed from the data at hand; its `Display`
 /// is the sentence shown on the page in place of the number.
+///
+/// In JSON, everywhere a statistic could stand, the one form
+/// `{"not_computable": "<the sentence>", "reason": "<snake_case name>", …}`
+/// with the variant's fields beside them (e.g. `"needed": 2, "got": 1`):
+/// see [`serialize_computed`] for `Result` fields and `docs/admin.md`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize)]
-#[serde(tag = "reason", rename_all = "snake_case")]
+// The derived form (tag and fields) is kept as an inherent function, used
+// inside the one public form below.
+#[serde(remote = "Self", tag = "reason", rename_all = "snake_case")]
 pub enum NotComputable {
     #[error("needs at least {needed} observations, has {got}")]
     TooFewObservations { needed: usize, got: usize },
@@ -86,8 +93,39 @@ pub enum NotComputable {
     },
 }
 
+impl Serialize for NotComputable {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Json<'a> {
+            not_computable: String,
+            #[serde(flatten, serialize_with = "NotComputable::serialize")]
+            detail: &'a NotComputable,
+        }
+        Json {
+            not_computable: self.to_string(),
+            detail: self,
+        }
+        .serialize(serializer)
+    }
+}
+
 /// A statistic, or why it cannot be computed.
 pub type Result<T> = std::result::Result<T, NotComputable>;
+
+/// Serialises a [`Result`] field as the value itself or the
+/// [`NotComputable`] form (not serde's `{"Ok": …}` / `{"Err": …}`).
+pub fn serialize_computed<T: Serialize, S: serde::Serializer>(
+    r: &Result<T>,
+    serializer: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    match r {
+        Ok(v) => v.serialize(serializer),
+        Err(e) => e.serialize(serializer),
+    }
+}
 
 /// A closed interval `[lower, upper]`, in the unit of the statistic.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -148,8 +186,10 @@ pub struct Summary {
     /// Arithmetic mean.
     pub mean: f64,
     /// Sample standard deviation (divisor n − 1); needs n ≥ 2.
+    #[serde(serialize_with = "serialize_computed")]
     pub sd: Result<f64>,
     /// mean ± t(0.975, n − 1) · sd / √n; needs n ≥ 2 and sd > 0.
+    #[serde(serialize_with = "serialize_computed")]
     pub ci95: Result<Interval>,
 }
 

@@ -79,6 +79,7 @@ pub struct AnovaTerm {
     /// Degrees of freedom: the rank the term adds to the design.
     pub df: usize,
     /// The F test of the term; not computable when df = 0.
+    #[serde(serialize_with = "super::serialize_computed")]
     pub test: Result<FTest>,
 }
 

@@ -20,6 +20,7 @@ use crate::study::Mode;
 use crate::study::analysis::{self, Analysis, AnswerOutcome, ParticipantOutcome, PlannerInput};
 use crate::study::scoring::{ParticipantScore, confidence_score};
 use crate::study::snapshot::PlanSnapshot;
+use crate::study::stats;
 
 /// The analysis of one mode.
 #[derive(Debug, Clone, Serialize)]
@@ -51,21 +52,26 @@ pub fn planner_input(params: &HashMap<String, String>) -> Result<PlannerInput, W
                 .ok_or_else(|| WebError::AdminInvalid(format!("{name}: {raw:?} is not {allowed}"))),
         }
     };
+    // Signed, as every d on the page; the two-sided test's n ignores the sign.
     if let Some(v) = read(
         "effect",
-        &|v| v > 0.0 && v <= 10.0,
-        "an effect size (Cohen's d) in (0, 10]",
+        &|v| v != 0.0 && v.abs() <= 10.0,
+        "a nonzero effect size (Cohen's d) in [−10, 10]",
     )? {
         input.effect_size = v;
     }
     if let Some(v) = read(
         "alpha",
-        &|v| v > 0.0 && v < 0.5,
-        "a significance level in (0, 0.5)",
+        &|v| (stats::MIN_ALPHA..0.5).contains(&v),
+        "a significance level in [1e-10, 0.5)",
     )? {
         input.alpha = v;
     }
-    if let Some(v) = read("power", &|v| v > 0.0 && v < 1.0, "a power in (0, 1)")? {
+    if let Some(v) = read(
+        "power",
+        &|v| v > 0.0 && v <= stats::MAX_POWER,
+        "a power in (0, 0.9999]",
+    )? {
         input.power = v;
     }
     if input.power <= input.alpha {
