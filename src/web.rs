@@ -169,6 +169,8 @@ pub struct Inner {
     pub admin: admin::AdminAuth,
     /// Arrivals per address.
     pub arrivals: limits::ArrivalLimiter,
+    /// Where the admin side's statistics and plots are computed.
+    pub compute: admin::Compute,
     ready: OnceLock<Ready>,
     /// The in-silico pilot of the served plan, computed on first use.
     pilot: tokio::sync::OnceCell<Arc<crate::teaching::Pilot>>,
@@ -399,6 +401,9 @@ impl Application {
             arrivals: limits::ArrivalLimiter::per_minute(
                 config.server.arrivals_per_minute_per_address,
             ),
+            compute: admin::Compute::for_server(Duration::from_secs(
+                config.server.request_timeout_secs,
+            )),
             config,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),

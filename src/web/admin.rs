@@ -6,6 +6,7 @@
 pub mod analysis_view;
 pub mod api;
 pub mod auth;
+pub mod compute;
 pub mod dashboard;
 pub mod export;
 pub mod participant_page;
@@ -15,6 +16,7 @@ use axum::routing::{MethodRouter, get, post};
 use axum::{Router, middleware};
 
 pub use auth::AdminAuth;
+pub use compute::Compute;
 
 use super::AppState;
 use super::error::WebError;

@@ -79,6 +79,9 @@ pub enum WebError {
     /// The domain and plan are still being prepared.
     #[error("the study is starting up")]
     NotReady,
+    /// An admin computation (the analysis, a plot) did not end in time.
+    #[error("{what} took longer than {seconds} seconds")]
+    TookTooLong { what: &'static str, seconds: u64 },
     #[error(transparent)]
     Internal(#[from] anyhow::Error),
 }
@@ -153,7 +156,9 @@ impl WebError {
             | WebError::PlanChanged => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
-            WebError::NotReady | WebError::Paused => StatusCode::SERVICE_UNAVAILABLE,
+            WebError::NotReady | WebError::Paused | WebError::TookTooLong { .. } => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             WebError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -211,6 +216,9 @@ impl WebError {
             }
             WebError::AdminNotFound(_) => "Nothing was changed. Check the id and try again.",
             WebError::NotReady => "Please wait a minute and reload this page.",
+            WebError::TookTooLong { .. } => {
+                "Nothing was changed. The server is busy with other computations: try again in a little while."
+            }
             WebError::Internal(_) => {
                 "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
             }
@@ -267,6 +275,11 @@ impl IntoResponse for WebError {
                     header::RETRY_AFTER,
                     HeaderValue::from_static(NOT_READY_RETRY_AFTER_SECS),
                 );
+            }
+            WebError::TookTooLong { .. } => {
+                response
+                    .headers_mut()
+                    .insert(header::RETRY_AFTER, HeaderValue::from_static("10"));
             }
             WebError::TooManyAttempts { retry_after_secs } => {
                 if let Ok(v) = HeaderValue::from_str(&retry_after_secs.to_string()) {

@@ -3,7 +3,7 @@
 //! `study::analysis`; and the plots (Figs. 2–4, helpful environments,
 //! arrivals over time), inline on the dashboard and as SVG downloads.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use axum::extract::State;
 use axum::http::{HeaderValue, header};
@@ -83,13 +83,12 @@ pub fn planner_input(params: &HashMap<String, String>) -> Result<PlannerInput, W
     Ok(input)
 }
 
-/// The valid participants' outcomes and answers of one mode.
-async fn outcomes(
-    state: &AppState,
-    mode: Mode,
-) -> Result<(Vec<ParticipantOutcome>, Vec<AnswerOutcome>), WebError> {
-    let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
-    let plans = store::plan_snapshots(&mut *state.pool.acquire().await?).await?;
+/// The valid participants' outcomes and answers of one mode, from the
+/// store's rows and the plan snapshots.
+fn outcomes(
+    rows: &[store::ValidAnswer],
+    plans: &BTreeMap<i64, PlanSnapshot>,
+) -> (Vec<ParticipantOutcome>, Vec<AnswerOutcome>) {
     let participants = rows
         .chunk_by(|a, b| a.participant_id == b.participant_id)
         .map(|answers| ParticipantOutcome {
@@ -114,30 +113,35 @@ async fn outcomes(
                 .and_then(|p| p.helpful_environments(r.condition, r.question_index as usize)),
         })
         .collect();
-    Ok((participants, answers))
+    (participants, answers)
 }
 
-/// Gathers and analyses the valid participants of `mode`.
+/// Gathers and analyses the valid participants of `mode`: the reads here,
+/// the scoring and the statistics on the compute threads
+/// ([`super::Compute`]).
 pub async fn analysis_for(
     state: &AppState,
     mode: Mode,
     planner: PlannerInput,
 ) -> Result<AnalysisView, WebError> {
-    let (participants, answers) = outcomes(state, mode).await?;
-    let helpful_points = answers
-        .iter()
-        .filter_map(|a| Some((a.helpful_environments?, i64::from(a.confidence_score))))
-        .collect();
-    Ok(AnalysisView {
-        mode,
-        helpful_points,
-        analysis: analysis::analyse(
-            &state.config.study.active_conditions,
-            &participants,
-            &answers,
-            planner,
-        ),
-    })
+    let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
+    let plans = store::plan_snapshots(&mut *state.pool.acquire().await?).await?;
+    let conditions = state.config.study.active_conditions.clone();
+    state
+        .compute
+        .run("the live analysis", move || {
+            let (participants, answers) = outcomes(&rows, &plans);
+            let helpful_points = answers
+                .iter()
+                .filter_map(|a| Some((a.helpful_environments?, i64::from(a.confidence_score))))
+                .collect();
+            AnalysisView {
+                mode,
+                helpful_points,
+                analysis: analysis::analyse(&conditions, &participants, &answers, planner),
+            }
+        })
+        .await
 }
 
 /// The four plots of one mode.
@@ -183,14 +187,23 @@ pub fn strategy_plot(snapshot: &PlanSnapshot) -> String {
     plots::strategy_grid(&rows, &names)
 }
 
-/// Renders every plot of an analysed mode.
+/// Renders every plot of an analysed mode (on the compute threads).
 pub async fn plots_for(state: &AppState, view: &AnalysisView) -> Result<Plots, WebError> {
-    Ok(Plots {
-        confidence: confidence_plot(&view.analysis),
-        strategies: strategy_plot(&state.ready()?.snapshot),
-        helpful: helpful_plot(view),
-        arrivals: arrivals_plot(state, view.mode).await?,
-    })
+    state.ready()?;
+    let (arrivals, completions) =
+        store::arrival_times(&state.pool, &state.config.study.id, view.mode).await?;
+    let (shared, view) = (state.clone(), view.clone());
+    state
+        .compute
+        .run("drawing the plots", move || {
+            Ok(Plots {
+                confidence: confidence_plot(&view.analysis),
+                strategies: strategy_plot(&shared.ready()?.snapshot),
+                helpful: helpful_plot(&view),
+                arrivals: plots::arrivals_over_time(&arrivals, &completions),
+            })
+        })
+        .await?
 }
 
 /// Helpful environments against each answer's confidence score, with the
@@ -206,11 +219,17 @@ pub fn helpful_plot(view: &AnalysisView) -> String {
     plots::helpful_vs_score(&view.helpful_points, &cells)
 }
 
-/// Arrivals and completions of `mode` over time.
+/// Arrivals and completions of `mode` over time (drawn on the compute
+/// threads).
 pub async fn arrivals_plot(state: &AppState, mode: Mode) -> Result<String, WebError> {
     let (arrivals, completions) =
         store::arrival_times(&state.pool, &state.config.study.id, mode).await?;
-    Ok(plots::arrivals_over_time(&arrivals, &completions))
+    state
+        .compute
+        .run("drawing the plot", move || {
+            plots::arrivals_over_time(&arrivals, &completions)
+        })
+        .await
 }
 
 /// `GET /admin/plots/{name}?mode=live`: `confidence.svg`, `strategies.svg`,
@@ -240,15 +259,29 @@ pub async fn plot_svg(
     };
     // Only what the plot asked for is read and drawn.
     let svg = match name.as_str() {
-        "strategies.svg" => strategy_plot(&state.ready()?.snapshot),
+        "strategies.svg" => {
+            let shared = state.clone();
+            state
+                .compute
+                .run("drawing the plot", move || {
+                    Ok::<_, WebError>(strategy_plot(&shared.ready()?.snapshot))
+                })
+                .await??
+        }
         "arrivals.svg" => arrivals_plot(&state, mode).await?,
         plot => {
             let view = analysis_for(&state, mode, PlannerInput::default()).await?;
-            if plot == "confidence.svg" {
-                confidence_plot(&view.analysis)
-            } else {
-                helpful_plot(&view)
-            }
+            let confidence = plot == "confidence.svg";
+            state
+                .compute
+                .run("drawing the plot", move || {
+                    if confidence {
+                        confidence_plot(&view.analysis)
+                    } else {
+                        helpful_plot(&view)
+                    }
+                })
+                .await?
         }
     };
     let mut r = svg.into_response();
