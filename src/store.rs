@@ -7,6 +7,7 @@
 mod admin;
 mod answers;
 pub mod cache;
+mod lock;
 mod participants;
 mod reads;
 mod types;
@@ -14,6 +15,7 @@ mod writer;
 
 pub use admin::*;
 pub use answers::*;
+pub use lock::{DatabaseInUse, DatabaseLock, lock_path};
 pub use participants::*;
 pub use reads::*;
 pub use writer::{MAX_GROUP, Writer};

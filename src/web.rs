@@ -378,19 +378,26 @@ pub struct Application {
     listener: tokio::net::TcpListener,
     state: AppState,
     addr: SocketAddr,
+    /// This server's claim on the database, until it stops.
+    _lock: crate::store::DatabaseLock,
 }
 
 impl Application {
-    /// Opens the database, binds the address, and starts the preparation
-    /// (in the background, so that `/healthz` answers at once).
+    /// Binds the address, takes the database's lock, opens the database,
+    /// and starts the preparation (in the background, so that `/healthz`
+    /// answers at once). Binding comes first, so that a busy port leaves no
+    /// database, key or token file behind; the lock before the database, so
+    /// that a second server on it stops before touching it
+    /// ([`crate::store::DatabaseInUse`]).
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
-        let pools = crate::store::connect(&config.db).await?;
-        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
-        let admin = admin::AdminAuth::from_config(&config)?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
         let addr = listener.local_addr()?;
+        let lock = crate::store::DatabaseLock::acquire(&config.db)?;
+        let pools = crate::store::connect(&config.db).await?;
+        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
+        let admin = admin::AdminAuth::from_config(&config)?;
         let writes = crate::store::Writer::start(&pools);
         let state = AppState(Arc::new(Inner {
             writes,
@@ -448,6 +455,7 @@ impl Application {
             listener,
             state,
             addr,
+            _lock: lock,
         })
     }
 

@@ -93,7 +93,12 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
                 plan: Box::new(move |domain: &Domain| teaching_plan(domain, &teaching)),
             },
         )
-        .await?;
+        .await
+        .map_err(|e| match e.downcast::<crate::store::DatabaseInUse>() {
+            // Exit code 2: the database given is another server's.
+            Ok(in_use) => super::UsageError(in_use.to_string()).into(),
+            Err(e) => e,
+        })?;
         app.run_until(shutdown_signal()).await
     });
     // A precompute still running in the background must not hold the exit

@@ -298,13 +298,16 @@ impl IntoResponse for WebError {
     }
 }
 
-/// Answers JSON instead of the error page when the client asks for JSON.
+/// Answers JSON instead of the error page when the client asks for JSON,
+/// and always under `/admin/api/` (DESIGN §6: every API response, refusals
+/// included, is JSON, whatever the client accepts).
 pub async fn negotiate_errors(request: Request, next: Next) -> Response {
-    let wants_json = request
-        .headers()
-        .get(header::ACCEPT)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.contains("application/json"));
+    let wants_json = request.uri().path().starts_with("/admin/api/")
+        || request
+            .headers()
+            .get(header::ACCEPT)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|v| v.contains("application/json"));
     let response = next.run(request).await;
     if !wants_json {
         return response;
@@ -313,8 +316,12 @@ pub async fn negotiate_errors(request: Request, next: Next) -> Response {
         Some(body) => {
             let status = response.status();
             let mut json = (status, Json(body)).into_response();
-            if let Some(v) = response.headers().get(header::RETRY_AFTER) {
-                json.headers_mut().insert(header::RETRY_AFTER, v.clone());
+            // The refusal's own headers (Retry-After, WWW-Authenticate, the
+            // admin side's frame-ancestors) stay; only the body changes.
+            for (name, value) in response.headers() {
+                if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
+                    json.headers_mut().append(name, value.clone());
+                }
             }
             json
         }

@@ -1,20 +1,26 @@
 //! Who may use the admin side: the admin token (bearer, for scripts) or a
 //! browser session opened with it (an HttpOnly, SameSite=Strict cookie whose
 //! secret is stored hashed), with a CSRF token on every state-changing form
-//! of a session, constant-time comparisons, and a per-address limit on
-//! failed attempts.
+//! of a session, constant-time comparisons, and a limit on failed attempts
+//! per client network ([`FailureLimiter`]).
 
-use std::collections::HashMap;
-use std::net::{IpAddr, SocketAddr};
+use std::hash::Hash;
+use std::net::{IpAddr, Ipv6Addr, SocketAddr};
+use std::num::NonZeroU32;
 use std::path::Path;
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
 use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
+use governor::clock::{Clock, DefaultClock};
+use governor::nanos::Nanos;
+use governor::state::StateStore;
+use governor::state::keyed::{DashMapStateStore, ShrinkableKeyedStateStore};
+use governor::{Quota, RateLimiter};
 use rand::RngCore;
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -25,14 +31,20 @@ use askama::Template;
 use super::super::AppState;
 use super::super::error::WebError;
 use super::super::extract::Form;
+use super::super::limits::client_address;
 use crate::config::Config;
 use crate::store::{self, Actor, AuditAction};
 
 /// Name of the session cookie.
 pub const SESSION_COOKIE: &str = "exemplar_admin";
-/// Failed attempts allowed per address within [`FAILURE_WINDOW`].
+/// Failed attempts a client network may make at once; then one more per
+/// [`FAILURE_REPLENISH`].
 pub const MAX_FAILURES: u32 = 10;
-pub const FAILURE_WINDOW: Duration = Duration::from_secs(10 * 60);
+pub const FAILURE_REPLENISH: Duration = Duration::from_secs(60);
+/// Client networks whose failures are remembered at most (about 100 bytes
+/// each): past that, after forgetting those whose failures have expired,
+/// new networks share one limit ([`Net::Overflow`]).
+pub const MAX_TRACKED_NETWORKS: usize = 100_000;
 
 fn sha256_hex(s: &str) -> String {
     hex::encode(Sha256::digest(s.as_bytes()))
@@ -48,13 +60,162 @@ fn ct_eq(a: &str, b: &str) -> bool {
     a.as_bytes().ct_eq(b.as_bytes()).into()
 }
 
-/// The admin side's credentials and settings, and the failed-attempt counts.
+/// The network a failed attempt counts against: an IPv4 address, or an
+/// IPv6 address's /64 (one subscriber's prefix: an attacker with a /64
+/// would otherwise get 2⁶⁴ fresh limits); IPv4-mapped IPv6 as IPv4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Net {
+    Addr(IpAddr),
+    /// Networks beyond [`MAX_TRACKED_NETWORKS`], together.
+    Overflow,
+}
+
+impl Net {
+    pub fn of(ip: IpAddr) -> Net {
+        match ip {
+            IpAddr::V4(v4) => Net::Addr(IpAddr::V4(v4)),
+            IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+                Some(v4) => Net::Addr(IpAddr::V4(v4)),
+                None => Net::Addr(IpAddr::V6(Ipv6Addr::from_bits(
+                    v6.to_bits() & !u128::from(u64::MAX),
+                ))),
+            },
+        }
+    }
+}
+
+/// A check of the failure limiter: `record` a failure, or only ask whether
+/// one more would be allowed (for a right token, which never counts).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct Attempt {
+    net: Net,
+    record: bool,
+}
+
+/// governor's own keyed store (a DashMap of GCRA states per network), with
+/// one addition governor lacks: a probe that measures without recording.
+/// governor replaces a state only when the decision closure succeeds, so a
+/// probe turns every decision into an error that carries it out.
+#[derive(Clone, Default)]
+struct FailureStore(Arc<DashMapStateStore<Net>>);
+
+impl StateStore for FailureStore {
+    type Key = Attempt;
+
+    fn measure_and_replace<T, F, E>(&self, key: &Attempt, f: F) -> Result<T, E>
+    where
+        F: Fn(Option<Nanos>) -> Result<(T, Nanos), E>,
+    {
+        if key.record {
+            return self.0.measure_and_replace(&key.net, f);
+        }
+        if !self.0.contains_key(&key.net) {
+            // Never failed (or forgotten): a fresh state, and none is made.
+            return f(None).map(|(t, _)| t);
+        }
+        let kept = self.0.measure_and_replace(&key.net, |tat| {
+            Err::<(std::convert::Infallible, Nanos), _>(f(tat).map(|(t, _)| t))
+        });
+        match kept {
+            Ok(never) => match never {},
+            Err(decision) => decision,
+        }
+    }
+}
+
+impl ShrinkableKeyedStateStore<Attempt> for FailureStore {
+    fn retain_recent(&self, drop_below: Nanos) {
+        ShrinkableKeyedStateStore::retain_recent(&*self.0, drop_below);
+    }
+    fn len(&self) -> usize {
+        ShrinkableKeyedStateStore::len(&*self.0)
+    }
+    fn is_empty(&self) -> bool {
+        ShrinkableKeyedStateStore::is_empty(&*self.0)
+    }
+}
+
+/// Failed admin attempts per client network: GCRA from `governor` (the
+/// arrivals' limiter), [`MAX_FAILURES`] at once, then one per
+/// [`FAILURE_REPLENISH`]. A network that used them up is refused (429)
+/// even with the right token, so that guessing cannot go on; any other
+/// network is not affected. Memory is bounded by `max_tracked`.
+pub struct FailureLimiter {
+    limiter: RateLimiter<Attempt, FailureStore, DefaultClock>,
+    /// The limiter's own store, for its size.
+    store: FailureStore,
+    max_tracked: usize,
+}
+
+impl FailureLimiter {
+    pub fn new(max_failures: u32, replenish: Duration, max_tracked: usize) -> FailureLimiter {
+        let burst = NonZeroU32::new(max_failures).unwrap_or(NonZeroU32::MIN);
+        let quota = Quota::with_period(replenish)
+            .expect("a nonzero period")
+            .allow_burst(burst);
+        let store = FailureStore::default();
+        FailureLimiter {
+            limiter: RateLimiter::new(quota, store.clone(), DefaultClock::default()),
+            store,
+            max_tracked: max_tracked.max(1),
+        }
+    }
+
+    /// The key of `ip`'s network; when the table is full (after forgetting
+    /// expired states) and `ip`'s network is not in it, the shared one.
+    fn key_of(&self, ip: IpAddr) -> Net {
+        let net = Net::of(ip);
+        let store = &self.store.0;
+        if store.len() >= self.max_tracked && !store.contains_key(&net) {
+            self.limiter.retain_recent();
+            if store.len() >= self.max_tracked && !store.contains_key(&net) {
+                return Net::Overflow;
+            }
+        }
+        net
+    }
+
+    fn seconds_until(not_until: governor::NotUntil<<DefaultClock as Clock>::Instant>) -> u64 {
+        not_until
+            .wait_time_from(DefaultClock::default().now())
+            .as_secs()
+            .max(1)
+    }
+
+    /// Counts a failure from `ip`: Ok while its network has attempts left,
+    /// else the seconds until it has one.
+    pub fn record_failure(&self, ip: IpAddr) -> Result<(), u64> {
+        let net = self.key_of(ip);
+        self.limiter
+            .check_key(&Attempt { net, record: true })
+            .map_err(Self::seconds_until)
+    }
+
+    /// Whether `ip`'s network may still try (nothing is counted): Ok, or
+    /// the seconds until it may.
+    pub fn check(&self, ip: IpAddr) -> Result<(), u64> {
+        let net = self.key_of(ip);
+        self.limiter
+            .check_key(&Attempt { net, record: false })
+            .map_err(Self::seconds_until)
+    }
+
+    /// Networks remembered now.
+    pub fn tracked(&self) -> usize {
+        self.limiter.len()
+    }
+}
+
+/// The admin side's credentials and settings, and the failed-attempt
+/// limiter.
 pub struct AdminAuth {
     /// SHA-256 (hex) of the admin token.
     token_hash: String,
     session_ttl: Duration,
     secure_cookie: bool,
-    failures: Mutex<HashMap<IpAddr, (u32, Instant)>>,
+    /// Take the client's address from `X-Forwarded-For` (the arrivals' rule).
+    trust_forwarded_for: bool,
+    failures: FailureLimiter,
 }
 
 impl AdminAuth {
@@ -70,7 +231,8 @@ impl AdminAuth {
             token_hash,
             session_ttl: Duration::from_secs(config.admin.session_minutes * 60),
             secure_cookie: config.admin.secure_cookie,
-            failures: Mutex::new(HashMap::new()),
+            trust_forwarded_for: config.server.trust_forwarded_for,
+            failures: FailureLimiter::new(MAX_FAILURES, FAILURE_REPLENISH, MAX_TRACKED_NETWORKS),
         })
     }
 
@@ -78,35 +240,29 @@ impl AdminAuth {
         ct_eq(&sha256_hex(presented), &self.token_hash)
     }
 
-    /// Seconds until this address may try again, if it is blocked.
-    fn blocked_for(&self, ip: IpAddr) -> Option<u64> {
-        let mut failures = self.failures.lock().expect("not poisoned");
-        let (count, since) = *failures.get(&ip)?;
-        let elapsed = since.elapsed();
-        if elapsed >= FAILURE_WINDOW {
-            failures.remove(&ip);
-            return None;
-        }
-        (count >= MAX_FAILURES).then(|| (FAILURE_WINDOW - elapsed).as_secs().max(1))
+    /// The client's address, by the arrivals' rule (the last
+    /// `X-Forwarded-For` entry behind a trusted proxy).
+    fn client(&self, peer: SocketAddr, headers: &HeaderMap) -> IpAddr {
+        client_address(peer, headers, self.trust_forwarded_for)
     }
 
-    fn record_failure(&self, ip: IpAddr) {
-        let mut failures = self.failures.lock().expect("not poisoned");
-        // Bounded: forget stale entries when the table grows.
-        if failures.len() > 10_000 {
-            failures.retain(|_, (_, since)| since.elapsed() < FAILURE_WINDOW);
-        }
-        let entry = failures.entry(ip).or_insert((0, Instant::now()));
-        if entry.1.elapsed() >= FAILURE_WINDOW {
-            *entry = (0, Instant::now());
-        }
-        entry.0 += 1;
-    }
-
-    fn check_blocked(&self, ip: IpAddr) -> Result<(), WebError> {
-        match self.blocked_for(ip) {
-            Some(retry_after_secs) => Err(WebError::TooManyAttempts { retry_after_secs }),
-            None => Ok(()),
+    /// Decides a presented token from `ip`: the right one passes unless
+    /// this network used up its attempts (then nothing is counted); a
+    /// wrong one is a failure of this network, 401 while it has attempts
+    /// left, 429 after. Either way a blocked network learns nothing.
+    fn judge(&self, ip: IpAddr, right: bool) -> Result<(), WebError> {
+        let verdict = if right {
+            self.failures.check(ip)
+        } else {
+            self.failures.record_failure(ip)
+        };
+        match verdict {
+            Err(retry_after_secs) => Err(WebError::TooManyAttempts { retry_after_secs }),
+            Ok(()) if right => Ok(()),
+            Ok(()) => {
+                tracing::info!(client = %ip, "failed admin authentication");
+                Err(WebError::Unauthorized)
+            }
         }
     }
 
@@ -238,17 +394,12 @@ async fn authenticate(
     let headers = request.headers();
     let identity = if let Some(token) = headers.get(header::AUTHORIZATION).map(|_| bearer(headers))
     {
-        auth.check_blocked(peer.ip())?;
-        match token {
-            Some(t) if auth.token_matches(t) => Identity {
-                actor: Actor("bearer".into()),
-                csrf_token: None,
-                secret_hash: None,
-            },
-            _ => {
-                auth.record_failure(peer.ip());
-                return Err(WebError::Unauthorized);
-            }
+        let right = token.is_some_and(|t| auth.token_matches(t));
+        auth.judge(auth.client(peer, headers), right)?;
+        Identity {
+            actor: Actor("bearer".into()),
+            csrf_token: None,
+            secret_hash: None,
         }
     } else if let Some(secret) = session_secret(headers) {
         let hash = sha256_hex(&secret);
@@ -290,17 +441,20 @@ pub struct LoginForm {
 pub async fn log_in(
     State(state): State<AppState>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
     Form(form): Form<LoginForm>,
 ) -> Result<Response, WebError> {
     let auth = &state.admin;
-    auth.check_blocked(peer.ip())?;
-    if !auth.token_matches(form.token.trim()) {
-        auth.record_failure(peer.ip());
-        tracing::info!(peer = %peer.ip(), "failed admin login");
-        let page = LoginPage {
-            message: Some("That token is not right.".into()),
-        };
-        return Ok((WebError::Unauthorized.status(), Html(page.render()?)).into_response());
+    let right = auth.token_matches(form.token.trim());
+    match auth.judge(auth.client(peer, &headers), right) {
+        Ok(()) => {}
+        Err(WebError::Unauthorized) => {
+            let page = LoginPage {
+                message: Some("That token is not right.".into()),
+            };
+            return Ok((WebError::Unauthorized.status(), Html(page.render()?)).into_response());
+        }
+        Err(e) => return Err(e),
     }
     let secret = random_hex();
     let hash = sha256_hex(&secret);
@@ -370,7 +524,8 @@ mod tests {
             token_hash: sha256_hex(token),
             session_ttl: Duration::from_secs(60),
             secure_cookie: true,
-            failures: Mutex::new(HashMap::new()),
+            trust_forwarded_for: true,
+            failures: FailureLimiter::new(MAX_FAILURES, FAILURE_REPLENISH, 64),
         }
     }
 
@@ -383,19 +538,72 @@ mod tests {
     }
 
     #[test]
-    fn an_address_is_blocked_after_too_many_failures_and_others_are_not() {
+    fn a_network_is_blocked_after_too_many_failures_and_others_are_not() {
         let a = auth("0123456789abcdef-token");
-        let ip: IpAddr = "127.0.0.9".parse().unwrap();
-        for _ in 0..MAX_FAILURES - 1 {
-            a.record_failure(ip);
+        let ip: IpAddr = "203.0.113.9".parse().unwrap();
+        for _ in 0..MAX_FAILURES {
+            assert!(matches!(a.judge(ip, false), Err(WebError::Unauthorized)));
         }
-        assert!(a.check_blocked(ip).is_ok());
-        a.record_failure(ip);
-        assert!(matches!(
-            a.check_blocked(ip),
-            Err(WebError::TooManyAttempts { .. })
-        ));
-        assert!(a.check_blocked("127.0.0.10".parse().unwrap()).is_ok());
+        // Blocked: wrong and right tokens alike, so guessing stops here.
+        for right in [false, true] {
+            match a.judge(ip, right) {
+                Err(WebError::TooManyAttempts { retry_after_secs }) => {
+                    assert!((1..=60).contains(&retry_after_secs), "{retry_after_secs}")
+                }
+                other => panic!("{right}: {other:?}"),
+            }
+        }
+        // Another network, even the neighbouring address, is not.
+        assert!(a.judge("203.0.113.10".parse().unwrap(), true).is_ok());
+        // A right token counts nothing: it can be used any number of times.
+        let other: IpAddr = "198.51.100.1".parse().unwrap();
+        for _ in 0..3 * MAX_FAILURES {
+            assert!(a.judge(other, true).is_ok());
+        }
+        assert!(matches!(a.judge(other, false), Err(WebError::Unauthorized)));
+    }
+
+    #[test]
+    fn ipv6_counts_per_64_and_mapped_ipv4_as_ipv4() {
+        let a: IpAddr = "2001:db8:1:2:aaaa::1".parse().unwrap();
+        let b: IpAddr = "2001:db8:1:2:ffff::9".parse().unwrap();
+        let c: IpAddr = "2001:db8:1:3::1".parse().unwrap();
+        assert_eq!(Net::of(a), Net::of(b));
+        assert_ne!(Net::of(a), Net::of(c));
+        assert_eq!(
+            Net::of("::ffff:192.0.2.4".parse().unwrap()),
+            Net::of("192.0.2.4".parse().unwrap())
+        );
+        let limiter = FailureLimiter::new(2, FAILURE_REPLENISH, 64);
+        for _ in 0..2 {
+            assert!(limiter.record_failure(a).is_ok());
+        }
+        assert!(limiter.check(b).is_err(), "the same /64");
+        assert!(limiter.check(c).is_ok());
+    }
+
+    #[test]
+    fn the_limiter_remembers_a_bounded_number_of_networks() {
+        let limiter = FailureLimiter::new(3, FAILURE_REPLENISH, 16);
+        for i in 0..1_000u32 {
+            let ip = IpAddr::from(std::net::Ipv4Addr::from(0x0a00_0000 + i));
+            let _ = limiter.record_failure(ip);
+        }
+        // 16 networks and the shared one of those beyond.
+        assert_eq!(limiter.tracked(), 17);
+        // One in the table keeps its own limit (one failure of three);
+        // one beyond it shares the overflow's, used up by the flood (the
+        // one case where others' failures refuse a right token: a flood
+        // from more networks than the table holds).
+        let tracked = IpAddr::from(std::net::Ipv4Addr::from(0x0a00_0000));
+        assert!(limiter.check(tracked).is_ok());
+        let beyond = IpAddr::from(std::net::Ipv4Addr::from(0x0b00_0001));
+        assert!(limiter.check(beyond).is_err());
+        // Probing makes no entry.
+        for i in 0..100u32 {
+            let _ = limiter.check(IpAddr::from(std::net::Ipv4Addr::from(0x0c00_0000 + i)));
+        }
+        assert_eq!(limiter.tracked(), 17);
     }
 
     #[test]

@@ -1,0 +1,136 @@
+//! One server per database, through the real binary: a second `serve` on a
+//! database in use exits at once (code 2) naming the database and the
+//! first server's pid; a port that cannot be bound leaves no database (nor
+//! its directory, key or lock) behind.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn serve(port: u16, db: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_exemplar"))
+        .args(["serve", "--every", "1000", "--bind"])
+        .arg(format!("127.0.0.1:{port}"))
+        .arg("--db")
+        .arg(db)
+        .arg("--cache-dir")
+        .arg(Path::new(env!("CARGO_TARGET_TMPDIR")).join("one-server-every1000"))
+        .env_remove("EXEMPLAR_CONFIG")
+        .env("EXEMPLAR_ADMIN_TOKEN", "one-server-test-token-0123456789")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn healthz(port: u16) -> bool {
+    let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return false;
+    };
+    let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+    if write!(
+        s,
+        "GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .is_err()
+    {
+        return false;
+    }
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    out.starts_with("HTTP/1.1 200")
+}
+
+fn wait_healthy(port: u16) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !healthz(port) {
+        assert!(Instant::now() < deadline, "serve did not start");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Waits for the process to exit (bounded); its exit code and stderr.
+fn wait_exit(mut child: Child, bound: Duration) -> (i32, String) {
+    let deadline = Instant::now() + bound;
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if Instant::now() >= deadline {
+            let _ = child.kill();
+            panic!("the process did not exit within {bound:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (status.code().unwrap_or(-1), err)
+}
+
+fn stop(child: Child) -> (i32, String) {
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    wait_exit(child, Duration::from_secs(30))
+}
+
+#[test]
+fn a_second_serve_on_a_database_in_use_exits_at_once_naming_it_and_the_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let db: PathBuf = dir.path().join("data/exemplar.db");
+    let (port_a, port_b) = (free_port(), free_port());
+    let first = serve(port_a, &db);
+    let first_pid = first.id();
+    wait_healthy(port_a);
+
+    let (code, err) = wait_exit(serve(port_b, &db), Duration::from_secs(30));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains(&db.display().to_string()), "{err}");
+    assert!(err.contains(&format!("pid {first_pid}")), "{err}");
+    assert!(!healthz(port_b), "the second never served");
+    assert!(healthz(port_a), "the first goes on");
+
+    let (code, err) = stop(first);
+    assert_eq!(code, 0, "{err}");
+    // The lock went with the first server: the database can be served again.
+    let again = serve(port_b, &db);
+    wait_healthy(port_b);
+    let (code, err) = stop(again);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn serve_on_a_port_in_use_creates_no_database() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = busy.local_addr().unwrap().port();
+    let (code, err) = wait_exit(
+        serve(port, &data.join("exemplar.db")),
+        Duration::from_secs(30),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains(&format!("binding 127.0.0.1:{port}")), "{err}");
+    assert!(
+        !data.exists(),
+        "nothing created: {:?}",
+        std::fs::read_dir(dir.path()).unwrap().collect::<Vec<_>>()
+    );
+}
