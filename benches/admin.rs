@@ -22,6 +22,12 @@
 //! `--keep-db` keeps a copy of the filled database for `EXPLAIN QUERY
 //! PLAN`; `--explore` adds the valid answers' join read three ways, to
 //! show the cost of handing rows from SQLite to the caller one by one).
+//!
+//! Two other modes (`support/limits.rs`, issue 24): `-- --lockout
+//! [--samples N]` times the right admin token around others' failed
+//! logins; `-- --stall [--load N --think-ms MS --planner-seconds S]` runs
+//! the real binary with participants while the planner is asked for
+//! d = 0.001, then times SIGTERM.
 
 #[path = "../tests/it/server/helpers.rs"]
 #[allow(dead_code)]
@@ -29,6 +35,9 @@ mod helpers;
 
 #[path = "support/latency.rs"]
 mod latency;
+
+#[path = "support/limits.rs"]
+mod limits;
 
 use latency::summary;
 
@@ -666,6 +675,24 @@ async fn time_store_queries(
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--lockout" || a == "--stall") {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let report = if args.iter().any(|a| a == "--lockout") {
+            runtime.block_on(limits::lockout(arg("--samples", 300)))
+        } else {
+            runtime.block_on(limits::stall(
+                arg("--load", 20),
+                Duration::from_millis(arg("--think-ms", 250) as u64),
+                arg("--planner-seconds", 20) as u64,
+            ))
+        };
+        println!("{}", serde_json::to_string_pretty(&report).unwrap());
+        return;
+    }
     let participants = arg("--participants", 10_000);
     let in_progress = arg("--in-progress", participants / 20);
     let load = arg("--load", 20);

@@ -10,8 +10,8 @@
 //! each computed by [`expect`] with the trapezoidal rule in y = ln(χ²_ν/ν),
 //! where the density is smooth, unimodal and decays at least
 //! exponentially on both sides: for such integrands the rule converges
-//! geometrically in the step, so halving the step until two sums agree to
-//! 1e-14 gives the integral to rounding. Φ comes from `libm`'s `erfc`
+//! geometrically in the step (halving it squares the error), so halving
+//! until two sums agree to 1e-9 gives the integral to rounding. Φ comes from `libm`'s `erfc`
 //! (FreeBSD's, below 1 ulp), so both tails keep their relative digits, and
 //! nothing depends on an incomplete beta function whose accuracy falls as
 //! the degrees of freedom grow (statrs' `beta_reg` loses about 1e-7 of the
@@ -120,12 +120,17 @@ fn exp_m1_m_id(y: f64) -> f64 {
     sum
 }
 
-/// How far below the mode's density the quadrature range reaches: e^−60
-/// of the mode, past which no probability above ~1e-24 lives.
-const LOG_WEIGHT_FLOOR: f64 = 60.0;
-/// Halvings of the step at most (from the first step, ~1/4 of the density's
-/// or the integrand's scale); the first agreement ends it, at 1 or 2.
-const MAX_HALVINGS: usize = 5;
+/// How far below the mode's density the quadrature range reaches: e^−40
+/// of the mode (4e-18), past which the weight left out cannot move an
+/// expectation of a probability by more than rounding.
+const LOG_WEIGHT_FLOOR: f64 = 40.0;
+/// Halvings of the step at most (from the first step, half the density's
+/// or the integrand's scale); the first agreement ends it, usually the first.
+const MAX_HALVINGS: usize = 6;
+/// Two successive sums agreeing this closely end the halving. The rule's
+/// error is ~exp(−c/h), so halving the step squares it: when the coarser
+/// sum is within 1e-9, the finer one is within ~1e-18, i.e. at rounding.
+const AGREEMENT: f64 = 1e-9;
 
 /// E[f(S)] for S² = χ²_ν/ν, each of the K components of `f`; `nc` sets the
 /// scale on which f may vary (Φ(±(tS − δ)) turns over within about 1/|δ|
@@ -158,7 +163,7 @@ fn expect<const K: usize>(df: f64, nc: f64, f: impl Fn(f64) -> [f64; K]) -> [f64
     };
     let (left, right) = (reach(-1.0), reach(1.0));
     let scale = (1.0 / a.sqrt()).min(1.0 / (2.0 + nc.abs()));
-    let mut h = scale / 4.0;
+    let mut h = scale / 2.0;
     // Sums over the nodes k h, k from −⌈left/h⌉ to ⌈right/h⌉; each halving
     // adds the midpoints.
     let mut num = [Neumaier::default(); K];
@@ -190,7 +195,7 @@ fn expect<const K: usize>(df: f64, nc: f64, f: impl Fn(f64) -> [f64; K]) -> [f64
         let agree = finer
             .iter()
             .zip(&estimate)
-            .all(|(f, e)| (f - e).abs() <= 1e-14 * f.abs() || (f - e).abs() < 1e-300);
+            .all(|(f, e)| (f - e).abs() <= AGREEMENT * f.abs() || (f - e).abs() < 1e-300);
         estimate = finer;
         if agree {
             break;
@@ -339,11 +344,13 @@ pub const MAX_N: f64 = 1e7;
 /// alpha=α, power=p, ratio=1, alternative="two-sided")`.
 ///
 /// Bounded whatever the input: an effect whose normal-approximation n,
-/// 2 ((z₁₋α/₂ + z_power)/d)² (which the t-test's n exceeds), is above
-/// [`MAX_N`] is [`NotComputable::EffectTooSmall`] at once; otherwise the
-/// root is bracketed within [2, MAX_N] (at most 23 doublings) and found by
-/// the Illinois method to 1e-13 relative (about ten power evaluations, each
-/// a few hundred quadrature nodes).
+/// 2 ((z₁₋α/₂ + z_power)/d)², is above [`MAX_N`] is
+/// [`NotComputable::EffectTooSmall`] at once (for a power of 0.5 or more
+/// the exact n is larger still; for a power barely above α the rule is
+/// stricter than it need be). Otherwise the root is bracketed within
+/// [2, MAX_N], starting from Guenther's n_normal + z²₁₋α/₂/4, and found by
+/// the Illinois method to 1e-13 relative: a handful of power evaluations of
+/// a few hundred quadrature nodes each, about a millisecond in all.
 pub fn sample_size(effect_size: f64, alpha: f64, target_power: f64) -> Result<SampleSize> {
     check_alpha(alpha)?;
     if !(target_power > alpha && target_power <= MAX_POWER) {
@@ -376,9 +383,21 @@ pub fn sample_size(effect_size: f64, alpha: f64, target_power: f64) -> Result<Sa
     let n_exact = if at_min >= 0.0 {
         MIN_N
     } else {
+        // A tight bracket around Guenther's approximation n_normal + z²/4
+        // (z = z₁₋α/₂), widened where it misses: the root then takes a few
+        // steps instead of a dozen.
+        let z_alpha = normal.inverse_cdf(1.0 - alpha / 2.0);
+        let guess = n_normal + z_alpha * z_alpha / 4.0;
         let (mut lo, mut f_lo) = (MIN_N, at_min);
-        let mut hi = (n_normal + 2.0).clamp(2.0 * MIN_N, MAX_N);
-        let mut f_hi = reach(hi);
+        let near = (0.99 * guess - 0.5).clamp(MIN_N, MAX_N);
+        let f_near = if near > MIN_N { reach(near) } else { at_min };
+        let (mut hi, mut f_hi) = if f_near >= 0.0 {
+            (near, f_near)
+        } else {
+            (lo, f_lo) = (near, f_near);
+            let hi = (1.01 * guess + 0.5).clamp(lo * 1.01, MAX_N);
+            (hi, reach(hi))
+        };
         while f_hi < 0.0 {
             if hi >= MAX_N {
                 return Err(NotComputable::EffectTooSmall {

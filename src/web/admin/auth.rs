@@ -236,6 +236,11 @@ impl AdminAuth {
         })
     }
 
+    /// Client networks whose failures the limiter remembers now.
+    pub fn tracked_networks(&self) -> usize {
+        self.failures.tracked()
+    }
+
     pub fn token_matches(&self, presented: &str) -> bool {
         ct_eq(&sha256_hex(presented), &self.token_hash)
     }
