@@ -328,7 +328,7 @@ async fn journey_with_total(app: &TestApp, path: &str, total: i32) {
             (true, "1"),
             (false, "1"),
         ],
-        0 => vec![(true, "1"), (false, "1")].repeat(3),
+        0 => [(true, "1"), (false, "1")].repeat(3),
         other => panic!("no answers for {other}"),
     };
     let answers: Vec<(bool, &str)> = base
