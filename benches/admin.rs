@@ -27,7 +27,8 @@
 //! [--samples N]` times the right admin token around others' failed
 //! logins; `-- --stall [--load N --think-ms MS --planner-seconds S]` runs
 //! the real binary with participants while the planner is asked for
-//! d = 0.001, then times SIGTERM.
+//! d = 0.001, then times SIGTERM; `-- --planner [--samples N]` times the
+//! sample-size planner alone.
 
 #[path = "../tests/it/server/helpers.rs"]
 #[allow(dead_code)]
@@ -676,6 +677,11 @@ async fn time_store_queries(
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--planner") {
+        let report = limits::planner(arg("--samples", 200));
+        println!("{}", serde_json::to_string_pretty(&report).unwrap());
+        return;
+    }
     if args.iter().any(|a| a == "--lockout" || a == "--stall") {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .enable_all()

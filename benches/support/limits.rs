@@ -10,6 +10,8 @@
 //!   planner for d = 0.001 (an effect no study can reach) over and over,
 //!   and the dashboard with it; then SIGTERM, timed until the process is
 //!   gone.
+//! - `--planner`: the sample-size planner alone, timed per effect size
+//!   (d = 0.002 to 3 and one too small), in this process.
 //!
 //! Bounded in count and time; loopback only.
 
@@ -376,4 +378,33 @@ pub async fn stall(load: usize, think: Duration, seconds: u64) -> serde_json::Va
             "request_in_flight": in_flight.map_err(|e| e.to_string()),
         },
     })
+}
+
+/// The planner's cost per call at the study's α = 0.05 / power 0.8, from
+/// the smallest fixture effect to the largest, and one refused at once.
+pub fn planner(samples: usize) -> serde_json::Value {
+    use exemplar::study::stats::sample_size;
+    let cases: Vec<serde_json::Value> = [0.001, 0.002, 0.01, 0.1, 0.5, 1.0, 3.0]
+        .iter()
+        .map(|&d| {
+            let mut times = Vec::with_capacity(samples);
+            let mut last = None;
+            for _ in 0..samples {
+                let t = Instant::now();
+                let r = std::hint::black_box(sample_size(std::hint::black_box(d), 0.05, 0.8));
+                times.push(t.elapsed());
+                last = Some(r);
+            }
+            let answer = match last.unwrap() {
+                Ok(s) => serde_json::json!({
+                    "n_exact": s.n_exact,
+                    "n_per_group": s.n_per_group,
+                    "achieved_power": s.achieved_power,
+                }),
+                Err(e) => serde_json::json!({"not_computable": e.to_string()}),
+            };
+            serde_json::json!({"effect_size": d, "answer": answer, "time": summary(times)})
+        })
+        .collect();
+    serde_json::json!({"alpha": 0.05, "power": 0.8, "samples": samples, "cases": cases})
 }
