@@ -235,6 +235,8 @@ pub struct Inner {
     pub admin: admin::AdminAuth,
     /// Arrivals per address.
     pub arrivals: limits::ArrivalLimiter,
+    /// Where the admin side's statistics and plots are computed.
+    pub compute: admin::Compute,
     ready: OnceLock<Ready>,
     /// The in-silico pilot of the served plan, computed on first use.
     pilot: tokio::sync::OnceCell<Arc<crate::teaching::Pilot>>,
@@ -442,19 +444,26 @@ pub struct Application {
     listener: tokio::net::TcpListener,
     state: AppState,
     addr: SocketAddr,
+    /// This server's claim on the database, until it stops.
+    _lock: crate::store::DatabaseLock,
 }
 
 impl Application {
-    /// Opens the database, binds the address, and starts the preparation
-    /// (in the background, so that `/healthz` answers at once).
+    /// Binds the address, takes the database's lock, opens the database,
+    /// and starts the preparation (in the background, so that `/healthz`
+    /// answers at once). Binding comes first, so that a busy port leaves no
+    /// database, key or token file behind; the lock before the database, so
+    /// that a second server on it stops before touching it
+    /// ([`crate::store::DatabaseInUse`]).
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
-        let pools = crate::store::connect(&config.db).await?;
-        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
-        let admin = admin::AdminAuth::from_config(&config)?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
         let addr = listener.local_addr()?;
+        let lock = crate::store::DatabaseLock::acquire(&config.db)?;
+        let pools = crate::store::connect(&config.db).await?;
+        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
+        let admin = admin::AdminAuth::from_config(&config)?;
         let writes = crate::store::Writer::start(&pools);
         let state = AppState(Arc::new(Inner {
             writes,
@@ -465,6 +474,9 @@ impl Application {
             arrivals: limits::ArrivalLimiter::per_minute(
                 config.server.arrivals_per_minute_per_address,
             ),
+            compute: admin::Compute::for_server(Duration::from_secs(
+                config.server.request_timeout_secs,
+            )),
             config,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),
@@ -509,6 +521,7 @@ impl Application {
             listener,
             state,
             addr,
+            _lock: lock,
         })
     }
 

@@ -79,6 +79,9 @@ pub enum WebError {
     /// The domain and plan are still being prepared.
     #[error("the study is starting up")]
     NotReady,
+    /// An admin computation (the analysis, a plot) did not end in time.
+    #[error("{what} took longer than {seconds} seconds")]
+    TookTooLong { what: &'static str, seconds: u64 },
     #[error(transparent)]
     Internal(#[from] anyhow::Error),
 }
@@ -153,7 +156,9 @@ impl WebError {
             | WebError::PlanChanged => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
-            WebError::NotReady | WebError::Paused => StatusCode::SERVICE_UNAVAILABLE,
+            WebError::NotReady | WebError::Paused | WebError::TookTooLong { .. } => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             WebError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -211,6 +216,9 @@ impl WebError {
             }
             WebError::AdminNotFound(_) => "Nothing was changed. Check the id and try again.",
             WebError::NotReady => "Please wait a minute and reload this page.",
+            WebError::TookTooLong { .. } => {
+                "Nothing was changed. The server is busy with other computations: try again in a little while."
+            }
             WebError::Internal(_) => {
                 "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
             }
@@ -268,6 +276,11 @@ impl IntoResponse for WebError {
                     HeaderValue::from_static(NOT_READY_RETRY_AFTER_SECS),
                 );
             }
+            WebError::TookTooLong { .. } => {
+                response
+                    .headers_mut()
+                    .insert(header::RETRY_AFTER, HeaderValue::from_static("10"));
+            }
             WebError::TooManyAttempts { retry_after_secs } => {
                 if let Ok(v) = HeaderValue::from_str(&retry_after_secs.to_string()) {
                     response.headers_mut().insert(header::RETRY_AFTER, v);
@@ -285,13 +298,16 @@ impl IntoResponse for WebError {
     }
 }
 
-/// Answers JSON instead of the error page when the client asks for JSON.
+/// Answers JSON instead of the error page when the client asks for JSON,
+/// and always under `/admin/api/` (DESIGN §6: every API response, refusals
+/// included, is JSON, whatever the client accepts).
 pub async fn negotiate_errors(request: Request, next: Next) -> Response {
-    let wants_json = request
-        .headers()
-        .get(header::ACCEPT)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.contains("application/json"));
+    let wants_json = request.uri().path().starts_with("/admin/api/")
+        || request
+            .headers()
+            .get(header::ACCEPT)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|v| v.contains("application/json"));
     let response = next.run(request).await;
     if !wants_json {
         return response;
@@ -300,8 +316,12 @@ pub async fn negotiate_errors(request: Request, next: Next) -> Response {
         Some(body) => {
             let status = response.status();
             let mut json = (status, Json(body)).into_response();
-            if let Some(v) = response.headers().get(header::RETRY_AFTER) {
-                json.headers_mut().insert(header::RETRY_AFTER, v.clone());
+            // The refusal's own headers (Retry-After, WWW-Authenticate, the
+            // admin side's frame-ancestors) stay; only the body changes.
+            for (name, value) in response.headers() {
+                if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
+                    json.headers_mut().append(name, value.clone());
+                }
             }
             json
         }
