@@ -122,15 +122,7 @@ async fn audit_journey(every_page: bool) {
     c.goto(&app.url("/s/00000000000000000000000000000000"))
         .await
         .unwrap();
-    problems.extend(
-        audit(
-            c,
-            "the refusal of an unknown link",
-            &AXE_SCREENS,
-            &mut seen,
-        )
-        .await,
-    );
+    problems.extend(audit(c, "the refusal of an unknown link", &AXE_SCREENS, &mut seen).await);
     audited.push(h1(c).await);
 
     // Every page of a journey.
@@ -181,7 +173,11 @@ async fn audit_journey(every_page: bool) {
     }
     // Every audited training scene and option, at two sizes.
     let training = audited.iter().filter(|p| p.starts_with("Example")).count();
-    assert_eq!(seen.scenes, 2 * (training + 4 * questions), "scenes checked");
+    assert_eq!(
+        seen.scenes,
+        2 * (training + 4 * questions),
+        "scenes checked"
+    );
     eprintln!(
         "layout: {} pages audited at {} screens, {} scenes seeked to 9 moments, the four robot cars' sizes within {:.2} %",
         audited.len(),
