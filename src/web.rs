@@ -285,6 +285,11 @@ pub fn router(state: AppState) -> Router {
         .fallback(error::not_found)
         .method_not_allowed_fallback(error::wrong_method)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        // A panic in a handler is a bug, but its client still gets an
+        // answer (the error page), not a dropped connection.
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            error::panicked,
+        ))
         .layer(middleware::from_fn(error::negotiate_errors))
         // Pages, scenes and exports compressed for clients that ask.
         .layer(CompressionLayer::new())

@@ -203,9 +203,14 @@ fn init_tracing() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let json = std::env::var("EXEMPLAR_LOG_JSON").is_ok_and(|v| v == "1");
+    // A log that cannot be written (its disk full, a closed pipe) must not
+    // take requests down with it: by default the subscriber reports such a
+    // failure with `eprintln!`, which panics when stderr is that same full
+    // disk, dropping the connection of whichever request logged (issue 27).
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr);
+        .with_writer(std::io::stderr)
+        .log_internal_errors(false);
     if json {
         builder.json().init();
     } else {

@@ -309,6 +309,12 @@ pub async fn negotiate_errors(request: Request, next: Next) -> Response {
     }
 }
 
+/// The answer to a request whose handler panicked (the panic itself is
+/// reported by the panic hook).
+pub fn panicked(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    WebError::Internal(anyhow::anyhow!("a request handler panicked")).into_response()
+}
+
 /// The fallback of the router: an unknown path.
 pub async fn not_found() -> WebError {
     WebError::NotFound
