@@ -20,7 +20,7 @@ use crate::teaching::TeachingConfig;
 
 mod keys;
 
-pub use keys::{load_or_create_key, write_private};
+pub use keys::{create_key, load_or_create_key, read_key, write_private};
 
 /// Everything `exemplar serve` needs to know.
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -49,6 +49,27 @@ pub struct Config {
     /// are selected (the plan `serve` shows, `select` prints).
     pub teaching: TeachingSettings,
     pub study: StudyConfig,
+    /// Fault injection for tests; never in a live configuration (`serve`
+    /// warns at start-up, [`Config::test_only_settings`]). Shown by
+    /// `serve --check-config` only when set.
+    #[serde(skip_serializing_if = "TestingConfig::is_unset")]
+    pub testing: TestingConfig,
+}
+
+/// `[testing]`: settings that make the server fail on purpose, for tests.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TestingConfig {
+    /// Caps the database at this many pages (SQLite's `max_page_count`,
+    /// applied to the writer's connection once the migrations have run):
+    /// a write that needs a page beyond it fails as on a full disk.
+    pub max_page_count: Option<u64>,
+}
+
+impl TestingConfig {
+    pub fn is_unset(&self) -> bool {
+        *self == TestingConfig::default()
+    }
 }
 
 /// The precompute's settings a user may change (the rest of
@@ -305,6 +326,7 @@ impl Default for Config {
             precompute: PrecomputeConfig::default(),
             teaching: TeachingSettings::default(),
             study: StudyConfig::default(),
+            testing: TestingConfig::default(),
         }
     }
 }
@@ -536,6 +558,16 @@ impl Config {
             "admin.session_minutes must be at least 1"
         );
         Ok(())
+    }
+
+    /// The test-only settings present (`[testing]`), each as `name =
+    /// value`: none in a live configuration.
+    pub fn test_only_settings(&self) -> Vec<String> {
+        let mut set = Vec::new();
+        if let Some(n) = self.testing.max_page_count {
+            set.push(format!("testing.max_page_count = {n}"));
+        }
+        set
     }
 
     pub fn worker_key_path(&self) -> PathBuf {

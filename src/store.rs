@@ -7,6 +7,9 @@
 mod admin;
 mod answers;
 pub mod cache;
+pub mod checks;
+pub mod clock;
+pub mod health;
 mod participants;
 mod reads;
 mod types;
@@ -16,7 +19,7 @@ pub use admin::*;
 pub use answers::*;
 pub use participants::*;
 pub use reads::*;
-pub use writer::{MAX_GROUP, Writer};
+pub use writer::{InjectedFaults, MAX_GROUP, PROBE_EVERY, Writer};
 
 use std::path::Path;
 use std::str::FromStr;
@@ -46,12 +49,12 @@ impl Pools {
 const MMAP_SIZE: &str = "268435456";
 
 /// Opens (creating it and its directory on first run) the database in WAL
-/// mode and runs the embedded migrations.
+/// mode and runs the embedded migrations. A database or folder that
+/// cannot be written is refused first ([`checks::check_writable`]):
+/// SQLite would open it read-only and fail every write later.
 pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
     use anyhow::Context;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
+    checks::check_writable(path)?;
     let options = SqliteConnectOptions::from_str("sqlite://")?
         .filename(path)
         .create_if_missing(true)
@@ -111,6 +114,21 @@ pub async fn study_ids(pool: &SqlitePool) -> sqlx::Result<Vec<String>> {
             .fetch_all(pool)
             .await?;
     Ok(rows.into_iter().map(|(s,)| s).collect())
+}
+
+/// The newest time stored (a participant's last activity, an admin
+/// session's start, a plan's installation, an audited action), or `i64::MIN` in an empty
+/// database: the server's clock never starts before it (`store::clock`).
+pub async fn newest_time_ms(pool: &SqlitePool) -> sqlx::Result<i64> {
+    let (t,): (Option<i64>,) = sqlx::query_as(
+        "SELECT MAX(t) FROM (SELECT MAX(last_active_at) AS t FROM participants
+                             UNION ALL SELECT MAX(created_at) FROM admin_sessions
+                             UNION ALL SELECT MAX(created_at) FROM plan_snapshots
+                             UNION ALL SELECT MAX(at) FROM audit_log)",
+    )
+    .fetch_one(pool)
+    .await?;
+    Ok(t.unwrap_or(i64::MIN))
 }
 
 /// Milliseconds since the Unix epoch.

@@ -7,10 +7,12 @@ mod assets;
 mod entry;
 pub mod error;
 mod extract;
+pub mod faults;
 pub mod gzip;
 pub mod limits;
 mod participant;
 pub mod plots;
+pub mod startup;
 pub mod svg;
 mod templates;
 pub mod tokens;
@@ -21,11 +23,10 @@ use std::net::SocketAddr;
 use std::sync::{Arc, OnceLock};
 
 use anyhow::Context;
-use axum::extract::{DefaultBodyLimit, State};
+use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderValue, StatusCode, header};
-use axum::response::IntoResponse;
 use axum::routing::{get, post};
-use axum::{Json, Router, middleware};
+use axum::{Router, middleware};
 use sqlx::SqlitePool;
 use std::time::Duration;
 use tower::limit::ConcurrencyLimitLayer;
@@ -169,6 +170,8 @@ pub struct Inner {
     pub admin: admin::AdminAuth,
     /// Arrivals per address.
     pub arrivals: limits::ArrivalLimiter,
+    /// Every time the server stores or compares (`store::clock`).
+    pub clock: crate::store::clock::Clock,
     ready: OnceLock<Ready>,
     /// The in-silico pilot of the served plan, computed on first use.
     pilot: tokio::sync::OnceCell<Arc<crate::teaching::Pilot>>,
@@ -235,7 +238,7 @@ impl AppState {
             .validate(&ready.domain, &self.config.study.active_conditions)
             .context("the study plan does not fit the domain")?;
         ready.plan_id =
-            crate::store::save_plan_snapshot(&self.writer, &ready.snapshot, crate::store::now_ms())
+            crate::store::save_plan_snapshot(&self.writer, &ready.snapshot, self.clock.now_ms())
                 .await
                 .context("storing the plan snapshot")?;
         self.0
@@ -257,7 +260,7 @@ pub fn router(state: AppState) -> Router {
             )),
         )
         .route("/healthz", get(healthz))
-        .route("/readyz", get(readyz))
+        .route("/readyz", get(faults::readyz))
         .route("/static/app.css", get(assets::css))
         .route("/static/app.js", get(assets::js))
         .route("/s/{token}", get(participant::show_current_step))
@@ -291,6 +294,10 @@ pub fn router(state: AppState) -> Router {
             error::panicked,
         ))
         .layer(middleware::from_fn(error::negotiate_errors))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            faults::note_storage_faults,
+        ))
         // Pages, scenes and exports compressed for clients that ask.
         .layer(CompressionLayer::new())
         .layer(TimeoutLayer::with_status_code(
@@ -340,24 +347,6 @@ async fn healthz() -> &'static str {
     "ok"
 }
 
-async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
-    match state.ready() {
-        Ok(r) => (
-            StatusCode::OK,
-            Json(serde_json::json!({
-                "ready": true,
-                "environments": r.domain.env_ids.len(),
-                "hypotheses": r.domain.hypotheses.len(),
-                "questions": r.plan.questions.len(),
-            })),
-        ),
-        Err(_) => (
-            StatusCode::SERVICE_UNAVAILABLE,
-            Json(serde_json::json!({ "ready": false })),
-        ),
-    }
-}
-
 /// Builds the study plan from the domain, in the start-up thread.
 pub type PlanBuilder = Box<dyn FnOnce(&Domain) -> anyhow::Result<StudyPlan> + Send>;
 
@@ -387,14 +376,33 @@ impl Application {
     /// Opens the database, binds the address, and starts the preparation
     /// (in the background, so that `/healthz` answers at once).
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
+        let time = Arc::new(crate::store::clock::SystemTime::new());
+        Application::build_with_time(config, preparation, time).await
+    }
+
+    /// [`Application::build`] with the clock's source given (tests that
+    /// move the wall clock: `store::clock::ManualTime`).
+    pub async fn build_with_time(
+        config: Config,
+        preparation: Preparation,
+        time: Arc<dyn crate::store::clock::TimeSource>,
+    ) -> anyhow::Result<Application> {
+        startup::warn_of_test_settings(&config);
         let pools = crate::store::connect(&config.db).await?;
-        let key = crate::config::load_or_create_key(&config.worker_key_path())?;
+        let clock = crate::store::clock::Clock::start(
+            time,
+            crate::store::newest_time_ms(&pools.read).await?,
+        );
+        let key = startup::worker_key(&pools.write, &config, clock.now_ms()).await?;
         let admin = admin::AdminAuth::from_config(&config)?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
         let addr = listener.local_addr()?;
-        let writes = crate::store::Writer::start(&pools);
+        let writes = crate::store::Writer::start(&pools, clock.clone());
+        if let Some(pages) = config.testing.max_page_count {
+            writes.injected_faults().set_max_page_count(Some(pages));
+        }
         let state = AppState(Arc::new(Inner {
             writes,
             pool: pools.read,
@@ -404,6 +412,7 @@ impl Application {
             arrivals: limits::ArrivalLimiter::per_minute(
                 config.server.arrivals_per_minute_per_address,
             ),
+            clock,
             config,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),

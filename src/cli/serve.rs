@@ -93,7 +93,15 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
                 plan: Box::new(move |domain: &Domain| teaching_plan(domain, &teaching)),
             },
         )
-        .await?;
+        .await
+        // A database, folder or key the server cannot use: the operator's
+        // to fix, exit 2 naming it.
+        .map_err(
+            |e| match e.downcast_ref::<crate::store::checks::StartupRefusal>() {
+                Some(r) => anyhow::Error::new(super::UsageError(r.to_string())),
+                None => e,
+            },
+        )?;
         app.run_until(shutdown_signal()).await
     });
     // A precompute still running in the background must not hold the exit

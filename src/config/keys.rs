@@ -7,7 +7,14 @@ use anyhow::Context;
 
 /// Reads the worker-id HMAC key, creating a random one on first run.
 pub fn load_or_create_key(path: &Path) -> anyhow::Result<Vec<u8>> {
-    use rand::RngCore;
+    match read_key(path)? {
+        Some(key) => Ok(key),
+        None => create_key(path),
+    }
+}
+
+/// Reads the worker-id HMAC key; None if there is no file at `path`.
+pub fn read_key(path: &Path) -> anyhow::Result<Option<Vec<u8>>> {
     match std::fs::read(path) {
         Ok(bytes) => {
             let key = hex::decode(String::from_utf8_lossy(&bytes).trim())
@@ -17,22 +24,25 @@ pub fn load_or_create_key(path: &Path) -> anyhow::Result<Vec<u8>> {
                 "the key in {} is too short",
                 path.display()
             );
-            Ok(key)
+            Ok(Some(key))
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("creating {}", dir.display()))?;
-            }
-            let mut key = vec![0u8; 32];
-            rand::rng().fill_bytes(&mut key);
-            write_private(path, hex::encode(&key).as_bytes())
-                .with_context(|| format!("writing the key file {}", path.display()))?;
-            tracing::info!("created the worker-id key {}", path.display());
-            Ok(key)
-        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e).with_context(|| format!("reading the key file {}", path.display())),
     }
+}
+
+/// Creates a random worker-id key at `path` (and its folder).
+pub fn create_key(path: &Path) -> anyhow::Result<Vec<u8>> {
+    use rand::RngCore;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut key = vec![0u8; 32];
+    rand::rng().fill_bytes(&mut key);
+    write_private(path, hex::encode(&key).as_bytes())
+        .with_context(|| format!("writing the key file {}", path.display()))?;
+    tracing::info!("created the worker-id key {}", path.display());
+    Ok(key)
 }
 
 /// Writes a private file (mode 0600) atomically: a temporary file in the

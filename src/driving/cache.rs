@@ -349,6 +349,15 @@ impl<W: Write> Write for Hashing<W> {
 pub fn store(dir: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std::io::Result<()> {
     fs::create_dir_all(dir)?;
     let tmp = dir.join(format!("{FILE_NAME}.tmp{}", std::process::id()));
+    let written = write_to(&tmp, settings, domain).and_then(|()| fs::rename(&tmp, path(dir)));
+    if written.is_err() {
+        // A half-written file on a full disk would hold on to the space.
+        let _ = fs::remove_file(&tmp);
+    }
+    written
+}
+
+fn write_to(tmp: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std::io::Result<()> {
     {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(MAGIC)?;
@@ -381,7 +390,29 @@ pub fn store(dir: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std:
         f.write_all(hasher.finalize().as_bytes())?;
         f.sync_all()?;
     }
-    fs::rename(&tmp, path(dir))
+    Ok(())
+}
+
+/// Whether the cache can be written in `dir`: it exists or can be
+/// created, and takes a new file. The message names the directory.
+pub fn check_dir_writable(dir: &Path) -> Result<(), String> {
+    let probe = dir.join(format!(".{FILE_NAME}.write-check.{}", std::process::id()));
+    fs::create_dir_all(dir)
+        .and_then(|()| {
+            fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&probe)
+        })
+        .map(|_| {
+            let _ = fs::remove_file(&probe);
+        })
+        .map_err(|e| {
+            format!(
+                "the cache directory {} is not writable ({e})",
+                dir.display()
+            )
+        })
 }
 
 /// How a domain was obtained.
@@ -390,6 +421,9 @@ pub struct LoadReport {
     pub cache_used: bool,
     /// Why the cache was not used, when it was not.
     pub cache_problem: Option<String>,
+    /// Why a computed domain could not be cached (it is then served from
+    /// memory, and the next start computes it again).
+    pub cache_write_problem: Option<String>,
     pub seconds: f64,
     pub cache_file: PathBuf,
 }
@@ -427,6 +461,7 @@ pub fn load_or_compute_observed(
                     LoadReport {
                         cache_used: true,
                         cache_problem: None,
+                        cache_write_problem: None,
                         seconds: t.elapsed().as_secs_f64(),
                         cache_file: file,
                     },
@@ -447,15 +482,27 @@ pub fn load_or_compute_observed(
     } else {
         Some("cache disabled".to_string())
     };
-    let domain = super::library::precompute_observed(settings, progress);
-    if let Err(e) = store(dir, settings, &domain) {
-        tracing::warn!("could not write the cache to {}: {e}", file.display());
+    // Said before the long computation, so that whoever watches the start
+    // can fix it for the next one.
+    if let Err(e) = check_dir_writable(dir) {
+        tracing::warn!(
+            "{e}: the domain will be computed and served from memory, and the next start will compute it again; make the directory writable or give --cache-dir (EXEMPLAR_CACHE_DIR) a writable one"
+        );
     }
+    let domain = super::library::precompute_observed(settings, progress);
+    let cache_write_problem = store(dir, settings, &domain).err().map(|e| {
+        let problem = format!("could not write the cache to {}: {e}", file.display());
+        tracing::warn!(
+            "{problem}; the domain is served from memory, and the next start will compute it again"
+        );
+        problem
+    });
     (
         domain,
         LoadReport {
             cache_used: false,
             cache_problem: problem,
+            cache_write_problem,
             seconds: t.elapsed().as_secs_f64(),
             cache_file: file,
         },

@@ -119,6 +119,11 @@ impl ParticipantCache {
     }
 
     /// Forgets everyone (as a restart does).
+    /// Drops a participant's entry: the next look-up reads the database.
+    pub fn forget(&self, token: &str) {
+        self.lock().remove(token);
+    }
+
     pub fn clear(&self) {
         self.lock().clear();
     }

@@ -14,18 +14,29 @@
 //! The writer also keeps the participant cache ([`ParticipantCache`])
 //! written through: after a commit, before any job is answered, every
 //! participant the group changed is put in the cache as committed.
+//!
+//! It reports every fault it meets to the database's [`WriteHealth`], and
+//! while a fault lasts it probes: every [`PROBE_EVERY`] a write that needs a
+//! new page, whose success ends the fault (`/readyz` turns 200 again).
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
 
-use sqlx::{SqliteConnection, SqlitePool};
+use sqlx::{Executor, SqliteConnection, SqlitePool};
 use tokio::sync::{mpsc, oneshot};
 
 use super::cache::{CAPACITY, ParticipantCache};
+use super::clock::Clock;
+use super::health::WriteHealth;
 use super::{
     Answer, Arrival, Assignment, Balance, Participant, Recorded, assign_in, mark_shown_in,
     record_answer_in,
 };
 use crate::study::journey::StepKind;
+
+/// How often the writer probes while a fault lasts.
+pub const PROBE_EVERY: Duration = Duration::from_millis(500);
 
 /// Jobs taken into one transaction at most.
 pub const MAX_GROUP: usize = 256;
@@ -53,6 +64,8 @@ enum Job {
         kind: StepKind,
         now_ms: i64,
     },
+    /// A write that needs a new page of the database (`write_probes`).
+    Probe { now_ms: i64 },
 }
 
 /// What a job did: its answer, and what the cache must learn of it.
@@ -66,11 +79,87 @@ enum Outcome {
         step: u32,
         at: i64,
     },
+    Probed,
 }
 
 struct Request {
     job: Job,
     reply: oneshot::Sender<sqlx::Result<Outcome>>,
+}
+
+/// Faults a test injects into the writing connection (the `[testing]`
+/// settings, or a test's own calls): a database capped at a number of
+/// pages, as a full disk, and a connection that may not write, as a
+/// read-only file. Disarmed (no statement at all) unless a test arms it.
+#[derive(Debug, Default)]
+pub struct InjectedFaults {
+    armed: AtomicBool,
+    /// 0: no cap.
+    max_page_count: AtomicU64,
+    read_only: AtomicBool,
+}
+
+/// SQLite's largest page count (its default cap).
+const NO_PAGE_CAP: u64 = 4_294_967_294;
+
+impl InjectedFaults {
+    /// Caps the database at `pages` (SQLite's `max_page_count`: a write
+    /// that needs a page beyond it fails with SQLITE_FULL); a cap below
+    /// the database's size holds it at its size (1: "as full as it is
+    /// now"). None lifts the cap.
+    pub fn set_max_page_count(&self, pages: Option<u64>) {
+        self.max_page_count
+            .store(pages.unwrap_or(0), Ordering::SeqCst);
+        self.armed.store(true, Ordering::SeqCst);
+    }
+
+    /// Forbids or allows writes on the writing connection (SQLite's
+    /// `query_only`: a write fails with SQLITE_READONLY).
+    pub fn set_read_only(&self, on: bool) {
+        self.read_only.store(on, Ordering::SeqCst);
+        self.armed.store(true, Ordering::SeqCst);
+    }
+
+    /// The statements that put the connection in the injected state, run
+    /// before each transaction (`query_only` refuses even `BEGIN
+    /// IMMEDIATE`, so they cannot wait for it).
+    fn pragmas(&self) -> Option<String> {
+        if !self.armed.load(Ordering::SeqCst) {
+            return None;
+        }
+        let cap = match self.max_page_count.load(Ordering::SeqCst) {
+            0 => NO_PAGE_CAP,
+            n => n,
+        };
+        let read_only = u8::from(self.read_only.load(Ordering::SeqCst));
+        Some(format!(
+            "PRAGMA query_only = 0; PRAGMA max_page_count = {cap}; PRAGMA query_only = {read_only};"
+        ))
+    }
+}
+
+/// What every transaction of the writer shares.
+#[derive(Debug)]
+struct Shared {
+    pool: SqlitePool,
+    health: Arc<WriteHealth>,
+    faults: Arc<InjectedFaults>,
+    clock: Clock,
+}
+
+impl Shared {
+    async fn begin(&self) -> sqlx::Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
+        if let Some(sql) = self.faults.pragmas() {
+            // The pool has one connection: the transaction runs on it.
+            self.pool.execute(sqlx::AssertSqlSafe(sql)).await?;
+        }
+        self.pool.begin_with("BEGIN IMMEDIATE").await
+    }
+
+    /// Reports a failure to the health; returns whether it was a fault.
+    fn report(&self, e: &sqlx::Error) -> bool {
+        self.health.note(e, self.clock.now_ms()).is_some()
+    }
 }
 
 /// The handle of the writing task (cheap to clone).
@@ -79,30 +168,60 @@ pub struct Writer {
     queue: mpsc::Sender<Request>,
     cache: Arc<ParticipantCache>,
     read: SqlitePool,
+    health: Arc<WriteHealth>,
+    faults: Arc<InjectedFaults>,
 }
 
 impl Writer {
     /// Starts the writing task on `write` (the one-connection pool); reads
-    /// that fill the cache go to `read`.
-    pub fn start(pools: &super::Pools) -> Writer {
+    /// that fill the cache go to `read`; faults are timed by `clock`.
+    pub fn start(pools: &super::Pools, clock: Clock) -> Writer {
         let (queue, jobs) = mpsc::channel(QUEUE);
         let cache = Arc::new(ParticipantCache::new(CAPACITY));
-        tokio::spawn(run(pools.write.clone(), jobs, cache.clone()));
-        tokio::spawn(checkpoints(pools.write.clone()));
+        let health = Arc::new(WriteHealth::new());
+        let faults = Arc::new(InjectedFaults::default());
+        let shared = Arc::new(Shared {
+            pool: pools.write.clone(),
+            health: health.clone(),
+            faults: faults.clone(),
+            clock: clock.clone(),
+        });
+        tokio::spawn(run(shared.clone(), jobs, cache.clone()));
+        tokio::spawn(checkpoints(pools.write.clone(), shared));
+        tokio::spawn(probes(queue.downgrade(), health.clone(), clock));
         Writer {
             queue,
             cache,
             read: pools.read.clone(),
+            health,
+            faults,
         }
     }
 
     async fn send(&self, job: Job) -> sqlx::Result<Outcome> {
         let (reply, answer) = oneshot::channel();
+        // The writing task ends only with the runtime (or by a bug).
         self.queue
             .send(Request { job, reply })
             .await
-            .map_err(|_| sqlx::Error::PoolClosed)?;
-        answer.await.map_err(|_| sqlx::Error::PoolClosed)?
+            .map_err(|_| sqlx::Error::WorkerCrashed)?;
+        answer.await.map_err(|_| sqlx::Error::WorkerCrashed)?
+    }
+
+    /// Whether the database takes writes.
+    pub fn health(&self) -> &Arc<WriteHealth> {
+        &self.health
+    }
+
+    /// Faults a test injects (see [`InjectedFaults`]).
+    pub fn injected_faults(&self) -> &InjectedFaults {
+        &self.faults
+    }
+
+    /// Forgets a participant's cached row: the database knows better
+    /// (an answer found stored that the cache did not know of).
+    pub fn forget(&self, token: &str) {
+        self.cache.forget(token);
     }
 
     /// [`super::assign_participant`], in a group commit.
@@ -197,10 +316,12 @@ const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(2
 /// 1,000 pages, which then takes several times as long as the others. The
 /// server's writer turns that off and checkpoints from a connection of its
 /// own instead, passively (never waiting for, nor holding up, the writer
-/// or readers). If that connection fails, the writer's automatic
-/// checkpoints are turned back on.
-async fn checkpoints(write: SqlitePool) {
-    use sqlx::{ConnectOptions, Executor};
+/// or readers). A checkpoint that fails because of the machine (a full
+/// disk cannot take the pages the log holds) is reported and tried again
+/// at the next turn; if the connection itself fails, the writer's
+/// automatic checkpoints are turned back on.
+async fn checkpoints(write: SqlitePool, shared: Arc<Shared>) {
+    use sqlx::ConnectOptions;
     let options = write.connect_options();
     let mut conn = match options.connect().await {
         Ok(c) => c,
@@ -219,6 +340,9 @@ async fn checkpoints(write: SqlitePool) {
             return;
         }
         if let Err(e) = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").await {
+            if shared.report(&e) {
+                continue;
+            }
             tracing::warn!(error = %e, "checkpoint failed: checkpoints go back into the commits");
             let _ = write.execute("PRAGMA wal_autocheckpoint = 1000").await;
             return;
@@ -226,8 +350,29 @@ async fn checkpoints(write: SqlitePool) {
     }
 }
 
+/// While a fault lasts, a probe every [`PROBE_EVERY`] through the writer
+/// (so that it never races a group for the one connection).
+async fn probes(queue: mpsc::WeakSender<Request>, health: Arc<WriteHealth>, clock: Clock) {
+    loop {
+        tokio::time::sleep(PROBE_EVERY).await;
+        if health.fault().is_none() {
+            continue;
+        }
+        let Some(queue) = queue.upgrade() else { return };
+        let (reply, answer) = oneshot::channel();
+        let job = Job::Probe {
+            now_ms: clock.now_ms(),
+        };
+        if queue.send(Request { job, reply }).await.is_err() {
+            return;
+        }
+        // The writer reports the outcome to the health itself.
+        let _ = answer.await;
+    }
+}
+
 /// The writing task: groups, transactions, cache, answers.
-async fn run(pool: SqlitePool, mut jobs: mpsc::Receiver<Request>, cache: Arc<ParticipantCache>) {
+async fn run(shared: Arc<Shared>, mut jobs: mpsc::Receiver<Request>, cache: Arc<ParticipantCache>) {
     let mut group: Vec<Request> = Vec::with_capacity(MAX_GROUP);
     while let Some(first) = jobs.recv().await {
         group.push(first);
@@ -237,10 +382,30 @@ async fn run(pool: SqlitePool, mut jobs: mpsc::Receiver<Request>, cache: Arc<Par
                 Err(_) => break,
             }
         }
-        let results = commit_group(&pool, &group).await;
+        // A probe runs alone: its failure is the point, not the group's.
+        let probes: Vec<Request> = group
+            .extract_if(.., |r| matches!(r.job, Job::Probe { .. }))
+            .collect();
+        for probe in probes {
+            let result = alone(&shared, &probe.job).await;
+            match &result {
+                Ok(_) => shared.health.succeeded(),
+                Err(e) => {
+                    shared.report(e);
+                }
+            }
+            let _ = probe.reply.send(result);
+        }
+        if group.is_empty() {
+            continue;
+        }
+        let results = commit_group(&shared, &group).await;
         for (request, result) in group.drain(..).zip(results) {
-            if let Ok(outcome) = &result {
-                learn(&cache, outcome);
+            match &result {
+                Ok(outcome) => learn(&cache, outcome),
+                Err(e) => {
+                    shared.report(e);
+                }
             }
             // A job whose sender has gone (the client left) was still done.
             let _ = request.reply.send(result);
@@ -258,10 +423,12 @@ fn learn(cache: &ParticipantCache, outcome: &Outcome) {
     }
 }
 
-/// Runs a group in one transaction; on any failure, each job alone.
-async fn commit_group(pool: &SqlitePool, group: &[Request]) -> Vec<sqlx::Result<Outcome>> {
+/// Runs a group in one transaction; on any failure, each job alone (on a
+/// full disk some jobs may still fit: an answer that fills a page that
+/// has room).
+async fn commit_group(shared: &Shared, group: &[Request]) -> Vec<sqlx::Result<Outcome>> {
     let together = async {
-        let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = shared.begin().await?;
         let mut outcomes = Vec::with_capacity(group.len());
         for r in group {
             outcomes.push(run_job(&mut tx, &r.job).await?);
@@ -273,18 +440,21 @@ async fn commit_group(pool: &SqlitePool, group: &[Request]) -> Vec<sqlx::Result<
         Ok(outcomes) => outcomes.into_iter().map(Ok).collect(),
         Err(e) if group.len() == 1 => vec![Err(e)],
         Err(e) => {
-            tracing::warn!(error = %e, jobs = group.len(), "a group commit failed: its jobs run one by one");
+            // A fault is logged by the health, at most once a minute.
+            if !shared.report(&e) {
+                tracing::warn!(error = %e, jobs = group.len(), "a group commit failed: its jobs run one by one");
+            }
             let mut results = Vec::with_capacity(group.len());
             for r in group {
-                results.push(alone(pool, &r.job).await);
+                results.push(alone(shared, &r.job).await);
             }
             results
         }
     }
 }
 
-async fn alone(pool: &SqlitePool, job: &Job) -> sqlx::Result<Outcome> {
-    let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+async fn alone(shared: &Shared, job: &Job) -> sqlx::Result<Outcome> {
+    let mut tx = shared.begin().await?;
     let outcome = run_job(&mut tx, job).await?;
     tx.commit().await?;
     Ok(outcome)
@@ -313,5 +483,9 @@ async fn run_job(tx: &mut SqliteConnection, job: &Job) -> sqlx::Result<Outcome> 
             step: *step,
             at: mark_shown_in(tx, *participant_id, *step, *kind, *now_ms).await?,
         },
+        Job::Probe { now_ms } => {
+            super::health::probe_write_in(tx, *now_ms).await?;
+            Outcome::Probed
+        }
     })
 }

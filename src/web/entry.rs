@@ -13,7 +13,7 @@ use super::error::WebError;
 use super::extract::Query;
 use super::templates::LandingPage;
 use super::tokens::{new_completion_code, new_session_token};
-use crate::store::{self, Arrival, Assignment, Balance};
+use crate::store::{Arrival, Assignment, Balance};
 use crate::study::{Mode, Platform};
 
 /// MTurk's assignment id while a worker previews the HIT.
@@ -188,7 +188,7 @@ pub async fn enter(
         plan_id: Some(ready.plan_id),
         ..arrival
     };
-    let now = store::now_ms();
+    let now = state.clock.now_ms();
     let balance = Balance {
         active: state.config.study.active_conditions.clone(),
         questions: ready.plan.questions.len(),

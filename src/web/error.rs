@@ -11,9 +11,13 @@ use axum::response::{Html, IntoResponse, Response};
 use serde::Serialize;
 
 use super::templates::ErrorPage;
+use crate::store::health::FaultKind;
 
 /// `Retry-After` of a 503 while the server is starting (seconds).
 pub const NOT_READY_RETRY_AFTER_SECS: &str = "5";
+
+/// `Retry-After` of a 503 while the database refuses writes (seconds).
+pub const STORAGE_RETRY_AFTER_SECS: &str = "10";
 
 #[derive(Debug, thiserror::Error)]
 pub enum WebError {
@@ -79,14 +83,40 @@ pub enum WebError {
     /// The domain and plan are still being prepared.
     #[error("the study is starting up")]
     NotReady,
+    /// The database cannot take writes right now (a full disk, a
+    /// read-only file, an I/O error, a lock held beyond the timeout):
+    /// nothing of this request was stored. `detail` is logged (by the
+    /// write health, once a minute), never shown.
+    #[error("the study cannot store answers right now: {}", .kind.describe())]
+    Storage { kind: FaultKind, detail: String },
+    /// The server is shutting down (its database is closed).
+    #[error("the server is restarting")]
+    Stopping,
     #[error(transparent)]
     Internal(#[from] anyhow::Error),
 }
 
 impl From<sqlx::Error> for WebError {
     fn from(e: sqlx::Error) -> Self {
-        WebError::Internal(anyhow::Error::new(e).context("database"))
+        if matches!(e, sqlx::Error::PoolClosed) {
+            return WebError::Stopping;
+        }
+        match FaultKind::of(&e) {
+            Some(kind) => WebError::Storage {
+                kind,
+                detail: e.to_string(),
+            },
+            None => WebError::Internal(anyhow::Error::new(e).context("database")),
+        }
     }
+}
+
+/// A storage fault met while answering, for the layer that reports it to
+/// the write health (`web::faults::note_storage_faults`).
+#[derive(Debug, Clone)]
+pub struct StorageFaultSeen {
+    pub kind: FaultKind,
+    pub detail: String,
 }
 
 impl From<askama::Error> for WebError {
@@ -132,6 +162,10 @@ pub struct ErrorBody {
     pub error: String,
     pub how_to_continue: String,
     pub resume: Option<String>,
+    /// The storage fault that stopped the request (`disk_full`,
+    /// `read_only`, `io_error`, `busy`), for the experimenter's tools.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault: Option<&'static str>,
 }
 
 impl WebError {
@@ -153,7 +187,10 @@ impl WebError {
             | WebError::PlanChanged => StatusCode::CONFLICT,
             WebError::InvalidAnswer { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             WebError::Rejected { status, .. } => *status,
-            WebError::NotReady | WebError::Paused => StatusCode::SERVICE_UNAVAILABLE,
+            WebError::NotReady
+            | WebError::Paused
+            | WebError::Storage { .. }
+            | WebError::Stopping => StatusCode::SERVICE_UNAVAILABLE,
             WebError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -211,6 +248,12 @@ impl WebError {
             }
             WebError::AdminNotFound(_) => "Nothing was changed. Check the id and try again.",
             WebError::NotReady => "Please wait a minute and reload this page.",
+            WebError::Storage { .. } => {
+                "Your answers so far are kept. Please wait a minute, then reload this page; if you were sending an answer, go back and send it again: it is stored once."
+            }
+            WebError::Stopping => {
+                "Your answers so far are kept. Please wait a minute, then reload this page."
+            }
             WebError::Internal(_) => {
                 "Something went wrong on our side. Your earlier answers are stored; reload the page in a moment."
             }
@@ -227,16 +270,21 @@ impl WebError {
             error,
             how_to_continue: self.how_to_continue().to_string(),
             resume: self.resume(),
+            fault: match self {
+                WebError::Storage { kind, .. } => Some(kind.name()),
+                _ => None,
+            },
         }
     }
 }
 
 impl IntoResponse for WebError {
     fn into_response(self) -> Response {
-        if let WebError::Internal(e) = &self {
-            tracing::error!(error = ?e, "internal error");
-        } else {
-            tracing::info!(status = self.status().as_u16(), "refused: {self}");
+        match &self {
+            WebError::Internal(e) => tracing::error!(error = ?e, "internal error"),
+            // Said once a minute by the write health, not once a request.
+            WebError::Storage { .. } | WebError::Stopping => {}
+            _ => tracing::info!(status = self.status().as_u16(), "refused: {self}"),
         }
         let body = self.body();
         let polite = matches!(
@@ -248,10 +296,10 @@ impl IntoResponse for WebError {
             message.replace_range(..1, &first.to_uppercase());
         }
         let page = ErrorPage {
-            title: if polite {
-                "Thank you"
-            } else {
-                "This did not work"
+            title: match self {
+                WebError::Storage { .. } | WebError::Stopping => "Please try again in a minute",
+                _ if polite => "Thank you",
+                _ => "This did not work",
             },
             message,
             polite,
@@ -263,6 +311,22 @@ impl IntoResponse for WebError {
             WebError::NotReady => {
                 // A start from the cache is ready within a second or two; the
                 // cold precompute happens before anyone is sent here.
+                response.headers_mut().insert(
+                    header::RETRY_AFTER,
+                    HeaderValue::from_static(NOT_READY_RETRY_AFTER_SECS),
+                );
+            }
+            WebError::Storage { kind, detail } => {
+                response.headers_mut().insert(
+                    header::RETRY_AFTER,
+                    HeaderValue::from_static(STORAGE_RETRY_AFTER_SECS),
+                );
+                response.extensions_mut().insert(StorageFaultSeen {
+                    kind: *kind,
+                    detail: detail.clone(),
+                });
+            }
+            WebError::Stopping => {
                 response.headers_mut().insert(
                     header::RETRY_AFTER,
                     HeaderValue::from_static(NOT_READY_RETRY_AFTER_SECS),

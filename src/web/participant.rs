@@ -180,7 +180,7 @@ pub async fn show_current_step(
     if step != Step::Done {
         state
             .writes
-            .step_shown(&s.p, step.kind(), store::now_ms())
+            .step_shown(&s.p, step.kind(), state.clock.now_ms())
             .await?;
     }
     let nonce = state.keys.form_nonce(&token, number);
@@ -317,11 +317,15 @@ async fn submit(
         let last = step == Step::Demographics;
         match state
             .writes
-            .record_answer(s.p.id, number, answer.clone(), last, store::now_ms())
+            .record_answer(s.p.id, number, answer.clone(), last, state.clock.now_ms())
             .await?
         {
             Recorded::Stored => return Ok(Redirect::to(&resume).into_response()),
-            Recorded::StepMoved => {}
+            // The step moved under the cached row (a concurrent submit, or
+            // a commit reported failed that was durable after all, as an
+            // I/O error can leave it): the next page comes from the
+            // database.
+            Recorded::StepMoved => state.writes.forget(token),
         }
     }
     // An earlier step, or a concurrent submit won: harmless if it repeats

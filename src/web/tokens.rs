@@ -48,6 +48,12 @@ impl Keys {
     }
 }
 
+/// A fingerprint of the worker-id key, stored in the database to tell
+/// whether a later start has the same key (it reveals nothing of the key).
+pub fn key_fingerprint(master: &[u8]) -> String {
+    hex::encode(&mac(master, b"exemplar worker key fingerprint v1")[..16])
+}
+
 fn mac(key: &[u8], data: &[u8]) -> [u8; 32] {
     let mut m = HmacSha256::new_from_slice(key).expect("any key length");
     m.update(data);

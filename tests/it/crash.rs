@@ -112,7 +112,7 @@ fn free_port() -> u16 {
 
 /// The acknowledged answers recorded so far (JSON lines, written as they
 /// arrive; a line being written at this moment is left for later).
-fn recorded(path: &Path) -> Vec<Ack> {
+pub fn recorded(path: &Path) -> Vec<Ack> {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     text.lines()
         .filter(|l| l.ends_with('}'))
@@ -122,7 +122,7 @@ fn recorded(path: &Path) -> Vec<Ack> {
 
 /// Checks that every acknowledged answer is stored as it was posted;
 /// returns how many were checked.
-async fn check_stored(pool: &SqlitePool, acks: &[Ack]) -> usize {
+pub async fn check_stored(pool: &SqlitePool, acks: &[Ack]) -> usize {
     for ack in acks {
         let (id, step): (i64, i64) =
             sqlx::query_as("SELECT id, step FROM participants WHERE token = ?")

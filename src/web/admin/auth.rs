@@ -252,7 +252,7 @@ async fn authenticate(
         }
     } else if let Some(secret) = session_secret(headers) {
         let hash = sha256_hex(&secret);
-        match store::admin_session(&state.pool, &hash, store::now_ms()).await? {
+        match store::admin_session(&state.pool, &hash, state.clock.now_ms()).await? {
             Some(csrf) => Identity {
                 actor: Actor(format!("session:{}", &hash[..12])),
                 csrf_token: Some(csrf),
@@ -304,7 +304,7 @@ pub async fn log_in(
     }
     let secret = random_hex();
     let hash = sha256_hex(&secret);
-    let now = store::now_ms();
+    let now = state.clock.now_ms();
     let ttl = auth.session_ttl;
     store::create_admin_session(
         &state.writer,
@@ -350,7 +350,7 @@ pub async fn log_out(
             &identity.actor,
             AuditAction::Logout,
             &state.config.study.id,
-            store::now_ms(),
+            state.clock.now_ms(),
         )
         .await?;
     }

@@ -117,6 +117,9 @@ pub struct Stats {
     pub generated_at: String,
     pub paused: bool,
     pub ready: bool,
+    /// The database's fault in force (a full disk, …): participants get
+    /// 503 until it ends. None while it takes writes.
+    pub storage_fault: Option<crate::web::faults::FaultView>,
     /// Minutes of inactivity after which an in-progress participant counts
     /// as expired.
     pub in_progress_cutoff_minutes: u64,
@@ -145,7 +148,7 @@ pub struct ConditionTotals {
 }
 
 fn cutoff_ms(state: &AppState) -> i64 {
-    store::now_ms() - state.config.in_progress_cutoff().as_millis() as i64
+    state.clock.now_ms() - state.config.in_progress_cutoff().as_millis() as i64
 }
 
 /// Gathers the dashboard's numbers: the counts of every mode, and the
@@ -214,9 +217,10 @@ pub async fn gather_stats(
     }
     Ok(Stats {
         study_id: study.id.clone(),
-        generated_at: iso_time(store::now_ms()),
+        generated_at: iso_time(state.clock.now_ms()),
         paused,
         ready: state.is_ready(),
+        storage_fault: crate::web::faults::current(state),
         in_progress_cutoff_minutes: study.in_progress_cutoff_minutes,
         modes,
     })
@@ -513,7 +517,7 @@ async fn set_paused(
         paused,
         &identity.actor,
         &reason,
-        store::now_ms(),
+        state.clock.now_ms(),
     )
     .await?;
     tracing::info!(paused, actor = %identity.actor.0, "arrivals {}", if paused { "paused" } else { "resumed" });
@@ -564,7 +568,7 @@ async fn set_excluded(
         exclude,
         &identity.actor,
         &reason,
-        store::now_ms(),
+        state.clock.now_ms(),
     )
     .await?
     {

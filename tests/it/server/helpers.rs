@@ -77,6 +77,17 @@ pub async fn spawn_app_preparing(
     configure: impl FnOnce(&mut Config),
     preparation: Preparation,
 ) -> TestApp {
+    let time = Arc::new(exemplar::store::clock::SystemTime::new());
+    spawn_app_timed(configure, preparation, time).await
+}
+
+/// [`spawn_app_preparing`] with the server's clock reading `time` (a
+/// test's `ManualTime`).
+pub async fn spawn_app_timed(
+    configure: impl FnOnce(&mut Config),
+    preparation: Preparation,
+    time: Arc<dyn exemplar::store::clock::TimeSource>,
+) -> TestApp {
     let dir = tempfile::tempdir().unwrap();
     let mut config = Config {
         bind: "127.0.0.1:0".into(),
@@ -88,7 +99,7 @@ pub async fn spawn_app_preparing(
     // Every simulated participant arrives from 127.0.0.1.
     config.server.arrivals_per_minute_per_address = 1_000_000;
     configure(&mut config);
-    let app = Application::build(config.clone(), preparation)
+    let app = Application::build_with_time(config.clone(), preparation, time)
         .await
         .unwrap();
     let address = format!("http://{}", app.address());

@@ -6,6 +6,7 @@ mod admin_exports;
 mod answers;
 mod balance;
 mod docker;
+mod faults;
 mod hardening;
 pub mod helpers;
 mod hostile;

@@ -1,0 +1,351 @@
+//! The database refusing writes while the server runs (a full disk, a
+//! read-only file, a lock held elsewhere), and what start-up refuses (a
+//! changed or unusable worker-id key, an unwritable cache): every request
+//! gets an answer, nothing stored is lost, and the server recovers by
+//! itself (issue 27).
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use exemplar::store;
+use exemplar::web::{Application, Preparation};
+use reqwest::StatusCode;
+use sqlx::{ConnectOptions as _, Connection as _, Executor as _};
+
+use crate::helpers::{ADMIN_TOKEN, TestApp, page_form, spawn_app, spawn_app_preparing};
+
+/// Polls `/readyz` until it answers `want`; how long that took.
+async fn readyz_turns(app: &TestApp, want: StatusCode, bound: Duration) -> Duration {
+    let start = Instant::now();
+    loop {
+        let r = app.get("/readyz").await;
+        if r.status() == want {
+            return start.elapsed();
+        }
+        assert!(
+            start.elapsed() < bound,
+            "/readyz still {} after {bound:?}: {}",
+            r.status(),
+            r.text().await.unwrap()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn readyz_json(app: &TestApp) -> (StatusCode, serde_json::Value) {
+    let r = app.get("/readyz").await;
+    (r.status(), r.json().await.unwrap())
+}
+
+/// The answer rows of one participant: (step, training views, test answers).
+async fn rows_of(app: &TestApp, id: i64) -> (i64, i64, i64) {
+    sqlx::query_as(
+        "SELECT (SELECT step FROM participants WHERE id = ?1),
+                (SELECT COUNT(*) FROM training_views WHERE participant_id = ?1),
+                (SELECT COUNT(*) FROM test_answers WHERE participant_id = ?1)",
+    )
+    .bind(id)
+    .fetch_one(&app.state.pool)
+    .await
+    .unwrap()
+}
+
+#[tokio::test]
+async fn a_full_database_answers_503_keeps_every_answer_and_resumes_by_itself() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    for _ in 0..3 {
+        app.answer_current_step(&path).await.unwrap();
+    }
+    let p = app.participant(&path).await;
+    let before = rows_of(&app, p.id).await;
+
+    // As full as it is now: a write that needs another page fails.
+    app.state
+        .writes
+        .injected_faults()
+        .set_max_page_count(Some(1));
+    let mut statuses: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut refusal = None;
+    for _ in 0..500 {
+        let r = app.get("/?direct=1").await;
+        *statuses.entry(r.status().as_u16()).or_default() += 1;
+        if r.status() == StatusCode::SERVICE_UNAVAILABLE {
+            refusal = Some(r);
+            break;
+        }
+    }
+    let r = refusal.unwrap_or_else(|| panic!("no arrival met the full database: {statuses:?}"));
+    assert!(
+        statuses.keys().all(|s| *s == 303 || *s == 503),
+        "{statuses:?}"
+    );
+    assert_eq!(r.headers()["retry-after"], "10");
+    let html = r.text().await.unwrap();
+    assert!(html.contains("Your answers so far are kept"), "{html}");
+    assert!(html.contains("go back and send it again"), "{html}");
+
+    let (status, v) = readyz_json(&app).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(v["ready"], false);
+    assert_eq!(v["fault"], "disk_full");
+    let reason = v["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("the disk holding the database is full"),
+        "{reason}"
+    );
+
+    // The experimenter sees it, with the time it began.
+    let dashboard = app.admin_get("/admin").await.text().await.unwrap();
+    assert!(dashboard.contains("id=\"storage-fault\""), "no banner");
+    assert!(dashboard.contains("the disk holding the database is full"));
+    let stats: serde_json::Value = app
+        .admin_get("/admin/api/stats")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(stats["storage_fault"]["fault"], "disk_full");
+    assert_eq!(stats["storage_fault"]["since"], v["since"]);
+
+    // While it lasts the probe keeps failing: still 503 a second later.
+    tokio::time::sleep(Duration::from_millis(1200)).await;
+    assert_eq!(readyz_json(&app).await.0, StatusCode::SERVICE_UNAVAILABLE);
+    // The participant's answers are as they were.
+    assert_eq!(rows_of(&app, p.id).await, before);
+
+    // Space returns: ready again without a restart, and they finish.
+    app.state.writes.injected_faults().set_max_page_count(None);
+    readyz_turns(&app, StatusCode::OK, Duration::from_secs(30)).await;
+    let done = app.complete_journey(&path).await;
+    assert!(done.contains("id=\"completion-code\""));
+    assert_eq!(app.get("/?direct=1").await.status(), StatusCode::SEE_OTHER);
+    let stats: serde_json::Value = app
+        .admin_get("/admin/api/stats")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        stats["storage_fault"].is_null(),
+        "{}",
+        stats["storage_fault"]
+    );
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_database_made_read_only_while_serving_refuses_with_503_and_a_resubmit_is_stored_once() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    app.answer_current_step(&path).await.unwrap();
+    let html = app.page(&path).await;
+    let form = page_form(&html).unwrap();
+    assert!(form.action.ends_with("/instructions"), "{}", form.action);
+    let before = app.counts().await;
+
+    app.state.writes.injected_faults().set_read_only(true);
+    let r = app.post(&form.action, &[("nonce", &form.nonce)]).await;
+    assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert!(r.headers().contains_key("retry-after"));
+    assert_eq!(app.counts().await, before, "nothing stored");
+    let (status, v) = readyz_json(&app).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(v["fault"], "read_only");
+    // A page already shown needs no write: it is still served.
+    assert!(app.page(&path).await.contains(&form.nonce));
+    // The admin side: JSON naming the fault.
+    let r = app
+        .client
+        .post(app.url("/admin/pause"))
+        .bearer_auth(ADMIN_TOKEN)
+        .header("accept", "application/json")
+        .form(&[("reason", "trying")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+    let body: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(body["fault"], "read_only", "{body}");
+    assert!(
+        body["error"]
+            .as_str()
+            .unwrap()
+            .contains("the database file or its folder is read-only"),
+        "{body}"
+    );
+    assert_eq!(app.counts().await, before, "nothing stored");
+
+    app.state.writes.injected_faults().set_read_only(false);
+    readyz_turns(&app, StatusCode::OK, Duration::from_secs(30)).await;
+    // Going back and sending the same form again: stored, once.
+    let r = app.post(&form.action, &[("nonce", &form.nonce)]).await;
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    let r = app.post(&form.action, &[("nonce", &form.nonce)]).await;
+    assert_eq!(
+        r.status(),
+        StatusCode::SEE_OTHER,
+        "a double submit is harmless"
+    );
+    let after = app.counts().await;
+    assert_eq!(after.steps, before.steps + 1);
+    // The step's event (its first showing) now has its answer time.
+    assert_eq!(after.step_events, before.step_events);
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_write_lock_held_beyond_the_busy_timeout_is_a_503_until_it_is_released() {
+    let app = spawn_app().await;
+    let path = app.enter_direct().await;
+    let form = page_form(&app.page(&path).await).unwrap();
+    let before = app.counts().await;
+    // Another program holds SQLite's write lock (the server's busy
+    // timeout is 10 s).
+    let mut other = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(&app.config.db)
+        .connect()
+        .await
+        .unwrap();
+    other.execute("BEGIN IMMEDIATE").await.unwrap();
+    let r = app
+        .post(&form.action, &[("nonce", &form.nonce), ("agree", "yes")])
+        .await;
+    assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+    let (status, v) = readyz_json(&app).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(v["fault"], "busy");
+    other.execute("ROLLBACK").await.unwrap();
+    other.close().await.unwrap();
+    readyz_turns(&app, StatusCode::OK, Duration::from_secs(30)).await;
+    assert_eq!(app.counts().await, before);
+    let r = app
+        .post(&form.action, &[("nonce", &form.nonce), ("agree", "yes")])
+        .await;
+    assert_eq!(r.status(), StatusCode::SEE_OTHER);
+    app.stop().await;
+}
+
+/// Builds (and drops) an application on `dir`'s database and key.
+async fn build_on(dir: &std::path::Path) -> anyhow::Result<Application> {
+    let mut config = exemplar::config::Config {
+        bind: "127.0.0.1:0".into(),
+        db: dir.join("exemplar.db"),
+        cache_dir: dir.join("cache"),
+        ..Default::default()
+    };
+    config.admin.token = Some(ADMIN_TOKEN.into());
+    Application::build(config, Preparation::Later).await
+}
+
+fn refusal(result: anyhow::Result<Application>) -> String {
+    let e = result.err().expect("start-up is refused");
+    assert!(
+        e.downcast_ref::<store::checks::StartupRefusal>().is_some(),
+        "not a refusal (exit 2): {e:#}"
+    );
+    format!("{e:#}")
+}
+
+#[tokio::test]
+async fn a_worker_key_that_changed_or_cannot_be_read_stops_the_start_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let key_file = dir.path().join("worker-id.key");
+    drop(build_on(dir.path()).await.unwrap());
+    let original = std::fs::read(&key_file).unwrap();
+    drop(build_on(dir.path()).await.expect("the same key starts"));
+
+    // Another (well-formed) key.
+    std::fs::write(&key_file, "ab".repeat(32)).unwrap();
+    let msg = refusal(build_on(dir.path()).await);
+    assert!(msg.contains(&key_file.display().to_string()), "{msg}");
+    assert!(msg.contains("is not the key the database"), "{msg}");
+
+    // Not readable as a key (a folder in its place is unreadable even for root).
+    std::fs::remove_file(&key_file).unwrap();
+    std::fs::create_dir(&key_file).unwrap();
+    let msg = refusal(build_on(dir.path()).await);
+    assert!(msg.contains(&key_file.display().to_string()), "{msg}");
+    assert!(msg.contains("cannot be used"), "{msg}");
+    std::fs::remove_dir(&key_file).unwrap();
+    std::fs::write(&key_file, "not hex").unwrap();
+    let msg = refusal(build_on(dir.path()).await);
+    assert!(
+        msg.contains("cannot be used") && msg.contains("not hex"),
+        "{msg}"
+    );
+
+    // Gone: a new key would not recognise anyone, so none is made.
+    std::fs::remove_file(&key_file).unwrap();
+    let msg = refusal(build_on(dir.path()).await);
+    assert!(msg.contains("is missing"), "{msg}");
+    assert!(!key_file.exists(), "no new key was written");
+
+    std::fs::write(&key_file, &original).unwrap();
+    drop(
+        build_on(dir.path())
+            .await
+            .expect("the right key starts again"),
+    );
+}
+
+#[tokio::test]
+async fn a_database_with_worker_ids_but_no_recorded_key_refuses_to_make_a_new_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("exemplar.db");
+    let app = crate::helpers::spawn_app_with(|c| c.db = db.clone(), true).await;
+    app.enter_mturk("W-KEY-1", "A-KEY-1", true).await;
+    let key_file = app.config.worker_key_path();
+    let dir = dir.path();
+    // A database from before fingerprints were recorded.
+    sqlx::query("DELETE FROM worker_key")
+        .execute(&app.state.writer)
+        .await
+        .unwrap();
+    app.stop().await;
+    std::fs::remove_file(&key_file).unwrap();
+    let msg = refusal(build_on(dir).await);
+    assert!(
+        msg.contains("is missing") && msg.contains("worker ids"),
+        "{msg}"
+    );
+    assert!(!key_file.exists());
+}
+
+#[tokio::test]
+async fn an_unwritable_cache_directory_serves_the_domain_from_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    // A path through a file cannot be created, even by root.
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let cache_dir = file.join("cache");
+    let e = exemplar::driving::cache::check_dir_writable(&cache_dir).unwrap_err();
+    assert!(e.contains(&cache_dir.display().to_string()), "{e}");
+    let settings = crate::helpers::reduced_settings();
+    let (domain, report) = tokio::task::spawn_blocking({
+        let (dir, settings) = (cache_dir.clone(), settings.clone());
+        move || exemplar::driving::cache::load_or_compute(&dir, &settings, true)
+    })
+    .await
+    .unwrap();
+    assert_eq!(domain.env_ids.len(), 24);
+    let problem = report.cache_write_problem.expect("the write failed");
+    assert!(
+        problem.contains(&cache_dir.display().to_string()),
+        "{problem}"
+    );
+    let app = spawn_app_preparing(
+        |c| c.cache_dir = cache_dir.clone(),
+        Preparation::Precompute {
+            settings,
+            use_cache: true,
+            plan: Box::new(|domain| Ok(exemplar::study::plan::StudyPlan::for_tests(domain))),
+        },
+    )
+    .await;
+    readyz_turns(&app, StatusCode::OK, Duration::from_secs(300)).await;
+    let path = app.enter_direct().await;
+    assert!(app.page(&path).await.contains("Consent"));
+    assert!(!cache_dir.exists());
+    app.stop().await;
+}
