@@ -89,14 +89,16 @@ struct Request {
 
 /// Faults a test injects into the writing connection (the `[testing]`
 /// settings, or a test's own calls): a database capped at a number of
-/// pages, as a full disk, and a connection that may not write, as a
-/// read-only file. Disarmed (no statement at all) unless a test arms it.
+/// pages, a full disk, and a connection that may not write, as a
+/// read-only file. Each makes SQLite itself fail the writes, with its own
+/// errors. Disarmed (no statement at all) unless a test arms it.
 #[derive(Debug, Default)]
 pub struct InjectedFaults {
     armed: AtomicBool,
     /// 0: no cap.
     max_page_count: AtomicU64,
     read_only: AtomicBool,
+    disk_full: AtomicBool,
 }
 
 /// SQLite's largest page count (its default cap).
@@ -120,6 +122,21 @@ impl InjectedFaults {
         self.armed.store(true, Ordering::SeqCst);
     }
 
+    /// A full disk, or space again: while on, the database is held at its
+    /// size and every transaction starts by writing a row that needs a new
+    /// page, so that every write fails with SQLITE_FULL, as every commit
+    /// does when the write-ahead log cannot grow. (A cap alone,
+    /// [`InjectedFaults::set_max_page_count`], fails only the writes that
+    /// need a page.)
+    pub fn set_disk_full(&self, on: bool) {
+        self.disk_full.store(on, Ordering::SeqCst);
+        self.armed.store(true, Ordering::SeqCst);
+    }
+
+    fn disk_full(&self) -> bool {
+        self.disk_full.load(Ordering::SeqCst)
+    }
+
     /// The statements that put the connection in the injected state, run
     /// before each transaction (`query_only` refuses even `BEGIN
     /// IMMEDIATE`, so they cannot wait for it).
@@ -128,6 +145,7 @@ impl InjectedFaults {
             return None;
         }
         let cap = match self.max_page_count.load(Ordering::SeqCst) {
+            _ if self.disk_full() => 1,
             0 => NO_PAGE_CAP,
             n => n,
         };
@@ -153,7 +171,11 @@ impl Shared {
             // The pool has one connection: the transaction runs on it.
             self.pool.execute(sqlx::AssertSqlSafe(sql)).await?;
         }
-        self.pool.begin_with("BEGIN IMMEDIATE").await
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if self.faults.disk_full() {
+            super::health::probe_write_in(&mut tx, 0).await?;
+        }
+        Ok(tx)
     }
 
     /// Reports a failure to the health; returns whether it was a fault.

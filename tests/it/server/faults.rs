@@ -12,7 +12,9 @@ use exemplar::web::{Application, Preparation};
 use reqwest::StatusCode;
 use sqlx::{ConnectOptions as _, Connection as _, Executor as _};
 
-use crate::helpers::{ADMIN_TOKEN, TestApp, page_form, spawn_app, spawn_app_preparing};
+use crate::helpers::{
+    ADMIN_TOKEN, TestApp, page_form, spawn_app, spawn_app_preparing, spawn_app_with,
+};
 
 /// Polls `/readyz` until it answers `want`; how long that took.
 async fn readyz_turns(app: &TestApp, want: StatusCode, bound: Duration) -> Duration {
@@ -348,4 +350,166 @@ async fn an_unwritable_cache_directory_serves_the_domain_from_memory() {
     assert!(app.page(&path).await.contains("Consent"));
     assert!(!cache_dir.exists());
     app.stop().await;
+}
+
+/// What [`full_disk_during_journeys`] measured.
+struct FullDisk {
+    /// From the first failed write to the first `/readyz` 503 seen.
+    unready_after: Duration,
+    /// From the space returning (the cap lifted) to the first `/readyz`
+    /// 200 seen; the first successful write lies between the two.
+    ready_after: Duration,
+    /// Answers acknowledged while the disk was full (none: every write
+    /// fails) and in all.
+    acknowledged_while_full: usize,
+    acknowledged: usize,
+    errors: BTreeMap<String, u64>,
+    elapsed: Duration,
+}
+
+/// `participants` take the journey (MTurk links, `pace` times a person's
+/// pauses) while the database is full for `full_for`, starting once a
+/// quarter of their answers is in: every request gets an HTTP status,
+/// every acknowledged answer is stored as posted, everyone finishes after
+/// the space returns, without a restart.
+async fn full_disk_during_journeys(participants: usize, full_for: Duration, pace: f64) -> FullDisk {
+    let app = spawn_app_with(|c| c.study.target_per_condition = participants as u32, true).await;
+    let started = Instant::now();
+    let record = tempfile::NamedTempFile::new().unwrap();
+    let mut config = exemplar::simulate::SimConfig::new(app.url("").parse().unwrap());
+    config.participants = participants;
+    config.concurrency = participants;
+    config.model = exemplar::simulate::AnswerModel::Random;
+    config.entry = exemplar::simulate::EntryMix::Mturk;
+    config.seed = 27;
+    config.pace = Some(pace);
+    // Longer than the fault: nobody gives up while the disk is full.
+    config.retry_budget = full_for + Duration::from_secs(120);
+    config.max_duration = Duration::from_secs(1200);
+    config.record = Some(record.path().to_path_buf());
+    let simulation = tokio::spawn(exemplar::simulate::run(config, None));
+
+    // `/readyz` watched every 50 ms, on the server's clock.
+    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+    let watcher = {
+        let (client, url, state) = (app.client.clone(), app.url("/readyz"), app.state.clone());
+        tokio::spawn(async move {
+            let mut seen: Vec<(i64, u16)> = Vec::new();
+            loop {
+                let status = client.get(&url).send().await.unwrap().status().as_u16();
+                seen.push((state.clock.now_ms(), status));
+                tokio::select! {
+                    _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+                    _ = stop_rx.changed() => return seen,
+                }
+            }
+        })
+    };
+
+    let expected = participants * 12;
+    while crate::crash::recorded(record.path()).len() < expected / 4 {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let before_full = crate::crash::recorded(record.path()).len();
+    app.state.writes.injected_faults().set_disk_full(true);
+    let mut since = None;
+    let full_until = Instant::now() + full_for;
+    while Instant::now() < full_until {
+        if since.is_none() {
+            since = app.state.writes.health().fault().map(|f| f.since_ms);
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let since = since.expect("a write failed while the disk was full");
+    let acknowledged_while_full = crate::crash::recorded(record.path()).len() - before_full;
+    // An answer in flight when the disk filled may still be acknowledged;
+    // none sent after it.
+    assert!(
+        acknowledged_while_full <= participants,
+        "{acknowledged_while_full} acknowledged while full"
+    );
+    let freed_ms = app.state.clock.now_ms();
+    app.state.writes.injected_faults().set_disk_full(false);
+
+    let summary = simulation.await.unwrap().unwrap();
+    stop_tx.send(true).unwrap();
+    let seen = watcher.await.unwrap();
+    let first_unready = seen
+        .iter()
+        .find(|(t, s)| *t >= since && *s == 503)
+        .expect("/readyz turned 503")
+        .0;
+    let first_ready = seen
+        .iter()
+        .find(|(t, s)| *t >= freed_ms && *s == 200)
+        .expect("/readyz turned 200 again")
+        .0;
+
+    // Every request got an HTTP status; the refusals were 503s.
+    for kind in summary.errors.keys() {
+        assert_eq!(kind, "http 503", "{:?}", summary.errors);
+    }
+    assert!(
+        summary.errors.contains_key("http 503"),
+        "nobody met the full disk"
+    );
+    assert_eq!(summary.answers_unconfirmed, 0);
+    assert_eq!(
+        summary.completed, participants,
+        "{:?}",
+        summary.participants
+    );
+    let checked = crate::crash::check_stored(&app.state.pool, &summary.acknowledged).await;
+    assert_eq!(checked, summary.answers_acknowledged);
+    let (tests, people): (i64, i64) = sqlx::query_as(
+        "SELECT (SELECT COUNT(*) FROM test_answers), (SELECT COUNT(*) FROM participants)",
+    )
+    .fetch_one(&app.state.pool)
+    .await
+    .unwrap();
+    assert_eq!(people as usize, participants, "one participant each");
+    assert_eq!(tests as usize, participants * 6);
+    let integrity: (String,) = sqlx::query_as("PRAGMA integrity_check")
+        .fetch_one(&app.state.pool)
+        .await
+        .unwrap();
+    assert_eq!(integrity.0, "ok");
+    app.stop().await;
+    FullDisk {
+        unready_after: Duration::from_millis((first_unready - since) as u64),
+        ready_after: Duration::from_millis((first_ready - freed_ms) as u64),
+        acknowledged_while_full,
+        acknowledged: summary.answers_acknowledged,
+        errors: summary.errors,
+        elapsed: started.elapsed(),
+    }
+}
+
+impl std::fmt::Display for FullDisk {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "/readyz 503 {:?} after the first failed write, 200 {:?} after the space returned; {} answers acknowledged ({} while full); errors {:?}; {:.1?} in all",
+            self.unready_after,
+            self.ready_after,
+            self.acknowledged,
+            self.acknowledged_while_full,
+            self.errors,
+            self.elapsed
+        )
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_disk_full_during_journeys_answers_every_request_loses_nothing_and_everyone_finishes() {
+    let m = full_disk_during_journeys(10, Duration::from_secs(4), 0.03).await;
+    eprintln!("{m}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "slow: 50 participants through 30 s of a full disk, a few minutes"]
+async fn a_disk_full_for_30_s_during_50_journeys_answers_every_request_loses_nothing_and_everyone_finishes()
+ {
+    let m = full_disk_during_journeys(50, Duration::from_secs(30), 0.25).await;
+    eprintln!("{m}");
 }

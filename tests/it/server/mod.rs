@@ -5,6 +5,7 @@ mod admin;
 mod admin_exports;
 mod answers;
 mod balance;
+mod clock;
 mod docker;
 mod faults;
 mod hardening;
