@@ -83,8 +83,18 @@ pub fn check_writable(db: &Path) -> Result<(), StartupRefusal> {
     Ok(())
 }
 
-/// The fingerprint of the worker-id key recorded in the database, if any.
+/// The fingerprint of the worker-id key recorded in the database, if any
+/// (none in a database from before the `worker_key` table, read without
+/// migrating it).
 pub async fn worker_key_fingerprint(pool: &SqlitePool) -> sqlx::Result<Option<String>> {
+    let (table,): (i64,) = sqlx::query_as(
+        "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'worker_key')",
+    )
+    .fetch_one(pool)
+    .await?;
+    if table == 0 {
+        return Ok(None);
+    }
     let row: Option<(String,)> = sqlx::query_as("SELECT fingerprint FROM worker_key WHERE id = 1")
         .fetch_optional(pool)
         .await?;

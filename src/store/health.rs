@@ -108,7 +108,7 @@ pub struct Fault {
     pub since_ms: i64,
     /// SQLite's (or the system's) message of the latest failure.
     pub detail: String,
-    /// Writes that failed since it began.
+    /// Writes that failed since it began (the probe's not counted).
     pub failed_writes: u64,
 }
 
@@ -194,13 +194,37 @@ impl WriteHealth {
         now_ms: i64,
         now: Instant,
     ) -> Option<LogLine> {
+        self.record(kind, detail, now_ms, now, 1)
+    }
+
+    /// The probe failed: the fault goes on (its kind and detail as the
+    /// probe found them), and the log's minute line is written if due, but
+    /// no participant's write is counted.
+    pub fn probe_failed_at(
+        &self,
+        kind: FaultKind,
+        detail: &str,
+        now_ms: i64,
+        now: Instant,
+    ) -> Option<LogLine> {
+        self.record(kind, detail, now_ms, now, 0)
+    }
+
+    fn record(
+        &self,
+        kind: FaultKind,
+        detail: &str,
+        now_ms: i64,
+        now: Instant,
+        writes: u64,
+    ) -> Option<LogLine> {
         let mut s = self.lock();
         let fault = match &mut s.fault {
             Some((f, _)) => {
                 // A fault that changes kind (a full disk made read-only)
                 // stays one fault, since its first failure.
                 f.kind = kind;
-                f.failed_writes += 1;
+                f.failed_writes += writes;
                 f.detail = detail.to_string();
                 f.clone()
             }
@@ -209,7 +233,7 @@ impl WriteHealth {
                     kind,
                     since_ms: now_ms,
                     detail: detail.to_string(),
-                    failed_writes: 1,
+                    failed_writes: writes,
                 };
                 s.fault = Some((f.clone(), now));
                 f
@@ -252,6 +276,15 @@ impl WriteHealth {
         let kind = FaultKind::of(e)?;
         self.failed(kind, &e.to_string(), now_ms);
         Some(kind)
+    }
+
+    /// Notes the probe's failure `e` (see [`WriteHealth::probe_failed_at`]).
+    pub fn note_probe(&self, e: &sqlx::Error, now_ms: i64) {
+        if let Some(kind) = FaultKind::of(e)
+            && let Some(line) = self.probe_failed_at(kind, &e.to_string(), now_ms, Instant::now())
+        {
+            log(&line);
+        }
     }
 }
 
@@ -323,6 +356,26 @@ mod tests {
             matches!(line, LogLine::Recovered { after, .. } if after == Duration::from_secs(3))
         );
         assert_eq!(h.fault(), None);
+    }
+
+    #[test]
+    fn the_probes_failures_keep_the_fault_and_its_log_but_count_no_write() {
+        let h = WriteHealth::new();
+        let t0 = Instant::now();
+        h.failed_at(FaultKind::DiskFull, "full", 5, t0);
+        for s in 1..=120u64 {
+            h.probe_failed_at(
+                FaultKind::ReadOnly,
+                "read-only",
+                5,
+                t0 + Duration::from_secs(s),
+            );
+        }
+        let f = h.fault().unwrap();
+        assert_eq!(
+            (f.kind, f.failed_writes, f.since_ms),
+            (FaultKind::ReadOnly, 1, 5)
+        );
     }
 
     #[test]

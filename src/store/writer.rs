@@ -412,9 +412,7 @@ async fn run(shared: Arc<Shared>, mut jobs: mpsc::Receiver<Request>, cache: Arc<
             let result = alone(&shared, &probe.job).await;
             match &result {
                 Ok(_) => shared.health.succeeded(),
-                Err(e) => {
-                    shared.report(e);
-                }
+                Err(e) => shared.health.note_probe(e, shared.clock.now_ms()),
             }
             let _ = probe.reply.send(result);
         }
