@@ -359,7 +359,7 @@ pub fn store(dir: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std:
 
 fn write_to(tmp: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std::io::Result<()> {
     {
-        let mut f = fs::File::create(&tmp)?;
+        let mut f = fs::File::create(tmp)?;
         f.write_all(MAGIC)?;
         f.write_all(&FORMAT_VERSION.to_le_bytes())?;
         f.write_all(&key(settings))?;

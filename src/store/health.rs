@@ -5,7 +5,8 @@
 //! dashboard shows it, and the log says it once a minute per kind, not
 //! once per request. The writer's probe (`store::Writer`) ends a fault:
 //! while one lasts it tries a small write that needs a new page every
-//! half second, and the first that succeeds clears it.
+//! half second, and the first that succeeds with no write failed in the
+//! [`QUIET`] before it clears it.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -115,6 +116,13 @@ pub struct Fault {
 /// How often one kind of log line may be written.
 pub const LOG_EVERY: Duration = Duration::from_secs(60);
 
+/// How long no write may have failed for a probe's success to end a fault.
+/// On a real full disk the probe sometimes succeeds: in WAL mode it may
+/// land in WAL space already allocated, while the writes that need the
+/// disk to grow go on failing (a 24 MB tmpfs filled for 30 s showed
+/// `/readyz` 200 twice in its first 1.5 s without this).
+pub const QUIET: Duration = Duration::from_secs(1);
+
 /// A line the caller should log (the limiter decided it may).
 #[derive(Debug, Clone, PartialEq)]
 pub enum LogLine {
@@ -156,6 +164,8 @@ impl Window {
 #[derive(Debug, Default)]
 struct State {
     fault: Option<(Fault, Instant)>,
+    /// The latest failed write (a participant's or the probe's).
+    last_failure: Option<Instant>,
     failing: HashMap<FaultKind, Window>,
     recovered: Window,
 }
@@ -219,6 +229,7 @@ impl WriteHealth {
         writes: u64,
     ) -> Option<LogLine> {
         let mut s = self.lock();
+        s.last_failure = Some(s.last_failure.map_or(now, |l| l.max(now)));
         let fault = match &mut s.fault {
             Some((f, _)) => {
                 // A fault that changes kind (a full disk made read-only)
@@ -243,10 +254,16 @@ impl WriteHealth {
         Some(LogLine::Failing { fault, suppressed })
     }
 
-    /// A write that needs new space succeeded (the probe): any fault ends.
-    /// Returns the line to log, if one is due.
+    /// A write that needs new space succeeded (the probe): the fault ends,
+    /// unless a write failed within [`QUIET`] before `now`. Returns the
+    /// line to log, if one is due.
     pub fn succeeded_at(&self, now: Instant) -> Option<LogLine> {
         let mut s = self.lock();
+        if s.last_failure
+            .is_some_and(|l| now.saturating_duration_since(l) < QUIET)
+        {
+            return None;
+        }
         let (fault, began) = s.fault.take()?;
         let after = now.saturating_duration_since(began);
         let episodes = s.recovered.admit(now)? + 1;
@@ -355,6 +372,30 @@ mod tests {
         assert!(
             matches!(line, LogLine::Recovered { after, .. } if after == Duration::from_secs(3))
         );
+        assert_eq!(h.fault(), None);
+    }
+
+    #[test]
+    fn a_probe_that_succeeds_while_writes_still_fail_does_not_end_the_fault() {
+        let h = WriteHealth::new();
+        let t0 = Instant::now();
+        h.failed_at(FaultKind::DiskFull, "full", 5, t0);
+        h.failed_at(
+            FaultKind::DiskFull,
+            "full",
+            5,
+            t0 + Duration::from_millis(600),
+        );
+        assert!(h.succeeded_at(t0 + Duration::from_millis(700)).is_none());
+        assert_eq!(h.fault().map(|f| f.failed_writes), Some(2));
+        h.probe_failed_at(
+            FaultKind::DiskFull,
+            "full",
+            5,
+            t0 + Duration::from_millis(1200),
+        );
+        assert!(h.succeeded_at(t0 + Duration::from_millis(2100)).is_none());
+        assert!(h.succeeded_at(t0 + Duration::from_millis(2200)).is_some());
         assert_eq!(h.fault(), None);
     }
 
