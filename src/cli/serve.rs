@@ -94,10 +94,16 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             },
         )
         .await
-        .map_err(|e| match e.downcast::<crate::store::DatabaseInUse>() {
-            // Exit code 2: the database given is another server's.
-            Ok(in_use) => super::UsageError(in_use.to_string()).into(),
-            Err(e) => e,
+        // A database in use by another server, or a database, folder or key
+        // the server cannot use: the operator's to fix, exit 2 naming it.
+        .map_err(|e| {
+            if let Some(r) = e.downcast_ref::<crate::store::checks::StartupRefusal>() {
+                return anyhow::Error::new(super::UsageError(r.to_string()));
+            }
+            match e.downcast::<crate::store::DatabaseInUse>() {
+                Ok(in_use) => super::UsageError(in_use.to_string()).into(),
+                Err(e) => e,
+            }
         })?;
         app.run_until(shutdown_signal()).await
     });
