@@ -231,6 +231,19 @@ pub struct StudyConfig {
     /// `EXEMPLAR_DIRECT_LINKS=0`), since anyone who finds the server could
     /// otherwise create debug participants.
     pub direct_links: bool,
+    /// The study's title on the landing page (what a worker previews).
+    pub title: String,
+    /// How long the study takes, as the landing page says it.
+    pub time_estimate: String,
+    /// A line about payment on the landing page (empty: none shown).
+    pub payment: String,
+    /// The consent text, a Markdown file (none: the built-in placeholder,
+    /// which no ethics board approved). Also the instructions' opening and
+    /// the completion page's message. Read and rendered at start-up
+    /// (`web::texts`); relative paths are from the working directory.
+    pub consent_file: Option<PathBuf>,
+    pub instructions_file: Option<PathBuf>,
+    pub completion_file: Option<PathBuf>,
 }
 
 /// A yes/no environment variable: 1/true/yes or 0/false/no.
@@ -309,6 +322,10 @@ impl Default for Config {
     }
 }
 
+/// The Prolific completion code of the defaults: a placeholder, which a
+/// real study replaces with its own (`exemplar preflight` checks).
+pub const DEFAULT_PROLIFIC_CODE: &str = "EXEMPLAR";
+
 impl Default for StudyConfig {
     fn default() -> Self {
         StudyConfig {
@@ -317,8 +334,14 @@ impl Default for StudyConfig {
             target_per_condition: 30,
             in_progress_cutoff_minutes: 30,
             seed: 2018,
-            prolific_completion_code: "EXEMPLAR".into(),
+            prolific_completion_code: DEFAULT_PROLIFIC_CODE.into(),
             direct_links: true,
+            title: "How does a self-driving car drive?".into(),
+            time_estimate: "about 10 minutes".into(),
+            payment: String::new(),
+            consent_file: None,
+            instructions_file: None,
+            completion_file: None,
         }
     }
 }
@@ -400,6 +423,19 @@ impl Config {
             &mut study.prolific_completion_code,
         )?;
         env.set_flag("EXEMPLAR_DIRECT_LINKS", &mut study.direct_links)?;
+        env.set("EXEMPLAR_STUDY_TITLE", &mut study.title)?;
+        env.set("EXEMPLAR_TIME_ESTIMATE", &mut study.time_estimate)?;
+        env.set("EXEMPLAR_PAYMENT", &mut study.payment)?;
+        for (name, slot) in [
+            ("EXEMPLAR_CONSENT_FILE", &mut study.consent_file),
+            ("EXEMPLAR_INSTRUCTIONS_FILE", &mut study.instructions_file),
+            ("EXEMPLAR_COMPLETION_FILE", &mut study.completion_file),
+        ] {
+            // Set to the empty string: back to the built-in text.
+            if let Some(v) = (env.0)(name) {
+                *slot = (!v.trim().is_empty()).then(|| PathBuf::from(v.trim()));
+            }
+        }
         env.set_flag(
             "EXEMPLAR_TRUST_FORWARDED_FOR",
             &mut self.server.trust_forwarded_for,
@@ -516,6 +552,10 @@ impl Config {
             .map_err(|e| anyhow::anyhow!("precompute.refine_min_gain {e}"))?;
         self.teaching_config()?;
         anyhow::ensure!(!self.study.id.is_empty(), "the study id must not be empty");
+        anyhow::ensure!(
+            !self.study.title.trim().is_empty() && !self.study.time_estimate.trim().is_empty(),
+            "study.title and study.time_estimate must not be empty (the landing page shows them)"
+        );
         if let Some(t) = &self.admin.token {
             anyhow::ensure!(
                 t.len() >= 16,

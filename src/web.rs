@@ -13,6 +13,7 @@ mod participant;
 pub mod plots;
 pub mod svg;
 mod templates;
+pub mod texts;
 pub mod tokens;
 
 use std::collections::HashMap;
@@ -164,6 +165,8 @@ pub struct Inner {
     /// cache they keep (`store::Writer`).
     pub writes: crate::store::Writer,
     pub config: Config,
+    /// The study's texts from the configuration, rendered at start-up.
+    pub texts: texts::StudyTexts,
     pub keys: Keys,
     /// The admin side's credentials, sessions' settings and login limiter.
     pub admin: admin::AdminAuth,
@@ -382,6 +385,8 @@ impl Application {
     /// Opens the database, binds the address, and starts the preparation
     /// (in the background, so that `/healthz` answers at once).
     pub async fn build(config: Config, preparation: Preparation) -> anyhow::Result<Application> {
+        // Before anything is created: a bad text file starts nothing.
+        let texts = texts::StudyTexts::load(&config.study)?;
         let pools = crate::store::connect(&config.db).await?;
         let key = crate::config::load_or_create_key(&config.worker_key_path())?;
         let admin = admin::AdminAuth::from_config(&config)?;
@@ -400,6 +405,7 @@ impl Application {
                 config.server.arrivals_per_minute_per_address,
             ),
             config,
+            texts,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),
         }));

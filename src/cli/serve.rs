@@ -74,6 +74,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         args.domain.apply(c);
         Ok(())
     })?;
+    // The study's texts are the configuration's too: a missing or bad
+    // file is the user's mistake, reported before anything starts.
+    crate::web::texts::StudyTexts::load(&config.study)
+        .map_err(|e| super::UsageError(e.to_string()))?;
     if args.check_config {
         println!("{}", serde_json::to_string_pretty(&config.to_json())?);
         return Ok(());

@@ -137,6 +137,9 @@ pub async fn enter(
                 LandingPage {
                     preview: false,
                     debug: state.config.study.direct_links,
+                    title: &state.config.study.title,
+                    time_estimate: &state.config.study.time_estimate,
+                    payment: &state.config.study.payment,
                 }
                 .render()?,
             )
@@ -147,6 +150,9 @@ pub async fn enter(
                 LandingPage {
                     preview: true,
                     debug: false,
+                    title: &state.config.study.title,
+                    time_estimate: &state.config.study.time_estimate,
+                    payment: &state.config.study.payment,
                 }
                 .render()?,
             )

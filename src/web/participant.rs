@@ -192,12 +192,14 @@ pub async fn show_current_step(
             progress,
             action,
             nonce,
+            consent: state.texts.consent.as_deref(),
         }
         .render()?,
         Step::Instructions => InstructionsPage {
             progress,
             action,
             nonce,
+            opening: state.texts.instructions.as_deref(),
         }
         .render()?,
         Step::Training(k) => {
@@ -258,8 +260,10 @@ pub async fn show_current_step(
 }
 
 fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
+    let message = state.texts.completion.as_deref();
     let page = match p.platform {
         Platform::Mturk => DonePage {
+            message,
             code: p.completion_code.clone(),
             mturk: Some(MturkSubmit {
                 submit_url: format!(
@@ -275,6 +279,7 @@ fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
         Platform::Prolific => {
             let code = state.config.study.prolific_completion_code.clone();
             DonePage {
+                message,
                 prolific_url: Some(format!(
                     "https://app.prolific.com/submissions/complete?cc={code}"
                 )),
@@ -283,6 +288,7 @@ fn done_page(state: &AppState, p: &Participant) -> Result<String, WebError> {
             }
         }
         Platform::Direct => DonePage {
+            message,
             code: p.completion_code.clone(),
             mturk: None,
             prolific_url: None,

@@ -27,25 +27,34 @@ impl ErrorPage<'_> {
 
 #[derive(Template)]
 #[template(path = "landing.html")]
-pub struct LandingPage {
+pub struct LandingPage<'a> {
     pub preview: bool,
     pub debug: bool,
+    /// `[study] title`, `time_estimate` and `payment`.
+    pub title: &'a str,
+    pub time_estimate: &'a str,
+    pub payment: &'a str,
 }
 
 #[derive(Template)]
 #[template(path = "consent.html")]
-pub struct ConsentPage {
+pub struct ConsentPage<'a> {
     pub progress: u32,
     pub action: String,
     pub nonce: String,
+    /// The configured consent text (HTML rendered from Markdown at start-up;
+    /// `web::texts`), None for the built-in placeholder.
+    pub consent: Option<&'a str>,
 }
 
 #[derive(Template)]
 #[template(path = "instructions.html")]
-pub struct InstructionsPage {
+pub struct InstructionsPage<'a> {
     pub progress: u32,
     pub action: String,
     pub nonce: String,
+    /// The configured opening (as `ConsentPage::consent`).
+    pub opening: Option<&'a str>,
 }
 
 #[derive(Template)]
@@ -101,7 +110,9 @@ pub struct MturkSubmit {
 
 #[derive(Template)]
 #[template(path = "done.html")]
-pub struct DonePage {
+pub struct DonePage<'a> {
+    /// The configured message (as `ConsentPage::consent`).
+    pub message: Option<&'a str>,
     pub code: String,
     pub mturk: Option<MturkSubmit>,
     pub prolific_url: Option<String>,
