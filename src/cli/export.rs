@@ -30,6 +30,11 @@ pub struct ExportArgs {
     /// The study id (default: the only one in the database).
     #[arg(long)]
     pub study_id: Option<String>,
+    /// The study's configuration, for its in-progress cutoff (who counts
+    /// as expired; who is asked to return on Prolific) [env:
+    /// EXEMPLAR_CONFIG; default: the built-in settings, 30 minutes].
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Print what was written as JSON.
     #[arg(long)]
     pub json: bool,
@@ -43,9 +48,11 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
                 .map_err(|e| UsageError(format!("bad --mode: {e}, or all")))?,
         ),
     };
+    let config = super::load_config(args.config.as_deref(), |_| Ok(()))?;
     let filter = ExportFilter {
         mode,
         include_excluded: !args.omit_excluded,
+        expired_before_ms: store::now_ms() - config.in_progress_cutoff().as_millis() as i64,
     };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

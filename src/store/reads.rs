@@ -139,6 +139,9 @@ pub struct ParticipantRow {
     pub training_seen: i64,
     pub training_ms: i64,
     pub replays: i64,
+    /// The code shown on their completion page (Prolific participants are
+    /// shown the study's instead).
+    pub completion_code: String,
 }
 
 /// The columns of a [`ParticipantRow`], for the participants `p` (with
@@ -155,7 +158,8 @@ const PARTICIPANT_ROW_COLUMNS: &str = "SELECT p.id, p.platform, p.mode, p.condit
         (SELECT COALESCE(SUM(t.finished_at - t.shown_at), 0) FROM training_views t
             WHERE t.participant_id = p.id) AS training_ms,
         (SELECT COALESCE(SUM(t.replays), 0) FROM training_views t
-            WHERE t.participant_id = p.id) AS replays
+            WHERE t.participant_id = p.id) AS replays,
+        p.completion_code
      FROM participants p
      LEFT JOIN exclusions e ON e.participant_id = p.id
      LEFT JOIN control_answers c ON c.participant_id = p.id
@@ -241,6 +245,43 @@ pub async fn participant_row(
     .bind(study_id)
     .bind(participant_id)
     .fetch_optional(pool)
+    .await
+}
+
+/// What a search of the participants looks for: the text typed (a
+/// completion code, an MTurk assignment id, a Prolific session id) and the
+/// keyed hashes of it as a worker id of each platform.
+#[derive(Debug, Clone)]
+pub struct ParticipantSearch {
+    pub text: String,
+    pub worker_hashes: Vec<String>,
+}
+
+/// At most this many participants are shown for one search (a code or an
+/// id belongs to one; a worker id to one per mode).
+pub const SEARCH_LIMIT: i64 = 20;
+
+/// The participants of a study (every mode) whose completion code (in any
+/// case), assignment id, Prolific session id or worker id is the text
+/// searched for, by id.
+pub async fn search_participants(
+    pool: &SqlitePool,
+    study_id: &str,
+    search: &ParticipantSearch,
+) -> sqlx::Result<Vec<ParticipantRow>> {
+    let hashes = serde_json::to_string(&search.worker_hashes).expect("strings serialise");
+    sqlx::query_as::<_, ParticipantRow>(sqlx::AssertSqlSafe(format!(
+        "{PARTICIPANT_ROW_COLUMNS} WHERE p.study_id = ?1
+           AND (p.completion_code = upper(?2) OR p.assignment_id = ?2
+                OR p.prolific_session_id = ?2
+                OR p.worker_hash IN (SELECT value FROM json_each(?3)))
+         ORDER BY p.id LIMIT ?4"
+    )))
+    .bind(study_id)
+    .bind(&search.text)
+    .bind(hashes)
+    .bind(SEARCH_LIMIT)
+    .fetch_all(pool)
     .await
 }
 
@@ -526,4 +567,44 @@ pub async fn scores_of(
             )
         })
         .collect())
+}
+
+/// A participant of a platform as the approval files need them.
+#[derive(Debug, Clone, FromRow, PartialEq)]
+pub struct ApprovalRow {
+    pub id: i64,
+    pub platform: Platform,
+    pub mode: Mode,
+    pub status: Status,
+    pub assignment_id: Option<String>,
+    pub hit_id: Option<String>,
+    pub prolific_study_id: Option<String>,
+    pub prolific_session_id: Option<String>,
+    pub control_passed: Option<bool>,
+    pub control_choice: Option<String>,
+    pub exclusion_reason: Option<String>,
+    pub last_active_at: i64,
+}
+
+/// The MTurk and Prolific participants of a study (one mode, or all), by id.
+pub async fn approval_rows(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    mode: Option<Mode>,
+) -> sqlx::Result<Vec<ApprovalRow>> {
+    sqlx::query_as::<_, ApprovalRow>(
+        "SELECT p.id, p.platform, p.mode, p.status, p.assignment_id, p.hit_id,
+            p.prolific_study_id, p.prolific_session_id, p.control_passed,
+            c.choice AS control_choice, e.reason AS exclusion_reason, p.last_active_at
+         FROM participants p
+         LEFT JOIN exclusions e ON e.participant_id = p.id
+         LEFT JOIN control_answers c ON c.participant_id = p.id
+         WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2)
+           AND p.platform IN ('mturk', 'prolific')
+         ORDER BY p.id",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(conn)
+    .await
 }

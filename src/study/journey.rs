@@ -106,6 +106,16 @@ impl Journey {
     pub fn done_number(&self) -> u32 {
         (4 + self.training + self.questions) as u32
     }
+
+    /// The step with this number as a person reads it: "training 2 of 4",
+    /// "test 6 of 6", "control", "done".
+    pub fn describe(&self, number: u32) -> String {
+        match self.step(number) {
+            Step::Training(k) => format!("training {} of {}", k + 1, self.training),
+            Step::Test(k) => format!("test {} of {}", k + 1, self.questions),
+            step => step.kind().name().to_string(),
+        }
+    }
 }
 
 /// The control question's choices (key, label); paper §6.1 uses it to
@@ -202,6 +212,20 @@ mod tests {
         }
         assert_eq!(j.number(Step::Training(2)), None);
         assert_eq!(j.done_number(), 12);
+        let names: Vec<String> = [0, 1, 3, 9, 10, 11, 12, 40].map(|n| j.describe(n)).into();
+        assert_eq!(
+            names,
+            [
+                "consent",
+                "instructions",
+                "training 2 of 2",
+                "test 6 of 6",
+                "control",
+                "demographics",
+                "done",
+                "done"
+            ]
+        );
     }
 
     #[test]

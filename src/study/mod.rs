@@ -4,6 +4,7 @@
 //! Pure: no HTTP, no SQL.
 
 pub mod analysis;
+pub mod approvals;
 pub mod journey;
 pub mod kinds;
 pub mod plan;

@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Condition;
+use super::journey::Journey;
 use super::plan::StudyPlan;
 use super::scoring::{helpful_environments, opposite};
 use crate::driving::env::Environment;
@@ -143,6 +144,14 @@ impl PlanSnapshot {
 
     pub fn condition(&self, c: Condition) -> Option<&ConditionSnapshot> {
         self.conditions.iter().find(|s| s.condition == c)
+    }
+
+    /// The steps a participant of condition `c` takes under this plan.
+    pub fn journey(&self, c: Condition) -> Option<Journey> {
+        Some(Journey {
+            training: self.condition(c)?.examples.len(),
+            questions: self.questions.len(),
+        })
     }
 
     /// Helpful environments (paper §6.2) of the plan's question `question`

@@ -66,6 +66,7 @@ pub fn routes() -> Vec<AdminRoute> {
             post(dashboard::include_participant),
         ),
         route("/api/stats", GET, get(dashboard::stats_json)),
+        route("/api/search", GET, get(dashboard::search_json)),
         route("/api/model", GET, get(api::model_json)),
         route("/api/conditions", GET, get(api::conditions_json)),
         route("/api/pilot", GET, get(api::pilot_json)),

@@ -24,7 +24,7 @@ use crate::store::{
 };
 use crate::study::analysis::{Computed, PlannerInput, TwoWay};
 use crate::study::stats::Interval;
-use crate::study::{Condition, Mode};
+use crate::study::{Condition, Mode, Platform};
 
 /// Participants per page of the list.
 pub const PAGE_SIZE: i64 = 50;
@@ -234,6 +234,8 @@ pub async fn stats_json(
 /// A participant as the list shows them.
 pub struct ListRow {
     pub row: ParticipantRow,
+    /// Where they are, as a person reads it ("training 2 of 4").
+    pub step_name: String,
     pub created: String,
     pub last_active: String,
     /// Seconds per training example seen (None before the first).
@@ -257,6 +259,8 @@ struct DashboardPage {
     statuses: Vec<&'static str>,
     modes: Vec<&'static str>,
     audit: Vec<(String, store::AuditEntry)>,
+    /// A search for a participant, when one was asked for.
+    search: Option<SearchView>,
     /// The analysis and plots of the list's mode.
     selected: Option<AnalysisView>,
     plots: Option<Plots>,
@@ -291,12 +295,21 @@ pub struct AnovaLine {
     pub p: String,
 }
 
-/// A p-value as the page shows it.
+/// A p-value as a table cell under the heading "p" shows it.
 pub fn fmt_p(p: f64) -> String {
     if p < 1e-4 {
         "< 0.0001".into()
     } else {
         format!("{p:.4}")
+    }
+}
+
+/// A p-value in a sentence: "p = 0.0312", "p < 0.0001".
+pub fn fmt_p_is(p: f64) -> String {
+    if p < 1e-4 {
+        "p < 0.0001".into()
+    } else {
+        format!("p = {p:.4}")
     }
 }
 
@@ -354,6 +367,9 @@ impl DashboardPage {
     fn p(&self, p: &f64) -> String {
         fmt_p(*p)
     }
+    fn p_is(&self, p: &f64) -> String {
+        fmt_p_is(*p)
+    }
     fn anova(&self, t: &TwoWay) -> Result<Vec<AnovaLine>, String> {
         anova_lines(t)
     }
@@ -377,12 +393,24 @@ impl DashboardPage {
     }
 }
 
-/// The list's rows with their scores (one query for the page's answers).
+/// The list's rows with their scores (one query for the page's answers)
+/// and their steps by name (from the plan each was served).
 async fn list_rows(state: &AppState, rows: Vec<ParticipantRow>) -> Result<Vec<ListRow>, WebError> {
     let ids: Vec<i64> = rows.iter().map(|r| r.id).collect();
     let scores = store::scores_of(&state.pool, &ids).await?;
+    let plans = if rows.is_empty() {
+        Default::default()
+    } else {
+        store::plan_snapshots(&mut *state.pool.acquire().await?).await?
+    };
     let mut out = Vec::with_capacity(rows.len());
     for row in rows {
+        let step_name = row
+            .plan_id
+            .and_then(|id| plans.get(&id))
+            .and_then(|plan| plan.journey(row.condition))
+            .map(|j| j.describe(row.step.clamp(0, u32::MAX as i64) as u32))
+            .unwrap_or_else(|| format!("step {}", row.step));
         let score = scores.get(&row.id).map(|s| s.total);
         let seconds_per_example = (row.training_seen > 0).then(|| {
             format!(
@@ -391,6 +419,7 @@ async fn list_rows(state: &AppState, rows: Vec<ParticipantRow>) -> Result<Vec<Li
             )
         });
         out.push(ListRow {
+            step_name,
             created: iso_time(row.created_at),
             last_active: iso_time(row.last_active_at),
             seconds_per_example,
@@ -411,6 +440,17 @@ pub async fn show_dashboard(
 ) -> Result<Response, WebError> {
     let query = ListQuery::parse(&params)?;
     let planner = analysis_view::planner_input(&params)?;
+    let search = match search_of(&state, &params)? {
+        Some(s) => Some(SearchView {
+            text: s.text.clone(),
+            rows: list_rows(&state, store::search_participants(&state.pool, &state.config.study.id, &s).await?)
+                .await?
+                .into_iter()
+                .map(|r| (matched_by(&s, &r.row), r))
+                .collect(),
+        }),
+        None => None,
+    };
     // The page shows the analysis of the list's mode only (the API has all).
     let stats = gather_stats(&state, planner, &[query.mode]).await?;
     let selected = stats
@@ -468,11 +508,136 @@ pub async fn show_dashboard(
         statuses: ListStatus::ALL.map(|s| s.name()).to_vec(),
         modes: Mode::ALL.iter().map(|m| m.name()).collect(),
         audit,
+        search,
         selected,
         plots,
         pilot,
     };
     Ok(Html(page.render()?).into_response())
+}
+
+/// The longest search text taken (ids and codes are at most 128).
+const SEARCH_MAX_CHARS: usize = 200;
+
+/// The search of `?q=`: None without one; too long a text is a 400.
+fn search_of(
+    state: &AppState,
+    params: &HashMap<String, String>,
+) -> Result<Option<store::ParticipantSearch>, WebError> {
+    let Some(text) = params.get("q").map(|q| q.trim()).filter(|q| !q.is_empty()) else {
+        return Ok(None);
+    };
+    if text.chars().count() > SEARCH_MAX_CHARS {
+        return Err(WebError::AdminInvalid(format!(
+            "q: at most {SEARCH_MAX_CHARS} characters (a completion code, an assignment id, a session id or a worker id)"
+        )));
+    }
+    let worker_hashes = [Platform::Mturk, Platform::Prolific]
+        .iter()
+        .map(|p| state.keys.worker_hash(p.name(), text))
+        .collect();
+    Ok(Some(store::ParticipantSearch {
+        text: text.to_string(),
+        worker_hashes,
+    }))
+}
+
+/// What of a participant a search matched.
+fn matched_by(search: &store::ParticipantSearch, p: &ParticipantRow) -> Vec<&'static str> {
+    let text = search.text.as_str();
+    let mut matched = Vec::new();
+    if p.completion_code.eq_ignore_ascii_case(text) {
+        matched.push("completion code");
+    }
+    if p.assignment_id.as_deref() == Some(text) {
+        matched.push("MTurk assignment id");
+    }
+    if p.prolific_session_id.as_deref() == Some(text) {
+        matched.push("Prolific session id");
+    }
+    if p
+        .worker_hash
+        .as_ref()
+        .is_some_and(|h| search.worker_hashes.contains(h))
+    {
+        matched.push(match p.platform {
+            Platform::Prolific => "Prolific participant id",
+            _ => "MTurk worker id",
+        });
+    }
+    matched
+}
+
+/// A search and the participants it found.
+pub struct SearchView {
+    pub text: String,
+    /// Each participant found, with what matched.
+    pub rows: Vec<(Vec<&'static str>, ListRow)>,
+}
+
+/// One participant found, as `/admin/api/search` gives them.
+#[derive(Debug, Serialize)]
+pub struct SearchMatch {
+    pub participant_id: i64,
+    /// What matched: completion code, MTurk assignment id, Prolific session
+    /// id, MTurk worker id, Prolific participant id.
+    pub matched: Vec<&'static str>,
+    pub platform: Platform,
+    pub mode: Mode,
+    pub condition: Condition,
+    pub status: crate::study::Status,
+    pub step: String,
+    pub excluded: bool,
+    /// Empty for Prolific participants (they are shown the study's code).
+    pub completion_code: String,
+    pub assignment_id: Option<String>,
+    pub hit_id: Option<String>,
+    pub prolific_session_id: Option<String>,
+    pub page: String,
+}
+
+/// `GET /admin/api/search?q=`: the participants whose completion code,
+/// MTurk assignment id, Prolific session id or worker id is `q` (none
+/// found: an empty list).
+pub async fn search_json(
+    State(state): State<AppState>,
+    Query(params): Query<HashMap<String, String>>,
+) -> Result<Json<serde_json::Value>, WebError> {
+    let search = search_of(&state, &params)?.ok_or_else(|| {
+        WebError::AdminInvalid(
+            "q: give a completion code, an MTurk assignment id, a Prolific session id or a worker id".into(),
+        )
+    })?;
+    let rows = store::search_participants(&state.pool, &state.config.study.id, &search).await?;
+    let rows = list_rows(&state, rows).await?;
+    let matches: Vec<SearchMatch> = rows
+        .into_iter()
+        .map(|r| SearchMatch {
+            participant_id: r.row.id,
+            matched: matched_by(&search, &r.row),
+            platform: r.row.platform,
+            mode: r.row.mode,
+            condition: r.row.condition,
+            status: r.row.status,
+            step: r.step_name,
+            excluded: r.excluded,
+            completion_code: shown_code(&r.row),
+            page: format!("/admin/participants/{}", r.row.id),
+            assignment_id: r.row.assignment_id,
+            hit_id: r.row.hit_id,
+            prolific_session_id: r.row.prolific_session_id,
+        })
+        .collect();
+    Ok(Json(serde_json::json!({ "query": search.text, "matches": matches })))
+}
+
+/// The completion code a participant was shown by this server: their own,
+/// or for Prolific none of theirs (the study's code).
+pub fn shown_code(p: &ParticipantRow) -> String {
+    match p.platform {
+        Platform::Prolific => String::new(),
+        _ => p.completion_code.clone(),
+    }
 }
 
 /// An action's form: the CSRF token and the reason.
@@ -506,7 +671,9 @@ async fn set_paused(
     paused: bool,
 ) -> Result<Response, WebError> {
     identity.check_csrf(&form.csrf)?;
-    let reason = reason_of(form, false)?;
+    // Pausing says why (the page asks for it): a colleague who finds the
+    // study paused reads it in the audit log. Resuming needs no reason.
+    let reason = reason_of(form, paused)?;
     store::set_paused(
         &state.writer,
         &state.config.study.id,

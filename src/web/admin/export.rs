@@ -12,9 +12,11 @@
 //! - `writer`: the chunked CSV writer and its cell formats;
 //! - `tables`: the rows of each CSV file;
 //! - `description`: `study.json`;
+//! - `approvals`: the platforms' approval files;
 //! - `bundle`: every file from one snapshot, and `bundle.zip`;
 //! - `handlers`: the HTTP handlers.
 
+pub mod approvals;
 mod bundle;
 mod columns;
 mod description;
@@ -29,7 +31,8 @@ use crate::study::Mode;
 
 pub use bundle::{all_files, bundle, zip_files};
 pub use columns::{
-    CODEBOOK_COLUMNS, Column, FILES, PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, TRAINING_COLUMNS,
+    APPROVAL_FILES, CODEBOOK_COLUMNS, Column, FILES, MTURK_APPROVAL_COLUMNS, PARTICIPANT_COLUMNS,
+    PROLIFIC_APPROVAL_COLUMNS, RESPONSE_COLUMNS, TRAINING_COLUMNS,
 };
 pub use description::{PlanEntry, StudyDescription, study_description};
 pub use handlers::{
@@ -46,6 +49,9 @@ pub struct ExportFilter {
     pub mode: Option<Mode>,
     /// Include participants excluded from analysis (flagged) or not.
     pub include_excluded: bool,
+    /// Participants in progress last active before this time (ms) are
+    /// expired (the dashboard's in-progress cutoff; not a query parameter).
+    pub expired_before_ms: i64,
 }
 
 impl Default for ExportFilter {
@@ -53,6 +59,8 @@ impl Default for ExportFilter {
         ExportFilter {
             mode: Some(Mode::Live),
             include_excluded: true,
+            expired_before_ms: crate::store::now_ms()
+                - crate::config::StudyConfig::default().in_progress_cutoff_minutes as i64 * 60_000,
         }
     }
 }
@@ -100,10 +108,8 @@ mod tests {
 
     #[test]
     fn export_filters_default_to_live_with_excluded_and_name_bad_values() {
-        assert_eq!(
-            ExportFilter::parse(&params(&[])).unwrap(),
-            ExportFilter::default()
-        );
+        let d = ExportFilter::parse(&params(&[])).unwrap();
+        assert_eq!((d.mode, d.include_excluded), (Some(Mode::Live), true));
         let f = ExportFilter::parse(&params(&[("mode", "all"), ("excluded", "omit")])).unwrap();
         assert_eq!((f.mode, f.include_excluded), (None, false));
         for (k, v) in [("mode", "prod"), ("excluded", "yes"), ("format", "xlsx")] {

@@ -76,6 +76,11 @@ struct ParticipantPage {
     accuracy: String,
     audit: Vec<(String, AuditEntry)>,
     plan_note: Option<String>,
+    /// Where they are, by name ("test 3 of 6").
+    step_name: String,
+    /// What every Prolific participant is shown (`[study]
+    /// prolific_completion_code`).
+    prolific_code: String,
 }
 
 fn seconds(from: i64, to: i64) -> String {
@@ -197,7 +202,13 @@ pub async fn show_participant(
         .into_iter()
         .map(|e| (iso_time(e.at), e))
         .collect();
+    let step_name = snapshot
+        .and_then(|s| s.journey(p.condition))
+        .map(|j| j.describe(p.step.clamp(0, u32::MAX as i64) as u32))
+        .unwrap_or_else(|| format!("step {}", p.step));
     let page = ParticipantPage {
+        step_name,
+        prolific_code: state.config.study.prolific_completion_code.clone(),
         created: iso_time(p.created_at),
         last_active: iso_time(p.last_active_at),
         completed: p.completed_at.map(iso_time).unwrap_or_default(),

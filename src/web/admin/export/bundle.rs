@@ -1,8 +1,10 @@
-//! Every export file at once from one snapshot, and `bundle.zip` of them.
+//! Every export file at once from one snapshot (the data, the codebook,
+//! `study.json` and the approval files), and `bundle.zip` of them.
 
 use sqlx::SqlitePool;
 
 use super::ExportFilter;
+use super::approvals::{Provenance, approval_files};
 use super::description::study_description;
 use super::tables::{CsvFile, write_file};
 use super::writer::{ChunkedCsv, Out, Stop};
@@ -62,6 +64,15 @@ async fn each_file(
     }
     let d = study_description(&mut tx, study_id, filter, configuration, model).await?;
     take("study.json", serde_json::to_vec_pretty(&d)?)?;
+    let rows = crate::store::approval_rows(&mut tx, study_id, filter.mode).await?;
+    let provenance = Provenance {
+        study_id,
+        mode: filter.mode,
+        expired_before_ms: filter.expired_before_ms,
+    };
+    for (name, bytes) in approval_files(&rows, &provenance)? {
+        take(name, bytes)?;
+    }
     tx.rollback().await?;
     Ok(())
 }

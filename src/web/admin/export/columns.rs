@@ -31,7 +31,17 @@ const fn col(
     }
 }
 
-const CONDITIONS: &str = "exact; det-reward; det-euclid; strategy; prob-reward; prob-euclid; random; coverage-random; coverage-noise";
+/// The conditions, each with the learner its training sequence was chosen
+/// for (paper §3, §5, §7; docs/teaching.md, User models).
+const CONDITIONS: &str = "exact (chosen for a learner who keeps only the reward functions under which every example shown is exactly optimal: exact inverse reinforcement learning); \
+det-reward (for a learner who keeps the reward functions whose own optimal trajectory is within τ of the example's reward, the deterministic reward-based model); \
+det-euclid (for a learner who keeps the reward functions whose own optimal trajectory passes within τ of the example's positions, the deterministic Euclidean model: the paper's noise*, the model that fit people best); \
+strategy (for a learner who keeps the reward functions whose optimal trajectory takes the example's strategy); \
+prob-reward (for a learner who weighs each reward function by exp(−λ × its reward-based distance)); \
+prob-euclid (for a learner who weighs each reward function by exp(−λ × its Euclidean distance)); \
+random (8 random environments: the median under exact inference of 1,000 random sequences); \
+coverage-random (one random environment of each of the eight strategies; the paper's second study); \
+coverage-noise (noise*'s sequence with coverage added: one example of each strategy it does not yet show; the paper's second study)";
 const STRATEGIES: &str = "merge_ahead; merge_behind; brake_follow; brake_pass; tailgate_speed_up; tailgate_yield; other_merge; other_forward; merge_abandoned (a merge that does not end in the right lane; see docs/model.md)";
 
 pub const PARTICIPANT_COLUMNS: &[Column] = &[
@@ -67,7 +77,7 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         "condition",
         "text",
         "",
-        "Assigned condition (DESIGN §5)",
+        "Assigned condition: whose training sequence they saw",
         CONDITIONS,
     ),
     col(
@@ -245,8 +255,29 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         "prolific_session_id",
         "text",
         "",
-        "Prolific SESSION_ID",
+        "Prolific SESSION_ID (Prolific's submission id: for approving and paying)",
         "text or empty",
+    ),
+    col(
+        "valid",
+        "boolean",
+        "",
+        "In the analysis: completed, passed the control question, not excluded by hand",
+        "0; 1",
+    ),
+    col(
+        "expired",
+        "boolean",
+        "",
+        "In progress but inactive for longer than the in-progress cutoff at the time of the export (returned or abandoned; the dashboard's expired)",
+        "0; 1",
+    ),
+    col(
+        "completion_code",
+        "text",
+        "",
+        "The code shown on the participant's completion page (MTurk also receives it with the assignment); empty for Prolific, whose participants are shown the study's completion code and are found by prolific_session_id",
+        "10 characters (A–Z without I and O, 2–9) or empty",
     ),
 ];
 
@@ -404,6 +435,13 @@ pub const RESPONSE_COLUMNS: &[Column] = &[
         "answered_at − shown_at",
         "≥ 0",
     ),
+    col(
+        "correct_option",
+        "text",
+        "",
+        "The option that was θ*'s trajectory, as shown to this participant (correct = 1 when choice is this)",
+        "A; B; C; D",
+    ),
 ];
 
 pub const TRAINING_COLUMNS: &[Column] = &[
@@ -468,7 +506,7 @@ pub const CODEBOOK_COLUMNS: &[Column] = &[
         "text",
         "",
         "The export the column belongs to",
-        "participants.csv; responses.csv; training.csv",
+        "participants.csv; responses.csv; training.csv; mturk-approvals.csv; prolific-approvals.csv",
     ),
     col("column", "text", "", "Column name (the file's header)", ""),
     col(
@@ -481,6 +519,102 @@ pub const CODEBOOK_COLUMNS: &[Column] = &[
     col("unit", "text", "", "Unit of the values, if any", ""),
     col("meaning", "text", "", "What the column holds", ""),
     col("allowed_values", "text", "", "The values it can take", ""),
+];
+
+/// `mturk-approvals.csv`: the requester site's batch-review columns first
+/// (their names are MTurk's), then this study's.
+pub const MTURK_APPROVAL_COLUMNS: &[Column] = &[
+    col(
+        "AssignmentId",
+        "text",
+        "",
+        "MTurk assignment id of a participant who reached the completion page (participants.csv assignment_id)",
+        "MTurk's id",
+    ),
+    col("HITId", "text", "", "MTurk HIT id", "MTurk's id"),
+    col(
+        "Approve",
+        "text",
+        "",
+        "x: approve (the requester site's batch upload reads an x here)",
+        "x or empty",
+    ),
+    col(
+        "Reject",
+        "text",
+        "",
+        "The feedback the worker reads when the assignment is rejected (MTurk's RequesterFeedback, at most 1,024 characters); empty: not rejected",
+        "text or empty",
+    ),
+    col(
+        "mode",
+        "text",
+        "",
+        "live (www.mturk.com) or sandbox (workersandbox.mturk.com): where to send the decision",
+        "live; sandbox",
+    ),
+    PARTICIPANT_ID,
+    col(
+        "decision",
+        "text",
+        "",
+        "The rule's decision (docs/admin.md): approve (completed, passed the control question); reject (failed it); review (excluded by hand: yours to decide)",
+        "approve; reject; review",
+    ),
+    col(
+        "note",
+        "text",
+        "",
+        "Why, for the experimenter (never sent to the worker)",
+        "text or empty",
+    ),
+];
+
+/// `prolific-approvals.csv`.
+pub const PROLIFIC_APPROVAL_COLUMNS: &[Column] = &[
+    col(
+        "submission_id",
+        "text",
+        "",
+        "Prolific's submission id (the SESSION_ID of the study link; participants.csv prolific_session_id)",
+        "Prolific's id",
+    ),
+    col(
+        "study_id",
+        "text",
+        "",
+        "Prolific STUDY_ID",
+        "Prolific's id",
+    ),
+    col(
+        "action",
+        "text",
+        "",
+        "The rule's action (docs/admin.md): approve (completed, passed the control question); request_return (failed it, or stopped and stayed away past the in-progress cutoff); review (excluded by hand, or still taking part: yours to decide)",
+        "approve; request_return; review",
+    ),
+    col(
+        "reason",
+        "text",
+        "",
+        "For request_return: the reason sent with the request (Prolific's request_return_reasons)",
+        "text or empty",
+    ),
+    PARTICIPANT_ID,
+    col(
+        "note",
+        "text",
+        "",
+        "Why, for the experimenter (never sent to the participant)",
+        "text or empty",
+    ),
+];
+
+/// The approval files with their columns (in the bundle and `exemplar
+/// export`, not served alone).
+pub const APPROVAL_FILES: [(&str, &[Column]); 2] = [
+    ("mturk-approvals.csv", MTURK_APPROVAL_COLUMNS),
+    ("prolific-approvals.csv", PROLIFIC_APPROVAL_COLUMNS),
 ];
 
 /// The three data files with their columns.
@@ -496,7 +630,7 @@ mod tests {
 
     #[test]
     fn every_column_is_described_once_per_file() {
-        for (file, columns) in FILES {
+        for (file, columns) in FILES.into_iter().chain(APPROVAL_FILES) {
             let mut names: Vec<&str> = columns.iter().map(|c| c.name).collect();
             names.sort_unstable();
             names.dedup();

@@ -26,13 +26,23 @@ fn attachment(name: &str, content_type: &'static str, body: Body) -> Response {
     r
 }
 
+/// The filter of `params` (a bad one is a 400), with the server's
+/// in-progress cutoff.
+fn filter_of(state: &AppState, params: &HashMap<String, String>) -> Result<ExportFilter, WebError> {
+    Ok(ExportFilter {
+        expired_before_ms: crate::store::now_ms()
+            - state.config.in_progress_cutoff().as_millis() as i64,
+        ..ExportFilter::parse(params)?
+    })
+}
+
 /// Streams `file` under the filter of `params` (a bad filter is a 400).
 fn stream_csv(
     state: &AppState,
     params: &HashMap<String, String>,
     file: CsvFile,
 ) -> Result<Response, WebError> {
-    let filter = ExportFilter::parse(params)?;
+    let filter = filter_of(state, params)?;
     let (tx, rx) = mpsc::channel(4);
     tokio::spawn(stream_file(
         state.pool.clone(),
@@ -102,7 +112,7 @@ pub async fn export_study_json(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    let filter = ExportFilter::parse(&params)?;
+    let filter = filter_of(&state, &params)?;
     let (configuration, model) = server_description_parts(&state);
     let mut conn = state.pool.acquire().await?;
     let d = study_description(
@@ -127,7 +137,7 @@ pub async fn export_bundle_zip(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    let filter = ExportFilter::parse(&params)?;
+    let filter = filter_of(&state, &params)?;
     let (configuration, model) = server_description_parts(&state);
     let zip = bundle(
         &state.pool,

@@ -7,7 +7,8 @@ use sqlx::{FromRow, SqliteConnection, SqlitePool};
 use super::super::iso_time;
 use super::ExportFilter;
 use super::columns::{
-    CODEBOOK_COLUMNS, FILES, PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, TRAINING_COLUMNS,
+    APPROVAL_FILES, CODEBOOK_COLUMNS, FILES, PARTICIPANT_COLUMNS, RESPONSE_COLUMNS,
+    TRAINING_COLUMNS,
 };
 use super::writer::{ChunkedCsv, Chunks, Out, Stop, flag, neutralise, opt, secs};
 use crate::store;
@@ -63,6 +64,7 @@ struct ExportParticipant {
     test_ms: Option<i64>,
     control_ms: Option<i64>,
     demographics_ms: Option<i64>,
+    completion_code: String,
 }
 
 const EXPORT_PARTICIPANTS: &str = "SELECT p.id, p.platform, p.mode, p.condition, p.status,
@@ -70,7 +72,8 @@ const EXPORT_PARTICIPANTS: &str = "SELECT p.id, p.platform, p.mode, p.condition,
         p.plan_id, p.control_passed, c.choice AS control_choice, d.age, d.gender,
         e.reason AS exclusion_reason, p.created_at, p.last_active_at, p.completed_at,
         COALESCE(t.seen, 0) AS training_seen, COALESCE(t.replays, 0) AS replays,
-        s.consent_ms, s.instructions_ms, s.training_ms, s.test_ms, s.control_ms, s.demographics_ms
+        s.consent_ms, s.instructions_ms, s.training_ms, s.test_ms, s.control_ms, s.demographics_ms,
+        p.completion_code
      FROM participants p
      LEFT JOIN exclusions e ON e.participant_id = p.id
      LEFT JOIN control_answers c ON c.participant_id = p.id
@@ -134,6 +137,18 @@ async fn write_participants(
         let score = scores.get(&p.id).copied().unwrap_or_default();
         let failed = p.control_passed == Some(false);
         let by_hand = p.exclusion_reason.is_some();
+        let valid = p.status == Status::Completed && p.control_passed == Some(true) && !by_hand;
+        // As the dashboard counts them: in progress, inactive past the
+        // cutoff, not excluded.
+        let expired = p.status == Status::InProgress
+            && p.last_active_at < filter.expired_before_ms
+            && !failed
+            && !by_hand;
+        // Prolific participants are shown the study's code, not their own.
+        let code = match p.platform {
+            Platform::Prolific => String::new(),
+            _ => p.completion_code.clone(),
+        };
         let exclusion = match (failed, by_hand) {
             (false, false) => "none",
             (true, false) => "control_failed",
@@ -174,6 +189,9 @@ async fn write_participants(
             neutralise(&opt(p.hit_id)),
             neutralise(&opt(p.prolific_study_id)),
             neutralise(&opt(p.prolific_session_id)),
+            flag(valid).into(),
+            flag(expired).into(),
+            code,
         ];
         debug_assert_eq!(record.len(), PARTICIPANT_COLUMNS.len());
         Ok(record)
@@ -222,6 +240,13 @@ async fn write_responses(
                 .unwrap_or_default()
         };
         let confidence = a.confidence.clamp(1, 5) as u8;
+        // θ*'s option, where this participant saw it.
+        let correct_option = question
+            .and_then(|q| q.options.get(q.correct))
+            .and_then(|o| order.iter().position(|&h| h == o.hypothesis))
+            .and_then(|k| crate::web::OPTION_LETTERS.get(k))
+            .map(|c| c.to_string())
+            .unwrap_or_default();
         let record = [
             a.participant_id.to_string(),
             a.mode.to_string(),
@@ -255,6 +280,7 @@ async fn write_responses(
             iso_time(a.shown_at),
             iso_time(a.answered_at),
             secs(Some(a.answered_at - a.shown_at)),
+            correct_option,
         ];
         debug_assert_eq!(record.len(), RESPONSE_COLUMNS.len());
         Ok(record)
@@ -305,7 +331,7 @@ async fn write_training(
 
 async fn write_codebook(w: &mut ChunkedCsv) -> Result<(), Stop> {
     w.header(CODEBOOK_COLUMNS).await?;
-    for (file, columns) in FILES {
+    for (file, columns) in FILES.into_iter().chain(APPROVAL_FILES) {
         for c in columns {
             w.row([file, c.name, c.kind, c.unit, c.meaning, c.allowed])
                 .await?;
