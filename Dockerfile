@@ -11,7 +11,10 @@
 # cores; the health check allows 5 minutes), later starts load it in a
 # second. Put an HTTPS reverse proxy in front (deploy/Caddyfile) and set
 # EXEMPLAR_TRUST_FORWARDED_FOR=1 so that the per-address arrival limit sees
-# the participants' addresses, not the proxy's.
+# the participants' addresses, not the proxy's. The study's configuration and
+# texts live on the volume too (relative paths are from /data): put
+# study.toml and consent.md there, start with -e EXEMPLAR_CONFIG=/data/study.toml,
+# and check it with `docker exec exemplar exemplar preflight`.
 
 FROM rust:1.95-slim-trixie AS build
 WORKDIR /src
@@ -35,6 +38,7 @@ RUN groupadd --system --gid 10001 exemplar \
     && chown exemplar:exemplar /data
 COPY --from=build /usr/local/bin/exemplar /usr/local/bin/exemplar
 COPY docs/study.example.toml /usr/local/share/exemplar/study.example.toml
+COPY docs/go-live.example.toml /usr/local/share/exemplar/go-live.example.toml
 ENV EXEMPLAR_BIND=0.0.0.0:3000 \
     EXEMPLAR_DB=/data/exemplar.db \
     EXEMPLAR_CACHE_DIR=/data/cache \

@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod config;
 pub mod driving;
+pub mod preflight;
 pub mod seeded;
 pub mod simulate;
 pub mod store;

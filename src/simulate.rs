@@ -257,6 +257,7 @@ pub(crate) struct Failure(pub &'static str);
 struct Tally {
     latencies_ms: Vec<f64>,
     errors: BTreeMap<String, u64>,
+    rate_limit_waits: u64,
     acks: Vec<Ack>,
     unconfirmed: usize,
     learner: LearnerCheck,
@@ -319,7 +320,12 @@ impl Shared {
         let ms = start.elapsed().as_secs_f64() * 1e3;
         let mut t = self.tally.lock().expect("tally lock");
         t.latencies_ms.push(ms);
-        if !(status.is_success() || status.is_redirection()) {
+        // A 429 is the server's arrival limit doing its job (every
+        // simulated participant shares one address): waited for, not an
+        // error.
+        if status == StatusCode::TOO_MANY_REQUESTS {
+            t.rate_limit_waits += 1;
+        } else if !(status.is_success() || status.is_redirection()) {
             *t.errors
                 .entry(format!("http {}", status.as_u16()))
                 .or_default() += 1;
@@ -547,6 +553,7 @@ pub async fn run(config: SimConfig, progress: Option<ProgressBar>) -> anyhow::Re
         answers_unconfirmed: tally.unconfirmed,
         latency: Latency::of(tally.latencies_ms),
         errors: tally.errors,
+        rate_limit_waits: tally.rate_limit_waits,
         refusals,
         elapsed_seconds: start.elapsed().as_secs_f64(),
         deadline_reached: Instant::now() >= shared.deadline && completed + refused < n,

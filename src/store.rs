@@ -45,14 +45,10 @@ impl Pools {
 /// Bytes of the database file that connections map into memory.
 const MMAP_SIZE: &str = "268435456";
 
-/// Opens (creating it and its directory on first run) the database in WAL
-/// mode and runs the embedded migrations.
-pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
-    use anyhow::Context;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let options = SqliteConnectOptions::from_str("sqlite://")?
+/// How the server connects to its database (`exemplar preflight` opens it
+/// the same way to check what the server would get).
+pub fn connect_options(path: &Path) -> anyhow::Result<SqliteConnectOptions> {
+    Ok(SqliteConnectOptions::from_str("sqlite://")?
         .filename(path)
         .create_if_missing(true)
         .journal_mode(SqliteJournalMode::Wal)
@@ -65,7 +61,17 @@ pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
         .busy_timeout(Duration::from_secs(10))
         // Pages are read from a memory map, not copied by a system call each
         // (the admin side reads whole tables: benches/admin.rs).
-        .pragma("mmap_size", MMAP_SIZE);
+        .pragma("mmap_size", MMAP_SIZE))
+}
+
+/// Opens (creating it and its directory on first run) the database in WAL
+/// mode and runs the embedded migrations.
+pub async fn connect(path: &Path) -> anyhow::Result<Pools> {
+    use anyhow::Context;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let options = connect_options(path)?;
     let write = SqlitePoolOptions::new()
         .max_connections(1)
         .connect_with(options.clone())
@@ -152,4 +158,42 @@ pub async fn table_counts(pool: &SqlitePool) -> sqlx::Result<TableCounts> {
         demographics: row.5,
         steps: row.6,
     })
+}
+
+/// What `exemplar backup` records of the last backup, beside the database
+/// (`<db>.last-backup.json`), for `exemplar preflight` to judge its age.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BackupRecord {
+    /// When the backup finished (ms since the epoch).
+    pub at_ms: i64,
+    pub file: std::path::PathBuf,
+    pub bytes: u64,
+    pub participants: i64,
+}
+
+impl BackupRecord {
+    pub fn path_for(db: &Path) -> std::path::PathBuf {
+        let mut name = db.as_os_str().to_owned();
+        name.push(".last-backup.json");
+        std::path::PathBuf::from(name)
+    }
+
+    /// The record beside `db`: None if no backup was recorded.
+    pub fn read(db: &Path) -> anyhow::Result<Option<BackupRecord>> {
+        use anyhow::Context;
+        let path = Self::path_for(db);
+        match std::fs::read(&path) {
+            Ok(bytes) => Ok(Some(serde_json::from_slice(&bytes).with_context(|| {
+                format!("{} is not a backup record", path.display())
+            })?)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        }
+    }
+
+    /// Records this backup beside `db`.
+    pub fn write(&self, db: &Path) -> std::io::Result<()> {
+        let bytes = serde_json::to_vec_pretty(self).expect("a record serialises");
+        crate::config::write_private(&Self::path_for(db), &bytes)
+    }
 }

@@ -95,9 +95,24 @@ pub fn run(args: BackupArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    let bytes = std::fs::metadata(&args.out)?.len();
+    // For `exemplar preflight` (is the last backup recent?). A database
+    // directory this user cannot write is no reason to fail the backup.
+    let record = crate::store::BackupRecord {
+        at_ms: crate::store::now_ms(),
+        file: std::path::absolute(&args.out).unwrap_or_else(|_| args.out.clone()),
+        bytes,
+        participants,
+    };
+    if let Err(e) = record.write(&args.db) {
+        eprintln!(
+            "warning: could not record the backup beside the database ({}): {e}",
+            crate::store::BackupRecord::path_for(&args.db).display()
+        );
+    }
     let report = serde_json::json!({
         "backup": args.out,
-        "bytes": std::fs::metadata(&args.out)?.len(),
+        "bytes": bytes,
         "participants": participants,
         "test_answers": answers,
         "worker_key": key_copy,

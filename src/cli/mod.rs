@@ -8,6 +8,7 @@ mod healthcheck;
 mod model;
 mod pilot;
 mod precompute;
+mod preflight;
 mod progress;
 mod select;
 mod serve;
@@ -64,6 +65,10 @@ enum Command {
     /// Simulated participants take the whole journey over HTTP against a
     /// running server (random answers, or a user model's), with a summary.
     Simulate(simulate::SimulateArgs),
+    /// Check that a configuration is ready for a live study (consent,
+    /// direct links, completion code, admin token and cookie, proxy, domain
+    /// cache, database, backups): one line per check; exit 1 if any fails.
+    Preflight(preflight::PreflightArgs),
 }
 
 /// Options shared by every command that needs the precomputed domain: the
@@ -173,20 +178,21 @@ pub fn main() -> ExitCode {
     init_tracing();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Precompute(a) => precompute::run(a),
-        Command::Trajectory(a) => trajectory::run(a),
-        Command::Model(a) => model::run(a),
-        Command::Serve(a) => serve::run(a),
-        Command::Select(a) => select::run(a),
-        Command::Evaluate(a) => evaluate::run(a),
-        Command::Pilot(a) => pilot::run(a),
-        Command::Export(a) => export::run(a),
-        Command::Backup(a) => backup::run(a),
-        Command::Healthcheck(a) => healthcheck::run(a),
-        Command::Simulate(a) => simulate::run(a),
+        Command::Precompute(a) => precompute::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Trajectory(a) => trajectory::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Model(a) => model::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Serve(a) => serve::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Select(a) => select::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Evaluate(a) => evaluate::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Pilot(a) => pilot::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Export(a) => export::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Backup(a) => backup::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Healthcheck(a) => healthcheck::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Simulate(a) => simulate::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Preflight(a) => preflight::run(a),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             if let Some(u) = e.downcast_ref::<UsageError>() {
                 eprintln!("error: {u}");
@@ -203,8 +209,13 @@ fn init_tracing() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let json = std::env::var("EXEMPLAR_LOG_JSON").is_ok_and(|v| v == "1");
+    // Colour codes only for a person at a terminal: a log file, journald or
+    // a container's log gets plain text (and NO_COLOR is honoured).
+    let colour = std::io::IsTerminal::is_terminal(&std::io::stderr())
+        && std::env::var_os("NO_COLOR").is_none();
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(colour)
         .with_writer(std::io::stderr);
     if json {
         builder.json().init();

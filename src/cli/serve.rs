@@ -88,6 +88,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
+    let checked = config.clone();
     let result = runtime.block_on(async move {
         let app = Application::build(
             config,
@@ -98,6 +99,9 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             },
         )
         .await?;
+        // What `exemplar preflight` would say, as warnings: a pilot may run
+        // with them, a live study should not.
+        crate::preflight::log_at_startup(&checked).await;
         app.run_until(shutdown_signal()).await
     });
     // A precompute still running in the background must not hold the exit

@@ -276,6 +276,48 @@ pub const CHECKSUM_OFFSET: usize = LENGTH_OFFSET + 8;
 /// The header's length: where the payload starts.
 pub const HEADER_LEN: usize = CHECKSUM_OFFSET + 32;
 
+/// Checks the cache file's header without reading its payload: that it is
+/// this build's format, was built from these settings, and is as long as
+/// its header says (a preflight's question, which `load` answers fully).
+/// Returns the payload's length in bytes.
+pub fn peek(dir: &Path, settings: &PrecomputeSettings) -> Result<u64, CacheError> {
+    use std::io::Read;
+    let file = path(dir);
+    let mut f = match fs::File::open(&file) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(CacheError::Missing),
+        Err(e) => return Err(e.into()),
+    };
+    let size = f.metadata()?.len();
+    let mut header = Vec::with_capacity(HEADER_LEN);
+    Read::by_ref(&mut f)
+        .take(HEADER_LEN as u64)
+        .read_to_end(&mut header)?;
+    if header.get(..8) != Some(MAGIC) {
+        return Err(CacheError::BadMagic);
+    }
+    if header.len() < HEADER_LEN {
+        return Err(CacheError::Truncated);
+    }
+    let version = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(CacheError::Format(version));
+    }
+    if header[12..LENGTH_OFFSET] != key(settings) {
+        return Err(CacheError::Stale);
+    }
+    let len = u64::from_le_bytes(
+        header[LENGTH_OFFSET..CHECKSUM_OFFSET]
+            .try_into()
+            .expect("8 bytes"),
+    );
+    match (size - HEADER_LEN as u64).cmp(&len) {
+        std::cmp::Ordering::Less => Err(CacheError::Truncated),
+        std::cmp::Ordering::Greater => Err(CacheError::Malformed("trailing bytes after payload")),
+        std::cmp::Ordering::Equal => Ok(len),
+    }
+}
+
 /// Loads the cached domain for these settings.
 pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheError> {
     let file = path(dir);

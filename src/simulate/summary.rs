@@ -124,7 +124,12 @@ pub struct Summary {
     /// stored; never counted as acknowledged).
     pub answers_unconfirmed: usize,
     pub latency: Latency,
+    /// Requests that failed, by kind (never a 429: see below).
     pub errors: BTreeMap<String, u64>,
+    /// 429s of the per-address arrival limit, each waited out as its
+    /// Retry-After said (all simulated participants come from one address;
+    /// not errors).
+    pub rate_limit_waits: u64,
     /// Refusals by the page's message.
     pub refusals: BTreeMap<String, usize>,
     pub elapsed_seconds: f64,
@@ -177,6 +182,13 @@ impl Summary {
             for (kind, n) in &self.errors {
                 let _ = writeln!(s, "  {kind:<22} {n:>7}");
             }
+        }
+        if self.rate_limit_waits > 0 {
+            let _ = writeln!(
+                s,
+                "rate-limit waits         {:>7}   (429 from the arrival limit, waited out; not errors)",
+                self.rate_limit_waits
+            );
         }
         if let Some(c) = &self.learner {
             let _ = writeln!(

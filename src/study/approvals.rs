@@ -38,9 +38,13 @@ pub enum MturkDecision {
     Approve,
     /// With the feedback the worker reads (MTurk's `RequesterFeedback`, at
     /// most 1,024 characters).
-    Reject { feedback: String },
+    Reject {
+        feedback: String,
+    },
     /// A person decides; `why` is for them.
-    Review { why: String },
+    Review {
+        why: String,
+    },
 }
 
 impl MturkDecision {
@@ -60,8 +64,12 @@ pub enum ProlificAction {
     /// Ask the participant to return the submission, for this reason (the
     /// `request_return_reasons` of Prolific's API; Prolific writes the
     /// message around it).
-    RequestReturn { reason: String },
-    Review { why: String },
+    RequestReturn {
+        reason: String,
+    },
+    Review {
+        why: String,
+    },
 }
 
 impl ProlificAction {
@@ -81,7 +89,8 @@ pub const DID_NOT_FINISH: &str = "Didn't finish the study";
 /// A completed participant without a control answer cannot happen through
 /// the pages (the control question comes before the last step); should a
 /// database hold one, a person looks.
-const NO_CONTROL_ANSWER: &str = "completed without a recorded control answer: check the participant's page";
+const NO_CONTROL_ANSWER: &str =
+    "completed without a recorded control answer: check the participant's page";
 
 /// The label a participant saw for a control answer.
 fn control_label(key: &str) -> &'static str {
@@ -134,7 +143,9 @@ pub fn mturk_decision(s: &Submission) -> Option<MturkDecision> {
 pub fn prolific_action(s: &Submission) -> ProlificAction {
     if s.excluded_by_hand {
         return ProlificAction::Review {
-            why: "excluded by hand: approve, or ask for a return, as the exclusion's reason warrants".into(),
+            why:
+                "excluded by hand: approve, or ask for a return, as the exclusion's reason warrants"
+                    .into(),
         };
     }
     match s.status {

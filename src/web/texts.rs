@@ -10,7 +10,7 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use pulldown_cmark::{Event, Options, Parser, Tag, TagEnd};
+use pulldown_cmark::{Event, LinkType, Options, Parser, Tag, TagEnd};
 
 use crate::config::StudyConfig;
 
@@ -119,8 +119,13 @@ pub fn render_markdown(text: &str) -> String {
             in_image = in_image.saturating_sub(1);
             None
         }
-        Event::Start(Tag::Link { ref dest_url, .. }) => {
-            let keep = safe_link(dest_url);
+        Event::Start(Tag::Link {
+            link_type,
+            ref dest_url,
+            ..
+        }) => {
+            // An email autolink (`<a@b.c>`) is written with its mailto:.
+            let keep = link_type == LinkType::Email || safe_link(dest_url);
             refused_links.push(!keep);
             keep.then_some(event)
         }
@@ -151,7 +156,10 @@ mod tests {
         assert!(html.contains("<h1>Consent</h1>"), "{html}");
         assert!(html.contains("<strong>stop</strong>"), "{html}");
         assert!(!html.contains("<script"), "{html}");
-        assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"), "{html}");
+        assert!(
+            html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+            "{html}"
+        );
         assert!(!html.contains("<b "), "{html}");
         assert!(html.contains("&lt;b onclick="), "{html}");
     }
@@ -159,13 +167,17 @@ mod tests {
     #[test]
     fn links_go_only_to_the_web_or_mail_and_images_become_their_description() {
         let html = render_markdown(
-            "[board](https://irb.example.edu/) [mail](mailto:a@b.c) [bad](javascript:alert(1)) ![a map](https://x.example/m.png)\n",
+            "[board](https://irb.example.edu/) [mail](mailto:a@b.c) <d@e.f> [bad](javascript:alert(1)) ![a map](https://x.example/m.png)\n",
         );
         assert!(
             html.contains("<a href=\"https://irb.example.edu/\">board</a>"),
             "{html}"
         );
         assert!(html.contains("<a href=\"mailto:a@b.c\">mail</a>"), "{html}");
+        assert!(
+            html.contains("<a href=\"mailto:d@e.f\">d@e.f</a>"),
+            "{html}"
+        );
         assert!(!html.contains("javascript"), "{html}");
         assert!(html.contains("bad"), "{html}");
         assert!(!html.contains("<img"), "{html}");

@@ -58,7 +58,16 @@ fn hypothesis_index_out_of_range_is_refused_with_the_bound() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["precompute", "trajectory", "model", "serve", "simulate"] {
+    for sub in [
+        "precompute",
+        "trajectory",
+        "model",
+        "serve",
+        "simulate",
+        "export",
+        "backup",
+        "preflight",
+    ] {
         let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
             .args([sub, "--help"])
             .output()
@@ -142,6 +151,13 @@ fn serve_answers_healthz_during_start_up_and_stops_cleanly_on_sigterm() {
         .unwrap();
     assert!(code.success(), "{code:?}: {log}");
     assert!(log.contains("the database is closed"), "{log}");
+    // Its stderr is a pipe, not a terminal: plain text, no colour codes.
+    assert!(!log.contains('\u{1b}'), "{log}");
+    // The preflight's failures on the defaults, as warnings.
+    assert!(
+        log.contains("preflight: direct links are on") && log.contains("checks fail"),
+        "{log}"
+    );
 }
 
 /// `exemplar simulate` with `args` after `--url URL`, without an admin

@@ -12,6 +12,7 @@ mod cli_teaching;
 mod crash;
 mod domain;
 mod every5;
+mod go_live;
 mod refinement;
 mod server;
 mod stats;

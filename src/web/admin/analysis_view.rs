@@ -142,8 +142,9 @@ pub struct Plots {
     pub arrivals: String,
 }
 
-/// Figs. 3–4: mean confidence score per condition with its interval.
-pub fn confidence_plot(a: &Analysis) -> String {
+/// Figs. 3–4: mean confidence score per condition with its interval, drawn
+/// within the possible totals of `questions` answers (±5 each).
+pub fn confidence_plot(a: &Analysis, questions: usize) -> String {
     let points: Vec<plots::ConditionPoint> = a
         .conditions
         .iter()
@@ -156,7 +157,8 @@ pub fn confidence_plot(a: &Analysis) -> String {
             })
         })
         .collect();
-    plots::confidence_by_condition(&points)
+    let most = 5.0 * questions as f64;
+    plots::confidence_by_condition(&points, (-most, most))
 }
 
 /// Fig. 2: training examples per strategy per condition, from the plan
@@ -180,7 +182,7 @@ pub fn strategy_plot(snapshot: &PlanSnapshot) -> String {
 /// Renders every plot of an analysed mode.
 pub async fn plots_for(state: &AppState, view: &AnalysisView) -> Result<Plots, WebError> {
     Ok(Plots {
-        confidence: confidence_plot(&view.analysis),
+        confidence: confidence_plot(&view.analysis, state.ready()?.plan.questions.len()),
         strategies: strategy_plot(&state.ready()?.snapshot),
         helpful: helpful_plot(view),
         arrivals: arrivals_plot(state, view.mode).await?,
@@ -239,7 +241,7 @@ pub async fn plot_svg(
         plot => {
             let view = analysis_for(&state, mode, PlannerInput::default()).await?;
             if plot == "confidence.svg" {
-                confidence_plot(&view.analysis)
+                confidence_plot(&view.analysis, state.ready()?.plan.questions.len())
             } else {
                 helpful_plot(&view)
             }

@@ -443,11 +443,14 @@ pub async fn show_dashboard(
     let search = match search_of(&state, &params)? {
         Some(s) => Some(SearchView {
             text: s.text.clone(),
-            rows: list_rows(&state, store::search_participants(&state.pool, &state.config.study.id, &s).await?)
-                .await?
-                .into_iter()
-                .map(|r| (matched_by(&s, &r.row), r))
-                .collect(),
+            rows: list_rows(
+                &state,
+                store::search_participants(&state.pool, &state.config.study.id, &s).await?,
+            )
+            .await?
+            .into_iter()
+            .map(|r| (matched_by(&s, &r.row), r))
+            .collect(),
         }),
         None => None,
     };
@@ -555,8 +558,7 @@ fn matched_by(search: &store::ParticipantSearch, p: &ParticipantRow) -> Vec<&'st
     if p.prolific_session_id.as_deref() == Some(text) {
         matched.push("Prolific session id");
     }
-    if p
-        .worker_hash
+    if p.worker_hash
         .as_ref()
         .is_some_and(|h| search.worker_hashes.contains(h))
     {
@@ -628,7 +630,9 @@ pub async fn search_json(
             prolific_session_id: r.row.prolific_session_id,
         })
         .collect();
-    Ok(Json(serde_json::json!({ "query": search.text, "matches": matches })))
+    Ok(Json(
+        serde_json::json!({ "query": search.text, "matches": matches }),
+    ))
 }
 
 /// The completion code a participant was shown by this server: their own,

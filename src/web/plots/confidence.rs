@@ -19,14 +19,43 @@ pub struct ConditionPoint {
     pub n: usize,
 }
 
+/// Pixels kept beyond the data on a side of the axis that has data: room
+/// for the value label (two lines of 12 px) past a bar or whisker.
+const LABEL_ROOM: f64 = 40.0;
+/// Height of the plotting area (px).
+const PLOT_HEIGHT: f64 = 300.0;
+
+/// An interval drawn within the possible range `lo..=hi` of the measure: a t
+/// interval of a bounded score can reach past its bounds (few participants,
+/// much spread), where no mean could be; the part past them is not drawn
+/// and the clipped end is marked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Drawn {
+    lower: f64,
+    upper: f64,
+    clipped_lower: bool,
+    clipped_upper: bool,
+}
+
+fn clip((a, b): (f64, f64), (lo, hi): (f64, f64)) -> Drawn {
+    Drawn {
+        lower: a.max(lo),
+        upper: b.min(hi),
+        clipped_lower: a < lo,
+        clipped_upper: b > hi,
+    }
+}
+
 /// Figs. 3–4: the mean confidence score of each condition as a bar from zero
 /// with its 95 % CI as whiskers and n under the label. The axis fits the data
-/// and includes zero.
-pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
+/// and includes zero; intervals are drawn within `range`, the possible range
+/// of the measure (−30…30 for a participant's total over six questions),
+/// and a clipped end is marked and said so.
+pub fn confidence_by_condition(points: &[ConditionPoint], range: (f64, f64)) -> String {
     const TITLE: &str = "Confidence score by condition";
     let ci_of = |p: &ConditionPoint| {
         p.ci.filter(|&(a, b)| plottable(a) && plottable(b))
-            .map(|(a, b)| (a.min(b), a.max(b)))
+            .map(|(a, b)| clip((a.min(b), a.max(b)), range))
     };
     if !points.iter().any(|p| plottable(p.mean)) {
         return no_data(
@@ -37,11 +66,22 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
     }
     let (mut lo, mut hi) = (0.0f64, 0.0f64);
     for p in points.iter().filter(|p| plottable(p.mean)) {
-        let (a, b) = ci_of(p).unwrap_or((p.mean, p.mean));
+        let (a, b) = ci_of(p).map_or((p.mean, p.mean), |d| (d.lower, d.upper));
         lo = lo.min(p.mean).min(a);
         hi = hi.max(p.mean).max(b);
     }
-    let (lo, hi) = axis_with_zero(lo, hi);
+    // Room for the value labels on each side that has data, so that no
+    // label leaves the plotting area (for the condition names below it or
+    // the title above).
+    let (lo, hi) = if hi - lo < 1e-9 {
+        (-1.0, 1.0)
+    } else {
+        let pad = (hi - lo) * LABEL_ROOM / (PLOT_HEIGHT - 2.0 * LABEL_ROOM);
+        (
+            if lo < 0.0 { lo - pad } else { 0.0 },
+            if hi > 0.0 { hi + pad } else { 0.0 },
+        )
+    };
     let desc = points
         .iter()
         .map(|p| {
@@ -50,9 +90,24 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
             } else {
                 "no mean".to_string()
             };
-            let ci = match ci_of(p) {
-                Some((a, b)) => format!("95 % CI {} to {}", number(a), number(b)),
-                None => "CI not computable".to_string(),
+            let ci = match (p.ci, ci_of(p)) {
+                (Some((a, b)), Some(d)) => {
+                    let mut s = format!("95 % CI {} to {}", number(a.min(b)), number(a.max(b)));
+                    if d.clipped_lower {
+                        s.push_str(&format!(
+                            " (drawn from {}, the lowest possible)",
+                            number(range.0)
+                        ));
+                    }
+                    if d.clipped_upper {
+                        s.push_str(&format!(
+                            " (drawn to {}, the highest possible)",
+                            number(range.1)
+                        ));
+                    }
+                    s
+                }
+                _ => "CI not computable".to_string(),
             };
             format!("{}: {mean}, {ci}, n = {}.", p.label, p.n)
         })
@@ -62,14 +117,32 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
     let k = points.len();
     let (left, right) = (72u32, 24u32);
     let slot = (WIDTH - left - right - 16) as f64 / k as f64;
-    let max_chars = (slot / (13.0 * CHAR_EM)).floor() as usize;
+    // A label's line fits its slot with a gap to the next (14 px text).
+    let max_chars = ((slot - 8.0) / (14.0 * CHAR_EM)).floor() as usize;
     let labels: Vec<Vec<String>> = points.iter().map(|p| wrap(&p.label, max_chars)).collect();
     let lines = labels.iter().map(Vec::len).max().unwrap_or(1) as u32;
     let bottom = 10 + lines * 16 + 16 + 30;
-    let height = TOP + 300 + bottom + 24;
     let any_missing = points
         .iter()
         .any(|p| plottable(p.mean) && ci_of(p).is_none());
+    let any_clipped = points
+        .iter()
+        .filter(|p| plottable(p.mean))
+        .filter_map(ci_of)
+        .any(|d| d.clipped_lower || d.clipped_upper);
+    let mut notes = vec!["Bars: mean; whiskers: 95 % confidence interval.".to_string()];
+    if any_missing {
+        notes.push("Grey bar: interval not computable (CI n/a).".into());
+    }
+    if any_clipped {
+        notes.push(format!(
+            "Intervals are drawn within the possible scores, {} to {}; a triangle marks an end cut there.",
+            number(range.0),
+            number(range.1)
+        ));
+    }
+    let note_lines = notes.len() as u32;
+    let height = TOP + PLOT_HEIGHT as u32 + bottom + 8 + 16 * note_lines;
 
     render(
         height,
@@ -81,7 +154,7 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
                 .margin_top(TOP)
                 .margin_left(16)
                 .margin_right(right)
-                .margin_bottom(24)
+                .margin_bottom(8 + 16 * note_lines)
                 .x_label_area_size(bottom)
                 .y_label_area_size(left)
                 .build_cartesian_2d(
@@ -137,52 +210,65 @@ pub fn confidence_by_condition(points: &[ConditionPoint]) -> String {
                     fill.mix(0.85).filled(),
                 )))?;
                 let (top, bottom_end) = match ci {
-                    Some((a, b)) => {
+                    Some(d) => {
+                        let (a, b) = (d.lower, d.upper);
                         chart.draw_series(
-                            [
-                                vec![(x, a), (x, b)],
-                                vec![(x - cap, a), (x + cap, a)],
-                                vec![(x - cap, b), (x + cap, b)],
-                            ]
-                            .into_iter()
-                            .map(|path| PathElement::new(path, INK.stroke_width(2))),
+                            std::iter::once(vec![(x, a), (x, b)])
+                                .chain((!d.clipped_lower).then(|| vec![(x - cap, a), (x + cap, a)]))
+                                .chain((!d.clipped_upper).then(|| vec![(x - cap, b), (x + cap, b)]))
+                                .map(|path| PathElement::new(path, INK.stroke_width(2))),
                         )?;
+                        // A cut end: a triangle pointing on, past the range.
+                        for (end, up) in [(b, true), (a, false)]
+                            .into_iter()
+                            .filter(|&(_, up)| if up { d.clipped_upper } else { d.clipped_lower })
+                        {
+                            let (ex, ey) = chart.backend_coord(&(x, end));
+                            let s = if up { -1 } else { 1 };
+                            root.draw(&Polygon::new(
+                                vec![(ex - 6, ey), (ex + 6, ey), (ex, ey + 7 * s)],
+                                INK.filled(),
+                            ))?;
+                        }
                         (b.max(p.mean), a.min(p.mean))
                     }
                     None => (p.mean, p.mean),
                 };
-                let mut value = format!("{:.1}", p.mean).replace('-', "\u{2212}");
+                // The mean's value past the bar's end (past the whisker's
+                // and any triangle), and under it "CI n/a" when there is
+                // no interval: two short lines, never wider than a slot.
+                let mut value_lines = vec![format!("{:.1}", p.mean).replace('-', "\u{2212}")];
                 if ci.is_none() {
-                    value.push_str(" (CI n/a)");
+                    value_lines.push("CI n/a".into());
                 }
-                let (vx, vy) = if p.mean >= 0.0 {
-                    let (vx, vy) = chart.backend_coord(&(x, top));
-                    (vx, vy - 6)
-                } else {
-                    let (vx, vy) = chart.backend_coord(&(x, bottom_end));
-                    (vx, vy + 6)
-                };
-                let v = if p.mean >= 0.0 {
-                    VPos::Bottom
-                } else {
-                    VPos::Top
-                };
+                let up = p.mean >= 0.0;
+                let (vx, vy) = chart.backend_coord(&(x, if up { top } else { bottom_end }));
+                let gap = 10;
+                for (k, line) in value_lines.into_iter().enumerate() {
+                    let offset = gap + 14 * k as i32;
+                    let (y, v) = if up {
+                        // Upwards: the value nearest the bar, the note above.
+                        (vy - offset, VPos::Bottom)
+                    } else {
+                        (vy + offset, VPos::Top)
+                    };
+                    root.draw(&Text::new(
+                        line,
+                        (vx, y),
+                        anchored(font(12.0, INK), HPos::Center, v),
+                    ))?;
+                }
+            }
+            for (k, note) in notes.iter().enumerate() {
                 root.draw(&Text::new(
-                    value,
-                    (vx, vy),
-                    anchored(font(12.0, INK), HPos::Center, v),
+                    note.clone(),
+                    (
+                        16,
+                        height as i32 - 8 - 16 * (note_lines as i32 - 1 - k as i32),
+                    ),
+                    anchored(font(12.0, MUTED), HPos::Left, VPos::Bottom),
                 ))?;
             }
-            let note = if any_missing {
-                "Bars: mean; whiskers: 95 % confidence interval. Grey bar: interval not computable (CI n/a)."
-            } else {
-                "Bars: mean; whiskers: 95 % confidence interval."
-            };
-            root.draw(&Text::new(
-                note,
-                (16, height as i32 - 8),
-                anchored(font(12.0, MUTED), HPos::Left, VPos::Bottom),
-            ))?;
             Ok(())
         },
     )

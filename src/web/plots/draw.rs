@@ -186,21 +186,6 @@ pub(super) const TOP: u32 = 44;
 pub(super) const TOP_WITH_LEGEND: u32 = 72;
 pub(super) const LEGEND_Y: i32 = 50;
 
-/// An axis range over `lo..hi`, which holds zero: a margin on the sides
-/// that have data (room for the value labels), none past a zero end, so
-/// bars stand on the axis; never empty.
-pub(super) fn axis_with_zero(lo: f64, hi: f64) -> (f64, f64) {
-    let span = hi - lo;
-    if span < 1e-9 {
-        return (-1.0, 1.0);
-    }
-    let margin = span * 0.12;
-    (
-        if lo < 0.0 { lo - margin } else { 0.0 },
-        if hi > 0.0 { hi + margin } else { 0.0 },
-    )
-}
-
 /// Integer ticks from `lo` to `hi` (inclusive), at most about `max` of them,
 /// a step of 1, 2 or 5 × 10^k apart (in i128: any two i64 are far apart
 /// without overflow).

@@ -51,13 +51,16 @@ fn rows() -> Vec<StrategyRow> {
     ]
 }
 
+/// A participant's total over six questions.
+const RANGE: (f64, f64) = (-30.0, 30.0);
+
 const T0: i64 = 1_797_340_000_000;
 
 /// Every plot with data, and every plot with none.
 fn all_plots() -> Vec<(&'static str, String)> {
     let answers: Vec<(i64, i64)> = (0..60).map(|i| (i % 7 - 2, i % 11 - 5)).collect();
     vec![
-        ("confidence", confidence_by_condition(&conditions())),
+        ("confidence", confidence_by_condition(&conditions(), RANGE)),
         ("strategy", strategy_grid(&rows(), &STRATEGIES)),
         (
             "helpful",
@@ -67,7 +70,7 @@ fn all_plots() -> Vec<(&'static str, String)> {
             "arrivals",
             arrivals_over_time(&[T0, T0 + 60_000, T0 + 600_000], &[T0 + 900_000]),
         ),
-        ("confidence empty", confidence_by_condition(&[])),
+        ("confidence empty", confidence_by_condition(&[], RANGE)),
         ("strategy empty", strategy_grid(&[], &STRATEGIES)),
         ("strategy no columns", strategy_grid(&rows(), &[])),
         ("helpful empty", helpful_vs_score(&[], &[])),
@@ -169,7 +172,7 @@ fn empty_input_gives_a_no_data_panel_with_the_title() {
         };
         assert_eq!(texts.first().map(String::as_str), Some(title), "{name}");
     }
-    let none = confidence_by_condition(&[cp("a", f64::NAN, None, 0)]);
+    let none = confidence_by_condition(&[cp("a", f64::NAN, None, 0)], RANGE);
     assert!(check_plot("only NaN", &none).contains(&"No data yet".to_string()));
 }
 
@@ -182,7 +185,7 @@ fn same_input_gives_identical_output() {
 
 #[test]
 fn confidence_plot_shows_every_label_its_n_and_its_mean() {
-    let svg = confidence_by_condition(&conditions());
+    let svg = confidence_by_condition(&conditions(), RANGE);
     let texts = check_plot("confidence", &svg);
     for p in conditions() {
         assert!(shows(&texts, &p.label), "{} missing in {texts:?}", p.label);
@@ -205,7 +208,7 @@ fn confidence_plot_shows_every_label_its_n_and_its_mean() {
 #[test]
 fn confidence_axis_fits_the_data_and_includes_zero() {
     let ticks = |points: &[ConditionPoint]| {
-        check_plot("axis", &confidence_by_condition(points))
+        check_plot("axis", &confidence_by_condition(points, RANGE))
             .into_iter()
             .filter_map(|t| t.replace('\u{2212}', "-").parse::<f64>().ok())
             .collect::<Vec<f64>>()
@@ -222,14 +225,22 @@ fn confidence_axis_fits_the_data_and_includes_zero() {
 
 #[test]
 fn a_mean_without_interval_is_drawn_and_marked() {
-    let svg = confidence_by_condition(&[
-        cp("one", 3.0, None, 1),
-        cp("open", 2.0, Some((f64::NEG_INFINITY, 4.0)), 9),
-        cp("both", 1.0, Some((0.0, 2.0)), 9),
-    ]);
+    let svg = confidence_by_condition(
+        &[
+            cp("one", 3.0, None, 1),
+            cp("open", 2.0, Some((f64::NEG_INFINITY, 4.0)), 9),
+            cp("both", 1.0, Some((0.0, 2.0)), 9),
+        ],
+        RANGE,
+    );
     let texts = check_plot("no ci", &svg);
-    assert!(texts.contains(&"3.0 (CI n/a)".to_string()), "{texts:?}");
-    assert!(texts.contains(&"2.0 (CI n/a)".to_string()), "{texts:?}");
+    assert!(texts.contains(&"3.0".to_string()), "{texts:?}");
+    assert!(texts.contains(&"2.0".to_string()), "{texts:?}");
+    assert_eq!(
+        texts.iter().filter(|t| *t == "CI n/a").count(),
+        2,
+        "{texts:?}"
+    );
     assert!(texts.contains(&"1.0".to_string()), "{texts:?}");
     // Two grey bars and one blue, each still drawn.
     assert_eq!(svg.matches("fill=\"#9B9B9B\"").count(), 2);
@@ -238,12 +249,172 @@ fn a_mean_without_interval_is_drawn_and_marked() {
 }
 
 #[test]
+fn an_interval_past_the_possible_scores_is_drawn_to_them_and_marked() {
+    let svg = confidence_by_condition(
+        &[
+            cp("wide", 26.0, Some((19.5, 32.5)), 2),
+            cp("low", -27.0, Some((-41.0, -13.0)), 2),
+            cp("inside", 3.0, Some((1.0, 5.0)), 9),
+        ],
+        RANGE,
+    );
+    let texts = check_plot("clipped", &svg);
+    // The axis goes no further than the labels need: nothing past the
+    // possible scores is drawn as data.
+    let ticks: Vec<f64> = texts
+        .iter()
+        .filter_map(|t| t.replace('\u{2212}', "-").parse::<f64>().ok())
+        .collect();
+    assert!(ticks.iter().all(|t| t.abs() <= 40.0), "{ticks:?}");
+    // Two cut ends, each a triangle, and the note says so.
+    assert_eq!(svg.matches("<polygon").count(), 2, "{svg}");
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("drawn within the possible scores, −30 to 30")),
+        "{texts:?}"
+    );
+    assert!(svg.contains(
+        "wide: mean 26 points, 95 % CI 19.5 to 32.5 (drawn to 30, the highest possible)"
+    ));
+    assert!(svg.contains(
+        "low: mean −27 points, 95 % CI −41 to −13 (drawn from −30, the lowest possible)"
+    ));
+    assert!(svg.contains("inside: mean 3 points, 95 % CI 1 to 5, n = 9."));
+    let unclipped = confidence_by_condition(&conditions(), RANGE);
+    assert!(!unclipped.contains("<polygon") && !unclipped.contains("possible scores"));
+}
+
+/// The box a `<text>` of the SVG covers (x0, y0, x1, y1), from its
+/// anchor, its font size and its length (`CHAR_EM` per character).
+fn text_box(node: roxmltree::Node) -> Option<(f64, f64, f64, f64)> {
+    if node.attribute("transform").is_some() {
+        return None; // the rotated axis title, alone at the left edge
+    }
+    let text = node.text()?.trim();
+    let x: f64 = node.attribute("x")?.parse().ok()?;
+    let y: f64 = node.attribute("y")?.parse().ok()?;
+    let size: f64 = node.attribute("font-size")?.parse().ok()?;
+    let width = text.chars().count() as f64 * size * CHAR_EM;
+    let x0 = match node.attribute("text-anchor") {
+        Some("middle") => x - width / 2.0,
+        Some("end") => x - width,
+        _ => x,
+    };
+    let y0 = match node.attribute("dy") {
+        Some("0.76em") => y,
+        Some("0.5ex") => y - size / 2.0,
+        _ => y - size,
+    };
+    Some((x0, y0, x0 + width, y0 + size))
+}
+
+/// Pairs of texts of `svg` whose boxes overlap (by more than a pixel).
+fn overlapping_texts(svg: &str) -> Vec<(String, String)> {
+    let doc = roxmltree::Document::parse(svg).unwrap();
+    let boxes: Vec<(String, (f64, f64, f64, f64))> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| Some((n.text()?.trim().to_string(), text_box(n)?)))
+        .filter(|(t, _)| !t.is_empty())
+        .collect();
+    let mut out = Vec::new();
+    for (i, (a, ba)) in boxes.iter().enumerate() {
+        for (b, bb) in &boxes[i + 1..] {
+            let w = ba.2.min(bb.2) - ba.0.max(bb.0);
+            let h = ba.3.min(bb.3) - ba.1.max(bb.1);
+            if w > 1.0 && h > 1.0 {
+                out.push((a.clone(), b.clone()));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_two_labels_of_the_confidence_plot_overlap() {
+    let all = [
+        "exact",
+        "det-reward",
+        "det-euclid",
+        "strategy",
+        "prob-reward",
+        "prob-euclid",
+        "random",
+        "coverage-random",
+        "coverage-noise",
+    ];
+    // The nine conditions with the widest labels: long names, means at
+    // both ends (next to the condition names and the title), intervals
+    // missing and cut, in every mix of neighbours.
+    let cases: Vec<Vec<ConditionPoint>> = vec![
+        all.iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let mean = if i % 2 == 0 { -29.5 } else { 29.5 };
+                cp(
+                    c,
+                    mean,
+                    (i % 3 != 0).then_some((mean - 9.0, mean + 9.0)),
+                    100 + i,
+                )
+            })
+            .collect(),
+        all.iter().map(|c| cp(c, -12.35, None, 1)).collect(),
+        all.iter()
+            .enumerate()
+            .map(|(i, c)| {
+                cp(
+                    c,
+                    i as f64 - 4.0,
+                    Some((i as f64 - 40.0, i as f64 + 30.0)),
+                    2,
+                )
+            })
+            .collect(),
+        conditions(),
+    ];
+    for points in cases {
+        let svg = confidence_by_condition(&points, RANGE);
+        check_plot("labels", &svg);
+        assert_eq!(
+            overlapping_texts(&svg),
+            Vec::<(String, String)>::new(),
+            "{svg}"
+        );
+        // And every text is inside the picture.
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let height: f64 = doc
+            .root_element()
+            .attribute("viewBox")
+            .unwrap()
+            .split(' ')
+            .nth(3)
+            .unwrap()
+            .parse()
+            .unwrap();
+        for n in doc.descendants().filter(|n| n.has_tag_name("text")) {
+            if let Some((x0, y0, x1, y1)) = text_box(n) {
+                assert!(
+                    x0 >= 0.0 && x1 <= WIDTH as f64 && y0 >= 0.0 && y1 <= height,
+                    "{:?} outside",
+                    n.text()
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn non_finite_values_are_skipped_and_never_written() {
-    let svg = confidence_by_condition(&[
-        cp("fine", 4.0, Some((2.0, 6.0)), 10),
-        cp("nan", f64::NAN, Some((f64::NAN, 1.0)), 3),
-        cp("huge", 1e300, None, 3),
-    ]);
+    let svg = confidence_by_condition(
+        &[
+            cp("fine", 4.0, Some((2.0, 6.0)), 10),
+            cp("nan", f64::NAN, Some((f64::NAN, 1.0)), 3),
+            cp("huge", 1e300, None, 3),
+        ],
+        RANGE,
+    );
     let texts = check_plot("nan confidence", &svg);
     assert!(texts.contains(&"no mean".to_string()));
     assert_eq!(texts.iter().filter(|t| *t == "no mean").count(), 2);
@@ -266,7 +437,7 @@ fn non_finite_values_are_skipped_and_never_written() {
 
 #[test]
 fn labels_are_escaped() {
-    let svg = confidence_by_condition(&[cp("<b>&\"x\"", 1.0, None, 1)]);
+    let svg = confidence_by_condition(&[cp("<b>&\"x\"", 1.0, None, 1)], RANGE);
     let texts = check_plot("escaped", &svg);
     assert!(shows(&texts, "<b>&\"x\""), "{texts:?}");
     assert!(!svg.contains("<b>"));

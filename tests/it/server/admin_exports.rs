@@ -5,7 +5,7 @@ use std::collections::HashMap;
 
 use exemplar::store;
 use exemplar::study::scoring::ParticipantScore;
-use exemplar::web::admin::export::FILES;
+use exemplar::web::admin::export::{APPROVAL_FILES, FILES};
 use reqwest::StatusCode;
 
 use crate::helpers::{TestApp, answer_fields, page_form, spawn_app};
@@ -219,6 +219,30 @@ async fn the_codebook_describes_every_column_of_every_file() {
             "allowed_values"
         ]
     );
+    // The approval files' columns are described too.
+    for (file, columns) in APPROVAL_FILES {
+        let described: Vec<&str> = rows
+            .iter()
+            .filter(|r| r["file"] == file)
+            .map(|r| r["column"].as_str())
+            .collect();
+        assert_eq!(
+            described,
+            columns.iter().map(|c| c.name).collect::<Vec<_>>()
+        );
+    }
+    let conditions = rows
+        .iter()
+        .find(|r| r["file"] == "participants.csv" && r["column"] == "condition")
+        .unwrap();
+    assert!(
+        conditions["allowed_values"].contains("det-euclid (")
+            && conditions["allowed_values"].contains("noise*")
+    );
+    assert!(
+        rows.iter().all(|r| !r["meaning"].contains("DESIGN")),
+        "no text cites the design notes"
+    );
     for (file, columns) in FILES {
         let described: Vec<&str> = rows
             .iter()
@@ -249,7 +273,12 @@ async fn the_bundle_and_the_offline_export_hold_the_same_files() {
         names,
         [
             "codebook.csv",
+            "mturk-approvals.csv",
+            "mturk-approvals.sh",
             "participants.csv",
+            "prolific-actions.sh",
+            "prolific-approvals.csv",
+            "prolific-approve.json",
             "responses.csv",
             "study.json",
             "training.csv"
@@ -285,6 +314,19 @@ async fn the_bundle_and_the_offline_export_hold_the_same_files() {
     assert!(status.success());
     let offline = std::fs::read_to_string(out.path().join("responses.csv")).unwrap();
     assert_eq!(offline, responses);
+    // The approval files too (the same decisions; the scripts' first lines
+    // say when they were written).
+    let mut online = String::new();
+    std::io::Read::read_to_string(
+        &mut zip.by_name("mturk-approvals.csv").unwrap(),
+        &mut online,
+    )
+    .unwrap();
+    assert_eq!(
+        std::fs::read_to_string(out.path().join("mturk-approvals.csv")).unwrap(),
+        online
+    );
+    assert_eq!(parse(&online).1.len(), 1);
     assert!(out.path().join("bundle.zip").is_file());
     let r = std::process::Command::new(env!("CARGO_BIN_EXE_exemplar"))
         .args(["export", "--mode", "prod", "--db"])

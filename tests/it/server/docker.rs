@@ -127,6 +127,40 @@ fn the_runtime_stage_is_slim_unprivileged_and_keeps_its_data_on_a_volume() {
 }
 
 #[test]
+fn the_image_reads_the_study_texts_from_the_data_volume() {
+    let stage = runtime_stage();
+    let env = runtime_env(&stage);
+    // Relative paths are from the working directory, which is the volume.
+    assert_eq!(only(&stage, "WORKDIR").args, "/data");
+    let mut argv = exec_form(&only(&stage, "ENTRYPOINT").args);
+    argv.extend(exec_form(&only(&stage, "CMD").args));
+    let volume = tempfile::tempdir().unwrap();
+    let check = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_exemplar"))
+            .args(&argv[1..])
+            .arg("--check-config")
+            .env_clear()
+            .envs(&env)
+            .env("EXEMPLAR_CONSENT_FILE", "consent.md")
+            .current_dir(volume.path())
+            .output()
+            .unwrap()
+    };
+    let missing = check();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("consent.md"));
+    std::fs::write(volume.path().join("consent.md"), "Approved consent.\n").unwrap();
+    let found = check();
+    assert!(
+        found.status.success(),
+        "{}",
+        String::from_utf8_lossy(&found.stderr)
+    );
+    let config: serde_json::Value = serde_json::from_slice(&found.stdout).unwrap();
+    assert_eq!(config["study"]["consent_file"], "consent.md");
+}
+
+#[test]
 fn the_image_command_line_parses_with_the_image_environment() {
     let stage = runtime_stage();
     let env = runtime_env(&stage);

@@ -4,6 +4,7 @@
 mod admin;
 mod admin_exports;
 mod answers;
+mod approvals;
 mod balance;
 mod docker;
 mod hardening;
@@ -14,3 +15,4 @@ mod pages;
 mod refusals;
 mod simulate;
 mod startup;
+mod texts;

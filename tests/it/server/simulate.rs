@@ -602,11 +602,13 @@ async fn participants_limited_on_arrival_wait_their_turn_and_all_complete() {
     c.retry_budget = Duration::from_secs(1);
     let summary = simulate::run(c, None).await.unwrap();
     assert_eq!(summary.completed, 32, "{}", summary.table());
+    assert!(summary.rate_limit_waits >= 1, "{}", summary.table());
     assert!(
-        summary.errors.get("http 429").copied().unwrap_or(0) >= 1,
-        "{:?}",
+        summary.errors.is_empty(),
+        "waits for the limit are not errors: {:?}",
         summary.errors
     );
+    assert!(summary.table().contains("rate-limit waits"));
     assert_all_stored(&app, &summary).await;
     app.stop().await;
 }

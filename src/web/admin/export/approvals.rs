@@ -181,10 +181,7 @@ fn mturk(rows: &[ApprovalRow], p: &Provenance) -> anyhow::Result<[(&'static str,
 }
 
 /// The Prolific files: the CSV, the bulk approval's body and the script.
-fn prolific(
-    rows: &[ApprovalRow],
-    p: &Provenance,
-) -> anyhow::Result<[(&'static str, Vec<u8>); 3]> {
+fn prolific(rows: &[ApprovalRow], p: &Provenance) -> anyhow::Result<[(&'static str, Vec<u8>); 3]> {
     let mut table = Vec::new();
     let mut approve = Vec::new();
     let mut returns = Vec::new();

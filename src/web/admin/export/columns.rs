@@ -579,13 +579,7 @@ pub const PROLIFIC_APPROVAL_COLUMNS: &[Column] = &[
         "Prolific's submission id (the SESSION_ID of the study link; participants.csv prolific_session_id)",
         "Prolific's id",
     ),
-    col(
-        "study_id",
-        "text",
-        "",
-        "Prolific STUDY_ID",
-        "Prolific's id",
-    ),
+    col("study_id", "text", "", "Prolific STUDY_ID", "Prolific's id"),
     col(
         "action",
         "text",
