@@ -32,6 +32,12 @@ pub struct Facts {
     /// The domain cache's header against the configuration (its payload's
     /// length).
     pub cache: Result<u64, CacheError>,
+    /// Whether a file can be made in the cache directory (or, where it does
+    /// not exist yet, in its nearest existing parent): Ok, or why not.
+    pub cache_dir_writable: Result<(), String>,
+    /// The `[testing]` settings present, as `key = value` (none is the
+    /// only live value).
+    pub test_only_settings: Vec<String>,
     pub database: DatabaseFacts,
     /// The last backup recorded beside the database.
     pub last_backup: Result<Option<BackupRecord>, String>,
@@ -116,6 +122,16 @@ pub const CHECKS: &[Check] = &[
         name: "domain_cache",
         about: "the domain is precomputed for this configuration, so the server is ready at once",
         run: check_domain_cache,
+    },
+    Check {
+        name: "cache_dir_writable",
+        about: "a domain the server computes is kept, so the next start does not compute it again",
+        run: check_cache_dir_writable,
+    },
+    Check {
+        name: "test_only_settings",
+        about: "no setting that makes the server fail on purpose ([testing]) is present",
+        run: check_test_only_settings,
     },
     Check {
         name: "database_writable",
@@ -315,6 +331,38 @@ fn check_domain_cache(config: &Config, facts: &Facts) -> Verdict {
     }
 }
 
+fn check_cache_dir_writable(config: &Config, facts: &Facts) -> Verdict {
+    let dir = config.cache_dir.display();
+    match (&facts.cache_dir_writable, &facts.cache) {
+        (Ok(()), _) => Verdict::Pass(format!("{dir} can be written")),
+        // A cache that matches is only ever read: a read-only directory
+        // (e.g. one baked into an image) is fine then.
+        (Err(e), Ok(_)) => Verdict::Pass(format!(
+            "{dir} cannot be written ({e}), but its cache matches and is only read"
+        )),
+        (Err(e), Err(_)) => fail(
+            format!(
+                "the cache directory {dir} cannot be written ({e}): the server would compute the domain at every start and keep it in memory only"
+            ),
+            "give the server's user write access to the cache directory (or choose --cache-dir elsewhere), then run `exemplar precompute`",
+        ),
+    }
+}
+
+fn check_test_only_settings(_: &Config, facts: &Facts) -> Verdict {
+    if facts.test_only_settings.is_empty() {
+        Verdict::Pass("no [testing] setting is present".into())
+    } else {
+        fail(
+            format!(
+                "settings for tests are present ({}): the server would fail on purpose",
+                facts.test_only_settings.join(", ")
+            ),
+            "remove the [testing] section from the configuration file",
+        )
+    }
+}
+
 fn check_database_writable(_: &Config, facts: &Facts) -> Verdict {
     let db = &facts.database;
     match (&db.writable, db.exists) {
@@ -485,6 +533,11 @@ pub async fn gather(config: &Config) -> Facts {
     Facts {
         texts,
         cache: cache::peek(&config.cache_dir, &config.precompute_settings()),
+        cache_dir_writable: probe_dir(&config.cache_dir),
+        // This branch's configuration has no [testing] section (the loader
+        // refuses it as an unknown key); with the faults work merged this
+        // is `config.test_only_settings()`.
+        test_only_settings: Vec::new(),
         database: probe_database(&config.db).await,
         last_backup: BackupRecord::read(&config.db).map_err(|e| format!("{e:#}")),
         now_ms: crate::store::now_ms(),
@@ -507,6 +560,26 @@ fn existing_dir(path: &Path) -> PathBuf {
             None => return PathBuf::from("."),
         }
     }
+}
+
+/// Whether a new file can be made in `dir`, or in its nearest existing
+/// parent where it does not exist yet (the server creates the rest): a
+/// probe file made and removed, so nothing is left behind.
+fn probe_dir(dir: &Path) -> Result<(), String> {
+    let at = if dir.is_dir() {
+        dir.to_path_buf()
+    } else {
+        existing_dir(dir)
+    };
+    let probe = at.join(format!(".exemplar-preflight-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map(|_| {
+            let _ = std::fs::remove_file(&probe);
+        })
+        .map_err(|e| format!("{}: {e}", at.display()))
 }
 
 async fn probe_database(db: &Path) -> DatabaseFacts {

@@ -6,6 +6,8 @@ fn good_facts() -> Facts {
     Facts {
         texts: vec![("consent_file", PathBuf::from("consent.md"), Ok(812))],
         cache: Ok(123_000_000),
+        cache_dir_writable: Ok(()),
+        test_only_settings: Vec::new(),
         database: DatabaseFacts {
             path: PathBuf::from("data/exemplar.db"),
             exists: true,
@@ -61,7 +63,7 @@ fn the_defaults_fail_on_consent_direct_links_the_code_the_token_the_cookie_and_t
         assert_eq!(o.fix.is_some(), !o.ok, "{o:?}");
     }
     assert!(r.table().contains("FAIL  consent"), "{}", r.table());
-    assert!(r.table().contains("6 of 11 checks fail"), "{}", r.table());
+    assert!(r.table().contains("6 of 13 checks fail"), "{}", r.table());
 }
 
 #[test]
@@ -116,6 +118,38 @@ fn a_missing_stale_or_broken_cache_fails_and_says_to_precompute() {
         };
         assert!(fix.contains("exemplar precompute"), "{fix}");
     }
+}
+
+#[test]
+fn an_unwritable_cache_dir_fails_only_when_the_cache_must_be_written() {
+    let c = go_live();
+    let mut f = good_facts();
+    f.cache_dir_writable = Err("./data/cache: Permission denied (os error 13)".into());
+    // A cache that matches is only read.
+    assert!(matches!(check_cache_dir_writable(&c, &f), Verdict::Pass(_)));
+    for e in [CacheError::Missing, CacheError::Stale] {
+        f.cache = Err(e);
+        let Verdict::Fail { problem, fix } = check_cache_dir_writable(&c, &f) else {
+            panic!("a cache that must be computed but cannot be kept fails");
+        };
+        assert!(problem.contains("./data/cache"), "{problem}");
+        assert!(problem.contains("Permission denied"), "{problem}");
+        assert!(fix.contains("write access"), "{fix}");
+    }
+    f.cache_dir_writable = Ok(());
+    assert!(matches!(check_cache_dir_writable(&c, &f), Verdict::Pass(_)));
+}
+
+#[test]
+fn a_test_only_setting_fails_and_is_named() {
+    let c = go_live();
+    let mut f = good_facts();
+    f.test_only_settings = vec!["testing.max_page_count = 40".into()];
+    let r = evaluate(&c, &f);
+    assert_eq!(failing(&r), ["test_only_settings"]);
+    let o = r.checks.iter().find(|o| !o.ok).unwrap();
+    assert!(o.detail.contains("testing.max_page_count = 40"), "{o:?}");
+    assert!(o.fix.as_deref().unwrap().contains("[testing]"), "{o:?}");
 }
 
 #[test]
@@ -209,7 +243,9 @@ async fn gathering_changes_nothing_on_the_disk() {
     assert_eq!(f.database.synchronous, Some(2), "the server's FULL");
     assert_eq!(f.database.journal_mode.as_deref(), Some("wal"));
     assert!(matches!(f.cache, Err(CacheError::Missing)));
-    assert!(matches!(f.texts[0].2, Err(_)), "consent.md is not there");
+    assert!(f.texts[0].2.is_err(), "consent.md is not there");
+    assert_eq!(f.cache_dir_writable, Ok(()), "its parent can be written");
+    assert!(f.test_only_settings.is_empty());
     // The scratch database is gone, and nothing was created.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 
@@ -220,4 +256,17 @@ async fn gathering_changes_nothing_on_the_disk() {
     assert!(f.database.exists);
     assert_eq!(f.database.writable, Ok(()));
     assert_eq!(f.database.synchronous, Some(2));
+
+    // A directory nobody can make files in, root included.
+    #[cfg(target_os = "linux")]
+    {
+        c.cache_dir = PathBuf::from("/proc/exemplar-cache");
+        let f = gather(&c).await;
+        let e = f.cache_dir_writable.as_ref().unwrap_err();
+        assert!(e.starts_with("/proc"), "{e}");
+        assert!(matches!(
+            check_cache_dir_writable(&c, &f),
+            Verdict::Fail { .. }
+        ));
+    }
 }

@@ -89,7 +89,7 @@ fn preflight_on_the_documented_go_live_configuration_passes() {
     let out = preflight(&[]);
     let stdout = text(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{stdout}{}", text(&out.stderr));
-    assert!(stdout.ends_with("all 11 checks pass\n"), "{stdout}");
+    assert!(stdout.ends_with("all 13 checks pass\n"), "{stdout}");
     assert!(line_of(&stdout, "consent").contains("consent.md"));
 
     // A backup is recorded beside the database and judged by its age; one
