@@ -15,6 +15,7 @@ pub mod plots;
 pub mod startup;
 pub mod svg;
 mod templates;
+pub mod texts;
 pub mod tokens;
 
 use std::collections::HashMap;
@@ -231,6 +232,8 @@ pub struct Inner {
     /// cache they keep (`store::Writer`).
     pub writes: crate::store::Writer,
     pub config: Config,
+    /// The study's texts from the configuration, rendered at start-up.
+    pub texts: texts::StudyTexts,
     pub keys: Keys,
     /// The admin side's credentials, sessions' settings and login limiter.
     pub admin: admin::AdminAuth,
@@ -462,6 +465,8 @@ impl Application {
         time: Arc<dyn crate::store::clock::TimeSource>,
     ) -> anyhow::Result<Application> {
         startup::warn_of_test_settings(&config);
+        // Before anything is created: a bad text file starts nothing.
+        let texts = texts::StudyTexts::load(&config.study)?;
         let listener = tokio::net::TcpListener::bind(&config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
@@ -495,6 +500,7 @@ impl Application {
             )),
             clock,
             config,
+            texts,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),
         }));

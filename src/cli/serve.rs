@@ -74,6 +74,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         args.domain.apply(c);
         Ok(())
     })?;
+    // The study's texts are the configuration's too: a missing or bad
+    // file is the user's mistake, reported before anything starts.
+    crate::web::texts::StudyTexts::load(&config.study)
+        .map_err(|e| super::UsageError(e.to_string()))?;
     if args.check_config {
         println!("{}", serde_json::to_string_pretty(&config.to_json())?);
         return Ok(());
@@ -84,6 +88,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
+    let checked = config.clone();
     let result = runtime.block_on(async move {
         let app = Application::build(
             config,
@@ -105,6 +110,9 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
                 Err(e) => e,
             }
         })?;
+        // What `exemplar preflight` would say, as warnings: a pilot may run
+        // with them, a live study should not.
+        crate::preflight::log_at_startup(&checked).await;
         app.run_until(shutdown_signal()).await
     });
     // A precompute still running in the background must not hold the exit

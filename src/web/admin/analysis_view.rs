@@ -152,8 +152,9 @@ pub struct Plots {
     pub arrivals: String,
 }
 
-/// Figs. 3–4: mean confidence score per condition with its interval.
-pub fn confidence_plot(a: &Analysis) -> String {
+/// Figs. 3–4: mean confidence score per condition with its interval, drawn
+/// within the possible totals of `questions` answers (±5 each).
+pub fn confidence_plot(a: &Analysis, questions: usize) -> String {
     let points: Vec<plots::ConditionPoint> = a
         .conditions
         .iter()
@@ -166,7 +167,8 @@ pub fn confidence_plot(a: &Analysis) -> String {
             })
         })
         .collect();
-    plots::confidence_by_condition(&points)
+    let most = 5.0 * questions as f64;
+    plots::confidence_by_condition(&points, (-most, most))
 }
 
 /// Fig. 2: training examples per strategy per condition, from the plan
@@ -192,12 +194,13 @@ pub async fn plots_for(state: &AppState, view: &AnalysisView) -> Result<Plots, W
     state.ready()?;
     let (arrivals, completions) =
         store::arrival_times(&state.pool, &state.config.study.id, view.mode).await?;
+    let questions = state.ready()?.plan.questions.len();
     let (shared, view) = (state.clone(), view.clone());
     state
         .compute
         .run("drawing the plots", move || {
             Ok(Plots {
-                confidence: confidence_plot(&view.analysis),
+                confidence: confidence_plot(&view.analysis, questions),
                 strategies: strategy_plot(&shared.ready()?.snapshot),
                 helpful: helpful_plot(&view),
                 arrivals: plots::arrivals_over_time(&arrivals, &completions),
@@ -272,11 +275,12 @@ pub async fn plot_svg(
         plot => {
             let view = analysis_for(&state, mode, PlannerInput::default()).await?;
             let confidence = plot == "confidence.svg";
+            let questions = state.ready()?.plan.questions.len();
             state
                 .compute
                 .run("drawing the plot", move || {
                     if confidence {
-                        confidence_plot(&view.analysis)
+                        confidence_plot(&view.analysis, questions)
                     } else {
                         helpful_plot(&view)
                     }
