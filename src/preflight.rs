@@ -19,8 +19,8 @@ use crate::config::{Config, DEFAULT_PROLIFIC_CODE};
 use crate::driving::cache::{self, CacheError};
 use crate::store::BackupRecord;
 
-/// A backup older than this fails the check (the README schedules one an
-/// hour; a day without one is a broken cron job).
+/// A backup older than this fails the check (docs/operating.md schedules
+/// one an hour; a day without one is a broken cron job).
 pub const BACKUP_MAX_AGE_HOURS: i64 = 24;
 
 /// What the checks look at, gathered once.
