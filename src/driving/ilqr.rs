@@ -226,11 +226,11 @@ fn backward(
 ///
 /// On an x86-64 CPU with AVX2 and FMA (about every one since 2015) the
 /// solver runs as code compiled for them, found at run time so that the
-/// binary still runs everywhere (the figures: docs/model.md, "Speed at
-/// scale"). The results are the same to the bit either way (Rust never
-/// fuses a multiply and an add unless told to, and the vectorised loops
-/// keep the order of every sum), so the domain does not depend on the
-/// machine; a test compares the two builds.
+/// binary still runs everywhere (the figures: docs/history.md, "After
+/// version 12: the same domain to the bit"). The results are the same to
+/// the bit either way (Rust never fuses a multiply and an add unless told
+/// to, and the vectorised loops keep the order of every sum), so the
+/// domain does not depend on the machine; a test compares the two builds.
 pub fn solve(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSolution {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
