@@ -106,6 +106,8 @@ struct Output<'a> {
     hypotheses: usize,
     environments: usize,
     profiles: usize,
+    /// The reward distances clamped to 0 (solver noise: docs/teaching.md).
+    distance_table: &'a teaching::distances::TableStats,
     config: &'a TeachingConfig,
     timings: &'a teaching::Timings,
     conditions: Vec<&'a teaching::ConditionSelection>,
@@ -114,7 +116,7 @@ struct Output<'a> {
 
 pub fn run(args: SelectArgs) -> anyhow::Result<()> {
     let a = &args.teaching;
-    let (domain, _, plan) = a.plan()?;
+    let (domain, table, plan) = a.plan()?;
     let conditions: Vec<_> = plan
         .conditions
         .iter()
@@ -127,6 +129,7 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
             hypotheses: plan.hypotheses,
             environments: plan.environments,
             profiles: plan.profiles,
+            distance_table: &table.stats,
             config: &plan.config,
             timings: &plan.timings,
             conditions,

@@ -54,6 +54,11 @@ pub struct TableStats {
     /// negative beyond the tolerance (a library optimum beaten by θ*'s
     /// under θ) and was clamped to 0.
     pub clamped_negative_rewards: usize,
+    /// Of those, the pairs in goal-only environments (every hypothesis
+    /// drives its own goal-only optimum there, so a clamp repeats in every
+    /// goal-only environment of the goal).
+    pub goal_only_clamped_pairs: usize,
+    /// The most negative of the clamped distances (0 when none was).
     pub most_negative_reward: f64,
 }
 
@@ -371,17 +376,44 @@ impl DistanceTable {
             }
         }
         // The goal-only profile of a goal: every hypothesis drives c0(θ).
+        // Its reward distances, per goal, with the hypotheses clamped: a
+        // hypothesis whose own goal-only optimum θ*'s beats under θ (by
+        // solver noise) is clamped in every goal-only environment of that
+        // goal, and counted once per such environment.
+        let goal_only_reward: Vec<(Vec<f32>, usize, f64)> = goals
+            .iter()
+            .map(|&goal| {
+                let g = goal.index();
+                let target_raw = goal_only_raw(g, target);
+                let mut clamped = 0;
+                let mut most_negative: f64 = 0.0;
+                let reward = (0..n)
+                    .map(|h| {
+                        let own = own_reward[g][h];
+                        let (d, raw_d) =
+                            reward_distance(own, norm.reward(goal, &hyps.thetas[h], &target_raw));
+                        if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
+                            clamped += 1;
+                            most_negative = most_negative.min(raw_d);
+                        }
+                        d.max(0.0) as f32
+                    })
+                    .collect();
+                (reward, clamped, most_negative)
+            })
+            .collect();
+        for (i, r) in rows.iter().enumerate() {
+            if r.is_none() {
+                let (_, clamped, most_negative) = &goal_only_reward[envs[i].goal.index()];
+                stats.clamped_negative_rewards += clamped;
+                stats.goal_only_clamped_pairs += clamped;
+                stats.most_negative_reward = stats.most_negative_reward.min(*most_negative);
+            }
+        }
         let goal_only_rows = |i: usize| -> Rows {
             let goal = envs[i].goal;
             let g = goal.index();
-            let target_raw = goal_only_raw(g, target);
-            let reward = (0..n)
-                .map(|h| {
-                    let own = own_reward[g][h];
-                    let d = reward_distance(own, norm.reward(goal, &hyps.thetas[h], &target_raw)).0;
-                    d.max(0.0) as f32
-                })
-                .collect();
+            let reward = goal_only_reward[g].0.clone();
             let strategy = match goal {
                 crate::driving::env::Goal::MergeRight => Strategy::OtherMerge,
                 crate::driving::env::Goal::Forward => Strategy::OtherForward,

@@ -106,6 +106,16 @@ fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() 
         assert_eq!(ids.len(), c["strategies"].as_array().unwrap().len());
     }
     assert_eq!(v["questions"].as_array().unwrap().len(), 6);
+    // The reward distances clamped to 0 are counted, goal-only ones
+    // included, and are solver noise: none is a library optimum beaten
+    // by more than rounding (which would be a solver fault).
+    let t = &v["distance_table"];
+    let clamped = t["clamped_negative_rewards"].as_u64().unwrap();
+    let goal_only = t["goal_only_clamped_pairs"].as_u64().unwrap();
+    let most_negative = t["most_negative_reward"].as_f64().unwrap();
+    assert!(goal_only <= clamped, "{t}");
+    assert_eq!(clamped == 0, most_negative == 0.0, "{t}");
+    assert!((-1e-8..=0.0).contains(&most_negative), "{t}");
 
     let (code, out, err) = exemplar(&[&["evaluate", "--json"], &common[..]].concat());
     assert_eq!(code, 0, "{err}");
