@@ -112,12 +112,19 @@ fn main() {
             admin::an_experimenter_logs_in_reads_the_dashboard_opens_a_participant_and_pauses_the_study,
         ),
     ];
-    let trials = trials
-        .into_iter()
-        .map(|t| {
-            let slow = t.kind() == "slow";
-            t.with_ignored_flag(slow || skip.is_some())
-        })
-        .collect();
+    // Skipped, they are reported as ignored; and asked for the ignored
+    // ones (the slow tier: `-- --ignored`), a machine without the tools
+    // runs none of them rather than failing them.
+    let trials = if skip.is_some() && (args.ignored || args.include_ignored) {
+        Vec::new()
+    } else {
+        trials
+            .into_iter()
+            .map(|t| {
+                let slow = t.kind() == "slow";
+                t.with_ignored_flag(slow || skip.is_some())
+            })
+            .collect()
+    };
     libtest_mimic::run(&args, trials).exit();
 }
