@@ -293,6 +293,18 @@ pub fn peek(dir: &Path, settings: &PrecomputeSettings) -> Result<u64, CacheError
     Read::by_ref(&mut f)
         .take(HEADER_LEN as u64)
         .read_to_end(&mut header)?;
+    check_header(&header, size.saturating_sub(HEADER_LEN as u64), settings)
+}
+
+/// Checks a cache file's header (its first [`HEADER_LEN`] bytes, or all of
+/// a shorter file) against this build and these settings, and that the
+/// payload after it is `payload_len` bytes as the header says. Returns
+/// the payload's length.
+fn check_header(
+    header: &[u8],
+    payload_len: u64,
+    settings: &PrecomputeSettings,
+) -> Result<u64, CacheError> {
     if header.get(..8) != Some(MAGIC) {
         return Err(CacheError::BadMagic);
     }
@@ -311,7 +323,7 @@ pub fn peek(dir: &Path, settings: &PrecomputeSettings) -> Result<u64, CacheError
             .try_into()
             .expect("8 bytes"),
     );
-    match (size - HEADER_LEN as u64).cmp(&len) {
+    match payload_len.cmp(&len) {
         std::cmp::Ordering::Less => Err(CacheError::Truncated),
         std::cmp::Ordering::Greater => Err(CacheError::Malformed("trailing bytes after payload")),
         std::cmp::Ordering::Equal => Ok(len),
@@ -326,31 +338,14 @@ pub fn load(dir: &Path, settings: &PrecomputeSettings) -> Result<Domain, CacheEr
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(CacheError::Missing),
         Err(e) => return Err(e.into()),
     };
-    if data.get(..8) != Some(MAGIC) {
-        return Err(CacheError::BadMagic);
-    }
-    let header = data.get(..HEADER_LEN).ok_or(CacheError::Truncated)?;
-    let version = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
-        return Err(CacheError::Format(version));
-    }
-    if header[12..LENGTH_OFFSET] != key(settings) {
-        return Err(CacheError::Stale);
-    }
-    let len = u64::from_le_bytes(
-        header[LENGTH_OFFSET..CHECKSUM_OFFSET]
-            .try_into()
-            .expect("8 bytes"),
-    );
+    let header = &data[..data.len().min(HEADER_LEN)];
+    check_header(
+        header,
+        data.len().saturating_sub(HEADER_LEN) as u64,
+        settings,
+    )?;
     let checksum = &header[CHECKSUM_OFFSET..];
     let payload = &data[HEADER_LEN..];
-    match (payload.len() as u64).cmp(&len) {
-        std::cmp::Ordering::Less => return Err(CacheError::Truncated),
-        std::cmp::Ordering::Greater => {
-            return Err(CacheError::Malformed("trailing bytes after payload"));
-        }
-        std::cmp::Ordering::Equal => {}
-    }
     // The checksum is computed on a second thread while the payload is
     // decoded (a warm start's two largest pieces of work after the read);
     // a payload whose checksum does not match is corrupt whatever its
