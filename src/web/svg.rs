@@ -458,13 +458,23 @@ fn animated_car(
     };
     let _ = write!(
         s,
-        r##"<g class="car {which}" data-car="{which}" transform="translate({u:.1},{v:.1}) rotate({a:.1})"><animateTransform {play_id}attributeName="transform" type="translate" begin="{begin}" dur="{dur}s" fill="freeze" values="{translate}"/>{rotation}<rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        r##"<g class="car {which}" data-car="{which}" transform="translate({u:.1},{v:.1}) rotate({a:.1})"><animateTransform {play_id}attributeName="transform" type="translate" begin="{begin}" dur="{dur}s" fill="freeze" values="{translate}"/>{rotation}"##,
         u = first.u,
         v = first.v,
         a = first.angle,
+    );
+    car_body(s, fill);
+    s.push_str("</g>");
+}
+
+/// A car's body centred on the origin, facing +u: its paint and a
+/// windshield towards the front, which shows the heading.
+fn car_body(s: &mut String, fill: &str) {
+    let _ = write!(
+        s,
+        r##"<rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/>"##,
         x = -CAR_LENGTH / 2.0,
         y = -CAR_WIDTH / 2.0,
-        // A windshield towards the front shows the heading.
         wx = CAR_LENGTH / 2.0 - 5.0,
         wy = -CAR_WIDTH / 2.0 + 0.8,
         ww = CAR_WIDTH - 1.6
@@ -574,16 +584,13 @@ pub fn legend_figure() -> String {
 fn still_car(s: &mut String, p: Pose, fill: &str) {
     let _ = write!(
         s,
-        r##"<g transform="translate({u:.2},{v:.2}) rotate({a:.2})"><rect x="{x:.1}" y="{y:.1}" width="{CAR_LENGTH}" height="{CAR_WIDTH}" rx="1.5" fill="{fill}" stroke="#222" stroke-width="0.4"/><rect x="{wx:.1}" y="{wy:.1}" width="2.2" height="{ww:.1}" rx="0.6" fill="#333" opacity="0.8"/></g>"##,
+        r#"<g transform="translate({u:.2},{v:.2}) rotate({a:.2})">"#,
         u = p.u,
         v = p.v,
         a = p.angle,
-        x = -CAR_LENGTH / 2.0,
-        y = -CAR_WIDTH / 2.0,
-        wx = CAR_LENGTH / 2.0 - 5.0,
-        wy = -CAR_WIDTH / 2.0 + 0.8,
-        ww = CAR_WIDTH - 1.6
     );
+    car_body(s, fill);
+    s.push_str("</g>");
 }
 
 /// The scene's text alternative: what the animation shows, the goal and
