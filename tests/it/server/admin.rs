@@ -371,12 +371,7 @@ async fn excluding_by_hand_is_audited_keeps_the_answers_and_leaves_the_balance()
     assert_eq!(r.status(), StatusCode::NOT_FOUND);
     assert_eq!(audit_rows(&app).await, 0);
 
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
     let live = &stats["modes"][0];
     assert_eq!(live["mode"], "live", "live comes first");
     assert_eq!(live["totals"]["valid"], 1);
@@ -387,12 +382,7 @@ async fn excluding_by_hand_is_audited_keeps_the_answers_and_leaves_the_balance()
     )
     .await;
     assert_eq!(r.status(), StatusCode::SEE_OTHER);
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
     let live = &stats["modes"][0];
     assert_eq!(
         (
@@ -534,34 +524,21 @@ async fn the_dashboard_counts_each_mode_apart_and_filters_its_list() {
 #[tokio::test]
 async fn the_apis_describe_the_model_the_conditions_and_any_trajectory() {
     let app = spawn_app().await;
-    let model: serde_json::Value = app
-        .admin_get("/admin/api/model")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let model: serde_json::Value = app.admin_json("/admin/api/model").await;
     let n = model["hypotheses"].as_array().unwrap().len();
     assert_eq!(n, 81);
     assert_eq!(model["environments"], 21216);
-    let conditions: serde_json::Value = app
-        .admin_get("/admin/api/conditions")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let conditions: serde_json::Value = app.admin_json("/admin/api/conditions").await;
     assert_eq!(conditions["conditions"].as_array().unwrap().len(), 9);
     assert_eq!(conditions["questions"].as_array().unwrap().len(), 6);
     let env = conditions["conditions"][0]["examples"][0]["environment_id"]
         .as_u64()
         .unwrap();
     let t: serde_json::Value = app
-        .admin_get(&format!(
+        .admin_json(&format!(
             "/admin/api/environments/{env}/trajectory?hypothesis=3"
         ))
-        .await
-        .json()
-        .await
-        .unwrap();
+        .await;
     assert_eq!(t["hypothesis"], 3);
     assert_eq!(t["states"].as_array().unwrap().len(), 51);
     assert!(t["reward"].as_f64().unwrap().is_finite());
@@ -600,18 +577,8 @@ async fn the_live_analysis_summarises_the_valid_participants_and_shows_its_plots
             .await;
         app.complete_journey(&p).await;
     }
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
-    let live = stats["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["mode"] == "live")
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
+    let live = crate::helpers::mode_stats(&stats, "live");
     let analysis = &live["analysis"];
     assert_eq!(analysis["participants"], 12);
     assert_eq!(analysis["answers"], 72);
@@ -878,12 +845,7 @@ async fn the_pilot_predicts_every_condition_under_every_model_with_choice_distri
     }
     // Computed once: a second request answers the same, from the cache.
     assert!(app.state.pilot_if_computed().is_some());
-    let again: serde_json::Value = app
-        .admin_get("/admin/api/pilot")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let again: serde_json::Value = app.admin_json("/admin/api/pilot").await;
     assert_eq!(again, pilot);
     // The dashboard now shows each condition's prediction beside its data.
     let html = app.admin_get("/admin").await.text().await.unwrap();

@@ -253,12 +253,7 @@ async fn every_admin_api_refusal_is_json_whatever_the_client_accepts() {
 }
 
 fn live(stats: &serde_json::Value) -> &serde_json::Value {
-    stats["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["mode"] == "live")
-        .unwrap()
+    crate::helpers::mode_stats(stats, "live")
 }
 
 #[tokio::test]
@@ -345,11 +340,8 @@ async fn journey_with_total(app: &TestApp, path: &str, total: i32) {
         if let Some(k) = form.action.rsplit_once("/test/").map(|(_, k)| k) {
             let k: usize = k.parse().unwrap();
             let view: serde_json::Value = app
-                .admin_get(&format!("/admin/api/sessions/{token}"))
-                .await
-                .json()
-                .await
-                .unwrap();
+                .admin_json(&format!("/admin/api/sessions/{token}"))
+                .await;
             let shown: Vec<usize> =
                 serde_json::from_value(view["questions"][k]["shown"].clone()).unwrap();
             let (correct, confidence) = answers[k];

@@ -21,18 +21,8 @@ const START: i64 = 1_800_000_000_000;
 /// In progress (active within the cutoff) and expired (in progress but
 /// inactive longer), sandbox, as the admin API counts them.
 async fn in_progress_and_expired(app: &TestApp) -> (i64, i64) {
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
-    let sandbox = stats["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["mode"] == "sandbox")
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
+    let sandbox = crate::helpers::mode_stats(&stats, "sandbox");
     let totals = &sandbox["totals"];
     (
         totals["in_progress"].as_i64().unwrap(),

@@ -101,12 +101,7 @@ async fn a_full_database_answers_503_keeps_every_answer_and_resumes_by_itself() 
     let dashboard = app.admin_get("/admin").await.text().await.unwrap();
     assert!(dashboard.contains("id=\"storage-fault\""), "no banner");
     assert!(dashboard.contains("the disk holding the database is full"));
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
     assert_eq!(stats["storage_fault"]["fault"], "disk_full");
     assert_eq!(stats["storage_fault"]["since"], v["since"]);
 
@@ -122,12 +117,7 @@ async fn a_full_database_answers_503_keeps_every_answer_and_resumes_by_itself() 
     let done = app.complete_journey(&path).await;
     assert!(done.contains("id=\"completion-code\""));
     assert_eq!(app.get("/?direct=1").await.status(), StatusCode::SEE_OTHER);
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
     assert!(
         stats["storage_fault"].is_null(),
         "{}",

@@ -172,6 +172,11 @@ impl TestApp {
             .unwrap()
     }
 
+    /// An admin GET's body as JSON, whatever its status.
+    pub async fn admin_json(&self, path: &str) -> serde_json::Value {
+        self.admin_get(path).await.json().await.unwrap()
+    }
+
     pub async fn counts(&self) -> TableCounts {
         store::table_counts(&self.state.pool).await.unwrap()
     }
@@ -312,4 +317,14 @@ pub fn location(r: &reqwest::Response) -> String {
         .to_str()
         .unwrap()
         .to_string()
+}
+
+/// One mode's entry (`live`, `sandbox`, `debug`) of `/admin/api/stats`.
+pub fn mode_stats<'a>(stats: &'a serde_json::Value, mode: &str) -> &'a serde_json::Value {
+    stats["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["mode"] == mode)
+        .unwrap()
 }

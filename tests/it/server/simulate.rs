@@ -202,12 +202,7 @@ async fn twenty_simulated_participants_by_every_entry_complete_and_every_acknowl
     assert_eq!(recorded, acked);
     // The dashboard counts them: MTurk (sandbox), Prolific (live), direct
     // (debug); all pass the control question.
-    let stats: serde_json::Value = app
-        .admin_get("/admin/api/stats")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let stats: serde_json::Value = app.admin_json("/admin/api/stats").await;
     assert_eq!(completed_in(&stats, "sandbox"), (7, 7));
     assert_eq!(completed_in(&stats, "live"), (7, 7));
     assert_eq!(completed_in(&stats, "debug"), (6, 6));
@@ -464,12 +459,7 @@ struct AgainstPilot {
 }
 
 async fn against_pilot(app: &TestApp, summary: &Summary, model: &str) -> AgainstPilot {
-    let pilot: serde_json::Value = app
-        .admin_get("/admin/api/pilot")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let pilot: serde_json::Value = app.admin_json("/admin/api/pilot").await;
     let mut a = AgainstPilot::default();
     let mut sessions: BTreeMap<String, serde_json::Value> = BTreeMap::new();
     for ack in summary.acknowledged.iter().filter(|a| a.step == "test") {
@@ -525,12 +515,7 @@ async fn learners_answer_as_the_pilot_predicts_for_what_each_participant_is_show
     // every question, and a clear favourite: a learner that mapped the
     // displayed positions wrongly, or answered at random, would take an
     // impossible option about half the time.
-    let pilot: serde_json::Value = app
-        .admin_get("/admin/api/pilot")
-        .await
-        .json()
-        .await
-        .unwrap();
+    let pilot: serde_json::Value = app.admin_json("/admin/api/pilot").await;
     let zeros = |model: &str| -> usize {
         pilot["conditions"]
             .as_array()
