@@ -74,11 +74,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         args.domain.apply(c);
         Ok(())
     })?;
-    // The study's texts are the configuration's too: a missing or bad
-    // file is the user's mistake, reported before anything starts.
-    crate::web::texts::StudyTexts::load(&config.study)
-        .map_err(|e| super::UsageError(e.to_string()))?;
     if args.check_config {
+        // The study's texts are the configuration's too (`serve` reads them
+        // in `Application::build`, before it binds or creates anything).
+        crate::web::texts::StudyTexts::load(&config.study)
+            .map_err(|e| super::UsageError(e.to_string()))?;
         println!("{}", serde_json::to_string_pretty(&config.to_json())?);
         return Ok(());
     }
@@ -99,15 +99,24 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             },
         )
         .await
-        // A database in use by another server, or a database, folder or key
-        // the server cannot use: the operator's to fix, exit 2 naming it.
+        // A study text that cannot be used, a database in use by another
+        // server, or a database, folder or key the server cannot use: the
+        // operator's to fix, exit 2 naming it.
         .map_err(|e| {
-            if let Some(r) = e.downcast_ref::<crate::store::checks::StartupRefusal>() {
-                return anyhow::Error::new(super::UsageError(r.to_string()));
-            }
-            match e.downcast::<crate::store::DatabaseInUse>() {
-                Ok(in_use) => super::UsageError(in_use.to_string()).into(),
-                Err(e) => e,
+            let refusal = e
+                .downcast_ref::<crate::web::texts::TextError>()
+                .map(ToString::to_string)
+                .or_else(|| {
+                    e.downcast_ref::<crate::store::checks::StartupRefusal>()
+                        .map(ToString::to_string)
+                })
+                .or_else(|| {
+                    e.downcast_ref::<crate::store::DatabaseInUse>()
+                        .map(ToString::to_string)
+                });
+            match refusal {
+                Some(message) => anyhow::Error::new(super::UsageError(message)),
+                None => e,
             }
         })?;
         // What `exemplar preflight` would say, as warnings: a pilot may run
