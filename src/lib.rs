@@ -11,3 +11,4 @@ pub mod store;
 pub mod study;
 pub mod teaching;
 pub mod web;
+pub mod writable;

@@ -568,15 +568,7 @@ fn probe_dir(dir: &Path) -> Result<(), String> {
     } else {
         existing_dir(dir)
     };
-    let probe = at.join(format!(".exemplar-preflight-{}", std::process::id()));
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&probe)
-        .map(|_| {
-            let _ = std::fs::remove_file(&probe);
-        })
-        .map_err(|e| format!("{}: {e}", at.display()))
+    crate::writable::probe(&at).map_err(|e| format!("{}: {e}", at.display()))
 }
 
 async fn probe_database(db: &Path) -> DatabaseFacts {

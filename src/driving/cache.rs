@@ -433,17 +433,8 @@ fn write_to(tmp: &Path, settings: &PrecomputeSettings, domain: &Domain) -> std::
 /// Whether the cache can be written in `dir`: it exists or can be
 /// created, and takes a new file. The message names the directory.
 pub fn check_dir_writable(dir: &Path) -> Result<(), String> {
-    let probe = dir.join(format!(".{FILE_NAME}.write-check.{}", std::process::id()));
     fs::create_dir_all(dir)
-        .and_then(|()| {
-            fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&probe)
-        })
-        .map(|_| {
-            let _ = fs::remove_file(&probe);
-        })
+        .and_then(|()| crate::writable::probe(dir))
         .map_err(|e| {
             format!(
                 "the cache directory {} is not writable ({e})",

@@ -45,26 +45,12 @@ pub fn check_writable(db: &Path) -> Result<(), StartupRefusal> {
             why(&e)
         ))
     })?;
-    let name = db
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let probe = dir.join(format!(".{name}.write-check.{}", std::process::id()));
-    match std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&probe)
-    {
-        Ok(_) => {
-            let _ = std::fs::remove_file(&probe);
-        }
-        Err(e) => {
-            return Err(StartupRefusal(format!(
-                "the database's folder {} is read-only ({}): SQLite keeps the database's -wal and -shm files beside it, so the folder must be writable; make it writable, or give --db (EXEMPLAR_DB) a path in a writable folder",
-                dir.display(),
-                why(&e)
-            )));
-        }
+    if let Err(e) = crate::writable::probe(&dir) {
+        return Err(StartupRefusal(format!(
+            "the database's folder {} is read-only ({}): SQLite keeps the database's -wal and -shm files beside it, so the folder must be writable; make it writable, or give --db (EXEMPLAR_DB) a path in a writable folder",
+            dir.display(),
+            why(&e)
+        )));
     }
     for suffix in ["", "-wal", "-shm"] {
         let file = PathBuf::from(format!("{}{suffix}", db.display()));
