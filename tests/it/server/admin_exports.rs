@@ -1,33 +1,12 @@
 //! The exports: every CSV parsed back and compared with the database; the
 //! codebook against the headers; filters; the bundle; the offline export.
 
-use std::collections::HashMap;
-
 use exemplar::store;
 use exemplar::study::scoring::ParticipantScore;
 use exemplar::web::admin::export::{APPROVAL_FILES, FILES};
 use reqwest::StatusCode;
 
-use crate::helpers::{TestApp, answer_fields, page_form, spawn_app};
-
-type Table = Vec<HashMap<String, String>>;
-
-fn parse(csv_text: &str) -> (Vec<String>, Table) {
-    let mut r = csv::Reader::from_reader(csv_text.as_bytes());
-    let headers: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r
-        .records()
-        .map(|rec| {
-            let rec = rec.unwrap();
-            headers
-                .iter()
-                .cloned()
-                .zip(rec.iter().map(String::from))
-                .collect()
-        })
-        .collect();
-    (headers, rows)
-}
+use crate::helpers::{Table, TestApp, answer_fields, page_form, parse_csv as parse, spawn_app};
 
 async fn fetch(app: &TestApp, path: &str) -> (Vec<String>, Table) {
     let r = app.admin_get(path).await;

@@ -8,25 +8,9 @@ use std::io::Read;
 use exemplar::store;
 use reqwest::StatusCode;
 
-use crate::helpers::{ADMIN_TOKEN, TestApp, answer_fields, page_form, spawn_app};
-
-type Table = Vec<HashMap<String, String>>;
-
-fn parse(text: &str) -> (Vec<String>, Table) {
-    let mut r = csv::Reader::from_reader(text.as_bytes());
-    let headers: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r
-        .records()
-        .map(|rec| {
-            headers
-                .iter()
-                .cloned()
-                .zip(rec.unwrap().iter().map(String::from))
-                .collect()
-        })
-        .collect();
-    (headers, rows)
-}
+use crate::helpers::{
+    ADMIN_TOKEN, TestApp, answer_fields, page_form, parse_csv as parse, spawn_app,
+};
 
 /// Takes the journey giving `control` as the control answer.
 async fn journey_answering_control(app: &TestApp, path: &str, control: &str) {

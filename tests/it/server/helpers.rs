@@ -328,3 +328,23 @@ pub fn mode_stats<'a>(stats: &'a serde_json::Value, mode: &str) -> &'a serde_jso
         .find(|m| m["mode"] == mode)
         .unwrap()
 }
+
+/// A CSV export's rows, each a map from column to value.
+pub type Table = Vec<std::collections::HashMap<String, String>>;
+
+/// A CSV export: its header and its rows.
+pub fn parse_csv(text: &str) -> (Vec<String>, Table) {
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let headers: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            headers
+                .iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect();
+    (headers, rows)
+}
