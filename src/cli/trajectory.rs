@@ -13,7 +13,7 @@ use crate::driving::params::{DT, FEATURE_NAMES, TURN_SMOOTHING};
 use crate::driving::strategy;
 
 #[derive(Args, Debug)]
-#[command(group(clap::ArgGroup::new("which").required(true).args(["hypothesis", "theta"])))]
+#[command(group(clap::ArgGroup::new("which").required(true).args(["hypothesis", "theta", "all_hypotheses"])))]
 pub struct TrajectoryArgs {
     /// Environment id (0..21215).
     #[arg(long)]
@@ -24,6 +24,10 @@ pub struct TrajectoryArgs {
     /// Any weight vector `a,b,c,d,e` (solved by multi-start if not in Θ).
     #[arg(long, allow_hyphen_values = true)]
     pub theta: Option<String>,
+    /// Every hypothesis of Θ in this environment, one JSON object per line
+    /// (the `--json` form of each, in Θ's order).
+    #[arg(long, conflicts_with = "svg")]
+    pub all_hypotheses: bool,
     #[arg(long, conflicts_with = "svg")]
     pub json: bool,
     /// Print the animated SVG scene that the study server shows.
@@ -61,6 +65,28 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
     };
     let track = env.other_track();
     let class = domain.libraries[i].class;
+    if args.all_hypotheses {
+        use std::io::Write;
+        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+        for (h, &theta) in domain.hypotheses.thetas.iter().enumerate() {
+            let controls = domain.optimum(i, h).controls;
+            let states = dynamics::rollout(&controls);
+            let strategy = strategy::strategy_of(class, env.goal, &states, &track).name();
+            let description = TrajectoryDescription::new(
+                &domain,
+                &env,
+                Some(h),
+                theta,
+                &controls,
+                strategy,
+                "library",
+            );
+            serde_json::to_writer(&mut out, &description)?;
+            writeln!(out)?;
+        }
+        out.flush()?;
+        return Ok(());
+    }
     // A θ given by value that is a member of Θ uses the library.
     let hypothesis = args
         .hypothesis

@@ -189,18 +189,7 @@ impl LearnerQuestion {
 
     /// The displayed position drawn with `u` uniform in [0, 1).
     pub fn draw(&self, u: f64) -> usize {
-        let mut acc = 0.0;
-        for (p, &q) in self.choice.iter().enumerate() {
-            acc += q;
-            if u < acc {
-                return p;
-            }
-        }
-        // Rounding: the last position with any probability.
-        self.choice
-            .iter()
-            .rposition(|&q| q > 0.0)
-            .unwrap_or(self.choice.len() - 1)
+        crate::study::fit::recovery::draw(&self.choice, u)
     }
 }
 

@@ -5,6 +5,7 @@
 
 pub mod analysis;
 pub mod approvals;
+pub mod fit;
 pub mod journey;
 pub mod kinds;
 pub mod plan;
