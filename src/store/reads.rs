@@ -491,6 +491,8 @@ pub struct ValidAnswer {
     pub condition: Condition,
     pub plan_id: Option<i64>,
     pub question_index: i64,
+    /// The hypothesis of the option chosen (what the fit needs).
+    pub chosen_hypothesis: i64,
     pub correct: bool,
     pub confidence: i64,
 }
@@ -508,7 +510,7 @@ pub async fn valid_answers(
     // several times as long as the query (benches/admin.rs).
     let (json,): (String,) = sqlx::query_as(
         "SELECT json_group_array(json_array(a.participant_id, a.position, p.condition, p.plan_id,
-                    a.question_index, a.correct, a.confidence))
+                    a.question_index, a.chosen_hypothesis, a.correct, a.confidence))
          FROM test_answers a JOIN participants p ON p.id = a.participant_id
          WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
            AND p.control_passed = 1
@@ -518,14 +520,23 @@ pub async fn valid_answers(
     .bind(mode)
     .fetch_one(pool)
     .await?;
-    type Packed = (i64, i64, String, Option<i64>, i64, i64, i64);
+    type Packed = (i64, i64, String, Option<i64>, i64, i64, i64, i64);
     let mut rows: Vec<Packed> =
         serde_json::from_str(&json).map_err(|e| sqlx::Error::Decode(Box::new(e)))?;
     // The array's order is the scan's; the order of the answers is this.
     rows.sort_by_key(|r| (r.0, r.1));
     rows.into_iter()
         .map(
-            |(participant_id, _, condition, plan_id, question_index, correct, confidence)| {
+            |(
+                participant_id,
+                _,
+                condition,
+                plan_id,
+                question_index,
+                chosen_hypothesis,
+                correct,
+                confidence,
+            )| {
                 Ok(ValidAnswer {
                     participant_id,
                     condition: condition
@@ -535,6 +546,7 @@ pub async fn valid_answers(
                         })?,
                     plan_id,
                     question_index,
+                    chosen_hypothesis,
                     correct: correct != 0,
                     confidence,
                 })

@@ -397,12 +397,7 @@ impl<'a> Fitter<'a> {
             .iter()
             .map(|pi| best_lapse(counts, &self.gather(pi, scope)))
             .collect();
-        let mut k = 0;
-        for (i, p) in profile.iter().enumerate() {
-            if p.1 > profile[k].1 {
-                k = i;
-            }
-        }
+        let k = first_best(profile.iter().map(|p| p.1));
         let at_grid = Maximum {
             log10_parameter: Some(self.grid[k]),
             interval: None,
@@ -497,13 +492,8 @@ impl<'a> Fitter<'a> {
             .par_iter()
             .map(|&t| best_lapse(counts, &self.predict_scope(&kind.with_parameter(t), scope)))
             .collect();
-        let mut k = 0;
-        for (i, p) in fits.iter().enumerate() {
-            if p.1 > fits[k].1 {
-                k = i;
-            }
-        }
-        if fits[k].1 < at_grid.log_likelihood {
+        let k = first_best(fits.iter().map(|p| p.1));
+        if fits[k].1 < at_grid.log_likelihood - TIE * (1.0 + at_grid.log_likelihood.abs()) {
             // Cannot happen (every grid value lies on one of the steps);
             // keep the grid's if rounding says otherwise.
             return at_grid;
@@ -619,6 +609,21 @@ impl<'a> Fitter<'a> {
         }
         Ok(log_likelihood(cells, &pi, 0.0))
     }
+}
+
+/// Log-likelihoods within this relative distance of each other are equal:
+/// plateaus of a deterministic model differ by rounding alone (π = 1 −
+/// 2 ulp where every kept θ agrees), and the estimate must not depend on
+/// it.
+pub const TIE: f64 = 1e-10;
+
+/// The first index whose value is within [`TIE`] of the largest (the
+/// smallest parameter among equal maxima).
+fn first_best(mut values: impl Iterator<Item = f64> + Clone) -> usize {
+    let max = values.clone().fold(f64::NEG_INFINITY, f64::max);
+    values
+        .position(|v| v >= max - TIE * (1.0 + max.abs()))
+        .unwrap_or(0)
 }
 
 /// The model of the smallest criterion (AIC or BIC, one per model in

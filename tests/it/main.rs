@@ -13,6 +13,7 @@ mod crash;
 mod domain;
 mod every5;
 mod faults;
+mod fit;
 mod go_live;
 mod one_server;
 mod refinement;

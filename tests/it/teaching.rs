@@ -23,14 +23,14 @@ use exemplar::teaching::{
     self, Condition, DistanceTable, Evaluation, ModelKind, TeachingConfig, TeachingPlan,
 };
 
-struct Fixture {
-    domain: &'static Domain,
-    table: DistanceTable,
-    plan: TeachingPlan,
+pub struct Fixture {
+    pub domain: &'static Domain,
+    pub table: DistanceTable,
+    pub plan: TeachingPlan,
     eval: Evaluation,
 }
 
-fn fixture() -> &'static Fixture {
+pub fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
         let domain = crate::every5::domain();
