@@ -61,19 +61,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         let pool = store::open_read_only(&args.db)
             .await
             .map_err(|e| UsageError(format!("{e:#}")))?;
-        let ids = store::study_ids(&pool).await?;
-        let study_id = match (args.study_id, ids.as_slice()) {
-            (Some(id), _) => id,
-            (None, [only]) => only.clone(),
-            (None, []) => crate::config::StudyConfig::default().id,
-            (None, many) => {
-                return Err(UsageError(format!(
-                    "the database holds several studies ({}): choose one with --study-id",
-                    many.join(", ")
-                ))
-                .into());
-            }
-        };
+        let study_id = study_id(&pool, args.study_id).await?;
         let files = export::all_files(&pool, &study_id, &filter, None, None).await?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating {}", args.out.display()))?;
@@ -110,4 +98,23 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         }
         anyhow::Ok(())
     })
+}
+
+/// The study id given, or the only one in the database (the default id
+/// when it holds none yet); several without a choice is a usage error.
+pub(super) async fn study_id(
+    pool: &sqlx::SqlitePool,
+    given: Option<String>,
+) -> anyhow::Result<String> {
+    let ids = store::study_ids(pool).await?;
+    match (given, ids.as_slice()) {
+        (Some(id), _) => Ok(id),
+        (None, [only]) => Ok(only.clone()),
+        (None, []) => Ok(crate::config::StudyConfig::default().id),
+        (None, many) => Err(UsageError(format!(
+            "the database holds several studies ({}): choose one with --study-id",
+            many.join(", ")
+        ))
+        .into()),
+    }
 }

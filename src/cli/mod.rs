@@ -4,6 +4,7 @@
 mod backup;
 mod evaluate;
 mod export;
+mod fit;
 mod healthcheck;
 mod model;
 mod pilot;
@@ -57,6 +58,10 @@ enum Command {
     /// Write the admin exports (CSV files, codebook, study.json, bundle.zip)
     /// from the database file, read-only (also while the server runs).
     Export(export::ExportArgs),
+    /// Fit the user models to the answers in a study's database (maximum
+    /// likelihood with a lapse rate; AIC, BIC, bootstrap), or with
+    /// --recovery N check that the planned study can tell them apart
+    Fit(fit::FitArgs),
     /// Copy the database consistently while the server runs (VACUUM INTO),
     /// with the worker-id key beside it.
     Backup(backup::BackupArgs),
@@ -186,6 +191,7 @@ pub fn main() -> ExitCode {
         Command::Evaluate(a) => evaluate::run(a).map(|()| ExitCode::SUCCESS),
         Command::Pilot(a) => pilot::run(a).map(|()| ExitCode::SUCCESS),
         Command::Export(a) => export::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Fit(a) => fit::run(a).map(|()| ExitCode::SUCCESS),
         Command::Backup(a) => backup::run(a).map(|()| ExitCode::SUCCESS),
         Command::Healthcheck(a) => healthcheck::run(a).map(|()| ExitCode::SUCCESS),
         Command::Simulate(a) => simulate::run(a).map(|()| ExitCode::SUCCESS),

@@ -43,11 +43,12 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 use super::stats::{NotComputable, serialize_computed};
 use crate::teaching::models::{Metric, ModelKind, UserModel};
 
-pub use design::{Counts, Design, DesignGroup, FitError, Responses};
+pub use design::{Choice, Counts, Design, DesignGroup, FitError, Responses};
 
 pub mod bootstrap;
 mod design;
 pub mod recovery;
+pub mod report;
 #[cfg(test)]
 mod tests;
 
@@ -57,6 +58,9 @@ pub const LOG10_MIN: f64 = -5.0;
 pub const LOG10_MAX: f64 = 5.0;
 /// Grid points per decade of the parameter search.
 pub const GRID_PER_DECADE: usize = 20;
+/// The lapse rate's Newton steps stop when a step is this small (the
+/// rounding of g(ε) itself moves ε by about 10⁻¹⁴ near the root).
+pub const LAPSE_TOLERANCE: f64 = 1e-12;
 /// Golden-section search stops when the bracket is this narrow (log₁₀).
 pub const REFINE_TOLERANCE: f64 = 1e-10;
 
@@ -160,42 +164,39 @@ pub fn log_likelihood(counts: &[f64], pi: &[f64], lapse: f64) -> f64 {
 /// chance), ε = 0 when every chosen option has π > 0 and g(0) ≤ 0, else the
 /// root of g, by Newton steps kept inside a shrinking bracket.
 pub fn best_lapse(counts: &[f64], pi: &[f64]) -> (f64, f64) {
-    let cells: Vec<(f64, f64)> = counts
-        .iter()
-        .zip(pi)
-        .filter(|(n, _)| **n > 0.0)
-        .map(|(&n, &p)| (n, p))
-        .collect();
-    let total: f64 = cells.iter().map(|c| c.0).sum();
+    best_lapse_from(counts, pi, 0.5)
+}
+
+/// [`best_lapse`], the Newton steps starting from `start` (a neighbouring
+/// grid point's ε: the same root in a few steps).
+pub fn best_lapse_from(counts: &[f64], pi: &[f64], start: f64) -> (f64, f64) {
+    // One pass for N, Σnπ and g(0) (which is +∞ when a chosen option has
+    // π = 0).
+    let (mut total, mut explained, mut g0) = (0.0, 0.0, 0.0);
+    for (&n, &p) in counts.iter().zip(pi) {
+        if n > 0.0 {
+            total += n;
+            explained += n * p;
+            g0 += n * (0.25 - p) / p;
+        }
+    }
     if total == 0.0 {
         return (0.0, 0.0);
     }
-    let at = |e: f64| -> f64 {
-        cells
-            .iter()
-            .map(|&(n, p)| n * ((1.0 - e) * p + e / 4.0).ln())
-            .sum()
-    };
-    let explained: f64 = cells.iter().map(|&(n, p)| n * p).sum();
     if total - 4.0 * explained >= 0.0 {
-        return (1.0, at(1.0));
+        return (1.0, total * 0.25f64.ln());
     }
-    if cells.iter().all(|&(_, p)| p > 0.0) {
-        let g0: f64 = cells.iter().map(|&(n, p)| n * (0.25 - p) / p).sum();
-        if g0 <= 0.0 {
-            return (0.0, at(0.0));
-        }
+    if g0 <= 0.0 {
+        return (0.0, log_likelihood(counts, pi, 0.0));
     }
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    let mut e = 0.5;
+    let mut e = if start > 0.0 && start < 1.0 {
+        start
+    } else {
+        0.5
+    };
     for _ in 0..200 {
-        let (mut g, mut dg) = (0.0, 0.0);
-        for &(n, p) in &cells {
-            let den = (1.0 - e) * p + e / 4.0;
-            let a = 0.25 - p;
-            g += n * a / den;
-            dg -= n * a * a / (den * den);
-        }
+        let (g, dg) = lapse_derivatives(counts, pi, e);
         if g > 0.0 {
             lo = e;
         } else {
@@ -207,13 +208,43 @@ pub fn best_lapse(counts: &[f64], pi: &[f64]) -> (f64, f64) {
         } else {
             0.5 * (lo + hi)
         };
-        if (next - e).abs() <= 1e-15 || hi - lo <= 1e-15 {
-            e = next;
+        let done = (next - e).abs() <= LAPSE_TOLERANCE || hi - lo <= LAPSE_TOLERANCE;
+        e = next;
+        if done {
             break;
         }
-        e = next;
     }
-    (e, at(e))
+    (e, log_likelihood(counts, pi, e))
+}
+
+/// g(ε) and g′(ε) for 0 < ε < 1 (where every denominator is positive, so
+/// cells with n = 0 add exactly 0 and need no test): four running sums, so
+/// that the loop vectorises, added in a fixed order.
+fn lapse_derivatives(counts: &[f64], pi: &[f64], e: f64) -> (f64, f64) {
+    let (mut g, mut dg) = ([0.0f64; 4], [0.0f64; 4]);
+    let (keep, floor) = (1.0 - e, e / 4.0);
+    let mut chunks = counts.chunks_exact(4).zip(pi.chunks_exact(4));
+    for (n, p) in chunks.by_ref() {
+        for k in 0..4 {
+            let a = 0.25 - p[k];
+            let inv = 1.0 / (keep * p[k] + floor);
+            let t = n[k] * a * inv;
+            g[k] += t;
+            dg[k] -= t * a * inv;
+        }
+    }
+    let rest = counts.len() - counts.len() % 4;
+    for (n, p) in counts[rest..].iter().zip(&pi[rest..]) {
+        let a = 0.25 - p;
+        let inv = 1.0 / (keep * p + floor);
+        let t = n * a * inv;
+        g[0] += t;
+        dg[0] -= t * a * inv;
+    }
+    (
+        (g[0] + g[1]) + (g[2] + g[3]),
+        (dg[0] + dg[1]) + (dg[2] + dg[3]),
+    )
 }
 
 /// The likelihood-ratio test of a model against chance.
@@ -341,12 +372,20 @@ impl<'a> Fitter<'a> {
     }
 
     /// The cells of `flat` (groups × block) that belong to `scope`.
-    fn gather(&self, flat: &[f64], scope: &[usize]) -> Vec<f64> {
+    /// (Consecutive groups, as the pooled scope and a single condition
+    /// are, are one slice of `flat`: borrowed, not copied.)
+    fn gather<'f>(&self, flat: &'f [f64], scope: &[usize]) -> std::borrow::Cow<'f, [f64]> {
         let block = self.design.block();
-        scope
-            .iter()
-            .flat_map(|&g| flat[g * block..(g + 1) * block].iter().copied())
-            .collect()
+        let consecutive = scope.windows(2).all(|w| w[1] == w[0] + 1);
+        match (scope.first(), scope.last()) {
+            (Some(&first), Some(&last)) if consecutive => {
+                std::borrow::Cow::Borrowed(&flat[first * block..(last + 1) * block])
+            }
+            _ => scope
+                .iter()
+                .flat_map(|&g| flat[g * block..(g + 1) * block].iter().copied())
+                .collect(),
+        }
     }
 
     fn predict_scope(&self, model: &UserModel, scope: &[usize]) -> Vec<f64> {
@@ -393,9 +432,14 @@ impl<'a> Fitter<'a> {
                 log_likelihood: ll,
             };
         }
+        let mut previous = 0.5;
         let profile: Vec<(f64, f64)> = self.on_grid[m]
             .iter()
-            .map(|pi| best_lapse(counts, &self.gather(pi, scope)))
+            .map(|pi| {
+                let best = best_lapse_from(counts, &self.gather(pi, scope), previous);
+                previous = best.0;
+                best
+            })
             .collect();
         let k = first_best(profile.iter().map(|p| p.1));
         let at_grid = Maximum {

@@ -12,6 +12,118 @@ use crate::teaching::pilot::{best_shares, option_rewards};
 use crate::teaching::questions::TestQuestion;
 
 use super::{LOG10_MAX, LOG10_MIN};
+use crate::study::snapshot::PlanSnapshot;
+
+/// One stored answer, as the fit reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    pub participant_id: i64,
+    pub condition: Condition,
+    /// The question's index in the plan.
+    pub question_index: usize,
+    /// The hypothesis of the option chosen.
+    pub chosen_hypothesis: usize,
+}
+
+impl Design {
+    /// The design of a stored plan: its conditions' training sequences and
+    /// its test questions, on `domain` (which must be the one the plan was
+    /// made on: Θ, θ* and, where both are known, the domain's cache key).
+    pub fn of_snapshot(
+        domain: &Domain,
+        domain_key: Option<&str>,
+        table: &DistanceTable,
+        snapshot: &PlanSnapshot,
+    ) -> Result<Design, FitError> {
+        let n = domain.hypotheses.len();
+        if snapshot.hypotheses != n {
+            return Err(FitError::OtherDomain(format!(
+                "the plan was made with Θ of {} hypotheses, this domain has {n}",
+                snapshot.hypotheses
+            )));
+        }
+        let star = domain.hypotheses.thetas[snapshot.theta_star_index].to_vec();
+        if star != snapshot.theta_star {
+            return Err(FitError::OtherDomain(format!(
+                "the plan teaches θ* = {:?} (hypothesis {}), which is {star:?} in this domain",
+                snapshot.theta_star, snapshot.theta_star_index
+            )));
+        }
+        if let (Some(ours), Some(theirs)) = (domain_key, snapshot.domain_key.as_deref())
+            && ours != theirs
+        {
+            return Err(FitError::OtherDomain(format!(
+                "the plan was made on the domain {theirs}, this is {ours}: give the --config (and --every) the server ran with"
+            )));
+        }
+        let groups = snapshot
+            .conditions
+            .iter()
+            .map(|c| DesignGroup {
+                condition: c.condition,
+                training: c.examples.iter().map(|e| e.environment_id).collect(),
+            })
+            .collect();
+        let questions = snapshot
+            .questions
+            .iter()
+            .map(|q| {
+                let options: [usize; 4] = q
+                    .options
+                    .iter()
+                    .map(|o| o.hypothesis)
+                    .collect::<Vec<_>>()
+                    .try_into()
+                    .map_err(|v: Vec<usize>| {
+                        FitError::OtherDomain(format!(
+                            "question in environment {} has {} options, not 4",
+                            q.environment_id,
+                            v.len()
+                        ))
+                    })?;
+                Ok(TestQuestion {
+                    environment_id: q.environment_id,
+                    options,
+                    correct: q.correct,
+                })
+            })
+            .collect::<Result<Vec<_>, FitError>>()?;
+        Design::new(domain, table, groups, questions)
+    }
+
+    /// Each participant's answers to the design's questions (`choices` by
+    /// participant, any order within), and how many participants were left
+    /// out: in a condition the design does not have, or without exactly
+    /// one answer to every question by an option it offers.
+    pub fn responses(&self, choices: &[Choice]) -> (Vec<Responses>, usize) {
+        let mut out = Vec::new();
+        let mut skipped = 0;
+        for one in choices.chunk_by(|a, b| a.participant_id == b.participant_id) {
+            let group = self
+                .groups
+                .iter()
+                .position(|g| g.condition == one[0].condition);
+            let mut answers = vec![None; self.questions.len()];
+            let mut valid = group.is_some();
+            for c in one {
+                let option = self
+                    .questions
+                    .get(c.question_index)
+                    .and_then(|q| q.options.iter().position(|&h| h == c.chosen_hypothesis));
+                match (option, answers.get_mut(c.question_index)) {
+                    (Some(j), Some(slot @ None)) => *slot = Some(j),
+                    _ => valid = false,
+                }
+            }
+            let choices: Option<Vec<usize>> = answers.into_iter().collect();
+            match (valid, group, choices) {
+                (true, Some(group), Some(choices)) => out.push(Responses { group, choices }),
+                _ => skipped += 1,
+            }
+        }
+        (out, skipped)
+    }
+}
 
 /// One group of participants: those shown the same training sequence (a
 /// condition of one plan).
@@ -45,6 +157,8 @@ pub enum FitError {
         got: usize,
         expected: usize,
     },
+    #[error("{0}")]
+    OtherDomain(String),
     #[error("participant {index} chose option {option} of question {question}: options are 0..3")]
     OptionOutOfRange {
         index: usize,

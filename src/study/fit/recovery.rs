@@ -48,6 +48,35 @@ pub fn draw(p: &[f64], u: f64) -> usize {
     p.iter().rposition(|&q| q > 0.0).unwrap_or(p.len() - 1)
 }
 
+/// `per_group` simulated participants of every group of the design, each
+/// answering as a learner of `model` with lapse rate `lapse` (draws from
+/// `seed`'s stream 0).
+pub fn simulate(
+    design: &super::Design,
+    model: &UserModel,
+    lapse: f64,
+    per_group: usize,
+    seed: u64,
+) -> Vec<super::Responses> {
+    let pi = design.predictions(model);
+    let block = design.block();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..design.groups.len())
+        .flat_map(|g| std::iter::repeat_n(g, per_group))
+        .map(|group| super::Responses {
+            group,
+            choices: (0..design.questions.len())
+                .map(|q| {
+                    let at = group * block + q * 4;
+                    let p: [f64; 4] =
+                        std::array::from_fn(|j| (1.0 - lapse) * pi[at + j] + lapse / 4.0);
+                    draw(&p, rng.random::<f64>())
+                })
+                .collect(),
+        })
+        .collect()
+}
+
 /// What the recovery simulates.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RecoverySettings {
