@@ -8,6 +8,7 @@
 
 mod cache;
 mod cli;
+mod cli_fit;
 mod cli_teaching;
 mod crash;
 mod domain;

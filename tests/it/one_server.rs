@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn free_port() -> u16 {
+pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -16,30 +16,43 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn serve(port: u16, db: &Path) -> Child {
+pub fn serve(port: u16, db: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_exemplar"))
         .args(["serve", "--every", "1000", "--bind"])
         .arg(format!("127.0.0.1:{port}"))
         .arg("--db")
         .arg(db)
         .arg("--cache-dir")
-        .arg(Path::new(env!("CARGO_TARGET_TMPDIR")).join("one-server-every1000"))
+        .arg(cache_dir())
         .env_remove("EXEMPLAR_CONFIG")
-        .env("EXEMPLAR_ADMIN_TOKEN", "one-server-test-token-0123456789")
+        .env("EXEMPLAR_ADMIN_TOKEN", TOKEN)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
 }
 
+/// The admin token of [`serve`]'s servers.
+pub const TOKEN: &str = "one-server-test-token-0123456789";
+
+/// The cache directory of [`serve`]'s every-1000th grid.
+pub fn cache_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("one-server-every1000")
+}
+
 fn healthz(port: u16) -> bool {
+    answers_200(port, "/healthz")
+}
+
+/// Whether GET `path` answers 200.
+pub fn answers_200(port: u16, path: &str) -> bool {
     let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
         return false;
     };
     let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
     if write!(
         s,
-        "GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
     )
     .is_err()
     {
@@ -81,7 +94,7 @@ fn wait_exit(mut child: Child, bound: Duration) -> (i32, String) {
     (status.code().unwrap_or(-1), err)
 }
 
-fn stop(child: Child) -> (i32, String) {
+pub fn stop(child: Child) -> (i32, String) {
     let ok = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
