@@ -246,6 +246,8 @@ pub struct Inner {
     ready: OnceLock<Ready>,
     /// The in-silico pilot of the served plan, computed on first use.
     pilot: tokio::sync::OnceCell<Arc<crate::teaching::Pilot>>,
+    /// The admin side's fits of the user models, per mode.
+    pub fits: admin::fit_view::FitCache,
 }
 
 #[derive(Clone)]
@@ -503,6 +505,7 @@ impl Application {
             texts,
             ready: OnceLock::new(),
             pilot: tokio::sync::OnceCell::new(),
+            fits: Default::default(),
         }));
         match preparation {
             Preparation::Given(ready) => state.set_ready(ready).await?,

@@ -555,6 +555,26 @@ pub async fn valid_answers(
         .collect()
 }
 
+/// What the valid participants of one mode are, cheaply: (how many, the sum
+/// of their ids). The admin side's fit is recomputed when it changes (a
+/// completion, an exclusion, an inclusion).
+pub async fn valid_set_version(
+    pool: &SqlitePool,
+    study_id: &str,
+    mode: Mode,
+) -> sqlx::Result<(i64, i64)> {
+    sqlx::query_as(
+        "SELECT COUNT(*), COALESCE(SUM(p.id), 0) FROM participants p
+         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_one(pool)
+    .await
+}
+
 /// The scores of the given participants (those with answers), from one
 /// query over their answers' primary keys.
 pub async fn scores_of(

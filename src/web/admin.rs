@@ -9,6 +9,7 @@ pub mod auth;
 pub mod compute;
 pub mod dashboard;
 pub mod export;
+pub mod fit_view;
 pub mod participant_page;
 
 use axum::http::Method;
@@ -72,6 +73,7 @@ pub fn routes() -> Vec<AdminRoute> {
         route("/api/model", GET, get(api::model_json)),
         route("/api/conditions", GET, get(api::conditions_json)),
         route("/api/pilot", GET, get(api::pilot_json)),
+        route("/api/fit", GET, get(fit_view::fit_json)),
         route("/api/sessions/{token}", GET, get(api::session_json)),
         route(
             "/api/environments/{id}/trajectory",

@@ -3,6 +3,7 @@
 
 mod admin;
 mod admin_exports;
+mod admin_fit;
 mod admin_limits;
 mod answers;
 mod approvals;

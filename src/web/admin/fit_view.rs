@@ -1,0 +1,235 @@
+//! The fit of the user models on the admin side (`GET /admin/api/fit`, the
+//! dashboard's panel): the valid participants of a mode fitted as
+//! `exemplar fit` does, and the served plan's recovery at the target
+//! number of participants per condition.
+//!
+//! Never on the request path: a request reads what was last computed and,
+//! when the valid participants have changed since (another completion, an
+//! exclusion), starts one recomputation in the background — at most one
+//! per mode at a time, on the admin side's compute threads and within their
+//! time limit — and says so (`current`, `computing`). The dashboard
+//! therefore costs one cheap query for the fit, whatever the data.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use axum::Json;
+use axum::extract::State;
+use serde::Serialize;
+
+use super::super::AppState;
+use super::super::error::WebError;
+use super::super::extract::Query;
+use crate::store;
+use crate::study::Mode;
+use crate::study::fit::recovery::{self, Recovery, RecoverySettings};
+use crate::study::fit::report::{FitReport, report};
+use crate::study::fit::{Choice, Design, Fitter};
+use crate::teaching::DistanceTable;
+
+/// Bootstrap resamples of the admin side's fit (`exemplar fit` takes 1,000
+/// by default; 200 keep a recomputation of a large study near a second).
+pub const RESAMPLES: usize = 200;
+/// The recovery's lapse rate on the dashboard.
+pub const RECOVERY_LAPSE: f64 = 0.1;
+
+/// One fit of one mode's valid participants.
+#[derive(Debug, Serialize)]
+pub struct FitView {
+    /// (valid participants, sum of their ids) when it was computed.
+    pub version: (i64, i64),
+    pub plan_id: i64,
+    /// Valid participants who answered under another plan, or without all
+    /// answers to this plan's questions.
+    pub left_out: usize,
+    #[serde(flatten)]
+    pub report: FitReport,
+}
+
+/// What `GET /admin/api/fit` answers.
+#[derive(Debug, Serialize)]
+pub struct FitAnswer {
+    pub mode: Mode,
+    /// The fit is of the valid participants as they are now.
+    pub current: bool,
+    /// A recomputation is under way (ask again).
+    pub computing: bool,
+    /// The last fit computed (null until the first one finishes).
+    pub fit: Option<Arc<FitView>>,
+    /// The served plan's recovery at the target participants per condition
+    /// (null until computed).
+    pub recovery: Option<Arc<Recovery>>,
+}
+
+#[derive(Default)]
+struct Slot {
+    latest: Option<Arc<FitView>>,
+    computing: bool,
+}
+
+/// The admin side's fits, per mode, and the plan's recovery.
+#[derive(Default)]
+pub struct FitCache {
+    design: tokio::sync::OnceCell<Arc<(Design, Vec<crate::teaching::UserModel>)>>,
+    modes: Mutex<HashMap<Mode, Slot>>,
+    recovery: Mutex<(Option<Arc<Recovery>>, bool)>,
+}
+
+impl FitCache {
+    /// The served plan's design and user models (τ/λ as teaching chose
+    /// them), built once off the async threads.
+    async fn design(
+        &self,
+        state: &AppState,
+    ) -> Result<Arc<(Design, Vec<crate::teaching::UserModel>)>, WebError> {
+        state.ready()?;
+        let state = state.clone();
+        self.design
+            .get_or_try_init(|| async move {
+                let s = state.clone();
+                state
+                    .compute
+                    .run("the fit's design", move || {
+                        let ready = s.ready()?;
+                        let star = ready.snapshot.theta_star_index;
+                        let table = DistanceTable::from_domain(&ready.domain, star);
+                        let design =
+                            Design::of_snapshot(&ready.domain, None, &table, &ready.snapshot)
+                                .map_err(anyhow::Error::from)?;
+                        let models = if ready.plan.models.is_empty() {
+                            crate::teaching::select::select_models(
+                                &table,
+                                &s.config.teaching_config()?,
+                            )
+                        } else {
+                            ready.plan.models.clone()
+                        };
+                        Ok::<_, WebError>(Arc::new((design, models)))
+                    })
+                    .await?
+            })
+            .await
+            .cloned()
+    }
+
+    /// The last fit of `mode` and the recovery, starting their
+    /// recomputation in the background when out of date.
+    pub async fn latest(&self, state: &AppState, mode: Mode) -> Result<FitAnswer, WebError> {
+        state.ready()?;
+        let version = store::valid_set_version(&state.pool, &state.config.study.id, mode).await?;
+        let (fit, current, start, computing) = {
+            let mut modes = self.modes.lock().expect("not poisoned");
+            let slot = modes.entry(mode).or_default();
+            let current = slot.latest.as_ref().is_some_and(|f| f.version == version);
+            let start = !current && !slot.computing;
+            slot.computing |= start;
+            (slot.latest.clone(), current, start, slot.computing)
+        };
+        if start {
+            let state = state.clone();
+            tokio::spawn(async move {
+                let result = fit_now(&state, mode, version).await;
+                let mut modes = state.fits.modes.lock().expect("not poisoned");
+                let slot = modes.entry(mode).or_default();
+                slot.computing = false;
+                match result {
+                    Ok(view) => slot.latest = Some(Arc::new(view)),
+                    Err(e) => tracing::warn!("the fit of mode {} failed: {e}", mode.name()),
+                }
+            });
+        }
+        let recovery = self.recovery(state);
+        Ok(FitAnswer {
+            mode,
+            current,
+            computing,
+            fit,
+            recovery,
+        })
+    }
+
+    /// The recovery if computed; starts it once otherwise.
+    fn recovery(&self, state: &AppState) -> Option<Arc<Recovery>> {
+        let mut r = self.recovery.lock().expect("not poisoned");
+        if r.0.is_none() && !r.1 {
+            r.1 = true;
+            let state = state.clone();
+            tokio::spawn(async move {
+                let result = recovery_now(&state).await;
+                let mut r = state.fits.recovery.lock().expect("not poisoned");
+                r.1 = false;
+                match result {
+                    Ok(v) => r.0 = Some(Arc::new(v)),
+                    Err(e) => tracing::warn!("the plan's recovery failed: {e}"),
+                }
+            });
+        }
+        r.0.clone()
+    }
+}
+
+async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<FitView, WebError> {
+    let design = state.fits.design(state).await?;
+    let ready = state.ready()?;
+    let plan_id = ready.plan_id;
+    let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
+    state
+        .compute
+        .run("the fit", move || {
+            let choices: Vec<Choice> = rows
+                .iter()
+                .filter(|r| r.plan_id == Some(plan_id))
+                .map(|r| Choice {
+                    participant_id: r.participant_id,
+                    condition: r.condition,
+                    question_index: r.question_index as usize,
+                    chosen_hypothesis: r.chosen_hypothesis as usize,
+                })
+                .collect();
+            let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
+            everyone.dedup();
+            let (responses, _) = design.0.responses(&choices);
+            let report =
+                report(&design.0, &responses, RESAMPLES, 1).map_err(anyhow::Error::from)?;
+            Ok::<_, WebError>(FitView {
+                version,
+                plan_id,
+                left_out: everyone.len() - responses.len(),
+                report,
+            })
+        })
+        .await?
+}
+
+async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
+    let design = state.fits.design(state).await?;
+    let per_condition = state.config.study.target_per_condition.max(1) as usize;
+    state
+        .compute
+        .run("the plan's recovery", move || {
+            let fitter = Fitter::new(&design.0);
+            let settings = RecoverySettings {
+                participants_per_condition: per_condition,
+                studies: recovery::DEFAULT_STUDIES,
+                lapses: vec![RECOVERY_LAPSE],
+                seed: 1,
+            };
+            recovery::recovery(&fitter, &design.1, &settings)
+        })
+        .await
+}
+
+/// `GET /admin/api/fit?mode=live` (default live): the last fit of the
+/// mode's valid participants and the plan's recovery; see the module.
+pub async fn fit_json(
+    State(state): State<AppState>,
+    Query(params): Query<HashMap<String, String>>,
+) -> Result<Json<FitAnswer>, WebError> {
+    let mode = match params.get("mode") {
+        None => Mode::Live,
+        Some(m) => m
+            .parse()
+            .map_err(|e| WebError::AdminInvalid(format!("mode: {e} (sandbox, live or debug)")))?,
+    };
+    Ok(Json(state.fits.latest(&state, mode).await?))
+}
