@@ -276,6 +276,8 @@ struct DashboardPage {
     plots: Option<Plots>,
     /// The pilot of the served plan, once computed.
     pilot: Option<std::sync::Arc<crate::teaching::Pilot>>,
+    /// The user models fitted to the list's mode (the last computed).
+    fit: Option<super::fit_view::FitPanel>,
 }
 
 /// The pilot's prediction beside a condition's observed numbers.
@@ -508,6 +510,14 @@ pub async fn show_dashboard(
             }
         });
     }
+    // Nor for the fit: the last one computed, its recomputation started in
+    // the background when the valid participants changed.
+    let fit = match state.is_ready() {
+        true => Some(super::fit_view::panel(
+            &state.fits.latest(&state, query.mode).await?,
+        )),
+        false => None,
+    };
     let page = DashboardPage {
         stats,
         csrf: identity.form_token(),
@@ -525,6 +535,7 @@ pub async fn show_dashboard(
         selected,
         plots,
         pilot,
+        fit,
     };
     Ok(Html(page.render()?).into_response())
 }

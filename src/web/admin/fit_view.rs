@@ -219,6 +219,98 @@ async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
         .await
 }
 
+/// One model's line of the dashboard's fit table, formatted.
+pub struct FitRow {
+    pub model: &'static str,
+    pub k: usize,
+    pub parameter: String,
+    pub lapse: String,
+    pub log_likelihood: String,
+    pub delta_aic: String,
+    pub weight: String,
+    pub wins: String,
+}
+
+/// The dashboard's panel: what [`FitAnswer`] says, in words and cells.
+pub struct FitPanel {
+    pub status: String,
+    pub not_computable: Option<String>,
+    pub rows: Vec<FitRow>,
+    pub best: String,
+    pub recovery: Vec<String>,
+}
+
+/// The panel of `answer` (pooled fit; the recovery's sentences).
+pub fn panel(answer: &FitAnswer) -> FitPanel {
+    let status = match (&answer.fit, answer.current) {
+        (None, _) => "Being computed in the background; reload the page to see it.".to_string(),
+        (Some(f), true) => format!(
+            "Of the {} valid participants ({} answers) under the served plan; {} left out.",
+            f.report.participants, f.report.answers, f.left_out
+        ),
+        (Some(f), false) => format!(
+            "Of {} valid participants; newer participants are being fitted in the background — reload to see them.",
+            f.report.participants
+        ),
+    };
+    let (mut not_computable, mut rows, mut best) = (None, Vec::new(), String::new());
+    if let Some(f) = &answer.fit {
+        match &f.report.pooled {
+            Err(e) => not_computable = Some(e.to_string()),
+            Ok(s) => {
+                let wins = |m| {
+                    f.report
+                        .pooled_bootstrap
+                        .as_ref()
+                        .and_then(|b| b.models.iter().find(|x| x.model == m))
+                        .map_or("—".to_string(), |x| format!("{:.0} %", 100.0 * x.wins))
+                };
+                rows = s
+                    .models
+                    .iter()
+                    .map(|m| FitRow {
+                        model: m.model.name(),
+                        k: m.free_parameters,
+                        parameter: m.parameter.map_or("—".to_string(), |p| format!("{p:.3e}")),
+                        lapse: format!("{:.3}", m.lapse),
+                        log_likelihood: format!("{:.2}", m.log_likelihood),
+                        delta_aic: format!("{:.2}", m.delta_aic),
+                        weight: format!("{:.3}", m.akaike_weight),
+                        wins: wins(m.model),
+                    })
+                    .collect();
+                best = format!("Best by AIC: {}; by BIC: {}.", s.best, s.best_bic);
+            }
+        }
+    }
+    let recovery = answer.recovery.as_ref().map_or_else(
+        || vec!["The plan's recovery (can this study tell the models apart?) is being computed; reload to see it.".to_string()],
+        |r| {
+            r.rows
+                .iter()
+                .map(|row| {
+                    format!(
+                        "With {} participants per condition, data from {} are attributed to {} in {:.0} % of simulated studies (lapse rate {}; by BIC {:.0} %).",
+                        r.settings.participants_per_condition,
+                        row.generating,
+                        row.generating,
+                        100.0 * row.recovered,
+                        row.lapse,
+                        100.0 * row.recovered_bic
+                    )
+                })
+                .collect()
+        },
+    );
+    FitPanel {
+        status,
+        not_computable,
+        rows,
+        best,
+        recovery,
+    }
+}
+
 /// `GET /admin/api/fit?mode=live` (default live): the last fit of the
 /// mode's valid participants and the plan's recovery; see the module.
 pub async fn fit_json(

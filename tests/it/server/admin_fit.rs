@@ -66,6 +66,19 @@ async fn the_fit_is_computed_in_the_background_and_follows_the_valid_participant
     let recovery = &fit["recovery"];
     assert_eq!(recovery["settings"]["participants_per_condition"], 30);
     assert_eq!(recovery["rows"].as_array().unwrap().len(), 6);
+    // The dashboard shows the same fit, read from the cache.
+    let page = app
+        .admin_get("/admin?mode=debug")
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(page.contains("id=\"fit-table\""), "no fit table");
+    assert!(page.contains("Of the 18 valid participants"));
+    assert!(
+        page.contains("With 30 participants per condition, data from det-euclid are attributed to det-euclid in"),
+        "no recovery sentence"
+    );
     // The live mode has no one.
     assert_eq!(settled(&app, "live").await["fit"]["participants"], 0);
 
