@@ -314,7 +314,7 @@ fn check_domain_cache(config: &Config, facts: &Facts) -> Verdict {
         )),
         Err(CacheError::Missing) => fail(
             format!(
-                "there is no domain cache in {dir}: the server's first start computes it (35–60 s on 2 cores) and /readyz stays 503 until then"
+                "there is no domain cache in {dir}: the server's first start computes it (33–87 s measured on 2 cores; README) and /readyz stays 503 until then"
             ),
             fix,
         ),
