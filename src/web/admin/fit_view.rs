@@ -6,9 +6,13 @@
 //! Never on the request path: a request reads what was last computed and,
 //! when the valid participants have changed since (another completion, an
 //! exclusion), starts one recomputation in the background — at most one
-//! per mode at a time, on the admin side's compute threads and within their
-//! time limit — and says so (`current`, `computing`). The dashboard
+//! per mode at a time, in its own
+//! lane — and says so (`current`, `computing`). The dashboard
 //! therefore costs one cheap query for the fit, whatever the data.
+//!
+//! The lane is one blocking thread at a time, apart from the admin side's
+//! [`super::Compute`] permits: a fit recomputed after every completion
+//! must not make the next dashboard view's analysis wait its turn.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -68,14 +72,46 @@ struct Slot {
 }
 
 /// The admin side's fits, per mode, and the plan's recovery.
-#[derive(Default)]
 pub struct FitCache {
     design: tokio::sync::OnceCell<Arc<(Design, Vec<crate::teaching::UserModel>)>>,
     modes: Mutex<HashMap<Mode, Slot>>,
     recovery: Mutex<(Option<Arc<Recovery>>, bool)>,
+    /// The background lane: one computation at a time.
+    lane: Arc<tokio::sync::Semaphore>,
+}
+
+impl Default for FitCache {
+    fn default() -> FitCache {
+        FitCache {
+            design: Default::default(),
+            modes: Default::default(),
+            recovery: Default::default(),
+            lane: Arc::new(tokio::sync::Semaphore::new(1)),
+        }
+    }
 }
 
 impl FitCache {
+    /// Runs `f` on a blocking thread once the lane is free.
+    async fn background<T: Send + 'static>(
+        &self,
+        what: &'static str,
+        f: impl FnOnce() -> Result<T, WebError> + Send + 'static,
+    ) -> Result<T, WebError> {
+        let permit = self
+            .lane
+            .clone()
+            .acquire_owned()
+            .await
+            .map_err(anyhow::Error::from)?;
+        tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            f()
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("{what} failed: {e}"))?
+    }
+
     /// The served plan's design and user models (τ/λ as teaching chose
     /// them), built once off the async threads.
     async fn design(
@@ -88,8 +124,8 @@ impl FitCache {
             .get_or_try_init(|| async move {
                 let s = state.clone();
                 state
-                    .compute
-                    .run("the fit's design", move || {
+                    .fits
+                    .background("the fit's design", move || {
                         let ready = s.ready()?;
                         let star = ready.snapshot.theta_star_index;
                         let table = DistanceTable::from_domain(&ready.domain, star);
@@ -106,7 +142,7 @@ impl FitCache {
                         };
                         Ok::<_, WebError>(Arc::new((design, models)))
                     })
-                    .await?
+                    .await
             })
             .await
             .cloned()
@@ -174,8 +210,8 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
     let plan_id = ready.plan_id;
     let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
     state
-        .compute
-        .run("the fit", move || {
+        .fits
+        .background("the fit", move || {
             let choices: Vec<Choice> = rows
                 .iter()
                 .filter(|r| r.plan_id == Some(plan_id))
@@ -198,15 +234,15 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
                 report,
             })
         })
-        .await?
+        .await
 }
 
 async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
     let design = state.fits.design(state).await?;
     let per_condition = state.config.study.target_per_condition.max(1) as usize;
     state
-        .compute
-        .run("the plan's recovery", move || {
+        .fits
+        .background("the plan's recovery", move || {
             let fitter = Fitter::new(&design.0);
             let settings = RecoverySettings {
                 participants_per_condition: per_condition,
@@ -214,7 +250,7 @@ async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
                 lapses: vec![RECOVERY_LAPSE],
                 seed: 1,
             };
-            recovery::recovery(&fitter, &design.1, &settings)
+            Ok(recovery::recovery(&fitter, &design.1, &settings))
         })
         .await
 }
