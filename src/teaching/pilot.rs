@@ -203,14 +203,14 @@ pub enum PilotError {
     Mismatch { table: usize, domain: usize },
 }
 
-/// The pilot of `conditions` under `models` on `questions`.
-pub fn pilot(
+/// Per question, per θ, each option's share of being best ([`best_shares`]
+/// of [`option_rewards`]), after checking the questions against the domain
+/// and the table (what the pilot and the fit of the answers both need).
+pub fn question_shares(
     domain: &Domain,
     table: &DistanceTable,
-    models: &[UserModel],
-    conditions: &[PilotCondition],
     questions: &[TestQuestion],
-) -> Result<Pilot, PilotError> {
+) -> Result<Vec<Vec<[f64; 4]>>, PilotError> {
     let n = domain.hypotheses.len();
     if table.hypotheses() != n {
         return Err(PilotError::Mismatch {
@@ -239,6 +239,18 @@ pub fn pilot(
                 .collect()
         })
         .collect();
+    Ok(shares)
+}
+
+/// The pilot of `conditions` under `models` on `questions`.
+pub fn pilot(
+    domain: &Domain,
+    table: &DistanceTable,
+    models: &[UserModel],
+    conditions: &[PilotCondition],
+    questions: &[TestQuestion],
+) -> Result<Pilot, PilotError> {
+    let shares = question_shares(domain, table, questions)?;
     pilot_with_shares(table, models, conditions, questions, &shares)
 }
 

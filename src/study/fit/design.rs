@@ -8,7 +8,7 @@ use crate::driving::library::Domain;
 use crate::study::Condition;
 use crate::teaching::distances::DistanceTable;
 use crate::teaching::models::{Metric, UserModel};
-use crate::teaching::pilot::{best_shares, option_rewards};
+use crate::teaching::pilot::{PilotError, question_shares};
 use crate::teaching::questions::TestQuestion;
 
 use super::{LOG10_MAX, LOG10_MIN};
@@ -139,10 +139,9 @@ pub struct DesignGroup {
 pub enum FitError {
     #[error("environment {0} is not in the domain's distance table")]
     UnknownEnvironment(usize),
-    #[error("hypothesis {0} is out of range: Θ has {1} hypotheses")]
-    UnknownHypothesis(usize, usize),
-    #[error("the distance table has {table} hypotheses but the domain {domain}")]
-    Mismatch { table: usize, domain: usize },
+    /// A test question the domain does not have (the pilot's checks).
+    #[error(transparent)]
+    Question(#[from] PilotError),
     #[error("the design has no test questions")]
     NoQuestions,
     #[error("participant {index} is in group {group}, but the design has {groups} groups")]
@@ -210,33 +209,7 @@ impl Design {
         groups: Vec<DesignGroup>,
         questions: Vec<TestQuestion>,
     ) -> Result<Design, FitError> {
-        let n = domain.hypotheses.len();
-        if table.hypotheses() != n {
-            return Err(FitError::Mismatch {
-                table: table.hypotheses(),
-                domain: n,
-            });
-        }
-        let mut at = Vec::with_capacity(questions.len());
-        for q in &questions {
-            let i = domain
-                .index_of(q.environment_id)
-                .ok_or(FitError::UnknownEnvironment(q.environment_id))?;
-            if let Some(&h) = q.options.iter().find(|&&h| h >= n) {
-                return Err(FitError::UnknownHypothesis(h, n));
-            }
-            at.push(i);
-        }
-        let shares = questions
-            .par_iter()
-            .zip(&at)
-            .map(|(q, &i)| {
-                option_rewards(domain, i, &q.options)
-                    .iter()
-                    .map(best_shares)
-                    .collect()
-            })
-            .collect();
+        let shares = question_shares(domain, table, &questions)?;
         Design::from_shares(table, groups, questions, shares)
     }
 
