@@ -268,12 +268,7 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
             let choices: Vec<Choice> = rows
                 .iter()
                 .filter(|r| r.plan_id == Some(id))
-                .map(|r| Choice {
-                    participant_id: r.participant_id,
-                    condition: r.condition,
-                    question_index: r.question_index as usize,
-                    chosen_hypothesis: r.chosen_hypothesis as usize,
-                })
+                .map(store::ValidAnswer::choice)
                 .collect();
             let (responses, incomplete) = design.responses(&choices);
             out.left_out.incomplete = incomplete;

@@ -497,6 +497,18 @@ pub struct ValidAnswer {
     pub confidence: i64,
 }
 
+impl ValidAnswer {
+    /// The answer as the fit of the user models reads it.
+    pub fn choice(&self) -> crate::study::fit::Choice {
+        crate::study::fit::Choice {
+            participant_id: self.participant_id,
+            condition: self.condition,
+            question_index: self.question_index as usize,
+            chosen_hypothesis: self.chosen_hypothesis as usize,
+        }
+    }
+}
+
 /// The answers of the valid participants of one mode (completed, passed the
 /// control question, not excluded by hand), by participant and position.
 pub async fn valid_answers(

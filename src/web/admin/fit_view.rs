@@ -215,12 +215,7 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
             let choices: Vec<Choice> = rows
                 .iter()
                 .filter(|r| r.plan_id == Some(plan_id))
-                .map(|r| Choice {
-                    participant_id: r.participant_id,
-                    condition: r.condition,
-                    question_index: r.question_index as usize,
-                    chosen_hypothesis: r.chosen_hypothesis as usize,
-                })
+                .map(store::ValidAnswer::choice)
                 .collect();
             let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
             everyone.dedup();
