@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::driving::hypotheses::{Hypotheses, parse_theta};
 use crate::driving::library::PrecomputeSettings;
 use crate::study::Condition;
-use crate::teaching::TeachingConfig;
+use crate::teaching::{QuestionRule, TeachingConfig};
 
 mod keys;
 
@@ -145,6 +145,10 @@ pub struct TeachingSettings {
     pub min_rise: f64,
     pub random_length: usize,
     pub random_sequences: usize,
+    /// How the test questions are chosen: "paper" (§6.1, the default) or
+    /// "discriminative" (the eligible questions that best tell the user
+    /// models apart; docs/teaching.md).
+    pub questions: QuestionRule,
 }
 
 impl Default for TeachingSettings {
@@ -160,6 +164,7 @@ impl Default for TeachingSettings {
             min_rise: t.min_rise,
             random_length: t.random_length,
             random_sequences: t.random_sequences,
+            questions: t.questions,
         }
     }
 }
@@ -506,6 +511,7 @@ impl Config {
             "EXEMPLAR_TEACHING_RANDOM_SEQUENCES",
             &mut t.random_sequences,
         )?;
+        env.set("EXEMPLAR_TEACHING_QUESTIONS", &mut t.questions)?;
         Ok(())
     }
 
@@ -551,6 +557,7 @@ impl Config {
             min_rise: t.min_rise,
             random_length: t.random_length,
             random_sequences: t.random_sequences,
+            questions: t.questions,
         };
         config
             .validate(hyps.len())

@@ -34,6 +34,11 @@ pub struct TeachingArgs {
     /// [env: EXEMPLAR_TEACHING_THETA_STAR; default: the domain's θ*].
     #[arg(long, allow_hyphen_values = true, value_name = "WEIGHTS")]
     pub theta_star: Option<String>,
+    /// How the test questions are chosen: paper (§6.1) or discriminative
+    /// (those that best tell the user models apart) [env:
+    /// EXEMPLAR_TEACHING_QUESTIONS; default: paper].
+    #[arg(long, value_name = "RULE")]
+    pub questions: Option<teaching::QuestionRule>,
     /// Report only these conditions (repeatable; default: all nine).
     #[arg(long = "condition", value_name = "NAME")]
     pub conditions: Vec<Condition>,
@@ -57,6 +62,9 @@ impl TeachingArgs {
             }
             if let Some(v) = self.question_threshold {
                 t.question_threshold = v;
+            }
+            if let Some(v) = self.questions {
+                t.questions = v;
             }
             if let Some(text) = &self.theta_star {
                 t.theta_star = Some(
@@ -112,6 +120,7 @@ struct Output<'a> {
     timings: &'a teaching::Timings,
     conditions: Vec<&'a teaching::ConditionSelection>,
     questions: &'a [teaching::SelectedQuestion],
+    discrimination: &'a teaching::Discrimination,
 }
 
 pub fn run(args: SelectArgs) -> anyhow::Result<()> {
@@ -134,6 +143,7 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
             timings: &plan.timings,
             conditions,
             questions: &plan.questions,
+            discrimination: &plan.discrimination,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
@@ -143,8 +153,8 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
         print_condition(c);
     }
     println!(
-        "\ntest questions (wrong options at reward distance ≥ {} under θ*):",
-        plan.config.question_threshold
+        "\ntest questions ({} rule; wrong options at reward distance ≥ {} under θ*):",
+        plan.config.questions, plan.config.question_threshold
     );
     for q in &plan.questions {
         println!(
@@ -167,7 +177,35 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
                 .join(", ")
         );
     }
+    print_discrimination(&plan.discrimination);
     Ok(())
+}
+
+/// How far apart the questions put the models: the pairs least told apart.
+fn print_discrimination(d: &teaching::Discrimination) {
+    let mut pairs: Vec<_> = d.pairs.iter().collect();
+    pairs.sort_by(|a, b| a.nats_per_participant.total_cmp(&b.nats_per_participant));
+    println!(
+        "\nhow the questions tell the models apart: objective {:.4} (sum over pairs of min(D, {})){}",
+        d.objective,
+        d.cap,
+        if d.candidates > 0 {
+            format!(", best of {} candidate questions", d.candidates)
+        } else {
+            String::new()
+        }
+    );
+    println!(
+        "  least separated pairs (D: nats per participant of every condition, data from the first model, the second fitted):"
+    );
+    for p in pairs.iter().take(8) {
+        println!(
+            "    {:<12} -> {:<12} {:.4}",
+            p.generating.name(),
+            p.fitted.name(),
+            p.nats_per_participant
+        );
+    }
 }
 
 pub fn print_header(domain: &Domain, plan: &TeachingPlan) {

@@ -110,6 +110,17 @@ fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_
     );
     let t = f.teaching_config().unwrap();
     assert_eq!((t.seed, t.epsilon, t.max_examples), (5, 0.01, 4));
+    assert_eq!(t.questions, crate::teaching::QuestionRule::Paper);
+    let d = load("[teaching]\nquestions = \"discriminative\"\n", &[], |_| {}).unwrap();
+    assert_eq!(
+        d.teaching_config().unwrap().questions,
+        crate::teaching::QuestionRule::Discriminative
+    );
+    let e = load("", &[("EXEMPLAR_TEACHING_QUESTIONS", "discriminative")], |_| {}).unwrap();
+    assert_eq!(
+        e.teaching_config().unwrap().questions,
+        crate::teaching::QuestionRule::Discriminative
+    );
     // Untouched keys keep their defaults.
     assert_eq!(t.min_rise, TeachingConfig::default().min_rise);
     let s = f.precompute_settings();
@@ -145,7 +156,7 @@ fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_
 fn a_bad_setting_names_itself_and_its_value() {
     /// (file, environment, what the error must say).
     type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a [&'a str]);
-    let cases: [Case; 7] = [
+    let cases: [Case; 9] = [
         (
             "",
             &[("EXEMPLAR_TEACHING_SEED", "x1")],
@@ -169,6 +180,16 @@ fn a_bad_setting_names_itself_and_its_value() {
             &["refine_min_gain", "2"],
         ),
         ("every = 0\n", &[], &["every", "0"]),
+        (
+            "[teaching]\nquestions = \"clever\"\n",
+            &[],
+            &["clever", "paper", "discriminative"],
+        ),
+        (
+            "",
+            &[("EXEMPLAR_TEACHING_QUESTIONS", "best")],
+            &["EXEMPLAR_TEACHING_QUESTIONS", "best", "discriminative"],
+        ),
     ];
     for (toml, env, says) in cases {
         let e = format!("{:#}", load(toml, env, |_| {}).unwrap_err());

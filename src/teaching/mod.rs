@@ -19,6 +19,7 @@
 //! performance of every (condition, model).
 
 pub mod baselines;
+pub mod discriminate;
 pub mod distances;
 pub mod engine;
 pub mod evaluate;
@@ -36,6 +37,7 @@ use serde::Serialize;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
+pub use discriminate::Discrimination;
 pub use distances::DistanceTable;
 pub use engine::StopReason;
 pub use evaluate::{Evaluation, evaluate};
@@ -155,6 +157,49 @@ pub struct TeachingConfig {
     pub random_length: usize,
     /// Random sequences drawn for the random baseline (paper: 1,000).
     pub random_sequences: usize,
+    /// How the six test questions are chosen (paper: at random).
+    pub questions: QuestionRule,
+}
+
+/// How the test questions are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QuestionRule {
+    /// Paper §6.1: a random eligible environment per strategy, random
+    /// options ([`questions`]).
+    #[default]
+    Paper,
+    /// The eligible questions that best tell the user models apart
+    /// ([`discriminate`]).
+    Discriminative,
+}
+
+impl QuestionRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            QuestionRule::Paper => "paper",
+            QuestionRule::Discriminative => "discriminative",
+        }
+    }
+}
+
+impl fmt::Display for QuestionRule {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for QuestionRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(QuestionRule::Paper),
+            "discriminative" => Ok(QuestionRule::Discriminative),
+            other => Err(format!(
+                "unknown question rule {other:?}: expected paper or discriminative"
+            )),
+        }
+    }
 }
 
 impl Default for TeachingConfig {
@@ -169,6 +214,7 @@ impl Default for TeachingConfig {
             min_rise: 0.1,
             random_length: 8,
             random_sequences: 1000,
+            questions: QuestionRule::Paper,
         }
     }
 }
@@ -267,6 +313,9 @@ pub struct TeachingPlan {
     pub models: Vec<UserModel>,
     pub conditions: Vec<ConditionSelection>,
     pub questions: Vec<SelectedQuestion>,
+    /// How well the questions tell the user models apart
+    /// ([`discriminate::discrimination`]), whichever rule chose them.
+    pub discrimination: discriminate::Discrimination,
     pub timings: Timings,
 }
 
@@ -320,7 +369,16 @@ pub fn plan_with_table(
         .iter()
         .flat_map(|c| c.environment_indices.iter().copied())
         .collect();
-    let questions = questions::select_questions(domain, table, &training, config)?;
+    let (questions, discrimination) = match config.questions {
+        QuestionRule::Paper => {
+            let questions = questions::select_questions(domain, table, &training, config)?;
+            let d = discriminate::discrimination(domain, table, &conditions, &models, &questions);
+            (questions, d)
+        }
+        QuestionRule::Discriminative => {
+            discriminate::select_discriminative(domain, table, &conditions, &models, config)?
+        }
+    };
     let questions_s = t2.elapsed().as_secs_f64();
     Ok(TeachingPlan {
         config: config.clone(),
@@ -331,6 +389,7 @@ pub fn plan_with_table(
         models,
         conditions,
         questions,
+        discrimination,
         timings: Timings {
             distances: 0.0,
             selection,
@@ -344,6 +403,7 @@ pub(crate) mod streams {
     pub const RANDOM_BASELINE: u64 = 1;
     pub const COVERAGE_RANDOM: u64 = 2;
     pub const QUESTIONS: u64 = 3;
+    pub const DISCRIMINATIVE_QUESTIONS: u64 = 4;
 }
 
 /// The strategies an example sequence covers, as Fig. 2 counts them, in

@@ -131,99 +131,143 @@ fn question_in(
     threshold: f64,
     rng: &mut crate::seeded::ChaCha8Rng,
 ) -> Option<SelectedQuestion> {
-    let lib = &domain.libraries[i];
-    if lib.best.is_empty() {
-        return None;
-    }
-    let env = Environment::from_id(table.env_id(i)).expect("valid id");
-    let target = table.target();
-    let theta = &domain.hypotheses.thetas[target];
-    let entry = |h: usize| match lib.best[h] {
-        OWN_GOAL_ONLY => Entry::OwnGoalOnly(h),
-        c => Entry::Candidate(c),
-    };
-    let target_entry = entry(target);
-    let star = domain.optimum(i, target);
-    let star_reward = domain.reward(env.goal, theta, &star.raw);
-    let strategy = star.strategy;
-    let other = lib
-        .class
-        .strategies()
-        .into_iter()
-        .find(|&s| s != strategy)
-        .expect("two strategies per class");
-    // The lowest hypothesis of every distinct trajectory but θ*'s.
-    let mut distinct: BTreeMap<Entry, usize> = BTreeMap::new();
-    for h in 0..table.hypotheses() {
-        let e = entry(h);
-        if e != target_entry {
-            distinct.entry(e).or_insert(h);
+    let pools = OptionPools::of(domain, table, i, threshold)?;
+    pools.draw(rng)
+}
+
+/// The options environment `i` can offer: θ*'s trajectory, and every other
+/// distinct optimum far enough below it, split into θ*'s strategy and the
+/// class's other one.
+pub(super) struct OptionPools {
+    strategy: Strategy,
+    class: EnvClass,
+    env_id: usize,
+    env_index: usize,
+    star: (QuestionOption, Path),
+    same: Vec<(QuestionOption, Path)>,
+    opposite: Vec<(QuestionOption, Path)>,
+}
+
+impl OptionPools {
+    pub(super) fn of(
+        domain: &Domain,
+        table: &DistanceTable,
+        i: usize,
+        threshold: f64,
+    ) -> Option<OptionPools> {
+        let lib = &domain.libraries[i];
+        if lib.best.is_empty() {
+            return None;
         }
-    }
-    let mut by_hypothesis: Vec<usize> = distinct.into_values().collect();
-    by_hypothesis.sort_unstable();
-    let mut same = Vec::new();
-    let mut opposite = Vec::new();
-    for h in by_hypothesis {
-        let o = domain.optimum(i, h);
-        let gap = star_reward - domain.reward(env.goal, theta, &o.raw);
-        if !(gap > 0.0 && gap >= threshold) {
-            continue;
-        }
-        let option = QuestionOption {
-            hypothesis: h,
-            strategy: o.strategy,
-            reward_gap: gap,
-            correct: false,
+        let env = Environment::from_id(table.env_id(i)).expect("valid id");
+        let target = table.target();
+        let theta = &domain.hypotheses.thetas[target];
+        let entry = |h: usize| match lib.best[h] {
+            OWN_GOAL_ONLY => Entry::OwnGoalOnly(h),
+            c => Entry::Candidate(c),
         };
-        if o.strategy == strategy {
-            same.push((option, path(&o.controls)));
-        } else if o.strategy == other {
-            opposite.push((option, path(&o.controls)));
+        let target_entry = entry(target);
+        let star = domain.optimum(i, target);
+        let star_reward = domain.reward(env.goal, theta, &star.raw);
+        let strategy = star.strategy;
+        let other = lib
+            .class
+            .strategies()
+            .into_iter()
+            .find(|&s| s != strategy)
+            .expect("two strategies per class");
+        // The lowest hypothesis of every distinct trajectory but θ*'s.
+        let mut distinct: BTreeMap<Entry, usize> = BTreeMap::new();
+        for h in 0..table.hypotheses() {
+            let e = entry(h);
+            if e != target_entry {
+                distinct.entry(e).or_insert(h);
+            }
         }
-    }
-    same.shuffle(rng);
-    opposite.shuffle(rng);
-    let mut chosen = vec![(
-        QuestionOption {
-            hypothesis: target,
+        let mut by_hypothesis: Vec<usize> = distinct.into_values().collect();
+        by_hypothesis.sort_unstable();
+        let mut same = Vec::new();
+        let mut opposite = Vec::new();
+        for h in by_hypothesis {
+            let o = domain.optimum(i, h);
+            let gap = star_reward - domain.reward(env.goal, theta, &o.raw);
+            if !(gap > 0.0 && gap >= threshold) {
+                continue;
+            }
+            let option = QuestionOption {
+                hypothesis: h,
+                strategy: o.strategy,
+                reward_gap: gap,
+                correct: false,
+            };
+            if o.strategy == strategy {
+                same.push((option, path(&o.controls)));
+            } else if o.strategy == other {
+                opposite.push((option, path(&o.controls)));
+            }
+        }
+        let star = (
+            QuestionOption {
+                hypothesis: target,
+                strategy,
+                reward_gap: 0.0,
+                correct: true,
+            },
+            path(&star.controls),
+        );
+        Some(OptionPools {
             strategy,
-            reward_gap: 0.0,
-            correct: true,
-        },
-        path(&star.controls),
-    )];
-    let mut take = |pool: Vec<(QuestionOption, Path)>, k: usize| {
-        let mut taken = 0;
-        for candidate in pool {
-            if taken == k {
-                break;
-            }
-            if chosen
-                .iter()
-                .all(|(_, p)| mean_position_distance(p, &candidate.1) >= MIN_OPTION_SEPARATION)
-            {
-                chosen.push(candidate);
-                taken += 1;
-            }
-        }
-        taken == k
-    };
-    if !take(same, 1) || !take(opposite, 2) {
-        return None;
+            class: lib.class,
+            env_id: env.id,
+            env_index: i,
+            star,
+            same,
+            opposite,
+        })
     }
-    let mut options: Vec<QuestionOption> = chosen.into_iter().map(|c| c.0).collect();
-    options.shuffle(rng);
-    let correct_option = options
-        .iter()
-        .position(|o| o.correct)
-        .expect("θ* is an option");
-    Some(SelectedQuestion {
-        strategy,
-        class: lib.class,
-        env_id: env.id,
-        env_index: i,
-        options,
-        correct_option,
-    })
+
+    /// One question: the pools in a random order, the first same-strategy
+    /// option and the first two opposite ones that keep
+    /// [`MIN_OPTION_SEPARATION`] from every option taken, in a random
+    /// order. None if the pools cannot fill it.
+    pub(super) fn draw(&self, rng: &mut crate::seeded::ChaCha8Rng) -> Option<SelectedQuestion> {
+        let mut same = self.same.clone();
+        let mut opposite = self.opposite.clone();
+        same.shuffle(rng);
+        opposite.shuffle(rng);
+        let mut chosen = vec![self.star.clone()];
+        let mut take = |pool: Vec<(QuestionOption, Path)>, k: usize| {
+            let mut taken = 0;
+            for candidate in pool {
+                if taken == k {
+                    break;
+                }
+                if chosen
+                    .iter()
+                    .all(|(_, p)| mean_position_distance(p, &candidate.1) >= MIN_OPTION_SEPARATION)
+                {
+                    chosen.push(candidate);
+                    taken += 1;
+                }
+            }
+            taken == k
+        };
+        if !take(same, 1) || !take(opposite, 2) {
+            return None;
+        }
+        let mut options: Vec<QuestionOption> = chosen.into_iter().map(|c| c.0).collect();
+        options.shuffle(rng);
+        let correct_option = options
+            .iter()
+            .position(|o| o.correct)
+            .expect("θ* is an option");
+        Some(SelectedQuestion {
+            strategy: self.strategy,
+            class: self.class,
+            env_id: self.env_id,
+            env_index: self.env_index,
+            options,
+            correct_option,
+        })
+    }
 }

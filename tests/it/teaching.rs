@@ -20,7 +20,8 @@ use exemplar::driving::library::Domain;
 use exemplar::driving::strategy::{EnvClass, Strategy};
 use exemplar::teaching::distances::mean_position_distance;
 use exemplar::teaching::{
-    self, Condition, DistanceTable, Evaluation, ModelKind, TeachingConfig, TeachingPlan,
+    self, Condition, DistanceTable, Evaluation, ModelKind, QuestionRule, TeachingConfig,
+    TeachingPlan,
 };
 
 pub struct Fixture {
@@ -414,8 +415,13 @@ fn fig2_counts_add_up_to_each_sequence() {
 #[test]
 fn test_questions_cover_the_six_interacting_strategies_with_valid_options() {
     let f = fixture();
-    let training: HashSet<(usize, _)> = f
-        .plan
+    assert_valid_questions(f, &f.plan);
+}
+
+/// The paper's constraints on a plan's questions (§6.1), whichever rule
+/// chose them.
+fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
+    let training: HashSet<(usize, _)> = plan
         .conditions
         .iter()
         .flat_map(|c| c.environment_ids.iter())
@@ -424,10 +430,10 @@ fn test_questions_cover_the_six_interacting_strategies_with_valid_options() {
             (e.goal.index(), e.motion_key())
         })
         .collect();
-    let strategies: Vec<Strategy> = f.plan.questions.iter().map(|q| q.strategy).collect();
+    let strategies: Vec<Strategy> = plan.questions.iter().map(|q| q.strategy).collect();
     assert_eq!(strategies, Strategy::ALL[..6].to_vec());
-    let star = f.plan.target;
-    for q in &f.plan.questions {
+    let star = plan.target;
+    for q in &plan.questions {
         let e = Environment::from_id(q.env_id).unwrap();
         assert!(
             !training.contains(&(e.goal.index(), e.motion_key())),
@@ -449,9 +455,129 @@ fn test_questions_cover_the_six_interacting_strategies_with_valid_options() {
                 assert_eq!(o.hypothesis, star);
             } else {
                 assert_ne!(o.hypothesis, star);
-                assert!(o.reward_gap >= f.plan.config.question_threshold);
+                assert!(o.reward_gap >= plan.config.question_threshold);
             }
         }
+        let paths: Vec<_> = q
+            .options
+            .iter()
+            .map(|o| {
+                teaching::distances::path_of_controls(&f.domain.optimum(i, o.hypothesis).controls)
+            })
+            .collect();
+        for a in 0..4 {
+            for b in a + 1..4 {
+                assert!(
+                    mean_position_distance(&paths[a], &paths[b])
+                        >= teaching::questions::MIN_OPTION_SEPARATION,
+                    "env {}: options {a} and {b} too close",
+                    q.env_id
+                );
+            }
+        }
+    }
+}
+
+/// The plan of the fixture's grid with the discriminative question rule.
+fn discriminative() -> &'static TeachingPlan {
+    static P: OnceLock<TeachingPlan> = OnceLock::new();
+    P.get_or_init(|| {
+        let f = fixture();
+        let config = TeachingConfig {
+            questions: QuestionRule::Discriminative,
+            ..TeachingConfig::default()
+        };
+        teaching::plan_with_table(f.domain, &f.table, &config).expect("a discriminative plan")
+    })
+}
+
+#[test]
+fn discriminative_questions_keep_the_papers_constraints_and_the_training_sequences() {
+    let f = fixture();
+    let d = discriminative();
+    assert_valid_questions(f, d);
+    for (a, b) in f.plan.conditions.iter().zip(&d.conditions) {
+        assert_eq!(a.environment_ids, b.environment_ids, "{}", a.condition);
+    }
+    assert!(d.discrimination.candidates >= 6);
+    assert!(
+        d.discrimination.objective >= f.plan.discrimination.objective,
+        "the search's {} is below the paper's {}",
+        d.discrimination.objective,
+        f.plan.discrimination.objective
+    );
+    let again = teaching::plan_with_table(
+        f.domain,
+        &f.table,
+        &TeachingConfig {
+            questions: QuestionRule::Discriminative,
+            ..TeachingConfig::default()
+        },
+    )
+    .unwrap();
+    let ids = |p: &TeachingPlan| -> Vec<_> { p.questions.iter().map(|q| q.question()).collect() };
+    assert_eq!(ids(d), ids(&again));
+}
+
+/// D(g, f) recomputed from the pilot's predicted choices: for every model f
+/// on the search's grid of its parameter and every lapse rate, the summed
+/// KL(p_g ‖ (1 − ε)·p_f + ε/4) over conditions and questions; D is the
+/// least of them.
+#[test]
+fn discrimination_of_a_pair_is_the_least_divergence_of_the_pilots_predictions() {
+    use exemplar::teaching::discriminate::{ALTERNATIVE_STEP, LAPSES};
+    use exemplar::teaching::pilot;
+    let f = fixture();
+    let plan = discriminative();
+    let conditions: Vec<pilot::PilotCondition> = plan
+        .conditions
+        .iter()
+        .map(|c| pilot::PilotCondition {
+            condition: c.condition,
+            training: c.environment_ids.clone(),
+        })
+        .collect();
+    let questions: Vec<_> = plan.questions.iter().map(|q| q.question()).collect();
+    let choices = |m: &teaching::UserModel| -> Vec<[f64; 4]> {
+        let p = pilot::pilot(f.domain, &f.table, &[*m], &conditions, &questions).unwrap();
+        p.conditions
+            .iter()
+            .flat_map(|c| c.by_model[0].questions.iter().map(|q| q.choice))
+            .collect()
+    };
+    for (generating, fitted) in [
+        (ModelKind::DetReward, ModelKind::ProbReward),
+        (ModelKind::ProbReward, ModelKind::DetReward),
+        (ModelKind::Strategy, ModelKind::DetEuclid),
+    ] {
+        let pg = choices(plan.model(generating));
+        let steps = (10.0 / ALTERNATIVE_STEP).round() as i32;
+        let mut least = f64::INFINITY;
+        for k in 0..=steps {
+            let x = -5.0 + f64::from(k) * ALTERNATIVE_STEP;
+            let pf = choices(&fitted.with_parameter(10f64.powf(x)));
+            for eps in LAPSES {
+                let kl: f64 = pg
+                    .iter()
+                    .zip(&pf)
+                    .flat_map(|(a, b)| (0..4).map(move |j| (a[j], b[j])))
+                    .filter(|&(a, _)| a > 0.0)
+                    .map(|(a, b)| a * (a / ((1.0 - eps) * b + eps / 4.0)).ln())
+                    .sum();
+                least = least.min(kl);
+            }
+        }
+        let reported = plan
+            .discrimination
+            .pairs
+            .iter()
+            .find(|p| p.generating == generating && p.fitted == fitted)
+            .unwrap()
+            .nats_per_participant;
+        assert!(
+            (reported - least).abs() <= 1e-9 * (1.0 + least),
+            "{generating} -> {fitted}: reported {reported}, recomputed {least}"
+        );
     }
 }
 
