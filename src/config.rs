@@ -149,6 +149,10 @@ pub struct TeachingSettings {
     /// "discriminative" (the eligible questions that best tell the user
     /// models apart; docs/teaching.md).
     pub questions: QuestionRule,
+    /// A fit file (`exemplar fit --json`) whose best model, at its fitted
+    /// τ/λ, selects the `fitted` condition's sequence (none: no `fitted`
+    /// condition).
+    pub fitted: Option<PathBuf>,
 }
 
 impl Default for TeachingSettings {
@@ -165,6 +169,7 @@ impl Default for TeachingSettings {
             random_length: t.random_length,
             random_sequences: t.random_sequences,
             questions: t.questions,
+            fitted: None,
         }
     }
 }
@@ -512,6 +517,10 @@ impl Config {
             &mut t.random_sequences,
         )?;
         env.set("EXEMPLAR_TEACHING_QUESTIONS", &mut t.questions)?;
+        // Set to the empty string: no fitted condition.
+        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_FITTED") {
+            t.fitted = (!v.trim().is_empty()).then(|| PathBuf::from(v.trim()));
+        }
         Ok(())
     }
 
@@ -558,6 +567,20 @@ impl Config {
             random_length: t.random_length,
             random_sequences: t.random_sequences,
             questions: t.questions,
+            fitted: t
+                .fitted
+                .as_deref()
+                .map(|path| {
+                    let ours = crate::study::fit::fitted::DomainIdentity {
+                        key: hex::encode(crate::driving::cache::key(&self.precompute_settings())),
+                        hypotheses: hyps.len(),
+                        theta_star_index: hyps.star,
+                        theta_star: hyps.thetas[hyps.star].to_vec(),
+                    };
+                    crate::study::fit::fitted::read(path, &ours)
+                })
+                .transpose()
+                .map_err(|e| anyhow::anyhow!("teaching.fitted: {e}"))?,
         };
         config
             .validate(hyps.len())
@@ -577,6 +600,11 @@ impl Config {
             "at least one condition must be active"
         );
         anyhow::ensure!(self.every >= 1, "every must be at least 1, not 0");
+        anyhow::ensure!(
+            self.teaching.fitted.is_some()
+                || !self.study.active_conditions.contains(&Condition::Fitted),
+            "the condition fitted is active but teaching.fitted names no fit file: set [teaching] fitted = \"FIT.json\" (from `exemplar fit --json`) or drop fitted from study.active_conditions"
+        );
         check_min_gain(self.precompute.refine_min_gain)
             .map_err(|e| anyhow::anyhow!("precompute.refine_min_gain {e}"))?;
         self.teaching_config()?;

@@ -426,7 +426,7 @@ pub type PlanBuilder = Box<dyn FnOnce(&Domain) -> anyhow::Result<StudyPlan> + Se
 /// How the domain and plan are obtained.
 pub enum Preparation {
     /// Already at hand (tests).
-    Given(Ready),
+    Given(Box<Ready>),
     /// Someone else will call [`AppState::set_ready`] (tests of start-up).
     Later,
     /// Precompute (from the cache when valid) in the background, then build
@@ -508,7 +508,7 @@ impl Application {
             fits: Default::default(),
         }));
         match preparation {
-            Preparation::Given(ready) => state.set_ready(ready).await?,
+            Preparation::Given(ready) => state.set_ready(*ready).await?,
             Preparation::Later => {}
             Preparation::Precompute {
                 settings,

@@ -14,6 +14,7 @@ use super::UsageError;
 use super::select::TeachingArgs;
 use crate::store;
 use crate::study::Mode;
+use crate::study::fit::fitted::DomainIdentity;
 use crate::study::fit::recovery::{self, Recovery, RecoverySettings};
 use crate::study::fit::report::{FitReport, report};
 use crate::study::fit::{Choice, Design, DesignGroup, Fitter, ScopeFit};
@@ -164,6 +165,9 @@ struct FitOutput {
     study_id: String,
     mode: Mode,
     plan_id: Option<i64>,
+    /// The domain the fit was made on (what `select --fit` checks).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    domain: Option<DomainIdentity>,
     /// Valid participants not fitted, by why.
     left_out: LeftOut,
     #[serde(flatten)]
@@ -240,6 +244,7 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
         study_id,
         mode: args.mode,
         plan_id,
+        domain: None,
         left_out,
         fit: None,
         not_computable: None,
@@ -265,6 +270,12 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
             let table = DistanceTable::from_domain(&domain, snapshot.theta_star_index);
             let design = Design::of_snapshot(&domain, Some(&key), &table, snapshot)
                 .map_err(|e| UsageError(format!("plan {id}: {e}")))?;
+            out.domain = Some(DomainIdentity {
+                key,
+                hypotheses: domain.hypotheses.len(),
+                theta_star_index: snapshot.theta_star_index,
+                theta_star: snapshot.theta_star.clone(),
+            });
             let choices: Vec<Choice> = rows
                 .iter()
                 .filter(|r| r.plan_id == Some(id))

@@ -39,6 +39,11 @@ pub struct TeachingArgs {
     /// EXEMPLAR_TEACHING_QUESTIONS; default: paper].
     #[arg(long, value_name = "RULE")]
     pub questions: Option<teaching::QuestionRule>,
+    /// A fit file (`exemplar fit --json`): adds the `fitted` condition,
+    /// greedy under the fit's best model at its τ/λ [env:
+    /// EXEMPLAR_TEACHING_FITTED; default: none].
+    #[arg(long, value_name = "FIT.json")]
+    pub fit: Option<std::path::PathBuf>,
     /// Report only these conditions (repeatable; default: all nine).
     #[arg(long = "condition", value_name = "NAME")]
     pub conditions: Vec<Condition>,
@@ -65,6 +70,9 @@ impl TeachingArgs {
             }
             if let Some(v) = self.questions {
                 t.questions = v;
+            }
+            if let Some(path) = &self.fit {
+                t.fitted = Some(path.clone());
             }
             if let Some(text) = &self.theta_star {
                 t.theta_star = Some(
@@ -222,12 +230,33 @@ pub fn print_header(domain: &Domain, plan: &TeachingPlan) {
         "distances {:.2} s, selection of all conditions {:.2} s, test questions {:.2} s",
         plan.timings.distances, plan.timings.selection, plan.timings.questions
     );
+    if let Some(f) = &plan.config.fitted {
+        let s = &f.source;
+        println!(
+            "fitted condition: {} from {} (study {}, mode {}, plan {}, {} participants; best by {}: ln L {:.3}, AIC {:.3}, lapse {:.3})",
+            f.model.label(),
+            s.file,
+            s.study_id,
+            s.mode,
+            s.plan_id.map_or("-".to_string(), |p| p.to_string()),
+            s.participants,
+            s.criterion,
+            s.log_likelihood,
+            s.aic,
+            s.lapse
+        );
+    }
 }
 
 fn print_condition(c: &teaching::ConditionSelection) {
     let model = match &c.model {
         Some(m) => m.label(),
         None => "no model".to_string(),
+    };
+    let model = if c.condition == Condition::Fitted {
+        format!("{model}, as fitted")
+    } else {
+        model
     };
     let qualified = match c.parameter_qualified {
         Some(true) => ", rise criterion met",

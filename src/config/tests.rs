@@ -116,7 +116,12 @@ fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_
         d.teaching_config().unwrap().questions,
         crate::teaching::QuestionRule::Discriminative
     );
-    let e = load("", &[("EXEMPLAR_TEACHING_QUESTIONS", "discriminative")], |_| {}).unwrap();
+    let e = load(
+        "",
+        &[("EXEMPLAR_TEACHING_QUESTIONS", "discriminative")],
+        |_| {},
+    )
+    .unwrap();
     assert_eq!(
         e.teaching_config().unwrap().questions,
         crate::teaching::QuestionRule::Discriminative

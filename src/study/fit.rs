@@ -47,6 +47,7 @@ pub use design::{Choice, Counts, Design, DesignGroup, FitError, Responses};
 
 pub mod bootstrap;
 mod design;
+pub mod fitted;
 pub mod recovery;
 pub mod report;
 #[cfg(test)]

@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::Condition;
 use crate::driving::library::Domain;
 use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
-use crate::teaching::{DistanceTable, TeachingConfig, UserModel};
+use crate::teaching::{DistanceTable, FittedModel, QuestionRule, TeachingConfig, UserModel};
 
 pub use crate::teaching::TestQuestion;
 
@@ -28,6 +28,11 @@ pub struct StudyPlan {
     /// predicts with); empty for the stand-in plan.
     #[serde(skip)]
     pub models: Vec<UserModel>,
+    /// How the questions were chosen.
+    pub question_rule: QuestionRule,
+    /// The model of the `fitted` condition and the fit it came from (None:
+    /// no `fitted` condition).
+    pub fitted: Option<FittedModel>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -106,8 +111,11 @@ impl StudyPlan {
                 "target": plan.target,
                 "models": plan.models,
                 "conditions": plan.conditions,
+                "discrimination": plan.discrimination,
             })),
             models: plan.models.clone(),
+            question_rule: plan.config.questions,
+            fitted: plan.config.fitted.clone(),
         }
     }
 
@@ -203,6 +211,8 @@ impl StudyPlan {
             questions,
             selection: None,
             models: Vec::new(),
+            question_rule: QuestionRule::Paper,
+            fitted: None,
         }
     }
 }

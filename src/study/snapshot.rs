@@ -14,6 +14,7 @@ use super::scoring::{helpful_environments, opposite};
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
+use crate::teaching::{FittedModel, QuestionRule};
 
 /// A served plan, self-describing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -32,6 +33,13 @@ pub struct PlanSnapshot {
     /// The test questions in the plan's order (participants see them
     /// shuffled; `question_index` refers to this order).
     pub questions: Vec<QuestionSnapshot>,
+    /// How the questions were chosen, when not by the paper's rule
+    /// (absent: the paper's, so older snapshots read and hash as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub question_rule: Option<QuestionRule>,
+    /// The `fitted` condition's model and the fit file it came from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fitted: Option<FittedModel>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,6 +137,9 @@ impl PlanSnapshot {
             theta_star: domain.hypotheses.thetas[star].to_vec(),
             conditions,
             questions,
+            question_rule: (plan.question_rule != QuestionRule::Paper)
+                .then_some(plan.question_rule),
+            fitted: plan.fitted.clone(),
         }
     }
 

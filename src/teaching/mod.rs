@@ -62,6 +62,10 @@ pub enum Condition {
     Random,
     CoverageRandom,
     CoverageNoise,
+    /// Beyond the paper: greedy under the model (and τ/λ) that best fitted
+    /// an earlier study's answers ([`TeachingConfig::fitted`]). Only in a
+    /// plan made with a fit, so not one of [`Condition::ALL`].
+    Fitted,
 }
 
 impl Condition {
@@ -77,6 +81,20 @@ impl Condition {
         Condition::CoverageNoise,
     ];
 
+    /// Every condition a plan can hold: the nine, and `fitted`.
+    pub const EVERY: [Condition; 10] = [
+        Condition::Exact,
+        Condition::DetReward,
+        Condition::DetEuclid,
+        Condition::Strategy,
+        Condition::ProbReward,
+        Condition::ProbEuclid,
+        Condition::Random,
+        Condition::CoverageRandom,
+        Condition::CoverageNoise,
+        Condition::Fitted,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Condition::Exact => "exact",
@@ -88,11 +106,13 @@ impl Condition {
             Condition::Strategy => "strategy",
             Condition::CoverageRandom => "coverage-random",
             Condition::CoverageNoise => "coverage-noise",
+            Condition::Fitted => "fitted",
         }
     }
 
     /// The user model whose posterior this condition's sequence maximises
-    /// (None for the random baselines).
+    /// (None for the random baselines, and for `fitted`, whose model is
+    /// the fit's: [`TeachingConfig::fitted`]).
     pub fn optimized_model(self) -> Option<ModelKind> {
         match self {
             Condition::Exact => Some(ModelKind::Exact),
@@ -101,13 +121,16 @@ impl Condition {
             Condition::ProbReward => Some(ModelKind::ProbReward),
             Condition::ProbEuclid => Some(ModelKind::ProbEuclid),
             Condition::Strategy => Some(ModelKind::Strategy),
-            Condition::Random | Condition::CoverageRandom => None,
+            Condition::Random | Condition::CoverageRandom | Condition::Fitted => None,
         }
     }
 
     /// The conditions of the paper's first study (Table 2's columns).
     pub fn in_first_study(self) -> bool {
-        !matches!(self, Condition::CoverageRandom | Condition::CoverageNoise)
+        !matches!(
+            self,
+            Condition::CoverageRandom | Condition::CoverageNoise | Condition::Fitted
+        )
     }
 }
 
@@ -119,14 +142,14 @@ impl fmt::Display for Condition {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "unknown condition {0:?}: expected one of exact, random, det-reward, det-euclid, prob-reward, prob-euclid, strategy, coverage-random, coverage-noise"
+    "unknown condition {0:?}: expected one of exact, random, det-reward, det-euclid, prob-reward, prob-euclid, strategy, coverage-random, coverage-noise, fitted"
 )]
 pub struct UnknownCondition(pub String);
 
 impl FromStr for Condition {
     type Err = UnknownCondition;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Condition::ALL
+        Condition::EVERY
             .into_iter()
             .find(|c| c.name() == s)
             .ok_or_else(|| UnknownCondition(s.to_string()))
@@ -159,6 +182,38 @@ pub struct TeachingConfig {
     pub random_sequences: usize,
     /// How the six test questions are chosen (paper: at random).
     pub questions: QuestionRule,
+    /// The model of the `fitted` condition, from a fit of an earlier
+    /// study's answers (None: the plan has no `fitted` condition).
+    pub fitted: Option<FittedModel>,
+}
+
+/// The best-fitting user model of an earlier study, and where it came from
+/// (recorded in the plan and its snapshot).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct FittedModel {
+    pub model: UserModel,
+    pub source: FitSource,
+}
+
+/// Where a fitted model came from: the fit file and what it fitted.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct FitSource {
+    /// The file as given, and the BLAKE3 of its bytes (hex).
+    pub file: String,
+    pub file_blake3: String,
+    pub study_id: String,
+    pub mode: String,
+    pub plan_id: Option<i64>,
+    pub participants: usize,
+    /// The model chosen is the pooled fit's best by this criterion.
+    pub criterion: String,
+    pub log_likelihood: f64,
+    pub aic: f64,
+    /// The lapse rate fitted with it (not used for teaching: the sequence
+    /// is chosen for the learner, not the lapses).
+    pub lapse: f64,
+    /// The domain the fit was made on (the precompute cache key).
+    pub domain_key: String,
 }
 
 /// How the test questions are chosen.
@@ -215,6 +270,7 @@ impl Default for TeachingConfig {
             random_length: 8,
             random_sequences: 1000,
             questions: QuestionRule::Paper,
+            fitted: None,
         }
     }
 }
@@ -235,6 +291,8 @@ pub enum ConfigError {
     MinRise(f64),
     #[error("the random baseline needs at least one sequence of at least one example")]
     RandomBaseline,
+    #[error("the fitted model's parameter {0} is not a finite positive number")]
+    FittedParameter(f64),
 }
 
 impl TeachingConfig {
@@ -270,6 +328,11 @@ impl TeachingConfig {
         }
         if self.random_length == 0 || self.random_sequences == 0 {
             return Err(ConfigError::RandomBaseline);
+        }
+        if let Some(v) = self.fitted.as_ref().and_then(|f| f.model.parameter())
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(ConfigError::FittedParameter(v));
         }
         Ok(())
     }

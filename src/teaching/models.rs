@@ -21,7 +21,7 @@ use serde::Serialize;
 use super::distances::DistanceTable;
 
 /// Which distance a noisy model measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Metric {
     Reward,
@@ -29,7 +29,7 @@ pub enum Metric {
 }
 
 /// A user model with its parameter.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 #[serde(tag = "model", rename_all = "kebab-case")]
 pub enum UserModel {
     Exact,

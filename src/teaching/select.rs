@@ -325,6 +325,24 @@ pub fn select_all(
                 selection_from_run(table, c, &search.run, search)
             }
         })
+        .chain(config.fitted.as_ref().map(|f| {
+            // The fit chose the parameter: no search.
+            let search = ModelSearch {
+                kind: f.model.kind(),
+                run: greedy(
+                    table,
+                    f.model,
+                    GreedyOptions {
+                        max_examples: config.max_examples,
+                        epsilon: None,
+                        coverage: false,
+                    },
+                ),
+                rows: Vec::new(),
+                qualified: None,
+            };
+            selection_from_run(table, Condition::Fitted, &search.run, &search)
+        }))
         .collect();
     (conditions, models)
 }

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::one_server::{TOKEN, answers_200, cache_dir, free_port, serve, stop};
+use crate::one_server::{TOKEN, answers_200, cache_dir, free_port, serve, serve_with, stop};
 
 fn exemplar(args: &[&str], db: Option<&Path>) -> (i32, String, String) {
     let mut c = Command::new(env!("CARGO_BIN_EXE_exemplar"));
@@ -158,6 +158,234 @@ fn fit_reads_the_answers_a_real_server_stored_and_refuses_another_domain() {
     );
     assert_eq!(code, 2);
     assert!(err.contains("--plan 9"), "{err}");
+}
+
+/// A server on `grid` answered by 27 simulated det-euclid learners: the
+/// fit of their answers (`exemplar fit --json`, no bootstrap).
+fn fit_of_a_study(dir: &Path, grid: (&str, &Path)) -> Value {
+    let db = dir.join("answered.db");
+    let port = free_port();
+    let server = serve_with(port, &db, grid, &[]);
+    wait_ready(port);
+    let url = format!("http://127.0.0.1:{port}");
+    let (code, _, err) = exemplar(
+        &[
+            "simulate",
+            "--url",
+            &url,
+            "--participants",
+            "27",
+            "--concurrency",
+            "3",
+            "--model",
+            "det-euclid",
+            "--no-pauses",
+            "--entry",
+            "direct",
+            "--seed",
+            "4",
+            "--admin-token",
+            TOKEN,
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    stop(server);
+    let (code, out, err) = exemplar(
+        &[
+            "fit",
+            "--json",
+            "--mode",
+            "debug",
+            "--bootstrap",
+            "0",
+            "--every",
+            grid.0,
+            "--cache-dir",
+            grid.1.to_str().unwrap(),
+        ],
+        Some(&db),
+    );
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
+fn wait_ready(port: u16) {
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while !answers_200(port, "/readyz") {
+        assert!(Instant::now() < deadline, "the server did not become ready");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// `select --fit` and `[teaching] fitted` on the fit of a real study (the
+/// every-5th grid: the every-1000th holds too few environments for test
+/// questions): the `fitted` condition is greedy under the fit's best model
+/// at its τ/λ, the served plan's snapshot records the fit, and a fit file
+/// of another domain, another Θ, without a fit or won by chance is refused
+/// naming why.
+#[test]
+fn the_fitted_condition_teaches_with_the_fit_of_a_real_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.path();
+    let every5 = crate::every5::cache_dir();
+    let grid = ("5", every5.as_path());
+    let fit = fit_of_a_study(dir, grid);
+    let file = dir.join("fit.json");
+    let text = serde_json::to_string_pretty(&fit).unwrap();
+    std::fs::write(&file, &text).unwrap();
+    let select = |fit_file: &Path, every: &str, cache: &Path| {
+        exemplar(
+            &[
+                "select",
+                "--json",
+                "--every",
+                every,
+                "--cache-dir",
+                cache.to_str().unwrap(),
+                "--fit",
+                fit_file.to_str().unwrap(),
+            ],
+            None,
+        )
+    };
+    let (code, out, err) = select(&file, "5", &every5);
+    assert_eq!(code, 0, "{err}");
+    let plan: Value = serde_json::from_str(&out).unwrap();
+    let best = fit["pooled"]["best"].as_str().unwrap();
+    let best_fit = fit["pooled"]["models"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["model"] == best)
+        .unwrap();
+    let fitted = plan["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["condition"] == "fitted")
+        .unwrap_or_else(|| panic!("no fitted condition: {out}"));
+    assert_eq!(fitted["p_model"], best, "{fitted}");
+    if let Some(v) = best_fit["parameter"].as_f64() {
+        let ours = fitted["model"]["tau"]
+            .as_f64()
+            .or(fitted["model"]["lambda"].as_f64())
+            .unwrap();
+        assert_eq!(ours, v);
+    }
+    assert!(!fitted["environment_ids"].as_array().unwrap().is_empty());
+    let source = &plan["config"]["fitted"]["source"];
+    assert_eq!(source["plan_id"], 1);
+    assert_eq!(source["participants"], fit["participants"]);
+    assert_eq!(
+        source["file_blake3"],
+        blake3::hash(text.as_bytes()).to_hex().to_string()
+    );
+
+    // Refused, naming why.
+    let (code, _, err) = select(&file, "1000", &cache_dir());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("fit.json") && err.contains("domain"), "{err}");
+    let tampered = |name: &str, edit: &dyn Fn(&mut Value)| {
+        let mut v = fit.clone();
+        edit(&mut v);
+        let path = dir.join(name);
+        std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+        let (code, _, err) = select(&path, "5", &every5);
+        assert_eq!(code, 2, "{name}: {err}");
+        err
+    };
+    let err = tampered("theta.json", &|v| v["domain"]["hypotheses"] = 81.into());
+    assert!(err.contains("Θ of 81 hypotheses"), "{err}");
+    let err = tampered("chance.json", &|v| v["pooled"]["best"] = "chance".into());
+    assert!(err.contains("chance fits the answers best"), "{err}");
+    let err = tampered(
+        "empty.json",
+        &|v| v["pooled"] = serde_json::json!({"not_computable": "no valid participants yet", "reason": "no_participants"}),
+    );
+    assert!(
+        err.contains("has no fit: no valid participants yet"),
+        "{err}"
+    );
+    let (code, _, err) = select(&dir.join("absent.json"), "5", &every5);
+    assert_eq!(code, 2);
+    assert!(err.contains("absent.json"), "{err}");
+
+    // Served: the snapshot records the fit and the fitted condition runs.
+    let db = dir.join("fitted.db");
+    let port = free_port();
+    let conditions = "exact,fitted";
+    let server = serve_with(
+        port,
+        &db,
+        grid,
+        &[
+            ("EXEMPLAR_TEACHING_FITTED", file.to_str().unwrap()),
+            ("EXEMPLAR_CONDITIONS", conditions),
+        ],
+    );
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while !answers_200(port, "/readyz") {
+        assert!(
+            Instant::now() < deadline,
+            "the fitted server did not become ready"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    stop(server);
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let snapshots = runtime.block_on(async {
+        let pool = exemplar::store::open_read_only(&db).await.unwrap();
+        let s = exemplar::store::plan_snapshots(&mut pool.acquire().await.unwrap())
+            .await
+            .unwrap();
+        pool.close().await;
+        s
+    });
+    let snapshot = snapshots.values().next_back().unwrap();
+    let recorded = snapshot
+        .fitted
+        .as_ref()
+        .expect("the snapshot records the fit");
+    assert_eq!(recorded.source.file_blake3, source["file_blake3"]);
+    assert_eq!(recorded.model.kind().name(), best);
+    let served = snapshot
+        .conditions
+        .iter()
+        .find(|c| c.condition == exemplar::study::Condition::Fitted)
+        .expect("the fitted condition is in the snapshot");
+    let ids: Vec<u64> = served
+        .examples
+        .iter()
+        .map(|e| e.environment_id as u64)
+        .collect();
+    let selected: Vec<u64> = fitted["environment_ids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(ids, selected);
+
+    // Active without a fit file: refused before serving.
+    let (code, _, err) = {
+        let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+            .args(["serve", "--check-config"])
+            .env_remove("EXEMPLAR_CONFIG")
+            .env("EXEMPLAR_CONDITIONS", conditions)
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    assert_ne!(code, 0, "{err}");
+    assert!(err.contains("teaching.fitted"), "{err}");
 }
 
 #[test]

@@ -17,15 +17,22 @@ pub fn free_port() -> u16 {
 }
 
 pub fn serve(port: u16, db: &Path) -> Child {
+    serve_with(port, db, ("1000", &cache_dir()), &[])
+}
+
+/// [`serve`] on another grid (`--every`, its cache directory) with more
+/// environment variables (configuration overrides).
+pub fn serve_with(port: u16, db: &Path, grid: (&str, &Path), env: &[(&str, &str)]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_exemplar"))
-        .args(["serve", "--every", "1000", "--bind"])
+        .args(["serve", "--every", grid.0, "--bind"])
         .arg(format!("127.0.0.1:{port}"))
         .arg("--db")
         .arg(db)
         .arg("--cache-dir")
-        .arg(cache_dir())
+        .arg(grid.1)
         .env_remove("EXEMPLAR_CONFIG")
         .env("EXEMPLAR_ADMIN_TOKEN", TOKEN)
+        .envs(env.iter().copied())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

@@ -77,7 +77,7 @@ async fn spawn_on(db: &std::path::Path, time: Arc<ManualTime>) -> TestApp {
             c.study.active_conditions = vec![Condition::Exact, Condition::Random];
             c.study.in_progress_cutoff_minutes = 30;
         },
-        Preparation::Given(ready().await),
+        Preparation::Given(Box::new(ready().await)),
         time,
     )
     .await

@@ -53,7 +53,7 @@ pub async fn spawn_app() -> TestApp {
 /// unready until the test calls `state.set_ready`.
 pub async fn spawn_app_with(configure: impl FnOnce(&mut Config), prepared: bool) -> TestApp {
     let preparation = if prepared {
-        Preparation::Given(ready().await)
+        Preparation::Given(Box::new(ready().await))
     } else {
         Preparation::Later
     };
