@@ -17,7 +17,7 @@ use exemplar::driving::env::N_ENVIRONMENTS;
 use exemplar::driving::library::PrecomputeSettings;
 use exemplar::study::fit::recovery::{self, RecoverySettings};
 use exemplar::study::fit::report::report;
-use exemplar::study::fit::{Design, DesignGroup, Fitter};
+use exemplar::study::fit::{Design, Fitter};
 use exemplar::teaching::{self, ModelKind, TeachingConfig};
 
 fn benches(c: &mut Criterion) {
@@ -36,16 +36,7 @@ fn benches(c: &mut Criterion) {
     let table = teaching::DistanceTable::from_domain(&domain, domain.hypotheses.star);
     let plan =
         teaching::plan_with_table(&domain, &table, &TeachingConfig::default()).expect("a plan");
-    let groups = plan
-        .conditions
-        .iter()
-        .map(|c| DesignGroup {
-            condition: c.condition,
-            training: c.environment_ids.clone(),
-        })
-        .collect();
-    let questions = plan.questions.iter().map(|q| q.question()).collect();
-    let design = Design::new(&domain, &table, groups, questions).expect("the plan's design");
+    let design = Design::of_plan(&domain, &table, &plan, |_| true).expect("the plan's design");
     let generating = *plan.model(ModelKind::ProbEuclid);
     // 10,008 participants: 1,112 per condition.
     let people = recovery::simulate(&design, &generating, 0.1, 1112, 1);

@@ -174,6 +174,39 @@ impl Default for TeachingSettings {
     }
 }
 
+impl TeachingSettings {
+    /// The `EXEMPLAR_TEACHING_*` overrides.
+    fn apply_env<G: Fn(&str) -> Option<String>>(&mut self, env: &Env<G>) -> anyhow::Result<()> {
+        let t = self;
+        env.set("EXEMPLAR_TEACHING_SEED", &mut t.seed)?;
+        env.set("EXEMPLAR_TEACHING_EPSILON", &mut t.epsilon)?;
+        env.set(
+            "EXEMPLAR_TEACHING_QUESTION_THRESHOLD",
+            &mut t.question_threshold,
+        )?;
+        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_THETA_STAR") {
+            t.theta_star = Some(
+                parse_theta(&v)
+                    .map_err(|e| anyhow::anyhow!("EXEMPLAR_TEACHING_THETA_STAR={v:?}: {e}"))?,
+            );
+        }
+        env.set("EXEMPLAR_TEACHING_MAX_EXAMPLES", &mut t.max_examples)?;
+        env.set_list("EXEMPLAR_TEACHING_PARAMETER_GRID", &mut t.parameter_grid)?;
+        env.set("EXEMPLAR_TEACHING_MIN_RISE", &mut t.min_rise)?;
+        env.set("EXEMPLAR_TEACHING_RANDOM_LENGTH", &mut t.random_length)?;
+        env.set(
+            "EXEMPLAR_TEACHING_RANDOM_SEQUENCES",
+            &mut t.random_sequences,
+        )?;
+        env.set("EXEMPLAR_TEACHING_QUESTIONS", &mut t.questions)?;
+        // Set to the empty string: no fitted condition.
+        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_FITTED") {
+            t.fitted = (!v.trim().is_empty()).then(|| PathBuf::from(v.trim()));
+        }
+        Ok(())
+    }
+}
+
 /// How long the server waits for clients, and how much it takes at once.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -495,33 +528,7 @@ impl Config {
             "EXEMPLAR_PRECOMPUTE_EXACT_POLISH_CANDIDATES",
             &mut p.exact_polish_candidates,
         )?;
-        let t = &mut self.teaching;
-        env.set("EXEMPLAR_TEACHING_SEED", &mut t.seed)?;
-        env.set("EXEMPLAR_TEACHING_EPSILON", &mut t.epsilon)?;
-        env.set(
-            "EXEMPLAR_TEACHING_QUESTION_THRESHOLD",
-            &mut t.question_threshold,
-        )?;
-        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_THETA_STAR") {
-            t.theta_star = Some(
-                parse_theta(&v)
-                    .map_err(|e| anyhow::anyhow!("EXEMPLAR_TEACHING_THETA_STAR={v:?}: {e}"))?,
-            );
-        }
-        env.set("EXEMPLAR_TEACHING_MAX_EXAMPLES", &mut t.max_examples)?;
-        env.set_list("EXEMPLAR_TEACHING_PARAMETER_GRID", &mut t.parameter_grid)?;
-        env.set("EXEMPLAR_TEACHING_MIN_RISE", &mut t.min_rise)?;
-        env.set("EXEMPLAR_TEACHING_RANDOM_LENGTH", &mut t.random_length)?;
-        env.set(
-            "EXEMPLAR_TEACHING_RANDOM_SEQUENCES",
-            &mut t.random_sequences,
-        )?;
-        env.set("EXEMPLAR_TEACHING_QUESTIONS", &mut t.questions)?;
-        // Set to the empty string: no fitted condition.
-        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_FITTED") {
-            t.fitted = (!v.trim().is_empty()).then(|| PathBuf::from(v.trim()));
-        }
-        Ok(())
+        self.teaching.apply_env(&env)
     }
 
     /// The precompute the configuration describes.

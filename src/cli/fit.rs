@@ -17,7 +17,7 @@ use crate::study::Mode;
 use crate::study::fit::fitted::DomainIdentity;
 use crate::study::fit::recovery::{self, Recovery, RecoverySettings};
 use crate::study::fit::report::{FitReport, report};
-use crate::study::fit::{Choice, Design, DesignGroup, Fitter, ScopeFit};
+use crate::study::fit::{Choice, Design, Fitter, ScopeFit};
 use crate::teaching::DistanceTable;
 
 #[derive(Args, Debug)]
@@ -88,18 +88,8 @@ struct RecoveryOutput<'a> {
 
 fn run_recovery(args: &FitArgs, participants: usize) -> anyhow::Result<()> {
     let (domain, table, plan) = args.teaching.plan()?;
-    let groups = plan
-        .conditions
-        .iter()
-        .filter(|c| args.teaching.wanted(c.condition))
-        .map(|c| DesignGroup {
-            condition: c.condition,
-            training: c.environment_ids.clone(),
-        })
-        .collect();
-    let questions = plan.questions.iter().map(|q| q.question()).collect();
-    let design =
-        Design::new(&domain, &table, groups, questions).map_err(|e| UsageError(e.to_string()))?;
+    let design = Design::of_plan(&domain, &table, &plan, |c| args.teaching.wanted(c))
+        .map_err(|e| UsageError(e.to_string()))?;
     let start = Instant::now();
     let fitter = Fitter::new(&design);
     let settings = RecoverySettings {
@@ -209,26 +199,7 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
             .or_default()
             .insert(r.participant_id);
     }
-    let plan_id = match args.plan {
-        Some(id) if plans.contains_key(&id) => Some(id),
-        Some(id) => {
-            return Err(UsageError(format!(
-                "--plan {id}: the database has no such plan (it has {})",
-                plans
-                    .keys()
-                    .map(i64::to_string)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-            .into());
-        }
-        None => per_plan
-            .iter()
-            .filter_map(|(id, people)| Some((id.filter(|i| plans.contains_key(i))?, people.len())))
-            .max_by_key(|&(id, n)| (n, id))
-            .map(|(id, _)| id)
-            .or_else(|| plans.keys().next_back().copied()),
-    };
+    let plan_id = chosen_plan(args.plan, &per_plan, &plans)?;
     let mut left_out = LeftOut {
         without_plan: per_plan.get(&None).map_or(0, |p| p.len()),
         ..LeftOut::default()
@@ -294,6 +265,34 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
         print_fit(&out);
     }
     Ok(())
+}
+
+/// The stored plan to fit: the one asked for (which must exist), else the
+/// one most valid participants answered under, else the latest.
+fn chosen_plan(
+    asked: Option<i64>,
+    per_plan: &BTreeMap<Option<i64>, std::collections::BTreeSet<i64>>,
+    plans: &BTreeMap<i64, crate::study::snapshot::PlanSnapshot>,
+) -> Result<Option<i64>, UsageError> {
+    Ok(match asked {
+        Some(id) if plans.contains_key(&id) => Some(id),
+        Some(id) => {
+            return Err(UsageError(format!(
+                "--plan {id}: the database has no such plan (it has {})",
+                plans
+                    .keys()
+                    .map(i64::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        None => per_plan
+            .iter()
+            .filter_map(|(id, people)| Some((id.filter(|i| plans.contains_key(i))?, people.len())))
+            .max_by_key(|&(id, n)| (n, id))
+            .map(|(id, _)| id)
+            .or_else(|| plans.keys().next_back().copied()),
+    })
 }
 
 fn print_fit(out: &FitOutput) {

@@ -196,16 +196,7 @@ fn maxima_equal_scipys_to_1e_6_in_log_parameter_and_lapse() {
 fn recovery_on_the_reduced_plan_finds_the_generating_model_where_predictions_differ() {
     let f = crate::teaching::fixture();
     let plan = &f.plan;
-    let groups = plan
-        .conditions
-        .iter()
-        .map(|c| DesignGroup {
-            condition: c.condition,
-            training: c.environment_ids.clone(),
-        })
-        .collect();
-    let questions = plan.questions.iter().map(|q| q.question()).collect();
-    let d = Design::new(f.domain, &f.table, groups, questions).unwrap();
+    let d = Design::of_plan(f.domain, &f.table, plan, |_| true).unwrap();
     let fitter = Fitter::new(&d);
     let settings = RecoverySettings {
         participants_per_condition: 100,

@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use crate::driving::library::Domain;
 use crate::study::Condition;
+use crate::teaching::TeachingPlan;
 use crate::teaching::distances::DistanceTable;
 use crate::teaching::models::{Metric, UserModel};
 use crate::teaching::pilot::{PilotError, question_shares};
@@ -211,6 +212,27 @@ impl Design {
     ) -> Result<Design, FitError> {
         let shares = question_shares(domain, table, &questions)?;
         Design::from_shares(table, groups, questions, shares)
+    }
+
+    /// The design of teaching's plan: the conditions `keep` accepts (in the
+    /// plan's order), each shown its sequence, on the plan's questions.
+    pub fn of_plan(
+        domain: &Domain,
+        table: &DistanceTable,
+        plan: &TeachingPlan,
+        keep: impl Fn(Condition) -> bool,
+    ) -> Result<Design, FitError> {
+        let groups = plan
+            .conditions
+            .iter()
+            .filter(|c| keep(c.condition))
+            .map(|c| DesignGroup {
+                condition: c.condition,
+                training: c.environment_ids.clone(),
+            })
+            .collect();
+        let questions = plan.questions.iter().map(|q| q.question()).collect();
+        Design::new(domain, table, groups, questions)
     }
 
     /// As [`Design::new`], with each question's per-θ option shares given
