@@ -62,7 +62,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
             .await
             .map_err(|e| UsageError(format!("{e:#}")))?;
         let study_id = study_id(&pool, args.study_id).await?;
-        let files = export::all_files(&pool, &study_id, &filter, None, None).await?;
+        let files = export::all_files(&pool, &study_id, &filter, None, None, None).await?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating {}", args.out.display()))?;
         let zip = export::zip_files(&files)?;

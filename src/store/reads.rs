@@ -510,9 +510,10 @@ impl ValidAnswer {
 }
 
 /// The answers of the valid participants of one mode (completed, passed the
-/// control question, not excluded by hand), by participant and position.
+/// control question, not excluded by hand), by participant and position
+/// (from a pool, or inside an export's read transaction).
 pub async fn valid_answers(
-    pool: &SqlitePool,
+    db: impl sqlx::SqliteExecutor<'_>,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<ValidAnswer>> {
@@ -530,7 +531,7 @@ pub async fn valid_answers(
     )
     .bind(study_id)
     .bind(mode)
-    .fetch_one(pool)
+    .fetch_one(db)
     .await?;
     type Packed = (i64, i64, String, Option<i64>, i64, i64, i64, i64);
     let mut rows: Vec<Packed> =
@@ -571,7 +572,7 @@ pub async fn valid_answers(
 /// of their ids). The admin side's fit is recomputed when it changes (a
 /// completion, an exclusion, an inclusion).
 pub async fn valid_set_version(
-    pool: &SqlitePool,
+    db: impl sqlx::SqliteExecutor<'_>,
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<(i64, i64)> {
@@ -583,7 +584,7 @@ pub async fn valid_set_version(
     )
     .bind(study_id)
     .bind(mode)
-    .fetch_one(pool)
+    .fetch_one(db)
     .await
 }
 

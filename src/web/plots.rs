@@ -21,11 +21,14 @@
 
 //!
 //! - `draw`: what every plot shares (palette, text, root, axes, legend);
-//! - `confidence`, `strategy`, `helpful`, `arrivals`: one plot each.
+//! - `confidence`, `strategy`, `helpful`, `arrivals`: one plot each;
+//! - `fit`: the user models' fit (ΔAIC with bootstrap intervals) and the
+//!   plan's recovery matrix.
 
 mod arrivals;
 mod confidence;
 mod draw;
+mod fit;
 mod helpful;
 mod strategy;
 #[cfg(test)]
@@ -33,6 +36,7 @@ mod tests;
 
 pub use arrivals::arrivals_over_time;
 pub use confidence::{ConditionPoint, confidence_by_condition};
+pub use fit::{ModelDelta, RecoveryMatrix, model_fit, recovery_matrix};
 pub use helpful::helpful_vs_score;
 pub use strategy::{StrategyRow, strategy_grid};
 

@@ -2,7 +2,9 @@
 //! group with replacement (stratified, so every resample keeps each
 //! condition's size), refit every model, and report per model the share of
 //! resamples it wins (smallest AIC, ties as [`super::best_of`]) and the
-//! 95 % percentile intervals of its estimates.
+//! 95 % percentile intervals (type 7 quantiles, [`quantile`]) of its
+//! estimates, of its ln L and of its ΔAIC (its AIC minus the smallest AIC
+//! of the same resample).
 //!
 //! Each resample fits on the grid (20 points per decade, a parabolic step
 //! for the probabilistic models; see [`Fitter::maximum`]), not with the
@@ -32,6 +34,13 @@ pub struct BootstrapModel {
     pub log10_parameter_ci95: Option<[f64; 2]>,
     /// 2.5th and 97.5th percentiles of ε.
     pub lapse_ci95: [f64; 2],
+    /// 2.5th and 97.5th percentiles of ln L (nats).
+    pub log_likelihood_ci95: [f64; 2],
+    /// 2.5th and 97.5th percentiles of ΔAIC, each resample's AIC of this
+    /// model minus the smallest AIC of that resample: the comparison is
+    /// paired, so the resamples' shared variation (a resample of easier
+    /// participants raises every model's ln L) cancels.
+    pub delta_aic_ci95: [f64; 2],
 }
 
 /// The bootstrap of one scope.
@@ -43,11 +52,17 @@ pub struct Bootstrap {
     pub models: Vec<BootstrapModel>,
 }
 
-/// What one resample's fit of one scope gave, per model: (log₁₀ parameter,
-/// ε), and the winner.
+/// What one resample's fit of one scope gave, per model, and the winner.
 struct Draw {
-    estimates: Vec<(Option<f64>, f64)>,
+    estimates: Vec<Estimate>,
     best: FitModel,
+}
+
+struct Estimate {
+    log10_parameter: Option<f64>,
+    lapse: f64,
+    log_likelihood: f64,
+    delta_aic: f64,
 }
 
 /// The bootstrap of every scope in `scopes` (each a list of group indices)
@@ -92,7 +107,12 @@ pub fn bootstrap(
                         estimates: fit
                             .models
                             .iter()
-                            .map(|m| (m.log10_parameter, m.lapse))
+                            .map(|m| Estimate {
+                                log10_parameter: m.log10_parameter,
+                                lapse: m.lapse,
+                                log_likelihood: m.log_likelihood,
+                                delta_aic: m.delta_aic,
+                            })
                             .collect(),
                         best: fit.best,
                     })
@@ -117,16 +137,20 @@ fn summarise(draws: &[&Draw], seed: u64) -> Bootstrap {
         .iter()
         .enumerate()
         .map(|(i, &model)| {
-            let mut parameters: Vec<f64> = draws.iter().filter_map(|d| d.estimates[i].0).collect();
-            let mut lapses: Vec<f64> = draws.iter().map(|d| d.estimates[i].1).collect();
-            parameters.sort_by(f64::total_cmp);
-            lapses.sort_by(f64::total_cmp);
+            let sorted = |value: fn(&Estimate) -> Option<f64>| {
+                let mut v: Vec<f64> = draws.iter().filter_map(|d| value(&d.estimates[i])).collect();
+                v.sort_by(f64::total_cmp);
+                v
+            };
+            let ci95 = |v: &[f64]| [quantile(v, 0.025), quantile(v, 0.975)];
+            let parameters = sorted(|e| e.log10_parameter);
             BootstrapModel {
                 model,
                 wins: draws.iter().filter(|d| d.best == model).count() as f64 / n,
-                log10_parameter_ci95: (!parameters.is_empty())
-                    .then(|| [quantile(&parameters, 0.025), quantile(&parameters, 0.975)]),
-                lapse_ci95: [quantile(&lapses, 0.025), quantile(&lapses, 0.975)],
+                log10_parameter_ci95: (!parameters.is_empty()).then(|| ci95(&parameters)),
+                lapse_ci95: ci95(&sorted(|e| Some(e.lapse))),
+                log_likelihood_ci95: ci95(&sorted(|e| Some(e.log_likelihood))),
+                delta_aic_ci95: ci95(&sorted(|e| Some(e.delta_aic))),
             }
         })
         .collect();

@@ -438,3 +438,46 @@ fn model_names_round_trip_and_count_their_parameters() {
     assert_eq!(grid().len(), 201);
     assert_eq!((grid()[0], grid()[200], grid()[100]), (-5.0, 5.0, 0.0));
 }
+
+#[test]
+fn the_bootstraps_log_likelihood_and_delta_aic_intervals_are_those_of_the_resamples() {
+    let d = design();
+    let fitter = Fitter::new(&d);
+    // Everyone of a group answered alike: every resample is the data
+    // itself, so each interval is the grid fit's value at both ends.
+    let alike = participants(&[(0, [2, 0]), (0, [2, 0]), (1, [1, 0]), (1, [1, 0])]);
+    let all = fitter.all_groups();
+    let b = bootstrap(&fitter, &alike, std::slice::from_ref(&all), 16, 5)[0]
+        .clone()
+        .unwrap();
+    let counts = d.counts(&alike).unwrap();
+    let grid_fit = fitter.fit_scope(&counts, &all, false).unwrap();
+    for (m, f) in b.models.iter().zip(&grid_fit.models) {
+        assert_eq!(m.model, f.model);
+        assert_eq!(m.log_likelihood_ci95, [f.log_likelihood; 2], "{}", m.model);
+        assert_eq!(m.delta_aic_ci95, [f.delta_aic; 2], "{}", m.model);
+    }
+    // Mixed answers: ΔAIC ≥ 0, ordered ends, ln L ≤ 0, and a model that won
+    // every resample has ΔAIC 0 in each.
+    let mixed = participants(&[
+        (0, [2, 0]),
+        (0, [0, 0]),
+        (0, [3, 1]),
+        (1, [2, 0]),
+        (1, [1, 0]),
+        (1, [2, 2]),
+    ]);
+    let b = bootstrap(&fitter, &mixed, &[all], 200, 9)[0].clone().unwrap();
+    for m in &b.models {
+        let [lo, hi] = m.delta_aic_ci95;
+        assert!(0.0 <= lo && lo <= hi, "{}: {lo} {hi}", m.model);
+        let [lo, hi] = m.log_likelihood_ci95;
+        assert!(lo <= hi && hi <= 0.0, "{}: {lo} {hi}", m.model);
+        if m.wins == 1.0 {
+            assert_eq!(m.delta_aic_ci95, [0.0, 0.0]);
+        }
+    }
+    let chance = b.models.iter().find(|m| m.model == FitModel::Chance).unwrap();
+    // Chance's ln L is −N ln 4 whatever the resample.
+    assert_eq!(chance.log_likelihood_ci95, [12.0 * 0.25f64.ln(); 2]);
+}

@@ -236,17 +236,21 @@ pub async fn arrivals_plot(state: &AppState, mode: Mode) -> Result<String, WebEr
 }
 
 /// `GET /admin/plots/{name}?mode=live`: `confidence.svg`, `strategies.svg`,
-/// `helpful.svg` or `arrivals.svg`.
+/// `helpful.svg`, `arrivals.svg`, or the fit's `fit.svg` and
+/// `recovery.svg` (the fit cache's, drawn when it was computed: a "no data
+/// yet" panel while it is being computed).
 pub async fn plot_svg(
     State(state): State<AppState>,
     Path(name): Path<String>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
-    const NAMES: [&str; 4] = [
+    const NAMES: [&str; 6] = [
         "confidence.svg",
         "strategies.svg",
         "helpful.svg",
         "arrivals.svg",
+        "fit.svg",
+        "recovery.svg",
     ];
     if !NAMES.contains(&name.as_str()) {
         return Err(WebError::AdminNotFound(format!(
@@ -272,6 +276,19 @@ pub async fn plot_svg(
                 .await??
         }
         "arrivals.svg" => arrivals_plot(&state, mode).await?,
+        "fit.svg" | "recovery.svg" => {
+            let answer = state.fits.latest(&state, mode).await?;
+            let drawn = if name == "fit.svg" {
+                answer.fit.map(|f| f.plot.clone())
+            } else {
+                answer.recovery_plot
+            };
+            match drawn {
+                Some(svg) => svg.to_string(),
+                None if name == "fit.svg" => plots::model_fit(&[], 0, ""),
+                None => plots::recovery_matrix(&Default::default()),
+            }
+        }
         plot => {
             let view = analysis_for(&state, mode, PlannerInput::default()).await?;
             let confidence = plot == "confidence.svg";

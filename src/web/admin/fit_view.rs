@@ -24,6 +24,7 @@ use serde::Serialize;
 use super::super::AppState;
 use super::super::error::WebError;
 use super::super::extract::Query;
+use super::super::plots;
 use crate::store;
 use crate::study::Mode;
 use crate::study::fit::recovery::{self, Recovery, RecoverySettings};
@@ -36,6 +37,10 @@ use crate::teaching::DistanceTable;
 pub const RESAMPLES: usize = 200;
 /// The recovery's lapse rate on the dashboard.
 pub const RECOVERY_LAPSE: f64 = 0.1;
+/// Seed of the admin side's bootstrap and recovery, and of the fits in
+/// `study.json`: fixed, so that the same answers give the same numbers in
+/// the dashboard, the API and every export.
+pub const SEED: u64 = 1;
 
 /// One fit of one mode's valid participants.
 #[derive(Debug, Serialize)]
@@ -48,6 +53,9 @@ pub struct FitView {
     pub left_out: usize,
     #[serde(flatten)]
     pub report: FitReport,
+    /// The dashboard's plot of `report`, drawn once with it.
+    #[serde(skip)]
+    pub plot: Arc<str>,
 }
 
 /// What `GET /admin/api/fit` answers.
@@ -63,6 +71,15 @@ pub struct FitAnswer {
     /// The served plan's recovery at the target participants per condition
     /// (null until computed).
     pub recovery: Option<Arc<Recovery>>,
+    /// Its heat map, drawn once with it.
+    #[serde(skip)]
+    pub recovery_plot: Option<Arc<str>>,
+}
+
+/// The plan's recovery and its heat map.
+struct Recovered {
+    recovery: Arc<Recovery>,
+    plot: Arc<str>,
 }
 
 #[derive(Default)]
@@ -75,7 +92,7 @@ struct Slot {
 pub struct FitCache {
     design: tokio::sync::OnceCell<Arc<(Design, Vec<crate::teaching::UserModel>)>>,
     modes: Mutex<HashMap<Mode, Slot>>,
-    recovery: Mutex<(Option<Arc<Recovery>>, bool)>,
+    recovery: Mutex<(Option<Recovered>, bool)>,
     /// The background lane: one computation at a time.
     lane: Arc<tokio::sync::Semaphore>,
 }
@@ -174,18 +191,28 @@ impl FitCache {
                 }
             });
         }
-        let recovery = self.recovery(state);
+        let (recovery, recovery_plot) = self
+            .recovery(state)
+            .map_or((None, None), |(r, p)| (Some(r), Some(p)));
         Ok(FitAnswer {
             mode,
             current,
             computing,
             fit,
             recovery,
+            recovery_plot,
         })
     }
 
-    /// The recovery if computed; starts it once otherwise.
-    fn recovery(&self, state: &AppState) -> Option<Arc<Recovery>> {
+    /// The last fit of `mode` computed, whatever the data now (no
+    /// recomputation is started).
+    fn last(&self, mode: Mode) -> Option<Arc<FitView>> {
+        let modes = self.modes.lock().expect("not poisoned");
+        modes.get(&mode).and_then(|s| s.latest.clone())
+    }
+
+    /// The recovery and its plot if computed; starts it once otherwise.
+    fn recovery(&self, state: &AppState) -> Option<(Arc<Recovery>, Arc<str>)> {
         let mut r = self.recovery.lock().expect("not poisoned");
         if r.0.is_none() && !r.1 {
             r.1 = true;
@@ -195,12 +222,12 @@ impl FitCache {
                 let mut r = state.fits.recovery.lock().expect("not poisoned");
                 r.1 = false;
                 match result {
-                    Ok(v) => r.0 = Some(Arc::new(v)),
+                    Ok(v) => r.0 = Some(v),
                     Err(e) => tracing::warn!("the plan's recovery failed: {e}"),
                 }
             });
         }
-        r.0.clone()
+        r.0.as_ref().map(|x| (x.recovery.clone(), x.plot.clone()))
     }
 }
 
@@ -221,18 +248,20 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
             everyone.dedup();
             let (responses, _) = design.0.responses(&choices);
             let report =
-                report(&design.0, &responses, RESAMPLES, 1).map_err(anyhow::Error::from)?;
+                report(&design.0, &responses, RESAMPLES, SEED).map_err(anyhow::Error::from)?;
+            let plot = fit_plot(&report, mode).into();
             Ok::<_, WebError>(FitView {
                 version,
                 plan_id,
                 left_out: everyone.len() - responses.len(),
                 report,
+                plot,
             })
         })
         .await
 }
 
-async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
+async fn recovery_now(state: &AppState) -> Result<Recovered, WebError> {
     let design = state.fits.design(state).await?;
     let per_condition = state.config.study.target_per_condition.max(1) as usize;
     state
@@ -243,11 +272,69 @@ async fn recovery_now(state: &AppState) -> Result<Recovery, WebError> {
                 participants_per_condition: per_condition,
                 studies: recovery::DEFAULT_STUDIES,
                 lapses: vec![RECOVERY_LAPSE],
-                seed: 1,
+                seed: SEED,
             };
-            Ok(recovery::recovery(&fitter, &design.1, &settings))
+            let recovery = recovery::recovery(&fitter, &design.1, &settings);
+            let plot = recovery_plot(&recovery).into();
+            Ok(Recovered {
+                recovery: Arc::new(recovery),
+                plot,
+            })
         })
         .await
+}
+
+/// The pooled fit's plot: each model's ΔAIC with the bootstrap's 95 %
+/// interval of it (ΔAIC rather than ln L: the resamples' shared variation
+/// cancels within each, see docs/admin.md).
+pub fn fit_plot(report: &FitReport, mode: Mode) -> String {
+    let Ok(pooled) = &report.pooled else {
+        return plots::model_fit(&[], report.resamples, "");
+    };
+    let models: Vec<plots::ModelDelta> = pooled
+        .models
+        .iter()
+        .map(|m| plots::ModelDelta {
+            label: m.model.name().to_string(),
+            delta_aic: m.delta_aic,
+            ci95: report
+                .pooled_bootstrap
+                .as_ref()
+                .and_then(|b| b.models.iter().find(|x| x.model == m.model))
+                .map(|x| (x.delta_aic_ci95[0], x.delta_aic_ci95[1])),
+            best: m.model == pooled.best,
+        })
+        .collect();
+    let resamples = report.pooled_bootstrap.as_ref().map_or(0, |b| b.resamples);
+    plots::model_fit(
+        &models,
+        resamples,
+        &format!(
+            "All conditions pooled: {} valid participants ({}), {} answers.",
+            report.participants,
+            mode.name(),
+            report.answers
+        ),
+    )
+}
+
+/// The recovery's heat map at the dashboard's lapse rate (the first one
+/// simulated, if that is not among them).
+pub fn recovery_plot(r: &Recovery) -> String {
+    let lapse = if r.settings.lapses.contains(&RECOVERY_LAPSE) {
+        RECOVERY_LAPSE
+    } else {
+        r.settings.lapses.first().copied().unwrap_or(RECOVERY_LAPSE)
+    };
+    let rows: Vec<&recovery::RecoveryRow> = r.rows.iter().filter(|x| x.lapse == lapse).collect();
+    plots::recovery_matrix(&plots::RecoveryMatrix {
+        generating: rows.iter().map(|x| x.generating.name().to_string()).collect(),
+        winning: r.models.iter().map(|m| m.name().to_string()).collect(),
+        shares: rows.iter().map(|x| x.wins.clone()).collect(),
+        participants_per_condition: r.settings.participants_per_condition,
+        lapse,
+        studies: r.settings.studies,
+    })
 }
 
 /// One model's line of the dashboard's fit table, formatted.
@@ -269,6 +356,10 @@ pub struct FitPanel {
     pub rows: Vec<FitRow>,
     pub best: String,
     pub recovery: Vec<String>,
+    /// The pooled fit's plot (None until the first fit is computed).
+    pub plot: Option<Arc<str>>,
+    /// The recovery's heat map (None until it is computed).
+    pub recovery_plot: Option<Arc<str>>,
 }
 
 /// The panel of `answer` (pooled fit; the recovery's sentences).
@@ -339,6 +430,8 @@ pub fn panel(answer: &FitAnswer) -> FitPanel {
         rows,
         best,
         recovery,
+        plot: answer.fit.as_ref().map(|f| f.plot.clone()),
+        recovery_plot: answer.recovery_plot.clone(),
     }
 }
 
@@ -355,4 +448,137 @@ pub async fn fit_json(
             .map_err(|e| WebError::AdminInvalid(format!("mode: {e} (sandbox, live or debug)")))?,
     };
     Ok(Json(state.fits.latest(&state, mode).await?))
+}
+
+/// One stored plan's fit to one mode's valid participants, as `study.json`
+/// holds it.
+#[derive(Debug, Serialize)]
+pub struct ExportedFit {
+    pub plan_id: i64,
+    pub mode: Mode,
+    /// Valid participants of the mode (under any plan) and the sum of
+    /// their ids: the data version the fit is of.
+    pub version: (i64, i64),
+    /// Valid participants of the mode who answered under this plan.
+    pub answered_under_plan: usize,
+    /// Of those, without exactly one answer to each of its questions.
+    pub left_out: usize,
+    /// The fit report as `GET /admin/api/fit` gives it (without the
+    /// wall-clock `seconds`, so that two exports of the same data are
+    /// byte-identical), or why there is none (`not_computable`, `reason`).
+    pub fit: serde_json::Value,
+}
+
+/// Why an exported fit is missing, in the form every "not computable" has.
+#[derive(Serialize)]
+struct Refusal {
+    not_computable: String,
+    reason: &'static str,
+}
+
+/// The fits of `study.json`: for every stored plan and every mode in
+/// `modes`, the fit of the valid participants who answered under it, read
+/// through `conn` (the export's read transaction, so of exactly the data
+/// exported). A fit the cache holds for the same plan and data version is
+/// taken from it; any other is computed here on a blocking thread, as the
+/// cache would (the same resamples and seed), so the numbers are the same
+/// either way. A plan made on another domain, or without participants, is
+/// a "not computable" with its reason.
+pub async fn export_fits(
+    state: &AppState,
+    conn: &mut sqlx::SqliteConnection,
+    modes: &[Mode],
+    plans: &std::collections::BTreeMap<i64, crate::study::snapshot::PlanSnapshot>,
+) -> Result<Vec<ExportedFit>, WebError> {
+    let ready = state.ready()?;
+    let study = &state.config.study.id;
+    let mut out = Vec::new();
+    for &mode in modes {
+        let version = store::valid_set_version(&mut *conn, study, mode).await?;
+        let rows = store::valid_answers(&mut *conn, study, mode).await?;
+        let cached = state
+            .fits
+            .last(mode)
+            .filter(|f| f.version == version && f.plan_id == ready.plan_id);
+        for (&plan_id, snapshot) in plans {
+            let choices: Vec<Choice> = rows
+                .iter()
+                .filter(|r| r.plan_id == Some(plan_id))
+                .map(store::ValidAnswer::choice)
+                .collect();
+            let mut people: Vec<i64> = choices.iter().map(|c| c.participant_id).collect();
+            people.dedup();
+            let mut entry = ExportedFit {
+                plan_id,
+                mode,
+                version,
+                answered_under_plan: people.len(),
+                left_out: 0,
+                fit: serde_json::Value::Null,
+            };
+            if people.is_empty() {
+                entry.fit = serde_json::to_value(crate::study::stats::NotComputable::NoParticipants)
+                    .map_err(anyhow::Error::from)?;
+                out.push(entry);
+                continue;
+            }
+            let report = match &cached {
+                Some(view) if plan_id == ready.plan_id => Ok(view.report.clone()),
+                _ => {
+                    let design = (plan_id == ready.plan_id)
+                        .then(|| state.fits.design.get().cloned())
+                        .flatten();
+                    let (domain, key) = (ready.domain.clone(), ready.snapshot.domain_key.clone());
+                    let snapshot = snapshot.clone();
+                    tokio::task::spawn_blocking(move || {
+                        let built;
+                        let design = match &design {
+                            Some(d) => &d.0,
+                            None => {
+                                let star = snapshot.theta_star_index;
+                                if star >= domain.hypotheses.len() {
+                                    return Err(format!(
+                                        "the plan teaches hypothesis {star}, but the served domain's Θ has {}",
+                                        domain.hypotheses.len()
+                                    ));
+                                }
+                                let table = DistanceTable::from_domain(&domain, star);
+                                built = Design::of_snapshot(
+                                    &domain,
+                                    key.as_deref(),
+                                    &table,
+                                    &snapshot,
+                                )
+                                .map_err(|e| e.to_string())?;
+                                &built
+                            }
+                        };
+                        let (responses, _) = design.responses(&choices);
+                        report(design, &responses, RESAMPLES, SEED).map_err(|e| e.to_string())
+                    })
+                    .await
+                    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?
+                }
+            };
+            match report {
+                Ok(report) => {
+                    entry.left_out = people.len() - report.participants;
+                    let mut v = serde_json::to_value(&report).map_err(anyhow::Error::from)?;
+                    if let Some(o) = v.as_object_mut() {
+                        o.remove("seconds");
+                    }
+                    entry.fit = v;
+                }
+                Err(why) => {
+                    entry.fit = serde_json::to_value(Refusal {
+                        not_computable: why,
+                        reason: "plan_not_fittable",
+                    })
+                    .map_err(anyhow::Error::from)?
+                }
+            }
+            out.push(entry);
+        }
+    }
+    Ok(out)
 }

@@ -3,6 +3,7 @@
 
 use sqlx::SqlitePool;
 
+use super::super::super::AppState;
 use super::ExportFilter;
 use super::approvals::{Provenance, approval_files};
 use super::description::study_description;
@@ -17,6 +18,7 @@ pub async fn all_files(
     filter: &ExportFilter,
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
+    server: Option<&AppState>,
 ) -> anyhow::Result<Vec<(&'static str, Vec<u8>)>> {
     let mut files = Vec::new();
     each_file(
@@ -25,6 +27,7 @@ pub async fn all_files(
         filter,
         configuration,
         model,
+        server,
         |name, bytes| {
             files.push((name, bytes));
             Ok(())
@@ -42,6 +45,7 @@ async fn each_file(
     filter: &ExportFilter,
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
+    server: Option<&AppState>,
     mut take: impl FnMut(&'static str, Vec<u8>) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     let mut tx = pool.begin().await?;
@@ -62,7 +66,7 @@ async fn each_file(
         };
         take(file.name(), bytes)?;
     }
-    let d = study_description(&mut tx, study_id, filter, configuration, model).await?;
+    let d = study_description(&mut tx, study_id, filter, configuration, model, server).await?;
     take("study.json", serde_json::to_vec_pretty(&d)?)?;
     let rows = crate::store::approval_rows(&mut tx, study_id, filter.mode).await?;
     let provenance = Provenance {
@@ -86,6 +90,7 @@ pub async fn bundle(
     filter: &ExportFilter,
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
+    server: Option<&AppState>,
 ) -> anyhow::Result<Vec<u8>> {
     let (tx, rx) = std::sync::mpsc::channel::<(&'static str, Vec<u8>)>();
     let zipper = tokio::task::spawn_blocking(move || {
@@ -101,6 +106,7 @@ pub async fn bundle(
         filter,
         configuration,
         model,
+        server,
         |name, bytes| {
             tx.send((name, bytes))
                 .map_err(|_| anyhow::anyhow!("the bundle's zip thread stopped"))

@@ -1,9 +1,12 @@
-//! `study.json`: what the study was, its configuration, its model and
-//! every plan it served.
+//! `study.json`: what the study was, its configuration, its model, every
+//! plan it served, and the user models fitted to each plan's valid
+//! participants of every exported mode.
 
 use serde::Serialize;
 use sqlx::SqliteConnection;
 
+use super::super::super::AppState;
+use super::super::fit_view::{ExportedFit, export_fits};
 use super::super::iso_time;
 use super::ExportFilter;
 use crate::store;
@@ -25,6 +28,11 @@ pub struct StudyDescription {
     /// Every plan the server has served, by id (`plan_id` in the CSVs),
     /// each with its domain's cache key and software version.
     pub plans: Vec<PlanEntry>,
+    /// Per stored plan and exported mode, the user models fitted to its
+    /// valid participants (`GET /admin/api/fit`'s report, seed
+    /// [`super::super::fit_view::SEED`], 200 resamples). None offline
+    /// (`exemplar export` loads no domain: use `exemplar fit`).
+    pub fits: Option<Vec<ExportedFit>>,
 }
 
 #[derive(Debug, Serialize)]
@@ -33,17 +41,34 @@ pub struct PlanEntry {
     pub plan: PlanSnapshot,
 }
 
-/// Builds `study.json` from the database (plans) and what the server knows.
+/// Builds `study.json` from the database (plans, answers) and what the
+/// server knows; `server` fits the user models (None offline, or before
+/// the domain is ready: no fits).
 pub async fn study_description(
     conn: &mut SqliteConnection,
     study_id: &str,
     filter: &ExportFilter,
     configuration: Option<serde_json::Value>,
     model: Option<serde_json::Value>,
+    server: Option<&AppState>,
 ) -> anyhow::Result<StudyDescription> {
     // In id order (a BTreeMap's).
-    let plans: Vec<PlanEntry> = store::plan_snapshots(conn)
-        .await?
+    let snapshots = store::plan_snapshots(&mut *conn).await?;
+    let fits = match server.filter(|s| s.is_ready()) {
+        Some(state) => {
+            let modes: &[crate::study::Mode] = match &filter.mode {
+                Some(m) => std::slice::from_ref(m),
+                None => crate::study::Mode::ALL,
+            };
+            Some(
+                export_fits(state, conn, modes, &snapshots)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("the fit of study.json: {e}"))?,
+            )
+        }
+        None => None,
+    };
+    let plans: Vec<PlanEntry> = snapshots
         .into_iter()
         .map(|(id, plan)| PlanEntry { id, plan })
         .collect();
@@ -59,5 +84,6 @@ pub async fn study_description(
         configuration,
         model,
         plans,
+        fits,
     })
 }

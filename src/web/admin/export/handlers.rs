@@ -114,15 +114,19 @@ pub async fn export_study_json(
 ) -> Result<Response, WebError> {
     let filter = filter_of(&state, &params)?;
     let (configuration, model) = server_description_parts(&state);
-    let mut conn = state.pool.acquire().await?;
+    // One read transaction: the plans and the fits' answers of one
+    // snapshot.
+    let mut tx = state.pool.begin().await?;
     let d = study_description(
-        &mut conn,
+        &mut tx,
         &state.config.study.id,
         &filter,
         configuration,
         model,
+        Some(&state),
     )
     .await?;
+    tx.rollback().await?;
     let json = serde_json::to_vec_pretty(&d).map_err(anyhow::Error::from)?;
     Ok(attachment(
         "study.json",
@@ -145,6 +149,7 @@ pub async fn export_bundle_zip(
         &filter,
         configuration,
         model,
+        Some(&state),
     )
     .await?;
     Ok(attachment("bundle.zip", "application/zip", Body::from(zip)))
