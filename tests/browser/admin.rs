@@ -1,7 +1,8 @@
 //! An experimenter's session on the dashboard in Chromium: refused without
 //! a session, logs in, watches the numbers refresh, opens a participant
 //! (whose replay keeps both cars in view in every scene), pauses arrivals
-//! with a reason. axe-core finds nothing serious on the admin pages.
+//! with a reason. axe-core finds nothing serious on the admin pages, and
+//! the dashboard, its fit's plots drawn, is no wider than any screen.
 
 use std::time::{Duration, Instant};
 
@@ -9,8 +10,8 @@ use fantoccini::{Client, Locator};
 
 use crate::helpers;
 use crate::support::{
-    AXE_SCREENS, LAPTOP, PHONE, axe_serious, browser, check_scenes, click, driver, set_viewport,
-    size_spread,
+    AXE_SCREENS, LAPTOP, PHONE, SCREENS, axe_serious, browser, check_scenes, click, driver,
+    overflow, set_viewport, size_spread,
 };
 
 /// axe-core's serious and critical violations on the page at each screen.
@@ -70,6 +71,41 @@ pub async fn an_experimenter_logs_in_reads_the_dashboard_opens_a_participant_and
         .await
         .unwrap();
     assert_eq!(completed, "1");
+    // The fit's panel with both plots: wait for the background fit and
+    // recovery, then look again.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let fit = app.admin_json("/admin/api/fit?mode=live").await;
+        if fit["current"] == true && !fit["recovery"].is_null() {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the fit never settled: {fit}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    c.refresh().await.unwrap();
+    let plots = c
+        .wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("#fit-plots"))
+        .await
+        .unwrap();
+    assert_eq!(
+        plots
+            .find_all(Locator::Css("svg.plot[role=img]"))
+            .await
+            .unwrap()
+            .len(),
+        2
+    );
+    for screen in SCREENS {
+        set_viewport(&c, screen).await;
+        if let Some(o) = overflow(&c).await {
+            problems.push(format!(
+                "the dashboard at {}×{}: wider than the screen, {o}",
+                screen.0, screen.1
+            ));
+        }
+    }
     problems.extend(axe_at(&c, "the dashboard").await);
     // The page's script refreshes the numbers from /admin/api/stats: a
     // second participant shows up without a reload.

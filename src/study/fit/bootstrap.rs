@@ -138,7 +138,10 @@ fn summarise(draws: &[&Draw], seed: u64) -> Bootstrap {
         .enumerate()
         .map(|(i, &model)| {
             let sorted = |value: fn(&Estimate) -> Option<f64>| {
-                let mut v: Vec<f64> = draws.iter().filter_map(|d| value(&d.estimates[i])).collect();
+                let mut v: Vec<f64> = draws
+                    .iter()
+                    .filter_map(|d| value(&d.estimates[i]))
+                    .collect();
                 v.sort_by(f64::total_cmp);
                 v
             };

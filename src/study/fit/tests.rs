@@ -467,7 +467,9 @@ fn the_bootstraps_log_likelihood_and_delta_aic_intervals_are_those_of_the_resamp
         (1, [1, 0]),
         (1, [2, 2]),
     ]);
-    let b = bootstrap(&fitter, &mixed, &[all], 200, 9)[0].clone().unwrap();
+    let b = bootstrap(&fitter, &mixed, &[all], 200, 9)[0]
+        .clone()
+        .unwrap();
     for m in &b.models {
         let [lo, hi] = m.delta_aic_ci95;
         assert!(0.0 <= lo && lo <= hi, "{}: {lo} {hi}", m.model);
@@ -477,7 +479,11 @@ fn the_bootstraps_log_likelihood_and_delta_aic_intervals_are_those_of_the_resamp
             assert_eq!(m.delta_aic_ci95, [0.0, 0.0]);
         }
     }
-    let chance = b.models.iter().find(|m| m.model == FitModel::Chance).unwrap();
+    let chance = b
+        .models
+        .iter()
+        .find(|m| m.model == FitModel::Chance)
+        .unwrap();
     // Chance's ln L is −N ln 4 whatever the resample.
     assert_eq!(chance.log_likelihood_ci95, [12.0 * 0.25f64.ln(); 2]);
 }

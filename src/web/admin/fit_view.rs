@@ -211,6 +211,20 @@ impl FitCache {
         modes.get(&mode).and_then(|s| s.latest.clone())
     }
 
+    /// Keeps `view` (a fit computed elsewhere: by an export) as the mode's
+    /// latest, unless that is already of the same data.
+    fn offer(&self, view: FitView, mode: Mode) {
+        let mut modes = self.modes.lock().expect("not poisoned");
+        let slot = modes.entry(mode).or_default();
+        if slot
+            .latest
+            .as_ref()
+            .is_none_or(|f| f.version != view.version)
+        {
+            slot.latest = Some(Arc::new(view));
+        }
+    }
+
     /// The recovery and its plot if computed; starts it once otherwise.
     fn recovery(&self, state: &AppState) -> Option<(Arc<Recovery>, Arc<str>)> {
         let mut r = self.recovery.lock().expect("not poisoned");
@@ -328,7 +342,10 @@ pub fn recovery_plot(r: &Recovery) -> String {
     };
     let rows: Vec<&recovery::RecoveryRow> = r.rows.iter().filter(|x| x.lapse == lapse).collect();
     plots::recovery_matrix(&plots::RecoveryMatrix {
-        generating: rows.iter().map(|x| x.generating.name().to_string()).collect(),
+        generating: rows
+            .iter()
+            .map(|x| x.generating.name().to_string())
+            .collect(),
         winning: r.models.iter().map(|m| m.name().to_string()).collect(),
         shares: rows.iter().map(|x| x.wins.clone()).collect(),
         participants_per_condition: r.settings.participants_per_condition,
@@ -500,6 +517,8 @@ pub async fn export_fits(
             .fits
             .last(mode)
             .filter(|f| f.version == version && f.plan_id == ready.plan_id);
+        let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
+        everyone.dedup();
         for (&plan_id, snapshot) in plans {
             let choices: Vec<Choice> = rows
                 .iter()
@@ -517,8 +536,9 @@ pub async fn export_fits(
                 fit: serde_json::Value::Null,
             };
             if people.is_empty() {
-                entry.fit = serde_json::to_value(crate::study::stats::NotComputable::NoParticipants)
-                    .map_err(anyhow::Error::from)?;
+                entry.fit =
+                    serde_json::to_value(crate::study::stats::NotComputable::NoParticipants)
+                        .map_err(anyhow::Error::from)?;
                 out.push(entry);
                 continue;
             }
@@ -530,7 +550,7 @@ pub async fn export_fits(
                         .flatten();
                     let (domain, key) = (ready.domain.clone(), ready.snapshot.domain_key.clone());
                     let snapshot = snapshot.clone();
-                    tokio::task::spawn_blocking(move || {
+                    let computed = tokio::task::spawn_blocking(move || {
                         let built;
                         let design = match &design {
                             Some(d) => &d.0,
@@ -557,7 +577,22 @@ pub async fn export_fits(
                         report(design, &responses, RESAMPLES, SEED).map_err(|e| e.to_string())
                     })
                     .await
-                    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?
+                    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?;
+                    // The served plan's fit is the cache's too: the next
+                    // export and dashboard view of the same data read it.
+                    if let (Ok(r), true) = (&computed, plan_id == ready.plan_id) {
+                        state.fits.offer(
+                            FitView {
+                                version,
+                                plan_id,
+                                left_out: everyone.len() - r.participants,
+                                report: r.clone(),
+                                plot: fit_plot(r, mode).into(),
+                            },
+                            mode,
+                        );
+                    }
+                    computed
                 }
             };
             match report {

@@ -117,7 +117,8 @@ pub fn model_fit(models: &[ModelDelta], resamples: usize, note: &str) -> String 
         + 24;
     let notes = [
         note.to_string(),
-        "Shaded: ΔAIC ≤ 2, substantial support (Burnham and Anderson); past 10, essentially none.".to_string(),
+        "Shaded: ΔAIC ≤ 2, substantial support (Burnham and Anderson); past 10, essentially none."
+            .to_string(),
     ];
     let plot_h = ROW as u32 * k as u32;
     // Under the legend, room for the values' column heading.
@@ -428,7 +429,10 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
             for step in 0..=4 {
                 let s = step as f64 / 4.0;
                 let (fill, ink) = shade(s);
-                root.draw(&Rectangle::new([(x, ly - 11), (x + 44, ly + 11)], fill.filled()))?;
+                root.draw(&Rectangle::new(
+                    [(x, ly - 11), (x + 44, ly + 11)],
+                    fill.filled(),
+                ))?;
                 root.draw(&Rectangle::new(
                     [(x, ly - 11), (x + 44, ly + 11)],
                     BORDER.stroke_width(1),

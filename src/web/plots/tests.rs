@@ -78,7 +78,10 @@ fn all_plots() -> Vec<(&'static str, String)> {
         ("fit", model_fit(&deltas(), 200, "All conditions pooled.")),
         ("recovery", recovery_matrix(&matrix())),
         ("fit empty", model_fit(&[], 0, "")),
-        ("recovery empty", recovery_matrix(&RecoveryMatrix::default())),
+        (
+            "recovery empty",
+            recovery_matrix(&RecoveryMatrix::default()),
+        ),
     ]
 }
 
@@ -700,7 +703,11 @@ fn tick_numbers_are_short_with_a_true_minus() {
 
 #[test]
 fn fit_plot_shows_every_model_its_delta_aic_and_interval() {
-    let svg = model_fit(&deltas(), 200, "All conditions pooled: 18 valid participants.");
+    let svg = model_fit(
+        &deltas(),
+        200,
+        "All conditions pooled: 18 valid participants.",
+    );
     let texts = check_plot("fit", &svg);
     for m in deltas() {
         assert!(texts.contains(&m.label), "{} missing in {texts:?}", m.label);
@@ -740,14 +747,24 @@ fn fit_plot_axis_is_log_of_one_plus_delta_and_keeps_small_differences_apart() {
     // prob-euclid 2.2, chance 512.7: in log(1 + Δ), 1.5 and 3.1 lie far
     // apart although chance's 512.7 sets the axis.
     let (exact, det_reward, strategy, prob_reward, chance) = (xs[0], xs[1], xs[2], xs[3], xs[5]);
-    assert!(prob_reward < det_reward && det_reward < strategy && strategy < exact && exact < chance);
+    assert!(
+        prob_reward < det_reward && det_reward < strategy && strategy < exact && exact < chance
+    );
     let span = chance - prob_reward;
     assert!((det_reward - prob_reward) / span > 0.08, "{xs:?}");
     let ticks: Vec<String> = check_plot("fit", &svg)
         .into_iter()
         .filter(|t| t.parse::<f64>().is_ok())
         .collect();
-    assert!(ticks.starts_with(&["0".to_string(), "1".to_string(), "2".to_string(), "5".to_string()]), "{ticks:?}");
+    assert!(
+        ticks.starts_with(&[
+            "0".to_string(),
+            "1".to_string(),
+            "2".to_string(),
+            "5".to_string()
+        ]),
+        "{ticks:?}"
+    );
     assert!(ticks.contains(&"500".to_string()), "{ticks:?}");
 }
 
@@ -759,10 +776,22 @@ fn fit_plot_skips_non_finite_values_and_clips_below_zero() {
     d[4].ci95 = Some((-1e-12, 2.0));
     let svg = model_fit(&d, 200, "");
     let texts = check_plot("fit nan", &svg);
-    assert!(!texts.contains(&"exact".to_string()), "a NaN model is not drawn");
+    assert!(
+        !texts.contains(&"exact".to_string()),
+        "a NaN model is not drawn"
+    );
     assert!(texts.contains(&"3.1 no interval".to_string()), "{texts:?}");
     assert!(texts.contains(&"1.5 [0.0, 2.0]".to_string()), "{texts:?}");
-    let only_nan = model_fit(&[ModelDelta { label: "x".into(), delta_aic: f64::NAN, ci95: None, best: true }], 0, "");
+    let only_nan = model_fit(
+        &[ModelDelta {
+            label: "x".into(),
+            delta_aic: f64::NAN,
+            ci95: None,
+            best: true,
+        }],
+        0,
+        "",
+    );
     assert!(check_plot("only nan", &only_nan).contains(&"No data yet".to_string()));
 }
 
@@ -775,7 +804,11 @@ fn recovery_matrix_writes_every_share_and_outlines_the_recovered_cells() {
     }
     // 42 cells: 6 of 82 %, 6 of 18 %, 30 of 0 %; the scale's five swatches.
     let count = |s: &str| texts.iter().filter(|t| *t == s).count();
-    assert_eq!((count("82 %"), count("18 %"), count("0 %")), (6, 6, 30 + 1), "{texts:?}");
+    assert_eq!(
+        (count("82 %"), count("18 %"), count("0 %")),
+        (6, 6, 30 + 1),
+        "{texts:?}"
+    );
     for t in ["25 %", "50 %", "75 %", "100 %"] {
         assert_eq!(count(t), 1, "{t}");
     }
@@ -787,7 +820,9 @@ fn recovery_matrix_writes_every_share_and_outlines_the_recovered_cells() {
     ] {
         assert!(texts.contains(&t.to_string()), "{t} in {texts:?}");
     }
-    assert!(svg.contains("Data from det-euclid: exact 0 %, det-reward 0 %, det-euclid 82 %, strategy 18 %,"));
+    assert!(svg.contains(
+        "Data from det-euclid: exact 0 %, det-reward 0 %, det-euclid 82 %, strategy 18 %,"
+    ));
     assert!(svg.contains("50 simulated studies per generating model (rows), each with 25 participants per condition answering with lapse rate 0.1"));
     // The diagonal (generating = winning) outlined in gold, and the legend's.
     assert_eq!(svg.matches("stroke=\"#A88600\"").count(), 6 + 1, "{svg}");
@@ -806,7 +841,11 @@ fn recovery_matrix_marks_missing_and_non_finite_shares() {
     };
     let svg = recovery_matrix(&m);
     let texts = check_plot("recovery missing", &svg);
-    assert_eq!(texts.iter().filter(|t| *t == "\u{2013}").count(), 2, "{texts:?}");
+    assert_eq!(
+        texts.iter().filter(|t| *t == "\u{2013}").count(),
+        2,
+        "{texts:?}"
+    );
     assert!(svg.contains("Data from a: a 100 %, b missing. Data from b: a missing, b 50 %."));
     assert!(texts.contains(&"Model recovery: 3 participants per condition, ε = 0".to_string()));
 }
