@@ -35,6 +35,10 @@ use crate::teaching::DistanceTable;
 /// Bootstrap resamples of the admin side's fit (`exemplar fit` takes 1,000
 /// by default; 200 keep a recomputation of a large study near a second).
 pub const RESAMPLES: usize = 200;
+/// The recovery simulates at most this many participants per condition
+/// (a study's target can be far larger, and the recovery's cost grows
+/// with it; past a thousand the shares no longer change in practice).
+pub const RECOVERY_MAX_PER_CONDITION: usize = 1000;
 /// The recovery's lapse rate on the dashboard.
 pub const RECOVERY_LAPSE: f64 = 0.1;
 /// Seed of the admin side's bootstrap and recovery, and of the fits in
@@ -277,7 +281,8 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
 
 async fn recovery_now(state: &AppState) -> Result<Recovered, WebError> {
     let design = state.fits.design(state).await?;
-    let per_condition = state.config.study.target_per_condition.max(1) as usize;
+    let per_condition = (state.config.study.target_per_condition.max(1) as usize)
+        .min(RECOVERY_MAX_PER_CONDITION);
     state
         .fits
         .background("the plan's recovery", move || {

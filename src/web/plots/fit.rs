@@ -56,8 +56,10 @@ impl Ranged for Log1p {
     type ValueType = f64;
 
     fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        // 0 (the best model) a marker's width in from the axis, not on it.
+        let start = limit.0 + ZERO_INSET;
         let t = value.max(0.0).ln_1p() / self.max.ln_1p();
-        limit.0 + ((limit.1 - limit.0) as f64 * t + 1e-3).floor() as i32
+        start + ((limit.1 - start) as f64 * t + 1e-3).floor() as i32
     }
 
     fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
@@ -79,6 +81,8 @@ fn delta(v: f64) -> String {
     format!("{v:.1}")
 }
 
+/// Pixels between the axis and ΔAIC = 0.
+const ZERO_INSET: i32 = 10;
 /// Height of one model's row (px).
 const ROW: i32 = 34;
 /// Width of the column of values right of the chart (px).
@@ -296,11 +300,12 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
             .map(|s| s.clamp(0.0, 1.0))
     };
     let percent = |s: f64| format!("{:.0} %", 100.0 * s);
+    const ROWS_TITLE: &str = "Generating model";
     let row_label_w = m
         .generating
         .iter()
         .map(|r| text_width(r, 14.0))
-        .fold(0.0, f64::max)
+        .fold(text_width(ROWS_TITLE, 14.0), f64::max)
         .clamp(60.0, 200.0) as i32;
     let left = 16 + row_label_w + 12;
     let cell_w = ((WIDTH as i32 - left - 24) / cols as i32).clamp(40, 96);
@@ -368,7 +373,7 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
                 anchored(font(14.0, INK), HPos::Center, VPos::Center),
             ))?;
             root.draw(&Text::new(
-                "Generating model",
+                ROWS_TITLE,
                 (left - 12, grid_top - 8),
                 anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
             ))?;
