@@ -551,6 +551,29 @@ async fn admin_download(app: &TestApp, path: &str) -> Download {
 }
 
 /// Repeats a download; the first (cold) one is reported apart.
+/// Waits (at most 5 minutes) until the live fit and the recovery are in
+/// the fit cache, so that the dashboard is timed with its fit panel and
+/// both plots; says how long that took and whether the fit was of the data
+/// as it then was (participants keep arriving under load).
+async fn fit_panel_drawn(app: &TestApp) -> serde_json::Value {
+    let t = Instant::now();
+    let _ = admin_download(app, "/admin").await;
+    loop {
+        let v = app.admin_json("/admin/api/fit?mode=live").await;
+        let drawn = !v["fit"].is_null() && !v["recovery"].is_null();
+        if drawn || t.elapsed() > Duration::from_secs(300) {
+            return serde_json::json!({
+                "drawn": drawn,
+                "current": v["current"],
+                "waited_seconds": t.elapsed().as_secs_f64(),
+                "participants_fitted": v["fit"]["participants"],
+                "recovery_per_condition": v["recovery"]["settings"]["participants_per_condition"],
+            });
+        }
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+}
+
 async fn measure(app: &TestApp, path: &str, repeats: usize, target_ms: f64) -> serde_json::Value {
     let cold = admin_download(app, path).await;
     let (mut headers, mut first, mut total) = (Vec::new(), Vec::new(), Vec::new());
@@ -773,6 +796,11 @@ fn main() {
                 );
                 eprintln!("{file}: {}", exports[file]["full"]);
             }
+            // The dashboard with its fit panel as an experimenter sees it
+            // after a while: the fit and the plan's recovery computed in
+            // the background (the first view starts the recovery).
+            let fit_panel = fit_panel_drawn(&app).await;
+            eprintln!("fit panel: {fit_panel}");
             let dashboard = measure(&app, "/admin", repeats, 100.0).await;
             eprintln!("dashboard: {}", dashboard["full"]);
             let filtered = measure(
@@ -800,6 +828,7 @@ fn main() {
             serde_json::json!({
                 "store_queries": queries,
                 "exports": exports,
+                "fit_panel_before_dashboard": fit_panel,
                 "dashboard": dashboard,
                 "dashboard_filtered": filtered,
                 "api_stats": stats,

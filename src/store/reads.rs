@@ -568,6 +568,26 @@ pub async fn valid_answers(
         .collect()
 }
 
+/// How many valid participants of one mode were served each plan (None:
+/// before plans were stored), without reading their answers.
+pub async fn valid_per_plan(
+    db: impl sqlx::SqliteExecutor<'_>,
+    study_id: &str,
+    mode: Mode,
+) -> sqlx::Result<Vec<(Option<i64>, i64)>> {
+    sqlx::query_as(
+        "SELECT p.plan_id, COUNT(*) FROM participants p
+         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
+           AND p.control_passed = 1
+           AND p.id NOT IN (SELECT participant_id FROM exclusions)
+         GROUP BY p.plan_id",
+    )
+    .bind(study_id)
+    .bind(mode)
+    .fetch_all(db)
+    .await
+}
+
 /// What the valid participants of one mode are, cheaply: (how many, the sum
 /// of their ids). The admin side's fit is recomputed when it changes (a
 /// completion, an exclusion, an inclusion).

@@ -13,6 +13,11 @@
 //! The lane is one blocking thread at a time, apart from the admin side's
 //! [`super::Compute`] permits: a fit recomputed after every completion
 //! must not make the next dashboard view's analysis wait its turn.
+//!
+//! Each fit and the recovery are drawn ([`fit_plot`], [`recovery_plot`])
+//! when computed and kept with them, so the dashboard and the plots'
+//! downloads only read. `study.json` takes its fits from here when they are
+//! of its data ([`export_fits`]).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -281,8 +286,8 @@ async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<Fi
 
 async fn recovery_now(state: &AppState) -> Result<Recovered, WebError> {
     let design = state.fits.design(state).await?;
-    let per_condition = (state.config.study.target_per_condition.max(1) as usize)
-        .min(RECOVERY_MAX_PER_CONDITION);
+    let per_condition =
+        (state.config.study.target_per_condition.max(1) as usize).min(RECOVERY_MAX_PER_CONDITION);
     state
         .fits
         .background("the plan's recovery", move || {
@@ -517,30 +522,27 @@ pub async fn export_fits(
     let mut out = Vec::new();
     for &mode in modes {
         let version = store::valid_set_version(&mut *conn, study, mode).await?;
-        let rows = store::valid_answers(&mut *conn, study, mode).await?;
+        let per_plan = store::valid_per_plan(&mut *conn, study, mode).await?;
         let cached = state
             .fits
             .last(mode)
             .filter(|f| f.version == version && f.plan_id == ready.plan_id);
-        let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
-        everyone.dedup();
+        // The answers are read only if a fit has to be computed.
+        let mut rows: Option<Vec<store::ValidAnswer>> = None;
         for (&plan_id, snapshot) in plans {
-            let choices: Vec<Choice> = rows
+            let answered = per_plan
                 .iter()
-                .filter(|r| r.plan_id == Some(plan_id))
-                .map(store::ValidAnswer::choice)
-                .collect();
-            let mut people: Vec<i64> = choices.iter().map(|c| c.participant_id).collect();
-            people.dedup();
+                .find(|(p, _)| *p == Some(plan_id))
+                .map_or(0, |&(_, n)| n as usize);
             let mut entry = ExportedFit {
                 plan_id,
                 mode,
                 version,
-                answered_under_plan: people.len(),
+                answered_under_plan: answered,
                 left_out: 0,
                 fit: serde_json::Value::Null,
             };
-            if people.is_empty() {
+            if answered == 0 {
                 entry.fit =
                     serde_json::to_value(crate::study::stats::NotComputable::NoParticipants)
                         .map_err(anyhow::Error::from)?;
@@ -550,39 +552,19 @@ pub async fn export_fits(
             let report = match &cached {
                 Some(view) if plan_id == ready.plan_id => Ok(view.report.clone()),
                 _ => {
-                    let design = (plan_id == ready.plan_id)
-                        .then(|| state.fits.design.get().cloned())
-                        .flatten();
-                    let (domain, key) = (ready.domain.clone(), ready.snapshot.domain_key.clone());
-                    let snapshot = snapshot.clone();
-                    let computed = tokio::task::spawn_blocking(move || {
-                        let built;
-                        let design = match &design {
-                            Some(d) => &d.0,
-                            None => {
-                                let star = snapshot.theta_star_index;
-                                if star >= domain.hypotheses.len() {
-                                    return Err(format!(
-                                        "the plan teaches hypothesis {star}, but the served domain's Θ has {}",
-                                        domain.hypotheses.len()
-                                    ));
-                                }
-                                let table = DistanceTable::from_domain(&domain, star);
-                                built = Design::of_snapshot(
-                                    &domain,
-                                    key.as_deref(),
-                                    &table,
-                                    &snapshot,
-                                )
-                                .map_err(|e| e.to_string())?;
-                                &built
-                            }
-                        };
-                        let (responses, _) = design.responses(&choices);
-                        report(design, &responses, RESAMPLES, SEED).map_err(|e| e.to_string())
-                    })
-                    .await
-                    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?;
+                    if rows.is_none() {
+                        rows = Some(store::valid_answers(&mut *conn, study, mode).await?);
+                    }
+                    let rows = rows.as_deref().unwrap_or_default();
+                    let choices: Vec<Choice> = rows
+                        .iter()
+                        .filter(|r| r.plan_id == Some(plan_id))
+                        .map(store::ValidAnswer::choice)
+                        .collect();
+                    let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
+                    everyone.dedup();
+                    let computed =
+                        compute_for_export(state, ready, plan_id, snapshot, choices).await?;
                     // The served plan's fit is the cache's too: the next
                     // export and dashboard view of the same data read it.
                     if let (Ok(r), true) = (&computed, plan_id == ready.plan_id) {
@@ -602,7 +584,7 @@ pub async fn export_fits(
             };
             match report {
                 Ok(report) => {
-                    entry.left_out = people.len() - report.participants;
+                    entry.left_out = answered.saturating_sub(report.participants);
                     let mut v = serde_json::to_value(&report).map_err(anyhow::Error::from)?;
                     if let Some(o) = v.as_object_mut() {
                         o.remove("seconds");
@@ -621,4 +603,46 @@ pub async fn export_fits(
         }
     }
     Ok(out)
+}
+
+/// The fit of `choices` (the valid answers under plan `plan_id`) on a
+/// blocking thread, as the cache computes it; the served plan's design is
+/// the cache's when built, another plan's is built here on the served
+/// domain. Err: why the plan cannot be fitted.
+async fn compute_for_export(
+    state: &AppState,
+    ready: &crate::web::Ready,
+    plan_id: i64,
+    snapshot: &crate::study::snapshot::PlanSnapshot,
+    choices: Vec<Choice>,
+) -> Result<Result<FitReport, String>, WebError> {
+    let design = (plan_id == ready.plan_id)
+        .then(|| state.fits.design.get().cloned())
+        .flatten();
+    let (domain, key) = (ready.domain.clone(), ready.snapshot.domain_key.clone());
+    let snapshot = snapshot.clone();
+    let computed = tokio::task::spawn_blocking(move || {
+        let built;
+        let design = match &design {
+            Some(d) => &d.0,
+            None => {
+                let star = snapshot.theta_star_index;
+                if star >= domain.hypotheses.len() {
+                    return Err(format!(
+                        "the plan teaches hypothesis {star}, but the served domain's Θ has {}",
+                        domain.hypotheses.len()
+                    ));
+                }
+                let table = DistanceTable::from_domain(&domain, star);
+                built = Design::of_snapshot(&domain, key.as_deref(), &table, &snapshot)
+                    .map_err(|e| e.to_string())?;
+                &built
+            }
+        };
+        let (responses, _) = design.responses(&choices);
+        report(design, &responses, RESAMPLES, SEED).map_err(|e| e.to_string())
+    })
+    .await
+    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?;
+    Ok(computed)
 }
