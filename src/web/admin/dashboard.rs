@@ -466,39 +466,63 @@ pub async fn show_dashboard(
         }),
         None => None,
     };
-    // The page shows the analysis of the list's mode only (the API has all).
-    let stats = gather_stats(&state, planner, &[query.mode]).await?;
-    let selected = stats
-        .modes
-        .iter()
-        .find(|m| m.mode == query.mode)
-        .and_then(|m| m.analysis.clone());
-    let plots = match &selected {
-        Some(a) => Some(analysis_view::plots_for(&state, a).await?),
-        None => None,
+    // The analysis and its plots, the list's page, the audit log and the
+    // fit are independent reads: they run at once, so that the list's and
+    // the log's queries overlap the analysis instead of following it.
+    let analysis = async {
+        // The page shows the analysis of the list's mode only (the API has all).
+        let stats = gather_stats(&state, planner, &[query.mode]).await?;
+        let selected = stats
+            .modes
+            .iter()
+            .find(|m| m.mode == query.mode)
+            .and_then(|m| m.analysis.clone());
+        let plots = match &selected {
+            Some(a) => Some(analysis_view::plots_for(&state, a).await?),
+            None => None,
+        };
+        Ok::<_, WebError>((stats, selected, plots))
     };
-    let filter = ParticipantFilter {
-        mode: Some(query.mode),
-        condition: query.condition,
-        status: query.status,
-        valid_only: false,
-        cutoff_ms: cutoff_ms(&state),
+    let list = async {
+        let filter = ParticipantFilter {
+            mode: Some(query.mode),
+            condition: query.condition,
+            status: query.status,
+            valid_only: false,
+            cutoff_ms: cutoff_ms(&state),
+        };
+        let (rows, total) = store::participant_page(
+            &state.pool,
+            &state.config.study.id,
+            &filter,
+            (query.page - 1) * PAGE_SIZE,
+            PAGE_SIZE,
+        )
+        .await?;
+        Ok::<_, WebError>((list_rows(&state, rows).await?, total))
     };
-    let (rows, total) = store::participant_page(
-        &state.pool,
-        &state.config.study.id,
-        &filter,
-        (query.page - 1) * PAGE_SIZE,
-        PAGE_SIZE,
-    )
-    .await?;
+    let audit = async {
+        Ok::<_, WebError>(
+            store::audit_entries(&state.pool, &state.config.study.id, None, 10)
+                .await?
+                .into_iter()
+                .map(|e| (iso_time(e.at), e))
+                .collect(),
+        )
+    };
+    // Nor for the fit: the last one computed, its recomputation started in
+    // the background when the valid participants changed.
+    let fit = async {
+        Ok::<_, WebError>(match state.is_ready() {
+            true => Some(super::fit_view::panel(
+                &state.fits.latest(&state, query.mode).await?,
+            )),
+            false => None,
+        })
+    };
+    let ((stats, selected, plots), (rows, total), audit, fit) =
+        tokio::try_join!(analysis, list, audit, fit)?;
     let pages = ((total + PAGE_SIZE - 1) / PAGE_SIZE).max(1);
-    let rows = list_rows(&state, rows).await?;
-    let audit = store::audit_entries(&state.pool, &state.config.study.id, None, 10)
-        .await?
-        .into_iter()
-        .map(|e| (iso_time(e.at), e))
-        .collect();
     // The page never waits for the pilot: the first view starts it in the
     // background, a later one shows it.
     let pilot = state.pilot_if_computed();
@@ -510,14 +534,6 @@ pub async fn show_dashboard(
             }
         });
     }
-    // Nor for the fit: the last one computed, its recomputation started in
-    // the background when the valid participants changed.
-    let fit = match state.is_ready() {
-        true => Some(super::fit_view::panel(
-            &state.fits.latest(&state, query.mode).await?,
-        )),
-        false => None,
-    };
     let page = DashboardPage {
         stats,
         csrf: identity.form_token(),

@@ -85,6 +85,35 @@ pub struct FitAnswer {
     pub recovery_plot: Option<Arc<str>>,
 }
 
+/// The background lane's threads: as many as the machine's cores, each at
+/// nice 10 (on Linux, where the nice value is per thread), so that a fit
+/// or recovery recomputed in the background takes what CPU the requests
+/// leave (a nice-10 thread gets about a tenth of a contended core) and an
+/// experimenter's view or a participant's page never waits behind it.
+/// Elsewhere, the threads keep the server's priority.
+fn lane_pool() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("fit-lane-{i}"))
+            .start_handler(|_| lower_this_threads_priority())
+            .build()
+            .expect("the fit lane's threads")
+    })
+}
+
+#[cfg(target_os = "linux")]
+fn lower_this_threads_priority() {
+    // On Linux a thread id names the thread alone.
+    let me = rustix::thread::gettid();
+    if let Err(e) = rustix::process::setpriority_process(Some(me), 10) {
+        tracing::debug!("the fit lane keeps the server's priority: setpriority: {e}");
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn lower_this_threads_priority() {}
+
 /// The plan's recovery and its heat map.
 struct Recovered {
     recovery: Arc<Recovery>,
@@ -95,6 +124,27 @@ struct Recovered {
 struct Slot {
     latest: Option<Arc<FitView>>,
     computing: bool,
+    /// When the last computation finished, and how long it took.
+    last_run: Option<(std::time::Instant, std::time::Duration)>,
+}
+
+/// The live fits take at most this share of the lane's one thread: after
+/// a fit that took d, the next starts no sooner than d·(1/share − 1)
+/// later. A study whose participants complete every second would
+/// otherwise keep a core refitting (a fit of 10,000 takes about a second
+/// with its bootstrap) while the experimenter's views wait for the other;
+/// a small study's fit (milliseconds) is still redone at once.
+pub const LIVE_FIT_SHARE: f64 = 0.1;
+
+impl Slot {
+    /// How long until the next fit may start.
+    fn wait(&self) -> std::time::Duration {
+        let Some((finished, took)) = self.last_run else {
+            return std::time::Duration::ZERO;
+        };
+        let gap = took.mul_f64(1.0 / LIVE_FIT_SHARE - 1.0);
+        gap.saturating_sub(finished.elapsed())
+    }
 }
 
 /// The admin side's fits, per mode, and the plan's recovery.
@@ -118,7 +168,8 @@ impl Default for FitCache {
 }
 
 impl FitCache {
-    /// Runs `f` on a blocking thread once the lane is free.
+    /// Runs `f` on a blocking thread once the lane is free, its parallel
+    /// parts on the lane's own low-priority threads ([`lane_pool`]).
     async fn background<T: Send + 'static>(
         &self,
         what: &'static str,
@@ -132,7 +183,7 @@ impl FitCache {
             .map_err(anyhow::Error::from)?;
         tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            f()
+            lane_pool().install(f)
         })
         .await
         .map_err(|e| anyhow::anyhow!("{what} failed: {e}"))?
@@ -190,10 +241,17 @@ impl FitCache {
         if start {
             let state = state.clone();
             tokio::spawn(async move {
-                let result = fit_now(&state, mode, version).await;
+                let wait = {
+                    let modes = state.fits.modes.lock().expect("not poisoned");
+                    modes.get(&mode).map(Slot::wait).unwrap_or_default()
+                };
+                tokio::time::sleep(wait).await;
+                let t = std::time::Instant::now();
+                let result = fit_now(&state, mode).await;
                 let mut modes = state.fits.modes.lock().expect("not poisoned");
                 let slot = modes.entry(mode).or_default();
                 slot.computing = false;
+                slot.last_run = Some((std::time::Instant::now(), t.elapsed()));
                 match result {
                     Ok(view) => slot.latest = Some(Arc::new(view)),
                     Err(e) => tracing::warn!("the fit of mode {} failed: {e}", mode.name()),
@@ -254,11 +312,17 @@ impl FitCache {
     }
 }
 
-async fn fit_now(state: &AppState, mode: Mode, version: (i64, i64)) -> Result<FitView, WebError> {
+/// The fit of `mode`'s valid participants as they are now (their data
+/// version and answers read in one read transaction, so the version is
+/// that of the answers fitted).
+async fn fit_now(state: &AppState, mode: Mode) -> Result<FitView, WebError> {
     let design = state.fits.design(state).await?;
     let ready = state.ready()?;
     let plan_id = ready.plan_id;
-    let rows = store::valid_answers(&state.pool, &state.config.study.id, mode).await?;
+    let mut tx = state.pool.begin().await?;
+    let version = store::valid_set_version(&mut *tx, &state.config.study.id, mode).await?;
+    let rows = store::valid_answers(&mut *tx, &state.config.study.id, mode).await?;
+    tx.rollback().await?;
     state
         .fits
         .background("the fit", move || {
@@ -517,6 +581,45 @@ pub async fn export_fits(
     modes: &[Mode],
     plans: &std::collections::BTreeMap<i64, crate::study::snapshot::PlanSnapshot>,
 ) -> Result<Vec<ExportedFit>, WebError> {
+    start_export_fits(state, conn, modes, plans)
+        .await?
+        .finish(state)
+        .await
+}
+
+/// The fits of [`export_fits`] under way: everything read, the fits that
+/// had to be computed running on blocking threads. The bundle starts them
+/// before it writes the CSVs, which then overlap the computation.
+pub struct PendingFits(Vec<PendingFit>);
+
+/// One entry of [`PendingFits`].
+struct PendingFit {
+    entry: ExportedFit,
+    report: Pending,
+}
+
+/// Where an exported fit's report comes from.
+enum Pending {
+    /// Nothing to fit: `entry.fit` says why.
+    Nothing,
+    /// The cache's, of the same plan and data.
+    Cached(FitReport),
+    /// Being computed. `offer`: the valid participants of the mode, when
+    /// the plan is the served one (its fit then goes to the cache too).
+    Computing {
+        handle: tokio::task::JoinHandle<Result<FitReport, String>>,
+        offer: Option<usize>,
+    },
+}
+
+/// Reads what [`export_fits`] needs through `conn` and starts the fits
+/// that have to be computed.
+pub async fn start_export_fits(
+    state: &AppState,
+    conn: &mut sqlx::SqliteConnection,
+    modes: &[Mode],
+    plans: &std::collections::BTreeMap<i64, crate::study::snapshot::PlanSnapshot>,
+) -> Result<PendingFits, WebError> {
     let ready = state.ready()?;
     let study = &state.config.study.id;
     let mut out = Vec::new();
@@ -542,41 +645,62 @@ pub async fn export_fits(
                 left_out: 0,
                 fit: serde_json::Value::Null,
             };
-            if answered == 0 {
+            let report = if answered == 0 {
                 entry.fit =
                     serde_json::to_value(crate::study::stats::NotComputable::NoParticipants)
                         .map_err(anyhow::Error::from)?;
-                out.push(entry);
-                continue;
-            }
-            let report = match &cached {
-                Some(view) if plan_id == ready.plan_id => Ok(view.report.clone()),
-                _ => {
-                    if rows.is_none() {
-                        rows = Some(store::valid_answers(&mut *conn, study, mode).await?);
-                    }
-                    let rows = rows.as_deref().unwrap_or_default();
-                    let choices: Vec<Choice> = rows
-                        .iter()
-                        .filter(|r| r.plan_id == Some(plan_id))
-                        .map(store::ValidAnswer::choice)
-                        .collect();
-                    let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
-                    everyone.dedup();
-                    let computed =
-                        compute_for_export(state, ready, plan_id, snapshot, choices).await?;
-                    // The served plan's fit is the cache's too: the next
-                    // export and dashboard view of the same data read it.
-                    if let (Ok(r), true) = (&computed, plan_id == ready.plan_id) {
+                Pending::Nothing
+            } else if let Some(view) = cached.as_ref().filter(|_| plan_id == ready.plan_id) {
+                Pending::Cached(view.report.clone())
+            } else {
+                if rows.is_none() {
+                    rows = Some(store::valid_answers(&mut *conn, study, mode).await?);
+                }
+                let rows = rows.as_deref().unwrap_or_default();
+                let choices: Vec<Choice> = rows
+                    .iter()
+                    .filter(|r| r.plan_id == Some(plan_id))
+                    .map(store::ValidAnswer::choice)
+                    .collect();
+                let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
+                everyone.dedup();
+                Pending::Computing {
+                    handle: compute_for_export(state, ready, plan_id, snapshot, choices),
+                    offer: (plan_id == ready.plan_id).then_some(everyone.len()),
+                }
+            };
+            out.push(PendingFit { entry, report });
+        }
+    }
+    Ok(PendingFits(out))
+}
+
+impl PendingFits {
+    /// Waits for the fits under way; the served plan's goes to the cache
+    /// too, so the next export and dashboard view of the same data read it.
+    pub async fn finish(self, state: &AppState) -> Result<Vec<ExportedFit>, WebError> {
+        let mut out = Vec::new();
+        for PendingFit { mut entry, report } in self.0 {
+            let report = match report {
+                Pending::Nothing => {
+                    out.push(entry);
+                    continue;
+                }
+                Pending::Cached(r) => Ok(r),
+                Pending::Computing { handle, offer } => {
+                    let computed = handle
+                        .await
+                        .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?;
+                    if let (Ok(r), Some(everyone)) = (&computed, offer) {
                         state.fits.offer(
                             FitView {
-                                version,
-                                plan_id,
-                                left_out: everyone.len() - r.participants,
+                                version: entry.version,
+                                plan_id: entry.plan_id,
+                                left_out: everyone - r.participants,
                                 report: r.clone(),
-                                plot: fit_plot(r, mode).into(),
+                                plot: fit_plot(r, entry.mode).into(),
                             },
-                            mode,
+                            entry.mode,
                         );
                     }
                     computed
@@ -584,7 +708,9 @@ pub async fn export_fits(
             };
             match report {
                 Ok(report) => {
-                    entry.left_out = answered.saturating_sub(report.participants);
+                    entry.left_out = entry
+                        .answered_under_plan
+                        .saturating_sub(report.participants);
                     let mut v = serde_json::to_value(&report).map_err(anyhow::Error::from)?;
                     if let Some(o) = v.as_object_mut() {
                         o.remove("seconds");
@@ -601,27 +727,27 @@ pub async fn export_fits(
             }
             out.push(entry);
         }
+        Ok(out)
     }
-    Ok(out)
 }
 
-/// The fit of `choices` (the valid answers under plan `plan_id`) on a
-/// blocking thread, as the cache computes it; the served plan's design is
+/// Starts the fit of `choices` (the valid answers under plan `plan_id`) on
+/// a blocking thread, as the cache computes it; the served plan's design is
 /// the cache's when built, another plan's is built here on the served
 /// domain. Err: why the plan cannot be fitted.
-async fn compute_for_export(
+fn compute_for_export(
     state: &AppState,
     ready: &crate::web::Ready,
     plan_id: i64,
     snapshot: &crate::study::snapshot::PlanSnapshot,
     choices: Vec<Choice>,
-) -> Result<Result<FitReport, String>, WebError> {
+) -> tokio::task::JoinHandle<Result<FitReport, String>> {
     let design = (plan_id == ready.plan_id)
         .then(|| state.fits.design.get().cloned())
         .flatten();
     let (domain, key) = (ready.domain.clone(), ready.snapshot.domain_key.clone());
     let snapshot = snapshot.clone();
-    let computed = tokio::task::spawn_blocking(move || {
+    tokio::task::spawn_blocking(move || {
         let built;
         let design = match &design {
             Some(d) => &d.0,
@@ -642,7 +768,4 @@ async fn compute_for_export(
         let (responses, _) = design.responses(&choices);
         report(design, &responses, RESAMPLES, SEED).map_err(|e| e.to_string())
     })
-    .await
-    .map_err(|e| anyhow::anyhow!("the export's fit failed: {e}"))?;
-    Ok(computed)
 }

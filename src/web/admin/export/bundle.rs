@@ -6,7 +6,7 @@ use sqlx::SqlitePool;
 use super::super::super::AppState;
 use super::ExportFilter;
 use super::approvals::{Provenance, approval_files};
-use super::description::study_description;
+use super::description::start_study_description;
 use super::tables::{CsvFile, write_file};
 use super::writer::{ChunkedCsv, Out, Stop};
 
@@ -49,6 +49,9 @@ async fn each_file(
     mut take: impl FnMut(&'static str, Vec<u8>) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     let mut tx = pool.begin().await?;
+    // study.json's fits are computed while the CSVs are read.
+    let description =
+        start_study_description(&mut tx, study_id, filter, configuration, model, server).await?;
     for file in [
         CsvFile::Participants,
         CsvFile::Responses,
@@ -66,7 +69,7 @@ async fn each_file(
         };
         take(file.name(), bytes)?;
     }
-    let d = study_description(&mut tx, study_id, filter, configuration, model, server).await?;
+    let d = description.finish().await?;
     take("study.json", serde_json::to_vec_pretty(&d)?)?;
     let rows = crate::store::approval_rows(&mut tx, study_id, filter.mode).await?;
     let provenance = Provenance {

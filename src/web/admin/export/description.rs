@@ -6,7 +6,7 @@ use serde::Serialize;
 use sqlx::SqliteConnection;
 
 use super::super::super::AppState;
-use super::super::fit_view::{ExportedFit, export_fits};
+use super::super::fit_view::{ExportedFit, PendingFits, start_export_fits};
 use super::super::iso_time;
 use super::ExportFilter;
 use crate::store;
@@ -52,6 +52,29 @@ pub async fn study_description(
     model: Option<serde_json::Value>,
     server: Option<&AppState>,
 ) -> anyhow::Result<StudyDescription> {
+    start_study_description(conn, study_id, filter, configuration, model, server)
+        .await?
+        .finish()
+        .await
+}
+
+/// `study.json` read, its fits under way ([`PendingFits`]): what is read
+/// through `conn` is read now, and the fits are computed while the caller
+/// goes on reading (the bundle's CSVs).
+pub struct PendingDescription {
+    description: StudyDescription,
+    fits: Option<(AppState, PendingFits)>,
+}
+
+/// Reads `study.json`'s part of the snapshot and starts its fits.
+pub async fn start_study_description(
+    conn: &mut SqliteConnection,
+    study_id: &str,
+    filter: &ExportFilter,
+    configuration: Option<serde_json::Value>,
+    model: Option<serde_json::Value>,
+    server: Option<&AppState>,
+) -> anyhow::Result<PendingDescription> {
     // In id order (a BTreeMap's).
     let snapshots = store::plan_snapshots(&mut *conn).await?;
     let fits = match server.filter(|s| s.is_ready()) {
@@ -60,11 +83,10 @@ pub async fn study_description(
                 Some(m) => std::slice::from_ref(m),
                 None => crate::study::Mode::ALL,
             };
-            Some(
-                export_fits(state, conn, modes, &snapshots)
-                    .await
-                    .map_err(|e| anyhow::anyhow!("the fit of study.json: {e}"))?,
-            )
+            let pending = start_export_fits(state, conn, modes, &snapshots)
+                .await
+                .map_err(|e| anyhow::anyhow!("the fit of study.json: {e}"))?;
+            Some((state.clone(), pending))
         }
         None => None,
     };
@@ -72,7 +94,7 @@ pub async fn study_description(
         .into_iter()
         .map(|(id, plan)| PlanEntry { id, plan })
         .collect();
-    Ok(StudyDescription {
+    let description = StudyDescription {
         software: env!("CARGO_PKG_NAME"),
         software_version: env!("CARGO_PKG_VERSION"),
         exported_at: iso_time(store::now_ms()),
@@ -84,6 +106,23 @@ pub async fn study_description(
         configuration,
         model,
         plans,
-        fits,
-    })
+        fits: None,
+    };
+    Ok(PendingDescription { description, fits })
+}
+
+impl PendingDescription {
+    /// `study.json` once its fits are computed.
+    pub async fn finish(self) -> anyhow::Result<StudyDescription> {
+        let mut d = self.description;
+        if let Some((state, pending)) = self.fits {
+            d.fits = Some(
+                pending
+                    .finish(&state)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("the fit of study.json: {e}"))?,
+            );
+        }
+        Ok(d)
+    }
 }
