@@ -133,9 +133,26 @@ impl Clock {
     }
 }
 
+/// Milliseconds since the epoch as an RFC 3339 UTC time
+/// (`2026-12-15T16:05:00Z`, to the second).
+pub fn iso_time(ms: i64) -> String {
+    use time::format_description::well_known::Rfc3339;
+    time::OffsetDateTime::from_unix_timestamp(ms.div_euclid(1000))
+        .ok()
+        .and_then(|t| t.format(&Rfc3339).ok())
+        .unwrap_or_else(|| ms.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn times_are_shown_in_utc() {
+        assert_eq!(iso_time(0), "1970-01-01T00:00:00Z");
+        assert_eq!(iso_time(1_781_539_200_000), "2026-06-15T16:00:00Z");
+        assert_eq!(iso_time(951_782_400_000), "2000-02-29T00:00:00Z");
+    }
 
     #[test]
     fn jumps_of_the_wall_clock_change_no_duration() {

@@ -5,15 +5,10 @@
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
-/// The confidence score of one answer: +confidence when correct, −confidence
-/// when wrong.
-pub fn confidence_score(correct: bool, confidence: u8) -> i32 {
-    if correct {
-        i32::from(confidence)
-    } else {
-        -i32::from(confidence)
-    }
-}
+/// The confidence score of one answer (+confidence when correct,
+/// −confidence when wrong), defined beside the pilot that predicts it, so
+/// that teaching needs nothing from the study above it.
+pub use crate::teaching::pilot::confidence_score;
 
 /// A participant's score over the answers they gave: the total confidence
 /// score (points, −5·n … 5·n; −30 … 30 over the six questions) and the

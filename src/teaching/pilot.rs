@@ -41,7 +41,17 @@ use super::models::{ModelKind, UserModel, posterior_weights};
 use super::{Condition, TeachingPlan, TestQuestion};
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
-use crate::study::scoring::confidence_score;
+
+/// The confidence score of one answer (paper §6.1): +confidence when
+/// correct, −confidence when wrong. The study scores its participants with
+/// it (`study::scoring`), the pilot its learners.
+pub fn confidence_score(correct: bool, confidence: u8) -> i32 {
+    if correct {
+        i32::from(confidence)
+    } else {
+        -i32::from(confidence)
+    }
+}
 
 /// Relative tolerance under which two options' rewards tie (the one of
 /// [`REWARD_TOLERANCE`]: how the distance table treats equal optima).

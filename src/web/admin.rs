@@ -121,28 +121,9 @@ pub fn router(state: AppState) -> Router<AppState> {
         .layer(middleware::from_fn_with_state(state, auth::require_admin))
 }
 
+/// Stored times as the admin side shows them (kept in the store's clock).
+pub use crate::store::clock::iso_time;
+
 async fn admin_not_found() -> WebError {
     WebError::AdminNotFound("there is no such admin page".into())
-}
-
-/// Milliseconds since the epoch as an RFC 3339 UTC time
-/// (`2026-12-15T16:05:00Z`, to the second).
-pub fn iso_time(ms: i64) -> String {
-    use time::format_description::well_known::Rfc3339;
-    time::OffsetDateTime::from_unix_timestamp(ms.div_euclid(1000))
-        .ok()
-        .and_then(|t| t.format(&Rfc3339).ok())
-        .unwrap_or_else(|| ms.to_string())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn times_are_shown_in_utc() {
-        assert_eq!(iso_time(0), "1970-01-01T00:00:00Z");
-        assert_eq!(iso_time(1_781_539_200_000), "2026-06-15T16:00:00Z");
-        assert_eq!(iso_time(951_782_400_000), "2000-02-29T00:00:00Z");
-    }
 }

@@ -2,6 +2,7 @@
 //! is wrong and how to go on (JSON for clients that ask with `Accept:
 //! application/json`); causes of 5xx are logged and never shown.
 
+use askama::Template;
 use axum::Json;
 use axum::extract::Request;
 use axum::extract::rejection::{FormRejection, PathRejection, QueryRejection};
@@ -10,7 +11,6 @@ use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Response};
 use serde::Serialize;
 
-use super::templates::ErrorPage;
 use crate::store::health::FaultKind;
 
 /// `Retry-After` of a 503 while the server is starting (seconds).
@@ -169,6 +169,28 @@ pub struct ErrorBody {
     /// `read_only`, `io_error`, `busy`), for the experimenter's tools.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault: Option<&'static str>,
+}
+
+/// The page an error is shown as (`templates/error.html`).
+#[derive(Template)]
+#[template(path = "error.html")]
+pub struct ErrorPage<'a> {
+    pub title: &'a str,
+    /// The error, as a sentence.
+    pub message: String,
+    /// A refusal that is nobody's mistake (a repeat worker): no alarm colour.
+    pub polite: bool,
+    pub body: &'a ErrorBody,
+}
+
+impl ErrorPage<'_> {
+    /// Renders, falling back to plain text: an error page must not fail.
+    pub fn render_page(&self) -> String {
+        self.render().unwrap_or_else(|e| {
+            tracing::error!("rendering the error page: {e}");
+            format!("{}: {}", self.body.error, self.body.how_to_continue)
+        })
+    }
 }
 
 impl WebError {

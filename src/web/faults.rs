@@ -31,7 +31,7 @@ impl FaultView {
             fault: f.kind.name(),
             description: f.kind.describe(),
             remedy: f.kind.remedy(),
-            since: super::admin::iso_time(f.since_ms),
+            since: crate::store::clock::iso_time(f.since_ms),
             failed_writes: f.failed_writes,
         }
     }

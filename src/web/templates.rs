@@ -2,29 +2,6 @@
 
 use askama::Template;
 
-use super::error::ErrorBody;
-
-#[derive(Template)]
-#[template(path = "error.html")]
-pub struct ErrorPage<'a> {
-    pub title: &'a str,
-    /// The error, as a sentence.
-    pub message: String,
-    /// A refusal that is nobody's mistake (a repeat worker): no alarm colour.
-    pub polite: bool,
-    pub body: &'a ErrorBody,
-}
-
-impl ErrorPage<'_> {
-    /// Renders, falling back to plain text: an error page must not fail.
-    pub fn render_page(&self) -> String {
-        self.render().unwrap_or_else(|e| {
-            tracing::error!("rendering the error page: {e}");
-            format!("{}: {}", self.body.error, self.body.how_to_continue)
-        })
-    }
-}
-
 #[derive(Template)]
 #[template(path = "landing.html")]
 pub struct LandingPage<'a> {

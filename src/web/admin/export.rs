@@ -20,6 +20,7 @@ pub mod approvals;
 mod bundle;
 mod columns;
 mod description;
+mod fits;
 mod handlers;
 mod tables;
 mod writer;
@@ -35,6 +36,7 @@ pub use columns::{
     PROLIFIC_APPROVAL_COLUMNS, RESPONSE_COLUMNS, TRAINING_COLUMNS,
 };
 pub use description::{PlanEntry, StudyDescription, study_description};
+pub use fits::ExportedFit;
 pub use handlers::{
     export_bundle_zip, export_codebook_csv, export_participants_csv, export_responses_csv,
     export_study_json, export_training_csv,

@@ -6,9 +6,9 @@ use serde::Serialize;
 use sqlx::SqliteConnection;
 
 use super::super::super::AppState;
-use super::super::fit_view::{ExportedFit, PendingFits, start_export_fits};
 use super::super::iso_time;
 use super::ExportFilter;
+use super::fits::{ExportedFit, PendingFits, start_export_fits};
 use crate::store;
 use crate::study::snapshot::PlanSnapshot;
 
