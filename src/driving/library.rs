@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dynamics::{self, Controls};
-use super::env::{Environment, Goal, N_ENVIRONMENTS};
+use super::env::{Environment, Goal, N_ENVIRONMENTS, PhysicalKey};
 use super::features::{self, Features, Normalization};
 use super::hypotheses::Hypotheses;
 use super::optimize::SolverSettings;
@@ -271,109 +271,239 @@ pub fn precompute(settings: &PrecomputeSettings) -> Domain {
 
 /// [`precompute`], reporting each stage's progress to `progress`.
 pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progress) -> Domain {
-    let hyps = Hypotheses::grid(settings.theta_half_width);
-    let solver = SolverSettings {
-        max_iterations: settings.max_iterations,
-        ..SolverSettings::default()
-    };
-    let env_ids: Vec<usize> = match &settings.environments {
-        Some(ids) => {
-            let mut ids = ids.clone();
-            ids.sort_unstable();
-            ids.dedup();
-            ids
-        }
-        None => (0..N_ENVIRONMENTS).collect(),
-    };
-    let envs: Vec<Environment> = env_ids
-        .iter()
-        .map(|&id| Environment::from_id(id).expect("valid id"))
-        .collect();
-    let mut stats = PrecomputeStats {
-        environments: envs.len(),
-        hypotheses: hyps.len(),
-        ..Default::default()
-    };
+    let mut run = Precompute::new(settings, progress);
+    run.goal_only_fixed_point();
+    let specific = run.find_specific_candidates();
+    let libraries = run.select_every_optimum(&specific);
+    run.into_domain(libraries)
+}
 
-    // 1. Goal-only library under a normalisation that is its own fixed point.
-    let t0 = Instant::now();
-    let mut norm = seed_normalization();
-    let mut goal_only: Vec<GoalOnlyLibrary> = Vec::new();
-    for goal in Goal::ALL {
-        let (lib, n) = goal_only_library(goal, &hyps, &norm, None, &solver);
-        stats.goal_only_solves += n;
-        goal_only.push(lib);
+/// Each interacting environment's specific candidates with the solves they
+/// took, by its index in the precompute's environments; physically
+/// identical environments (twins) share the first one's.
+struct SpecificByMotion {
+    /// The index of the first environment of each motion (the one searched).
+    first_of_motion: HashMap<PhysicalKey, usize>,
+    found: HashMap<usize, (Vec<SpecificCandidate>, usize)>,
+}
+
+impl SpecificByMotion {
+    /// The candidates of `env` (its twin's) and their solves; none for an
+    /// environment that does not interact.
+    fn of(&self, env: &Environment) -> (&[SpecificCandidate], u32) {
+        let key = env.physical_key();
+        let spec = self
+            .first_of_motion
+            .get(&key)
+            .and_then(|j| self.found.get(j));
+        (
+            spec.map(|(c, _)| c.as_slice()).unwrap_or(&[]),
+            spec.map(|(_, s)| *s as u32).unwrap_or(0),
+        )
     }
-    let refit = |goal_only: &mut Vec<GoalOnlyLibrary>,
-                 extra: &[(Goal, Features)],
-                 norm: &mut Normalization,
-                 stats: &mut PrecomputeStats| {
+}
+
+/// One run of the precompute: its inputs, the goal-only library and the
+/// normalisation as the stages of the module doc leave them, and the
+/// statistics. [`precompute_observed`] calls one method per stage, in order.
+struct Precompute<'a> {
+    settings: &'a PrecomputeSettings,
+    progress: &'a dyn Progress,
+    hyps: Hypotheses,
+    solver: SolverSettings,
+    /// The environments' ids (sorted, distinct) and the environments.
+    env_ids: Vec<usize>,
+    envs: Vec<Environment>,
+    norm: Normalization,
+    /// Indexed by goal.
+    goal_only: Vec<GoalOnlyLibrary>,
+    stats: PrecomputeStats,
+}
+
+impl<'a> Precompute<'a> {
+    /// Θ, the solver's settings and the environments of `settings`; no
+    /// goal-only library yet, and the seed rollouts' normalisation.
+    fn new(settings: &'a PrecomputeSettings, progress: &'a dyn Progress) -> Self {
+        let hyps = Hypotheses::grid(settings.theta_half_width);
+        let solver = SolverSettings {
+            max_iterations: settings.max_iterations,
+            ..SolverSettings::default()
+        };
+        let env_ids: Vec<usize> = match &settings.environments {
+            Some(ids) => {
+                let mut ids = ids.clone();
+                ids.sort_unstable();
+                ids.dedup();
+                ids
+            }
+            None => (0..N_ENVIRONMENTS).collect(),
+        };
+        let envs: Vec<Environment> = env_ids
+            .iter()
+            .map(|&id| Environment::from_id(id).expect("valid id"))
+            .collect();
+        let stats = PrecomputeStats {
+            environments: envs.len(),
+            hypotheses: hyps.len(),
+            ..Default::default()
+        };
+        Precompute {
+            settings,
+            progress,
+            hyps,
+            solver,
+            env_ids,
+            envs,
+            norm: seed_normalization(),
+            goal_only: Vec::new(),
+            stats,
+        }
+    }
+
+    /// Step 1: the goal-only library under a normalisation that is its own
+    /// fixed point.
+    fn goal_only_fixed_point(&mut self) {
+        let t0 = Instant::now();
+        for goal in Goal::ALL {
+            let (lib, n) = goal_only_library(goal, &self.hyps, &self.norm, None, &self.solver);
+            self.stats.goal_only_solves += n;
+            self.goal_only.push(lib);
+        }
+        self.refit(&[]);
+        self.stats.seconds_goal_only = t0.elapsed().as_secs_f64();
+    }
+
+    /// The normalisation over the goal-only library and `extra`, with the
+    /// goal-only library re-solved under it until it is a fixed point (at
+    /// most 6 rounds).
+    fn refit(&mut self, extra: &[(Goal, Features)]) {
         for _ in 0..6 {
-            let items = goal_only
+            let items = self
+                .goal_only
                 .iter()
                 .zip(Goal::ALL)
                 .flat_map(|(l, g)| l.own.iter().map(move |f| (g, f)))
                 .chain(extra.iter().map(|(g, f)| (*g, f)));
             let next = Normalization::from_features(items);
-            let change = max_relative_change(norm, &next);
+            let change = max_relative_change(&self.norm, &next);
             tracing::debug!("normalisation round: max relative change {change:.3e}");
-            *norm = next;
-            stats.normalization_rounds += 1;
+            self.norm = next;
+            self.stats.normalization_rounds += 1;
             if change < 1e-6 {
                 break;
             }
             for (g, goal) in Goal::ALL.iter().enumerate() {
-                let (lib, n) = goal_only_library(*goal, &hyps, norm, Some(&goal_only[g]), &solver);
-                stats.goal_only_solves += n;
-                goal_only[g] = lib;
-            }
-        }
-    };
-    refit(&mut goal_only, &[], &mut norm, &mut stats);
-    stats.seconds_goal_only = t0.elapsed().as_secs_f64();
-
-    // 2. Specific candidates where some goal-only optimum interacts.
-    let t1 = Instant::now();
-    let trajectories: Vec<GoalOnlyTrajectories> =
-        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
-    let interacting: Vec<bool> = envs
-        .par_iter()
-        .map(|e| trajectories[e.goal.index()].any_interacts(&e.other_track()))
-        .collect();
-    stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
-    let design = design_indices(&hyps, settings);
-    // Physically identical environments (twins) share their candidates.
-    let mut first_of_motion: HashMap<super::env::PhysicalKey, usize> = HashMap::new();
-    let mut todo = Vec::new();
-    for (i, e) in envs.iter().enumerate() {
-        if interacting[i] {
-            let key = e.physical_key();
-            if let std::collections::hash_map::Entry::Vacant(v) = first_of_motion.entry(key) {
-                v.insert(i);
-                todo.push(i);
+                let (lib, n) = goal_only_library(
+                    *goal,
+                    &self.hyps,
+                    &self.norm,
+                    Some(&self.goal_only[g]),
+                    &self.solver,
+                );
+                self.stats.goal_only_solves += n;
+                self.goal_only[g] = lib;
             }
         }
     }
-    // A pilot on every 8th environment first: its candidates and the
-    // goal-only library set the normalisation's ranges, which are final: the
-    // main run discards any candidate outside them and the pilot's
-    // candidates join their environments' libraries, so the main run
-    // optimizes under exactly the final normalisation.
-    let pilot: Vec<usize> = todo.iter().copied().step_by(8).collect();
-    // Each environment's candidates, by its index in `envs`.
-    let run_specific = |ids: &[usize],
-                        norm: &Normalization,
-                        goal_only: &[GoalOnlyLibrary],
-                        trajectories: &[GoalOnlyTrajectories],
-                        refine: Refinement,
-                        what: &'static str| {
+
+    /// The rollouts of the goal-only library as it is now, per goal.
+    fn trajectories(&self) -> Vec<GoalOnlyTrajectories> {
+        self.goal_only
+            .iter()
+            .map(GoalOnlyTrajectories::of)
+            .collect()
+    }
+
+    /// Step 2: specific candidates where some goal-only optimum interacts:
+    /// a pilot, the normalisation refitted to it, then the main run.
+    fn find_specific_candidates(&mut self) -> SpecificByMotion {
+        let t1 = Instant::now();
+        let trajectories = self.trajectories();
+        let (first_of_motion, todo) = self.interacting_motions(&trajectories);
+        let design = design_indices(&self.hyps, self.settings);
+        // A pilot on every 8th environment first: its candidates and the
+        // goal-only library set the normalisation's ranges, which are final: the
+        // main run discards any candidate outside them and the pilot's
+        // candidates join their environments' libraries, so the main run
+        // optimizes under exactly the final normalisation.
+        let pilot: Vec<usize> = todo.iter().copied().step_by(8).collect();
+        // The pilot skips the refinement: the extremes that set the
+        // normalisation come from the strategy seeds and the axis hypotheses.
+        let pilot_out = self.run_specific(
+            &pilot,
+            &design,
+            &trajectories,
+            Refinement::none(),
+            "pilot candidates",
+        );
+        self.stats.pilot_solves = pilot_out.iter().map(|(_, p)| p.solves).sum();
+        let pilot_extra: Vec<(Goal, Features)> = pilot_out
+            .iter()
+            .flat_map(|(i, p)| p.candidates.iter().map(|c| (self.envs[*i].goal, c.raw)))
+            .collect();
+        self.refit(&pilot_extra);
+        drop(pilot_extra);
+        let trajectories = self.trajectories();
+        let computed = self.run_specific(
+            &todo,
+            &design,
+            &trajectories,
+            Refinement::of(self.settings),
+            "specific candidates",
+        );
+        let found = self.gather_specific(computed, pilot_out);
+        self.stats.seconds_specific = t1.elapsed().as_secs_f64();
+        SpecificByMotion {
+            first_of_motion,
+            found,
+        }
+    }
+
+    /// The interacting environments to search, by index, one per motion
+    /// (physically identical environments, twins, share their candidates),
+    /// with the index of each motion's first environment.
+    fn interacting_motions(
+        &mut self,
+        trajectories: &[GoalOnlyTrajectories],
+    ) -> (HashMap<PhysicalKey, usize>, Vec<usize>) {
+        let interacting: Vec<bool> = self
+            .envs
+            .par_iter()
+            .map(|e| trajectories[e.goal.index()].any_interacts(&e.other_track()))
+            .collect();
+        self.stats.interacting_environments = interacting.iter().filter(|&&b| b).count();
+        let mut first_of_motion: HashMap<PhysicalKey, usize> = HashMap::new();
+        let mut todo = Vec::new();
+        for (i, e) in self.envs.iter().enumerate() {
+            if interacting[i] {
+                let key = e.physical_key();
+                if let std::collections::hash_map::Entry::Vacant(v) = first_of_motion.entry(key) {
+                    v.insert(i);
+                    todo.push(i);
+                }
+            }
+        }
+        (first_of_motion, todo)
+    }
+
+    /// Each environment's candidates, by its index in `envs`, under the
+    /// current normalisation and goal-only library.
+    fn run_specific(
+        &self,
+        ids: &[usize],
+        design: &[usize],
+        trajectories: &[GoalOnlyTrajectories],
+        refine: Refinement,
+        what: &'static str,
+    ) -> Vec<(usize, SpecificCandidates)> {
         let ctx = SpecificContext {
-            hyps: &hyps,
-            norm,
-            design: &design,
+            hyps: &self.hyps,
+            norm: &self.norm,
+            design,
             refine,
-            solver: &solver,
+            solver: &self.solver,
         };
+        let (envs, goal_only, progress) = (&self.envs, &self.goal_only, self.progress);
         progress.begin(what, ids.len());
         // One environment per job: a search takes about 30 ms, and rayon
         // otherwise runs the last few dozen of a thread's share as one
@@ -395,103 +525,88 @@ pub fn precompute_observed(settings: &PrecomputeSettings, progress: &dyn Progres
             .collect();
         progress.end();
         out
-    };
-    // The pilot skips the refinement: the extremes that set the
-    // normalisation come from the strategy seeds and the axis hypotheses.
-    let pilot_out = run_specific(
-        &pilot,
-        &norm,
-        &goal_only,
-        &trajectories,
-        Refinement::none(),
-        "pilot candidates",
-    );
-    stats.pilot_solves = pilot_out.iter().map(|(_, p)| p.solves).sum();
-    let pilot_extra: Vec<(Goal, Features)> = pilot_out
-        .iter()
-        .flat_map(|(i, p)| p.candidates.iter().map(|c| (envs[*i].goal, c.raw)))
-        .collect();
-    refit(&mut goal_only, &pilot_extra, &mut norm, &mut stats);
-    drop(pilot_extra);
-    let trajectories: Vec<GoalOnlyTrajectories> =
-        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
-    let computed = run_specific(
-        &todo,
-        &norm,
-        &goal_only,
-        &trajectories,
-        Refinement::of(settings),
-        "specific candidates",
-    );
-    let mut specific: HashMap<usize, (Vec<SpecificCandidate>, usize)> = HashMap::new();
-    for (i, found) in computed {
-        stats.specific_solves += found.solves;
-        stats.discarded_infeasible += found.discarded;
-        stats.discarded_outside_ranges += found.outside_ranges;
-        specific.insert(i, (found.candidates, found.solves));
     }
-    // The pilot's candidates stay in their environments' libraries: they
-    // set (with the goal-only library) the normalisation's ranges, which
-    // every later candidate keeps to, so the final normalisation over every
-    // candidate is the one the main run optimized under.
-    for (i, p) in pilot_out {
+
+    /// The main run's candidates by environment, counted into the
+    /// statistics, with the pilot's added to their environments'.
+    fn gather_specific(
+        &mut self,
+        computed: Vec<(usize, SpecificCandidates)>,
+        pilot_out: Vec<(usize, SpecificCandidates)>,
+    ) -> HashMap<usize, (Vec<SpecificCandidate>, usize)> {
+        let mut specific: HashMap<usize, (Vec<SpecificCandidate>, usize)> = HashMap::new();
+        for (i, found) in computed {
+            self.stats.specific_solves += found.solves;
+            self.stats.discarded_infeasible += found.discarded;
+            self.stats.discarded_outside_ranges += found.outside_ranges;
+            specific.insert(i, (found.candidates, found.solves));
+        }
+        // The pilot's candidates stay in their environments' libraries: they
+        // set (with the goal-only library) the normalisation's ranges, which
+        // every later candidate keeps to, so the final normalisation over every
+        // candidate is the one the main run optimized under.
+        for (i, p) in pilot_out {
+            specific
+                .get_mut(&i)
+                .expect("a pilot environment is computed")
+                .0
+                .extend(p.candidates);
+        }
         specific
-            .get_mut(&i)
-            .expect("a pilot environment is computed")
-            .0
-            .extend(p.candidates);
     }
-    stats.seconds_specific = t1.elapsed().as_secs_f64();
 
-    // 3. Final normalisation over every candidate (the pilot's ranges, so
-    // nothing moves and the goal-only library is not re-solved).
-    let t2 = Instant::now();
-    let envs_ref = &envs;
-    let extra: Vec<(Goal, Features)> = specific
-        .iter()
-        .flat_map(|(&i, (c, _))| c.iter().map(move |c| (envs_ref[i].goal, c.raw)))
-        .collect();
-    stats.specific_candidates = specific.values().map(|(c, _)| c.len()).sum();
-    let t_refit = Instant::now();
-    refit(&mut goal_only, &extra, &mut norm, &mut stats);
-    stats.seconds_goal_only += t_refit.elapsed().as_secs_f64();
-    let trajectories: Vec<GoalOnlyTrajectories> =
-        goal_only.iter().map(GoalOnlyTrajectories::of).collect();
-    let coarse = coarse_indices(&hyps, settings);
-    let selection = Selection {
-        hyps: &hyps,
-        norm: &norm,
-        coarse: &coarse,
-    };
-    let libraries: Vec<EnvLibrary> = envs
-        .par_iter()
-        .map(|env| {
-            let key = env.physical_key();
-            let spec = first_of_motion.get(&key).and_then(|j| specific.get(j));
-            let g = env.goal.index();
-            let view = GoalOnlyView {
-                library: &goal_only[g],
-                trajectories: &trajectories[g],
-            };
-            select_optima(
-                env,
-                view,
-                spec.map(|(c, _)| c.as_slice()).unwrap_or(&[]),
-                spec.map(|(_, s)| *s as u32).unwrap_or(0),
-                &selection,
-            )
-        })
-        .collect();
-    stats.seconds_selection = t2.elapsed().as_secs_f64();
+    /// Step 3: the final normalisation over every candidate (the pilot's
+    /// ranges, so nothing moves and the goal-only library is not re-solved),
+    /// then every environment's optimum of every θ.
+    fn select_every_optimum(&mut self, specific: &SpecificByMotion) -> Vec<EnvLibrary> {
+        let t2 = Instant::now();
+        let envs_ref = &self.envs;
+        let extra: Vec<(Goal, Features)> = specific
+            .found
+            .iter()
+            .flat_map(|(&i, (c, _))| c.iter().map(move |c| (envs_ref[i].goal, c.raw)))
+            .collect();
+        self.stats.specific_candidates = specific.found.values().map(|(c, _)| c.len()).sum();
+        let t_refit = Instant::now();
+        self.refit(&extra);
+        self.stats.seconds_goal_only += t_refit.elapsed().as_secs_f64();
+        let trajectories = self.trajectories();
+        let coarse = coarse_indices(&self.hyps, self.settings);
+        let selection = Selection {
+            hyps: &self.hyps,
+            norm: &self.norm,
+            coarse: &coarse,
+        };
+        let goal_only = &self.goal_only;
+        let libraries: Vec<EnvLibrary> = self
+            .envs
+            .par_iter()
+            .map(|env| {
+                let (candidates, solves) = specific.of(env);
+                let g = env.goal.index();
+                let view = GoalOnlyView {
+                    library: &goal_only[g],
+                    trajectories: &trajectories[g],
+                };
+                select_optima(env, view, candidates, solves, &selection)
+            })
+            .collect();
+        self.stats.seconds_selection = t2.elapsed().as_secs_f64();
+        libraries
+    }
 
-    let goal_only: [GoalOnlyLibrary; 2] = goal_only.try_into().expect("two goals");
-    Domain {
-        hypotheses: hyps,
-        normalization: norm,
-        goal_only,
-        env_ids,
-        libraries,
-        stats,
+    /// The finished domain: the final normalisation and goal-only library,
+    /// with every environment's `libraries`.
+    fn into_domain(self, libraries: Vec<EnvLibrary>) -> Domain {
+        let goal_only: [GoalOnlyLibrary; 2] = self.goal_only.try_into().expect("two goals");
+        Domain {
+            hypotheses: self.hyps,
+            normalization: self.norm,
+            goal_only,
+            env_ids: self.env_ids,
+            libraries,
+            stats: self.stats,
+        }
     }
 }
 
