@@ -23,9 +23,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::driving::dynamics::{self, Controls, States};
-use crate::driving::env::Environment;
+use crate::driving::env::{Environment, Goal};
 use crate::driving::features::{self, Features};
-use crate::driving::library::{Domain, OWN_GOAL_ONLY};
+use crate::driving::library::{Domain, EnvLibrary, OWN_GOAL_ONLY};
 use crate::driving::params::STEPS;
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -248,42 +248,9 @@ impl DistanceTable {
 
     /// The table of a precomputed domain, teaching hypothesis `target`.
     pub fn from_domain(domain: &Domain, target: usize) -> DistanceTable {
-        let hyps = &domain.hypotheses;
-        let n = hyps.len();
+        let n = domain.hypotheses.len();
         assert!(target < n, "target {target} outside Θ");
-        let norm = &domain.normalization;
-        // Per goal: goal-only paths, and each hypothesis's reward of its own
-        // goal-only optimum (distance feature 0).
-        let goal_only_paths: Vec<Vec<Path>> = domain
-            .goal_only
-            .par_iter()
-            .map(|l| l.controls.iter().map(path_of_controls).collect())
-            .collect();
-        let goal_only_raw = |g: usize, h: usize| -> Features {
-            let mut f = domain.goal_only[g].own[h];
-            f[features::DISTANCE] = 0.0;
-            f
-        };
-        let goals = crate::driving::env::Goal::ALL;
-        let own_reward: Vec<Vec<f64>> = goals
-            .iter()
-            .map(|&goal| {
-                (0..n)
-                    .map(|h| norm.reward(goal, &hyps.thetas[h], &goal_only_raw(goal.index(), h)))
-                    .collect()
-            })
-            .collect();
-        // Euclidean distance of every goal-only optimum to the target's.
-        let goal_only_euclid: Vec<Vec<f64>> = (0..2)
-            .map(|g| {
-                let t = &goal_only_paths[g][target];
-                goal_only_paths[g]
-                    .iter()
-                    .map(|p| mean_position_distance(p, t))
-                    .collect()
-            })
-            .collect();
-
+        let shared = GoalOnlyParts::of(domain, target);
         let envs: Vec<Environment> = domain
             .env_ids
             .iter()
@@ -291,74 +258,7 @@ impl DistanceTable {
             .collect();
         let per_env: Vec<Option<(Rows, usize, f64)>> = (0..envs.len())
             .into_par_iter()
-            .map(|i| {
-                let lib = &domain.libraries[i];
-                if lib.best.is_empty() {
-                    return None;
-                }
-                let env = &envs[i];
-                let g = env.goal.index();
-                let track_free = |c: u16| c == OWN_GOAL_ONLY;
-                let raw_of = |h: usize| -> Features {
-                    match lib.best[h] {
-                        OWN_GOAL_ONLY => goal_only_raw(g, h),
-                        c => lib.candidates[c as usize].raw,
-                    }
-                };
-                let target_pick = lib.best[target];
-                let target_raw = raw_of(target);
-                let target_path = match target_pick {
-                    OWN_GOAL_ONLY => goal_only_paths[g][target],
-                    c => path_of_controls(
-                        &domain.candidate_controls(env.goal, &lib.candidates[c as usize]),
-                    ),
-                };
-                let mut candidate_euclid: Vec<Option<f64>> = vec![None; lib.candidates.len()];
-                let mut reward = Vec::with_capacity(n);
-                let mut euclid = Vec::with_capacity(n);
-                let mut clamped = 0;
-                let mut most_negative: f64 = 0.0;
-                for h in 0..n {
-                    let theta = &hyps.thetas[h];
-                    let pick = lib.best[h];
-                    let own = if track_free(pick) {
-                        own_reward[g][h]
-                    } else {
-                        norm.reward(env.goal, theta, &raw_of(h))
-                    };
-                    let (d, raw_d) = if pick == target_pick && !track_free(pick) {
-                        (0.0, 0.0)
-                    } else {
-                        reward_distance(own, norm.reward(env.goal, theta, &target_raw))
-                    };
-                    if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
-                        clamped += 1;
-                        most_negative = most_negative.min(raw_d);
-                    }
-                    reward.push(d.max(0.0) as f32);
-                    let e = match (pick, target_pick) {
-                        (OWN_GOAL_ONLY, OWN_GOAL_ONLY) => goal_only_euclid[g][h],
-                        (OWN_GOAL_ONLY, _) => {
-                            mean_position_distance(&goal_only_paths[g][h], &target_path)
-                        }
-                        (c, t) if c == t => 0.0,
-                        (c, _) => *candidate_euclid[c as usize].get_or_insert_with(|| {
-                            let u =
-                                domain.candidate_controls(env.goal, &lib.candidates[c as usize]);
-                            mean_position_distance(&path_of_controls(&u), &target_path)
-                        }),
-                    };
-                    euclid.push(e as f32);
-                }
-                let s = lib.strategy[target];
-                let rows = Rows {
-                    reward,
-                    euclid,
-                    same_strategy: bits_of(n, |h| lib.strategy[h] == s),
-                    strategy: Strategy::from_index(s as usize).expect("stored strategy"),
-                };
-                Some((rows, clamped, most_negative))
-            })
+            .map(|i| shared.env_rows(&envs[i], &domain.libraries[i]))
             .collect();
         let mut stats = TableStats::default();
         let mut rows = Vec::with_capacity(per_env.len());
@@ -375,33 +275,7 @@ impl DistanceTable {
                 }
             }
         }
-        // The goal-only profile of a goal: every hypothesis drives c0(θ).
-        // Its reward distances, per goal, with the hypotheses clamped: a
-        // hypothesis whose own goal-only optimum θ*'s beats under θ (by
-        // solver noise) is clamped in every goal-only environment of that
-        // goal, and counted once per such environment.
-        let goal_only_reward: Vec<(Vec<f32>, usize, f64)> = goals
-            .iter()
-            .map(|&goal| {
-                let g = goal.index();
-                let target_raw = goal_only_raw(g, target);
-                let mut clamped = 0;
-                let mut most_negative: f64 = 0.0;
-                let reward = (0..n)
-                    .map(|h| {
-                        let own = own_reward[g][h];
-                        let (d, raw_d) =
-                            reward_distance(own, norm.reward(goal, &hyps.thetas[h], &target_raw));
-                        if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
-                            clamped += 1;
-                            most_negative = most_negative.min(raw_d);
-                        }
-                        d.max(0.0) as f32
-                    })
-                    .collect();
-                (reward, clamped, most_negative)
-            })
-            .collect();
+        let goal_only_reward = shared.goal_only_rewards();
         for (i, r) in rows.iter().enumerate() {
             if r.is_none() {
                 let (_, clamped, most_negative) = &goal_only_reward[envs[i].goal.index()];
@@ -410,28 +284,13 @@ impl DistanceTable {
                 stats.most_negative_reward = stats.most_negative_reward.min(*most_negative);
             }
         }
-        let goal_only_rows = |i: usize| -> Rows {
-            let goal = envs[i].goal;
-            let g = goal.index();
-            let reward = goal_only_reward[g].0.clone();
-            let strategy = match goal {
-                crate::driving::env::Goal::MergeRight => Strategy::OtherMerge,
-                crate::driving::env::Goal::Forward => Strategy::OtherForward,
-            };
-            Rows {
-                reward,
-                euclid: goal_only_euclid[g].iter().map(|&v| v as f32).collect(),
-                same_strategy: bits_of(n, |_| true),
-                strategy,
-            }
-        };
         Self::assemble(
             n,
             target,
             domain.env_ids.clone(),
             domain.libraries.iter().map(|l| l.class).collect(),
             rows,
-            goal_only_rows,
+            |i| shared.goal_only_rows(envs[i].goal, &goal_only_reward),
             stats,
         )
     }
@@ -509,6 +368,190 @@ impl DistanceTable {
         }
         table
     }
+}
+
+/// What every environment's rows in [`DistanceTable::from_domain`] share,
+/// per goal: the goal-only optima's paths, each hypothesis's reward of its
+/// own goal-only optimum (distance feature 0) and the Euclidean distance of
+/// every goal-only optimum to the target's.
+struct GoalOnlyParts<'a> {
+    domain: &'a Domain,
+    target: usize,
+    paths: Vec<Vec<Path>>,
+    own_reward: Vec<Vec<f64>>,
+    euclid: Vec<Vec<f64>>,
+}
+
+impl<'a> GoalOnlyParts<'a> {
+    fn of(domain: &'a Domain, target: usize) -> Self {
+        let hyps = &domain.hypotheses;
+        let n = hyps.len();
+        let norm = &domain.normalization;
+        let paths: Vec<Vec<Path>> = domain
+            .goal_only
+            .par_iter()
+            .map(|l| l.controls.iter().map(path_of_controls).collect())
+            .collect();
+        let own_reward: Vec<Vec<f64>> = Goal::ALL
+            .iter()
+            .map(|&goal| {
+                (0..n)
+                    .map(|h| {
+                        norm.reward(
+                            goal,
+                            &hyps.thetas[h],
+                            &goal_only_raw(domain, goal.index(), h),
+                        )
+                    })
+                    .collect()
+            })
+            .collect();
+        let euclid: Vec<Vec<f64>> = (0..2)
+            .map(|g| {
+                let t = &paths[g][target];
+                paths[g]
+                    .iter()
+                    .map(|p| mean_position_distance(p, t))
+                    .collect()
+            })
+            .collect();
+        GoalOnlyParts {
+            domain,
+            target,
+            paths,
+            own_reward,
+            euclid,
+        }
+    }
+
+    /// The rows of one environment with the number of its clamped reward
+    /// distances and the most negative of them; None for a goal-only
+    /// environment (every hypothesis drives its goal-only optimum).
+    fn env_rows(&self, env: &Environment, lib: &EnvLibrary) -> Option<(Rows, usize, f64)> {
+        if lib.best.is_empty() {
+            return None;
+        }
+        let (domain, target) = (self.domain, self.target);
+        let hyps = &domain.hypotheses;
+        let n = hyps.len();
+        let norm = &domain.normalization;
+        let g = env.goal.index();
+        let track_free = |c: u16| c == OWN_GOAL_ONLY;
+        let raw_of = |h: usize| -> Features {
+            match lib.best[h] {
+                OWN_GOAL_ONLY => goal_only_raw(domain, g, h),
+                c => lib.candidates[c as usize].raw,
+            }
+        };
+        let target_pick = lib.best[target];
+        let target_raw = raw_of(target);
+        let target_path = match target_pick {
+            OWN_GOAL_ONLY => self.paths[g][target],
+            c => {
+                path_of_controls(&domain.candidate_controls(env.goal, &lib.candidates[c as usize]))
+            }
+        };
+        let mut candidate_euclid: Vec<Option<f64>> = vec![None; lib.candidates.len()];
+        let mut reward = Vec::with_capacity(n);
+        let mut euclid = Vec::with_capacity(n);
+        let mut clamped = 0;
+        let mut most_negative: f64 = 0.0;
+        for h in 0..n {
+            let theta = &hyps.thetas[h];
+            let pick = lib.best[h];
+            let own = if track_free(pick) {
+                self.own_reward[g][h]
+            } else {
+                norm.reward(env.goal, theta, &raw_of(h))
+            };
+            let (d, raw_d) = if pick == target_pick && !track_free(pick) {
+                (0.0, 0.0)
+            } else {
+                reward_distance(own, norm.reward(env.goal, theta, &target_raw))
+            };
+            if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
+                clamped += 1;
+                most_negative = most_negative.min(raw_d);
+            }
+            reward.push(d.max(0.0) as f32);
+            let e = match (pick, target_pick) {
+                (OWN_GOAL_ONLY, OWN_GOAL_ONLY) => self.euclid[g][h],
+                (OWN_GOAL_ONLY, _) => mean_position_distance(&self.paths[g][h], &target_path),
+                (c, t) if c == t => 0.0,
+                (c, _) => *candidate_euclid[c as usize].get_or_insert_with(|| {
+                    let u = domain.candidate_controls(env.goal, &lib.candidates[c as usize]);
+                    mean_position_distance(&path_of_controls(&u), &target_path)
+                }),
+            };
+            euclid.push(e as f32);
+        }
+        let s = lib.strategy[target];
+        let rows = Rows {
+            reward,
+            euclid,
+            same_strategy: bits_of(n, |h| lib.strategy[h] == s),
+            strategy: Strategy::from_index(s as usize).expect("stored strategy"),
+        };
+        Some((rows, clamped, most_negative))
+    }
+
+    /// The goal-only profile of a goal: every hypothesis drives c0(θ).
+    /// Its reward distances, per goal, with the hypotheses clamped: a
+    /// hypothesis whose own goal-only optimum θ*'s beats under θ (by
+    /// solver noise) is clamped in every goal-only environment of that
+    /// goal, and counted once per such environment.
+    fn goal_only_rewards(&self) -> Vec<(Vec<f32>, usize, f64)> {
+        let (domain, target) = (self.domain, self.target);
+        let hyps = &domain.hypotheses;
+        let norm = &domain.normalization;
+        Goal::ALL
+            .iter()
+            .map(|&goal| {
+                let g = goal.index();
+                let target_raw = goal_only_raw(domain, g, target);
+                let mut clamped = 0;
+                let mut most_negative: f64 = 0.0;
+                let reward = (0..hyps.len())
+                    .map(|h| {
+                        let own = self.own_reward[g][h];
+                        let (d, raw_d) =
+                            reward_distance(own, norm.reward(goal, &hyps.thetas[h], &target_raw));
+                        if raw_d < -REWARD_TOLERANCE * (1.0 + own.abs()) {
+                            clamped += 1;
+                            most_negative = most_negative.min(raw_d);
+                        }
+                        d.max(0.0) as f32
+                    })
+                    .collect();
+                (reward, clamped, most_negative)
+            })
+            .collect()
+    }
+
+    /// The rows of a goal-only environment of `goal`, from its reward
+    /// distances ([`GoalOnlyParts::goal_only_rewards`]).
+    fn goal_only_rows(&self, goal: Goal, goal_only_reward: &[(Vec<f32>, usize, f64)]) -> Rows {
+        let g = goal.index();
+        let reward = goal_only_reward[g].0.clone();
+        let strategy = match goal {
+            Goal::MergeRight => Strategy::OtherMerge,
+            Goal::Forward => Strategy::OtherForward,
+        };
+        Rows {
+            reward,
+            euclid: self.euclid[g].iter().map(|&v| v as f32).collect(),
+            same_strategy: bits_of(self.domain.hypotheses.len(), |_| true),
+            strategy,
+        }
+    }
+}
+
+/// Goal `g`'s goal-only optimum of hypothesis `h`, with the distance
+/// feature 0 (no other car in its field).
+fn goal_only_raw(domain: &Domain, g: usize, h: usize) -> Features {
+    let mut f = domain.goal_only[g].own[h];
+    f[features::DISTANCE] = 0.0;
+    f
 }
 
 #[cfg(test)]
