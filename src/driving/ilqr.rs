@@ -247,6 +247,204 @@ fn solve_avx2(p: &Problem, start: &Controls, settings: &IlqrSettings) -> IlqrSol
     solve_here::<true>(p, start, settings)
 }
 
+/// A rollout of the solve: the controls, the states they lead to and each
+/// step's cache (for the Jacobians).
+#[derive(Clone, Copy)]
+struct Rollout {
+    u: Controls,
+    states: [State; STEPS + 1],
+    caches: Caches,
+}
+
+/// The backward pass's control law: per step, the feedforward and feedback
+/// gains.
+struct Gains {
+    k_ff: [V2; STEPS],
+    k_fb: [M25; STEPS],
+}
+
+impl Gains {
+    #[inline(always)]
+    fn zeros() -> Self {
+        Gains {
+            k_ff: [V2::zeros(); STEPS],
+            k_fb: [M25::zeros(); STEPS],
+        }
+    }
+}
+
+/// What a solve counts for its [`IlqrSolution`].
+#[derive(Clone, Copy)]
+struct Counts {
+    iterations: usize,
+    rollouts: usize,
+    cut_short: usize,
+}
+
+impl Counts {
+    /// The solution of a solve stopped at `now` with these counts.
+    #[inline(always)]
+    fn solution(self, now: &Rollout, cost: f64, abandoned: bool) -> IlqrSolution {
+        IlqrSolution {
+            controls: now.u,
+            cost,
+            iterations: self.iterations,
+            rollouts: self.rollouts,
+            cut_short: self.cut_short,
+            abandoned,
+        }
+    }
+}
+
+/// The start clamped to the control bounds, rolled out, with its cost.
+#[inline(always)]
+fn start_rollout(p: &Problem, start: &Controls) -> (Rollout, f64) {
+    let mut u = *start;
+    for (i, v) in u.iter_mut().enumerate() {
+        *v = v.clamp(LO[i % 2], HI[i % 2]);
+    }
+    let (states, caches, cost) = rollout_cost(p, &u);
+    (Rollout { u, states, caches }, cost)
+}
+
+/// Whether a solve with a target cannot reach it any more (see
+/// [`IlqrSettings::target`]): checked from the third iteration on.
+#[inline(always)]
+fn out_of_reach(settings: &IlqrSettings, iterations: usize, start_cost: f64, cost: f64) -> bool {
+    if let Some(target) = settings.target
+        && iterations >= 3
+        && cost > target
+    {
+        let pace = (start_cost - cost) / iterations as f64;
+        return cost - pace * (settings.max_iterations - iterations) as f64 > target;
+    }
+    false
+}
+
+/// The backward pass, raising the regularisation `lambda` until it
+/// succeeds; None once λ passes 1e10.
+#[inline(always)]
+fn regularised_backward(
+    p: &Problem,
+    now: &Rollout,
+    lambda: &mut f64,
+    gains: &mut Gains,
+) -> Option<(f64, f64)> {
+    loop {
+        match backward(
+            p,
+            &now.u,
+            &now.states,
+            &now.caches,
+            *lambda,
+            &mut gains.k_ff,
+            &mut gains.k_fb,
+        ) {
+            Some(e) => return Some(e),
+            None => {
+                *lambda = (*lambda * 10.0).max(1e-6);
+                if *lambda > 1e10 {
+                    return None;
+                }
+            }
+        }
+    }
+}
+
+/// The line search's acceptance test: a step is taken when it lowers the
+/// cost by a share of what the model predicted.
+#[inline(always)]
+fn accepts(actual: f64, predicted: f64) -> bool {
+    actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4)
+}
+
+/// A decrease at or below which [`accepts`] fails for sure. The test is
+/// monotone in the new cost (each of its operations is), so a lower bound
+/// on the new cost that fails it rejects the step. A decrease of at most
+/// this fails it for sure (a hair under 1e-4 of the prediction, so that
+/// the rounded division cannot reach 1e-4), without a division.
+#[inline(always)]
+fn sure_to_fail(predicted: f64) -> f64 {
+    if predicted > 0.0 {
+        predicted * (1e-4 * (1.0 - 1e-12))
+    } else {
+        0.0
+    }
+}
+
+/// λ after a step of `ALPHAS[ai]` is accepted. A full or half step: trust
+/// the model more. A step of a tenth or less: the model overreached, so
+/// regularise more (lowering λ there, as before, made the next step
+/// overreach again: 20 % more rollouts for the same iterations).
+#[inline(always)]
+fn lambda_after_step(ai: usize, lambda: f64) -> f64 {
+    if ai < 3 {
+        (lambda / 3.0).max(1e-9)
+    } else {
+        (lambda * 3.0).max(1e-6)
+    }
+}
+
+/// The line search's early rejection of one trial: the cost it must lower
+/// and the decrease at or below which the step fails for sure.
+struct EarlyRejection<'a> {
+    floor: &'a CostFloor,
+    cost: f64,
+    sure_to_fail: f64,
+}
+
+impl EarlyRejection<'_> {
+    /// Rejected already if even the least the rest can add leaves too small
+    /// a decrease: the rest is not rolled out (about a third of each
+    /// rejected rollout; the outcome is the same to the bit). The margin is
+    /// far above the rounding of the sums still to come, which cannot take
+    /// the total below it. `cn` is the cost up to state `t + 1`, `st`.
+    #[inline(always)]
+    fn rejects(&self, t: usize, st: &State, cn: f64) -> bool {
+        let rest = self.floor.rest(t + 1, st);
+        let least = cn + rest - CostFloor::MARGIN * (cn.abs() + rest.abs() + 1.0);
+        self.cost - least <= self.sure_to_fail
+    }
+}
+
+/// One trial of the line search: the step of length `alpha` from `now`
+/// under `gains`, rolled out into `trial`; its cost, or None when the
+/// early rejection stopped it part-way.
+#[inline(always)]
+fn trial_rollout(
+    p: &Problem,
+    now: &Rollout,
+    gains: &Gains,
+    alpha: f64,
+    early: Option<EarlyRejection<'_>>,
+    trial: &mut Rollout,
+) -> Option<f64> {
+    let mut cn = 0.0;
+    for t in 0..STEPS {
+        let dx = V5::from_fn(|i, _| trial.states[t][i] - now.states[t][i]);
+        let du = gains.k_ff[t] * alpha + gains.k_fb[t] * dx;
+        let ut = controls_at(&now.u, t);
+        let unt = [
+            (ut[0] + du[0]).clamp(LO[0], HI[0]),
+            (ut[1] + du[1]).clamp(LO[1], HI[1]),
+        ];
+        let k = dynamics::segment_of(t);
+        trial.u[2 * k] = unt[0];
+        trial.u[2 * k + 1] = unt[1];
+        cn += control_cost(p, t, unt).0;
+        let (st, sc) = dynamics::step(&trial.states[t], unt[0], unt[1]);
+        trial.states[t + 1] = st;
+        trial.caches[t] = sc;
+        cn += state_cost_with(p, t + 1, &st, (sc.sin_h, sc.cos_h), None);
+        if let Some(early) = &early
+            && early.rejects(t, &st, cn)
+        {
+            return None;
+        }
+    }
+    Some(cn)
+}
+
 /// [`solve`], compiled for whatever its caller is compiled for. With
 /// `EARLY_REJECTION`, a line-search rollout stops as soon as its step is
 /// sure to be rejected; the solution is the same to the bit without it (a
@@ -262,63 +460,31 @@ fn solve_here<const EARLY_REJECTION: bool>(
         1,
         "iLQR works with per-step controls"
     );
-    let mut u = *start;
-    for (i, v) in u.iter_mut().enumerate() {
-        *v = v.clamp(LO[i % 2], HI[i % 2]);
-    }
-    let (mut states, mut caches, mut cost) = rollout_cost(p, &u);
+    let (mut now, mut cost) = start_rollout(p, start);
     let start_cost = cost;
-    let mut rollouts = 1;
+    let mut counts = Counts {
+        iterations: 0,
+        rollouts: 1,
+        cut_short: 0,
+    };
     let mut lambda = 1e-6;
-    let mut iterations = 0;
     let mut last_alpha: usize = 0;
-    let mut k_ff = [V2::zeros(); STEPS];
-    let mut k_fb = [M25::zeros(); STEPS];
+    let mut gains = Gains::zeros();
     let floor = if EARLY_REJECTION {
         CostFloor::of(p)
     } else {
         None
     };
-    let mut cut_short = 0;
     // The line search's trial: every trial rollout writes each of its
     // controls, states and steps (the controls are per step).
-    let (mut un, mut sn, mut cn_caches) = (u, states, caches);
-    while iterations < settings.max_iterations {
-        if let Some(target) = settings.target
-            && iterations >= 3
-            && cost > target
-        {
-            let pace = (start_cost - cost) / iterations as f64;
-            if cost - pace * (settings.max_iterations - iterations) as f64 > target {
-                return IlqrSolution {
-                    controls: u,
-                    cost,
-                    iterations,
-                    rollouts,
-                    cut_short,
-                    abandoned: true,
-                };
-            }
+    let mut trial = now;
+    while counts.iterations < settings.max_iterations {
+        if out_of_reach(settings, counts.iterations, start_cost, cost) {
+            return counts.solution(&now, cost, true);
         }
-        iterations += 1;
-        // Backward pass, raising the regularisation until it succeeds.
-        let expected = loop {
-            match backward(p, &u, &states, &caches, lambda, &mut k_ff, &mut k_fb) {
-                Some(e) => break e,
-                None => {
-                    lambda = (lambda * 10.0).max(1e-6);
-                    if lambda > 1e10 {
-                        return IlqrSolution {
-                            controls: u,
-                            cost,
-                            iterations,
-                            rollouts,
-                            cut_short,
-                            abandoned: false,
-                        };
-                    }
-                }
-            }
+        counts.iterations += 1;
+        let Some(expected) = regularised_backward(p, &now, &mut lambda, &mut gains) else {
+            return counts.solution(&now, cost, false);
         };
         // Converged when even the full step promises (almost) nothing: the
         // line search would only try ever shorter steps in vain.
@@ -331,79 +497,27 @@ fn solve_here<const EARLY_REJECTION: bool>(
         let first = last_alpha.saturating_sub(1);
         for (ai, &alpha) in ALPHAS.iter().enumerate().skip(first) {
             let predicted = -(alpha * expected.0 + alpha * alpha * expected.1);
-            // The step is taken when it lowers the cost by a share of what
-            // the model predicted. That test is monotone in the new cost
-            // (each of its operations is), so a lower bound on the new cost
-            // that fails it rejects the step. A decrease of at most
-            // `sure_to_fail` fails it for sure (a hair under 1e-4 of the
-            // prediction, so that the rounded division cannot reach 1e-4),
-            // without a division.
-            let sure_to_fail = if predicted > 0.0 {
-                predicted * (1e-4 * (1.0 - 1e-12))
-            } else {
-                0.0
+            let early = floor.as_ref().map(|floor| EarlyRejection {
+                floor,
+                cost,
+                sure_to_fail: sure_to_fail(predicted),
+            });
+            let tried = trial_rollout(p, &now, &gains, alpha, early, &mut trial);
+            counts.rollouts += 1;
+            let Some(cn) = tried else {
+                counts.cut_short += 1;
+                continue;
             };
-            let mut cn = 0.0;
-            let mut rejected = false;
-            for t in 0..STEPS {
-                let dx = V5::from_fn(|i, _| sn[t][i] - states[t][i]);
-                let du = k_ff[t] * alpha + k_fb[t] * dx;
-                let ut = controls_at(&u, t);
-                let unt = [
-                    (ut[0] + du[0]).clamp(LO[0], HI[0]),
-                    (ut[1] + du[1]).clamp(LO[1], HI[1]),
-                ];
-                let k = dynamics::segment_of(t);
-                un[2 * k] = unt[0];
-                un[2 * k + 1] = unt[1];
-                cn += control_cost(p, t, unt).0;
-                let (st, sc) = dynamics::step(&sn[t], unt[0], unt[1]);
-                sn[t + 1] = st;
-                cn_caches[t] = sc;
-                cn += state_cost_with(p, t + 1, &st, (sc.sin_h, sc.cos_h), None);
-                // Rejected already if even the least the rest can add leaves
-                // too small a decrease: the rest is not rolled out (about a
-                // third of each rejected rollout; the outcome is the same to
-                // the bit). The margin is far above the rounding of the sums
-                // still to come, which cannot take the total below it.
-                if let Some(floor) = &floor {
-                    let rest = floor.rest(t + 1, &st);
-                    let least = cn + rest - CostFloor::MARGIN * (cn.abs() + rest.abs() + 1.0);
-                    if cost - least <= sure_to_fail {
-                        rejected = true;
-                        cut_short += 1;
-                        break;
-                    }
-                }
-            }
-            rollouts += 1;
             let actual = cost - cn;
-            if !rejected && actual > 0.0 && (predicted <= 0.0 || actual / predicted > 1e-4) {
+            if accepts(actual, predicted) {
                 let done = actual < settings.tolerance * (1.0 + cost.abs());
-                u = un;
-                states = sn;
-                caches = cn_caches;
+                now = trial;
                 cost = cn;
-                // A full or half step: trust the model more. A step of a
-                // tenth or less: the model overreached, so regularise more
-                // (lowering λ there, as before, made the next step overreach
-                // again: 20 % more rollouts for the same iterations).
-                lambda = if ai < 3 {
-                    (lambda / 3.0).max(1e-9)
-                } else {
-                    (lambda * 3.0).max(1e-6)
-                };
+                lambda = lambda_after_step(ai, lambda);
                 accepted = true;
                 last_alpha = ai;
                 if done {
-                    return IlqrSolution {
-                        controls: u,
-                        cost,
-                        iterations,
-                        rollouts,
-                        cut_short,
-                        abandoned: false,
-                    };
+                    return counts.solution(&now, cost, false);
                 }
                 break;
             }
@@ -416,14 +530,7 @@ fn solve_here<const EARLY_REJECTION: bool>(
             }
         }
     }
-    IlqrSolution {
-        controls: u,
-        cost,
-        iterations,
-        rollouts,
-        cut_short,
-        abandoned: false,
-    }
+    counts.solution(&now, cost, false)
 }
 
 #[cfg(test)]
