@@ -8,15 +8,14 @@
 //! tests check them against the exact features ([`super::features`]) and
 //! finite differences.
 
-use super::dynamics::{
-    self, Controls, H, M2, M5, S, State, StepCache, V, V2, V5, X, Y, controls_at,
-};
-use super::env::{Goal, OtherTrack, body_offset};
-use super::features::{ACCELERATION, DISTANCE, Features, GOAL, SPEED_DEVIATION, TURNING};
-use super::params::{
-    DISTANCE_CUTOFF, DT, GAMMA, LANE_WIDTH, MAX_ACCEL, MAX_SPEED, MAX_STEER, MIN_SPEED,
-    PENALTY_WEIGHT, ROAD_LIMIT, SIGMA_ACROSS, SIGMA_ALONG, STEPS,
-};
+use super::dynamics::{self, Controls, M2, M5, State, StepCache, V, V2, V5, Y, controls_at};
+use super::env::{Goal, OtherTrack};
+use super::features::{ACCELERATION, Features, GOAL};
+use super::params::{DT, GAMMA, LANE_WIDTH, MAX_ACCEL, ROAD_LIMIT, STEPS};
+
+mod terms;
+
+use terms::{BodyCentre, StageCost};
 
 /// One optimization problem: maximise w·φ(ξ) (raw features, weights from
 /// [`super::features::Normalization::raw_weights`]) in one environment, subject to the hard
@@ -100,7 +99,7 @@ pub const PROGRESS_COEF: [f64; STEPS + 1] = {
 /// Cost of the state after step t−1 (t ≥ 1) with its gradient and Hessian.
 #[cfg(test)]
 fn state_cost(p: &Problem, t: usize, s: &State, derivs: Option<(&mut V5, &mut M5)>) -> f64 {
-    state_cost_with(p, t, s, s[H].sin_cos(), derivs)
+    state_cost_with(p, t, s, s[dynamics::H].sin_cos(), derivs)
 }
 
 /// [`state_cost`] with the heading's (sin, cos) already known.
@@ -115,138 +114,28 @@ pub fn state_cost_with(
     let w = &p.weights;
     let g = GAMMA_POW[t - 1];
     let s0 = dynamics::initial_state();
-    let mut c = 0.0;
-    let mut lx = V5::zeros();
-    let mut lxx = M5::zeros();
-    // Speed deviation.
-    let dev = s[V] - s0[V];
-    c -= w[SPEED_DEVIATION] * g * dev * dev;
-    lx[V] -= w[SPEED_DEVIATION] * g * 2.0 * dev;
-    lxx[(V, V)] -= w[SPEED_DEVIATION] * g * 2.0;
-    // Turning, smoothed.
-    let dh = s[H] - s0[H];
-    let eps = p.turn_smoothing;
-    if eps > 0.0 {
-        let r = (dh * dh + eps * eps).sqrt();
-        c -= w[TURNING] * g * (r - eps);
-        lx[H] -= w[TURNING] * g * dh / r;
-        lxx[(H, H)] -= w[TURNING] * g * eps * eps / (r * r * r);
-    } else {
-        // The exact term: its derivative where it has one (costs only).
-        c -= w[TURNING] * g * dh.abs();
-        lx[H] -= w[TURNING] * g * dh.signum();
-    }
-    // Goal.
-    match p.goal {
-        Goal::MergeRight => {
-            let short = (s0[X] + LANE_WIDTH) - s[X];
-            // Undiscounted (see `params::GAMMA`).
-            let g = 1.0;
-            if short > 0.0 {
-                c -= w[GOAL] * g * short * short;
-                lx[X] += w[GOAL] * g * 2.0 * short;
-                lxx[(X, X)] -= w[GOAL] * g * 2.0;
-            }
-        }
-        Goal::Forward => {
-            // Σ γ^{t−1}(y_t − y_{t−1}) telescopes into a linear term per y_t.
-            let coef = PROGRESS_COEF[t];
-            c += w[GOAL] * coef * s[Y];
-            lx[Y] += w[GOAL] * coef;
-        }
-    }
-    // Body centre and its derivatives with respect to (x, y, h).
-    let d = body_offset();
-    let cx = s[X] + d * cos_h;
-    let cy = s[Y] + d * sin_h;
-    // Adds a cost with gradient (gx, gy) and Hessian [[hxx, hxy], [hxy, hyy]]
-    // in the body centre to the state derivatives.
-    let add_centre = |gx: f64, gy: f64, hxx: f64, hxy: f64, hyy: f64, lx: &mut V5, lxx: &mut M5| {
-        // J = [[1, 0, −d sin h], [0, 1, d cos h]].
-        let jx = [1.0, 0.0, -d * sin_h];
-        let jy = [0.0, 1.0, d * cos_h];
-        let idx = [X, Y, H];
-        for a in 0..3 {
-            lx[idx[a]] += gx * jx[a] + gy * jy[a];
-            for b in 0..3 {
-                lxx[(idx[a], idx[b])] += hxx * jx[a] * jx[b]
-                    + hxy * (jx[a] * jy[b] + jy[a] * jx[b])
-                    + hyy * jy[a] * jy[b];
-            }
-        }
-        lxx[(H, H)] += gx * (-d * cos_h) + gy * (-d * sin_h);
+    let mut sc = StageCost {
+        c: 0.0,
+        lx: V5::zeros(),
+        lxx: M5::zeros(),
     };
+    sc.speed_deviation(w, g, s, &s0);
+    sc.turning(w, g, s, &s0, p.turn_smoothing);
+    sc.goal(p.goal, w, t, s, &s0);
+    let centre = BodyCentre::of(s, sin_h, cos_h);
     if let Some(o) = p.other {
-        let dx = cx - o.x[t];
-        let dy = cy - o.y[t];
-        let (ax, ay) = (
-            1.0 / (SIGMA_ACROSS * SIGMA_ACROSS),
-            1.0 / (SIGMA_ALONG * SIGMA_ALONG),
-        );
-        let e = 0.5 * (dx * dx * ax + dy * dy * ay);
-        if e < DISTANCE_CUTOFF {
-            let ee = (-e).exp();
-            let ec = (-DISTANCE_CUTOFF).exp();
-            let f = ee - ec * (1.0 + DISTANCE_CUTOFF - e);
-            let f1 = ec - ee;
-            let f2 = ee;
-            let k = -w[DISTANCE] * g;
-            c += k * f;
-            let (ex, ey) = (dx * ax, dy * ay);
-            add_centre(
-                k * f1 * ex,
-                k * f1 * ey,
-                k * (f2 * ex * ex + f1 * ax),
-                k * f2 * ex * ey,
-                k * (f2 * ey * ey + f1 * ay),
-                &mut lx,
-                &mut lxx,
-            );
-        }
+        sc.distance(&centre, o, w, g, t);
     }
-    // A lateral band of the body centre: a one-sided quadratic penalty
-    // beyond |x_c| = limit.
-    let band = |limit: f64, c: &mut f64, lx: &mut V5, lxx: &mut M5| {
-        let over = cx.abs() - limit;
-        if over > 0.0 {
-            *c += PENALTY_WEIGHT * over * over;
-            add_centre(
-                PENALTY_WEIGHT * 2.0 * over * cx.signum(),
-                0.0,
-                PENALTY_WEIGHT * 2.0,
-                0.0,
-                0.0,
-                lx,
-                lxx,
-            );
-        }
-    };
     if p.keep_lane {
-        band(LANE_KEEP_LIMIT, &mut c, &mut lx, &mut lxx);
+        sc.band(&centre, LANE_KEEP_LIMIT);
     }
-    band(ROAD_LIMIT, &mut c, &mut lx, &mut lxx);
-    let over = s[S].abs() - MAX_STEER;
-    if over > 0.0 {
-        c += PENALTY_WEIGHT * over * over;
-        lx[S] += PENALTY_WEIGHT * 2.0 * over * s[S].signum();
-        lxx[(S, S)] += PENALTY_WEIGHT * 2.0;
-    }
-    if s[V] < MIN_SPEED {
-        let e = MIN_SPEED - s[V];
-        c += PENALTY_WEIGHT * e * e;
-        lx[V] -= PENALTY_WEIGHT * 2.0 * e;
-        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
-    } else if s[V] > MAX_SPEED {
-        let e = s[V] - MAX_SPEED;
-        c += PENALTY_WEIGHT * e * e;
-        lx[V] += PENALTY_WEIGHT * 2.0 * e;
-        lxx[(V, V)] += PENALTY_WEIGHT * 2.0;
-    }
+    sc.band(&centre, ROAD_LIMIT);
+    sc.state_limits(s);
     if let Some((gx, hx)) = derivs {
-        *gx = lx;
-        *hx = lxx;
+        *gx = sc.lx;
+        *hx = sc.lxx;
     }
-    c
+    sc.c
 }
 
 /// A lower bound on the cost a rollout can still add, for the line
@@ -404,7 +293,9 @@ pub(crate) mod tests {
     use super::*;
     use crate::driving::dynamics::controls_from_fn;
     use crate::driving::env::{Environment, Lane};
-    use crate::driving::features::{self, constraint_violation, own_features};
+    use crate::driving::features::{
+        self, SPEED_DEVIATION, TURNING, constraint_violation, own_features,
+    };
     use crate::driving::params::{N_VARS, TURN_SMOOTHING};
     use crate::driving::seeds::{Lateral, seed};
 
