@@ -119,35 +119,61 @@ pub fn goal_only_library(
     previous: Option<&GoalOnlyLibrary>,
     settings: &SolverSettings,
 ) -> (GoalOnlyLibrary, usize) {
-    let problem = |h: usize| Problem {
-        goal,
-        weights: norm.raw_weights(goal, &hyps.thetas[h]),
-        other: None,
-        keep_lane: false,
-        turn_smoothing: TURN_SMOOTHING,
-    };
+    let problems = GoalOnlyProblems { goal, hyps, norm };
     let warm = SolverSettings {
         max_iterations: 30,
         ..*settings
-    };
-    let finish = |controls: Vec<Controls>, solves: usize| {
-        let own = controls
-            .iter()
-            .map(|u| features::own_features(goal, &dynamics::rollout(u)))
-            .collect();
-        (GoalOnlyLibrary { controls, own }, solves)
     };
     if let Some(prev) = previous {
         // The previous solutions are already continued towards the exact
         // term: one warm solve at the finest ε each.
         let controls: Vec<Controls> = (0..hyps.len())
             .into_par_iter()
-            .map(|h| solve_fine(&problem(h), &prev.controls[h], &warm))
+            .map(|h| solve_fine(&problems.of(h), &prev.controls[h], &warm))
             .collect();
-        let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
+        let (lib, more) = polish_goal_only(goal, hyps, norm, library_of(goal, controls), settings);
         return (lib, hyps.len() + more);
     }
-    let seeds: Vec<Controls> = match goal {
+    let (smoothed, mut solves) = continue_over_grid(&problems, settings, &warm);
+    let controls = continue_to_exact(&problems, smoothed, &warm);
+    solves += EXACT_CONTINUATION.len() * hyps.len();
+    let (lib, more) = polish_goal_only(goal, hyps, norm, library_of(goal, controls), settings);
+    (lib, solves + more)
+}
+
+/// The goal-only problems of one goal under one normalisation.
+struct GoalOnlyProblems<'a> {
+    goal: Goal,
+    hyps: &'a Hypotheses,
+    norm: &'a Normalization,
+}
+
+impl GoalOnlyProblems<'_> {
+    /// Hypothesis `h`'s goal-only problem, smoothed.
+    fn of(&self, h: usize) -> Problem<'static> {
+        Problem {
+            goal: self.goal,
+            weights: self.norm.raw_weights(self.goal, &self.hyps.thetas[h]),
+            other: None,
+            keep_lane: false,
+            turn_smoothing: TURN_SMOOTHING,
+        }
+    }
+}
+
+/// The goal-only library of these controls (one per hypothesis), with
+/// each one's own features.
+fn library_of(goal: Goal, controls: Vec<Controls>) -> GoalOnlyLibrary {
+    let own = controls
+        .iter()
+        .map(|u| features::own_features(goal, &dynamics::rollout(u)))
+        .collect();
+    GoalOnlyLibrary { controls, own }
+}
+
+/// The seeds of θ*'s goal-only solve.
+fn goal_only_seeds(goal: Goal) -> Vec<Controls> {
+    match goal {
         Goal::MergeRight => {
             let mut v = vec![optimize::seed(optimize::Lateral::Keep, 0.0, 0)];
             for a in [-6.0, 0.0, 8.0] {
@@ -161,43 +187,93 @@ pub fn goal_only_library(
             .iter()
             .map(|&a| optimize::seed(optimize::Lateral::Keep, a, 0))
             .collect(),
-    };
-    let n = hyps.exponents.len();
-    let coords =
-        |h: usize| -> [usize; 4] { [h / (n * n * n), (h / (n * n)) % n, (h / n) % n, h % n] };
-    let centre = coords(hyps.star);
-    let layer_of = |h: usize| -> usize {
-        let c = coords(h);
-        (0..4).map(|k| c[k].abs_diff(centre[k])).sum()
-    };
+    }
+}
+
+/// The Θ grid's coordinates: hypothesis h's exponent indices and its
+/// layer, its exponent distance from θ*.
+struct Grid {
+    /// Exponents per weight.
+    n: usize,
+    /// θ*'s coordinates.
+    centre: [usize; 4],
+}
+
+impl Grid {
+    /// Θ's grid, layered around θ*.
+    fn of(hyps: &Hypotheses) -> Self {
+        let mut grid = Grid {
+            n: hyps.exponents.len(),
+            centre: [0; 4],
+        };
+        grid.centre = grid.coords(hyps.star);
+        grid
+    }
+
+    fn coords(&self, h: usize) -> [usize; 4] {
+        let n = self.n;
+        [h / (n * n * n), (h / (n * n)) % n, (h / n) % n, h % n]
+    }
+
+    fn layer_of(&self, h: usize) -> usize {
+        let c = self.coords(h);
+        (0..4).map(|k| c[k].abs_diff(self.centre[k])).sum()
+    }
+
+    /// The solutions of h's neighbours in the previous layer (`layer` − 1),
+    /// as starts for h.
+    fn neighbour_starts(
+        &self,
+        h: usize,
+        layer: usize,
+        controls: &[Option<Controls>],
+    ) -> Vec<Controls> {
+        let n = self.n;
+        let c = self.coords(h);
+        let mut starts = Vec::new();
+        for k in 0..4 {
+            for step in [-1i64, 1] {
+                let v = c[k] as i64 + step;
+                if v < 0 || v >= n as i64 {
+                    continue;
+                }
+                let mut d = c;
+                d[k] = v as usize;
+                let j = ((d[0] * n + d[1]) * n + d[2]) * n + d[3];
+                if self.layer_of(j) + 1 == layer
+                    && let Some(u) = controls[j]
+                {
+                    starts.push(u);
+                }
+            }
+        }
+        starts
+    }
+}
+
+/// θ* from every seed of the goal, then the continuation over the Θ grid
+/// layer by layer (smoothed), with the number of solves.
+fn continue_over_grid(
+    problems: &GoalOnlyProblems<'_>,
+    settings: &SolverSettings,
+    warm: &SolverSettings,
+) -> (Vec<Controls>, usize) {
+    let hyps = problems.hyps;
+    let seeds = goal_only_seeds(problems.goal);
+    let grid = Grid::of(hyps);
     let mut controls: Vec<Option<Controls>> = vec![None; hyps.len()];
     let mut solves = seeds.len();
-    controls[hyps.star] = Some(solve_from(&problem(hyps.star), &seeds, settings).0);
-    let max_layer = (0..hyps.len()).map(layer_of).max().unwrap_or(0);
+    controls[hyps.star] = Some(solve_from(&problems.of(hyps.star), &seeds, settings).0);
+    let max_layer = (0..hyps.len()).map(|h| grid.layer_of(h)).max().unwrap_or(0);
     for layer in 1..=max_layer {
-        let members: Vec<usize> = (0..hyps.len()).filter(|&h| layer_of(h) == layer).collect();
+        let members: Vec<usize> = (0..hyps.len())
+            .filter(|&h| grid.layer_of(h) == layer)
+            .collect();
         let solved: Vec<(usize, Controls, usize)> = members
             .par_iter()
             .map(|&h| {
-                let c = coords(h);
-                let mut starts = Vec::new();
-                for k in 0..4 {
-                    for step in [-1i64, 1] {
-                        let v = c[k] as i64 + step;
-                        if v < 0 || v >= n as i64 {
-                            continue;
-                        }
-                        let mut d = c;
-                        d[k] = v as usize;
-                        let j = ((d[0] * n + d[1]) * n + d[2]) * n + d[3];
-                        if layer_of(j) + 1 == layer
-                            && let Some(u) = controls[j]
-                        {
-                            starts.push(u);
-                        }
-                    }
-                }
-                let (u, k) = solve_from(&problem(h), &starts, &warm);
+                let starts = grid.neighbour_starts(h, layer, &controls);
+                let (u, k) = solve_from(&problems.of(h), &starts, warm);
                 (h, u, k)
             })
             .collect();
@@ -206,16 +282,28 @@ pub fn goal_only_library(
             solves += k;
         }
     }
-    // Each smoothed optimum continued towards the exact turning term.
-    let controls: Vec<Controls> = controls
+    let controls = controls
+        .into_iter()
+        .map(|c| c.expect("every layer solved"))
+        .collect();
+    (controls, solves)
+}
+
+/// Each smoothed optimum continued towards the exact turning term: the
+/// best under the exact cost of it and of its continuation's steps.
+fn continue_to_exact(
+    problems: &GoalOnlyProblems<'_>,
+    smoothed: Vec<Controls>,
+    warm: &SolverSettings,
+) -> Vec<Controls> {
+    smoothed
         .into_par_iter()
         .enumerate()
-        .map(|(h, c)| {
-            let p = problem(h);
-            let mut u = c.expect("every layer solved");
+        .map(|(h, mut u)| {
+            let p = problems.of(h);
             let mut best = (p.exact_cost(&u), u);
             for eps in EXACT_CONTINUATION {
-                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, &warm).controls);
+                u = round_controls(&optimize::solve(&p.with_smoothing(eps), &u, warm).controls);
                 let c = p.exact_cost(&u);
                 if c < best.0 {
                     best = (c, u);
@@ -223,10 +311,7 @@ pub fn goal_only_library(
             }
             best.1
         })
-        .collect();
-    solves += EXACT_CONTINUATION.len() * hyps.len();
-    let (lib, more) = polish_goal_only(goal, hyps, norm, finish(controls, 0).0, settings);
-    (lib, solves + more)
+        .collect()
 }
 
 /// Consistency sweeps: a hypothesis whose own goal-only solution is beaten,
