@@ -452,88 +452,17 @@ pub async fn show_dashboard(
 ) -> Result<Response, WebError> {
     let query = ListQuery::parse(&params)?;
     let planner = analysis_view::planner_input(&params)?;
-    let search = match search_of(&state, &params)? {
-        Some(s) => Some(SearchView {
-            text: s.text.clone(),
-            rows: list_rows(
-                &state,
-                store::search_participants(&state.pool, &state.config.study.id, &s).await?,
-            )
-            .await?
-            .into_iter()
-            .map(|r| (matched_by(&s, &r.row), r))
-            .collect(),
-        }),
-        None => None,
-    };
+    let search = search_view(&state, &params).await?;
     // The analysis and its plots, the list's page, the audit log and the
     // fit are independent reads: they run at once, so that the list's and
     // the log's queries overlap the analysis instead of following it.
-    let analysis = async {
-        // The page shows the analysis of the list's mode only (the API has all).
-        let stats = gather_stats(&state, planner, &[query.mode]).await?;
-        let selected = stats
-            .modes
-            .iter()
-            .find(|m| m.mode == query.mode)
-            .and_then(|m| m.analysis.clone());
-        let plots = match &selected {
-            Some(a) => Some(analysis_view::plots_for(&state, a).await?),
-            None => None,
-        };
-        Ok::<_, WebError>((stats, selected, plots))
-    };
-    let list = async {
-        let filter = ParticipantFilter {
-            mode: Some(query.mode),
-            condition: query.condition,
-            status: query.status,
-            valid_only: false,
-            cutoff_ms: cutoff_ms(&state),
-        };
-        let (rows, total) = store::participant_page(
-            &state.pool,
-            &state.config.study.id,
-            &filter,
-            (query.page - 1) * PAGE_SIZE,
-            PAGE_SIZE,
-        )
-        .await?;
-        Ok::<_, WebError>((list_rows(&state, rows).await?, total))
-    };
-    let audit = async {
-        Ok::<_, WebError>(
-            store::audit_entries(&state.pool, &state.config.study.id, None, 10)
-                .await?
-                .into_iter()
-                .map(|e| (iso_time(e.at), e))
-                .collect(),
-        )
-    };
-    // Nor for the fit: the last one computed, its recomputation started in
-    // the background when the valid participants changed.
-    let fit = async {
-        Ok::<_, WebError>(match state.is_ready() {
-            true => Some(super::fit_view::panel(
-                &state.fits.latest(&state, query.mode).await?,
-            )),
-            false => None,
-        })
-    };
-    let ((stats, selected, plots), (rows, total), audit, fit) =
-        tokio::try_join!(analysis, list, audit, fit)?;
+    let ((stats, selected, plots), (rows, total), audit, fit) = tokio::try_join!(
+        analysis_and_plots(&state, planner, query.mode),
+        list_page(&state, &query),
+        recent_audit(&state),
+        fit_panel(&state, query.mode),
+    )?;
     let pages = ((total + PAGE_SIZE - 1) / PAGE_SIZE).max(1);
-    // The page never waits for the pilot: the first view starts it in the
-    // background, a later one shows it.
-    let pilot = state.pilot_if_computed();
-    if pilot.is_none() && state.is_ready() {
-        let state = state.clone();
-        tokio::spawn(async move {
-            if let Err(e) = state.pilot().await {
-                tracing::error!("computing the pilot for the dashboard: {e}");
-            }
-        });
-    }
     let page = DashboardPage {
         stats,
         csrf: identity.form_token(),
@@ -550,10 +479,111 @@ pub async fn show_dashboard(
         search,
         selected,
         plots,
-        pilot,
+        pilot: pilot_if_computed(&state),
         fit,
     };
     Ok(Html(page.render()?).into_response())
+}
+
+/// The search the dashboard was asked for, with its matches (None: none
+/// asked for).
+async fn search_view(
+    state: &AppState,
+    params: &HashMap<String, String>,
+) -> Result<Option<SearchView>, WebError> {
+    let Some(s) = search_of(state, params)? else {
+        return Ok(None);
+    };
+    let found = store::search_participants(&state.pool, &state.config.study.id, &s).await?;
+    Ok(Some(SearchView {
+        text: s.text.clone(),
+        rows: list_rows(state, found)
+            .await?
+            .into_iter()
+            .map(|r| (matched_by(&s, &r.row), r))
+            .collect(),
+    }))
+}
+
+/// The counts, the analysis of `mode` only (the API has all three) and its
+/// plots.
+async fn analysis_and_plots(
+    state: &AppState,
+    planner: PlannerInput,
+    mode: Mode,
+) -> Result<(Stats, Option<AnalysisView>, Option<Plots>), WebError> {
+    let stats = gather_stats(state, planner, &[mode]).await?;
+    let selected = stats
+        .modes
+        .iter()
+        .find(|m| m.mode == mode)
+        .and_then(|m| m.analysis.clone());
+    let plots = match &selected {
+        Some(a) => Some(analysis_view::plots_for(state, a).await?),
+        None => None,
+    };
+    Ok((stats, selected, plots))
+}
+
+/// The list's page of participants and how many the filter matches.
+async fn list_page(state: &AppState, query: &ListQuery) -> Result<(Vec<ListRow>, i64), WebError> {
+    let filter = ParticipantFilter {
+        mode: Some(query.mode),
+        condition: query.condition,
+        status: query.status,
+        valid_only: false,
+        cutoff_ms: cutoff_ms(state),
+    };
+    let (rows, total) = store::participant_page(
+        &state.pool,
+        &state.config.study.id,
+        &filter,
+        (query.page - 1) * PAGE_SIZE,
+        PAGE_SIZE,
+    )
+    .await?;
+    Ok((list_rows(state, rows).await?, total))
+}
+
+/// The last ten entries of the audit log, with their times.
+async fn recent_audit(state: &AppState) -> Result<Vec<(String, store::AuditEntry)>, WebError> {
+    Ok(
+        store::audit_entries(&state.pool, &state.config.study.id, None, 10)
+            .await?
+            .into_iter()
+            .map(|e| (iso_time(e.at), e))
+            .collect(),
+    )
+}
+
+/// The fit panel: the last fit computed, never waited for (its
+/// recomputation starts in the background when the valid participants
+/// changed).
+async fn fit_panel(
+    state: &AppState,
+    mode: Mode,
+) -> Result<Option<super::fit_view::FitPanel>, WebError> {
+    if !state.is_ready() {
+        return Ok(None);
+    }
+    Ok(Some(super::fit_view::panel(
+        &state.fits.latest(state, mode).await?,
+    )))
+}
+
+/// The pilot if computed. The page never waits for it: the first view
+/// starts it in the background, a later one shows it.
+fn pilot_if_computed(state: &AppState) -> Option<std::sync::Arc<crate::teaching::Pilot>> {
+    let pilot = state.pilot_if_computed();
+    if pilot.is_none() && state.is_ready() {
+        let state = state.clone();
+        tokio::spawn(async move {
+            if let Err(e) = state.pilot().await {
+                tracing::error!("computing the pilot for the dashboard: {e}");
+            }
+        });
+    }
+    pilot
 }
 
 #[cfg(test)]
