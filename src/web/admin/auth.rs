@@ -272,12 +272,14 @@ impl AdminAuth {
     }
 
     fn cookie(&self, value: &str, max_age: Duration) -> HeaderValue {
-        let secure = if self.secure_cookie { "; Secure" } else { "" };
-        HeaderValue::from_str(&format!(
-            "{SESSION_COOKIE}={value}; Path=/admin; HttpOnly; SameSite=Strict; Max-Age={}{secure}",
-            max_age.as_secs()
-        ))
-        .expect("a cookie of hex and ASCII")
+        let max_age = i64::try_from(max_age.as_secs()).unwrap_or(i64::MAX);
+        let c = cookie::Cookie::build((SESSION_COOKIE, value))
+            .path("/admin")
+            .http_only(true)
+            .same_site(cookie::SameSite::Strict)
+            .max_age(cookie::time::Duration::seconds(max_age))
+            .secure(self.secure_cookie);
+        HeaderValue::from_str(&c.to_string()).expect("a cookie of hex and ASCII")
     }
 }
 
@@ -347,10 +349,10 @@ fn session_secret(headers: &HeaderMap) -> Option<String> {
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(';'))
-        .filter_map(|pair| pair.trim().split_once('='))
-        .find(|(name, _)| *name == SESSION_COOKIE)
-        .map(|(_, value)| value.trim().to_string())
+        .flat_map(cookie::Cookie::split_parse)
+        .filter_map(Result::ok)
+        .find(|c| c.name() == SESSION_COOKIE)
+        .map(|c| c.value().to_string())
         .filter(|v| !v.is_empty())
 }
 
