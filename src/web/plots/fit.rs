@@ -102,58 +102,10 @@ pub fn model_fit(models: &[ModelDelta], resamples: usize, note: &str) -> String 
             "Each user model's ΔAIC with its bootstrap interval appears here once valid participants have answered.",
         );
     }
-    let ci_of = |m: &ModelDelta| {
-        m.ci95
-            .filter(|&(a, b)| plottable(a) && plottable(b))
-            .map(|(a, b)| (a.min(b).max(0.0), a.max(b).max(0.0)))
-    };
-    let largest = shown
-        .iter()
-        .map(|m| ci_of(m).map_or(m.delta_aic, |(_, b)| b.max(m.delta_aic)))
-        .fold(0.0, f64::max);
-    let axis = Log1p::new(largest);
-    let k = shown.len();
-    let label_w = shown
-        .iter()
-        .map(|m| text_width(&m.label, 14.0))
-        .fold(0.0, f64::max)
-        .clamp(60.0, 200.0) as u32
-        + 24;
-    let notes = [
-        note.to_string(),
-        "Shaded: ΔAIC ≤ 2, substantial support (Burnham and Anderson); past 10, essentially none."
-            .to_string(),
-    ];
-    let plot_h = ROW as u32 * k as u32;
-    // Under the legend, room for the values' column heading.
-    let top = TOP_WITH_LEGEND + 16;
-    let height = top + plot_h + 56 + 8 + 16 * notes.len() as u32;
-    let interval_text = |m: &ModelDelta| match ci_of(m) {
-        Some((a, b)) => format!("[{}, {}]", delta(a), delta(b)),
-        None => "no interval".to_string(),
-    };
-    let desc = format!(
-        "ΔAIC of each model (AIC minus the smallest AIC) with the 2.5 to 97.5 % interval of {resamples} bootstrap resamples. {}",
-        shown
-            .iter()
-            .map(|m| {
-                let ci = match ci_of(m) {
-                    Some((a, b)) => format!("interval {} to {}", delta(a), delta(b)),
-                    None => "no interval".to_string(),
-                };
-                format!(
-                    "{}: ΔAIC {}, {ci}{}.",
-                    m.label,
-                    delta(m.delta_aic),
-                    if m.best { ", best by AIC" } else { "" }
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(" ")
-    );
-
+    let desc = describe_fit(&shown, resamples);
+    let plot = FitPlot::new(shown, note);
     render(
-        height,
+        plot.height,
         &format!("{TITLE}: each model's ΔAIC and its 95 % bootstrap interval"),
         &desc,
         |root| {
@@ -169,90 +121,222 @@ pub fn model_fit(models: &[ModelDelta], resamples: usize, note: &str) -> String 
                     ),
                 ],
             )?;
-            let mut chart = ChartBuilder::on(root)
-                .margin_top(top)
-                .margin_left(8)
-                .margin_right(VALUES)
-                .margin_bottom(8 + 16 * notes.len() as u32)
-                .x_label_area_size(56)
-                .y_label_area_size(label_w)
-                .build_cartesian_2d(
-                    axis.clone(),
-                    Ticked {
-                        range: -0.5..k as f64 - 0.5,
-                        ticks: (0..k).map(|i| i as f64).collect(),
-                    },
-                )?;
-            // The first model at the top.
-            let row_y = |i: usize| (k - 1 - i) as f64;
-            let tick = |v: &f64| number(*v);
-            let name = |v: &f64| {
-                let i = k as i64 - 1 - v.round() as i64;
-                usize::try_from(i)
-                    .ok()
-                    .and_then(|i| shown.get(i))
-                    .map_or(String::new(), |m| m.label.clone())
-            };
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(0.0, -0.5), (2.0, k as f64 - 0.5)],
-                NOTE.filled(),
-            )))?;
-            house_mesh(chart.configure_mesh().disable_y_mesh())
-                .x_label_formatter(&tick)
-                .y_label_formatter(&name)
-                .x_desc("ΔAIC = AIC − smallest AIC (log scale of 1 + ΔAIC)")
-                .draw()?;
-            let (_, chart_top) = chart.backend_coord(&(0.0, k as f64 - 0.5));
-            let (right, _) = chart.backend_coord(&(axis.max, 0.0));
-            let vx = right + 16;
-            root.draw(&Text::new(
-                "ΔAIC [95 % interval]",
-                (vx, chart_top - 6),
-                anchored(bold(12.0, INK), HPos::Left, VPos::Bottom),
-            ))?;
-            for (i, m) in shown.iter().enumerate() {
-                let y = row_y(i);
-                if let Some((a, b)) = ci_of(m) {
-                    let cap = 0.18;
-                    chart.draw_series(
-                        [
-                            vec![(a, y), (b, y)],
-                            vec![(a, y - cap), (a, y + cap)],
-                            vec![(b, y - cap), (b, y + cap)],
-                        ]
-                        .into_iter()
-                        .map(|path| PathElement::new(path, INK.stroke_width(2))),
-                    )?;
-                }
-                if m.best {
-                    chart.draw_series(std::iter::once(diamond((m.delta_aic, y), GOLD)))?;
-                } else {
-                    chart.draw_series(std::iter::once(Circle::new(
-                        (m.delta_aic, y),
-                        5,
-                        BLUE.filled(),
-                    )))?;
-                }
-                let (_, ty) = chart.backend_coord(&(0.0, y));
-                root.draw(&Text::new(
-                    format!("{} {}", delta(m.delta_aic), interval_text(m)),
-                    (vx, ty),
-                    anchored(font(12.0, INK), HPos::Left, VPos::Center),
-                ))?;
+            let mut chart = plot.chart(root)?;
+            let vx = plot.draw_values_heading(root, &chart)?;
+            for (i, m) in plot.shown.iter().enumerate() {
+                plot.draw_model(root, &mut chart, vx, i, m)?;
             }
-            for (n, line) in notes.iter().enumerate() {
-                root.draw(&Text::new(
-                    line.clone(),
-                    (
-                        16,
-                        height as i32 - 8 - 16 * (notes.len() as i32 - 1 - n as i32),
-                    ),
-                    anchored(font(12.0, MUTED), HPos::Left, VPos::Bottom),
-                ))?;
-            }
-            Ok(())
+            draw_notes(root, plot.height, &plot.notes)
         },
     )
+}
+
+/// `m`'s bootstrap interval as drawn: both ends plottable, in order, and
+/// no lower than 0; None where there is none to draw.
+fn interval_of(m: &ModelDelta) -> Option<(f64, f64)> {
+    m.ci95
+        .filter(|&(a, b)| plottable(a) && plottable(b))
+        .map(|(a, b)| (a.min(b).max(0.0), a.max(b).max(0.0)))
+}
+
+/// The interval as the values' column writes it.
+fn interval_text(m: &ModelDelta) -> String {
+    match interval_of(m) {
+        Some((a, b)) => format!("[{}, {}]", delta(a), delta(b)),
+        None => "no interval".to_string(),
+    }
+}
+
+/// The plot's description: each shown model's ΔAIC and interval as text.
+fn describe_fit(shown: &[&ModelDelta], resamples: usize) -> String {
+    format!(
+        "ΔAIC of each model (AIC minus the smallest AIC) with the 2.5 to 97.5 % interval of {resamples} bootstrap resamples. {}",
+        shown
+            .iter()
+            .map(|m| {
+                let ci = match interval_of(m) {
+                    Some((a, b)) => format!("interval {} to {}", delta(a), delta(b)),
+                    None => "no interval".to_string(),
+                };
+                format!(
+                    "{}: ΔAIC {}, {ci}{}.",
+                    m.label,
+                    delta(m.delta_aic),
+                    if m.best { ", best by AIC" } else { "" }
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    )
+}
+
+/// Notes at the bottom left of a plot `height` high, one line each.
+fn draw_notes(root: &Area, height: u32, notes: &[String]) -> Drawn {
+    for (n, line) in notes.iter().enumerate() {
+        root.draw(&Text::new(
+            line.clone(),
+            (
+                16,
+                height as i32 - 8 - 16 * (notes.len() as i32 - 1 - n as i32),
+            ),
+            anchored(font(12.0, MUTED), HPos::Left, VPos::Bottom),
+        ))?;
+    }
+    Ok(())
+}
+
+/// The fit plot's chart: ΔAIC along x, one row per model up y.
+type FitChart<'b> = ChartContext<'b, SVGBackend<'b>, Cartesian2d<Log1p, Ticked>>;
+
+/// The fit plot's models and layout, worked out before drawing.
+struct FitPlot<'m> {
+    /// The models with a plottable ΔAIC, the first drawn at the top.
+    shown: Vec<&'m ModelDelta>,
+    axis: Log1p,
+    /// Width of the models' names left of the chart (px).
+    label_w: u32,
+    notes: [String; 2],
+    /// Space above the chart: title, legend and the values' heading.
+    top: u32,
+    height: u32,
+}
+
+impl<'m> FitPlot<'m> {
+    fn new(shown: Vec<&'m ModelDelta>, note: &str) -> FitPlot<'m> {
+        let largest = shown
+            .iter()
+            .map(|m| interval_of(m).map_or(m.delta_aic, |(_, b)| b.max(m.delta_aic)))
+            .fold(0.0, f64::max);
+        let axis = Log1p::new(largest);
+        let k = shown.len();
+        let label_w = shown
+            .iter()
+            .map(|m| text_width(&m.label, 14.0))
+            .fold(0.0, f64::max)
+            .clamp(60.0, 200.0) as u32
+            + 24;
+        let notes = [
+            note.to_string(),
+            "Shaded: ΔAIC ≤ 2, substantial support (Burnham and Anderson); past 10, essentially none."
+                .to_string(),
+        ];
+        let plot_h = ROW as u32 * k as u32;
+        // Under the legend, room for the values' column heading.
+        let top = TOP_WITH_LEGEND + 16;
+        let height = top + plot_h + 56 + 8 + 16 * notes.len() as u32;
+        FitPlot {
+            shown,
+            axis,
+            label_w,
+            notes,
+            top,
+            height,
+        }
+    }
+
+    /// The row of model `i` on the y axis (the first model at the top).
+    fn row_y(&self, i: usize) -> f64 {
+        (self.shown.len() - 1 - i) as f64
+    }
+
+    /// The chart with the band ΔAIC ≤ 2 shaded under its mesh, the models'
+    /// names as the y axis' labels.
+    fn chart<'b>(
+        &self,
+        root: &Area<'b>,
+    ) -> Result<FitChart<'b>, DrawingAreaErrorKind<std::io::Error>> {
+        let k = self.shown.len();
+        let mut chart = ChartBuilder::on(root)
+            .margin_top(self.top)
+            .margin_left(8)
+            .margin_right(VALUES)
+            .margin_bottom(8 + 16 * self.notes.len() as u32)
+            .x_label_area_size(56)
+            .y_label_area_size(self.label_w)
+            .build_cartesian_2d(
+                self.axis.clone(),
+                Ticked {
+                    range: -0.5..k as f64 - 0.5,
+                    ticks: (0..k).map(|i| i as f64).collect(),
+                },
+            )?;
+        let tick = |v: &f64| number(*v);
+        let name = |v: &f64| {
+            let i = k as i64 - 1 - v.round() as i64;
+            usize::try_from(i)
+                .ok()
+                .and_then(|i| self.shown.get(i))
+                .map_or(String::new(), |m| m.label.clone())
+        };
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, -0.5), (2.0, k as f64 - 0.5)],
+            NOTE.filled(),
+        )))?;
+        house_mesh(chart.configure_mesh().disable_y_mesh())
+            .x_label_formatter(&tick)
+            .y_label_formatter(&name)
+            .x_desc("ΔAIC = AIC − smallest AIC (log scale of 1 + ΔAIC)")
+            .draw()?;
+        Ok(chart)
+    }
+
+    /// The values' column heading right of the chart; returns the column's x.
+    fn draw_values_heading(
+        &self,
+        root: &Area,
+        chart: &FitChart,
+    ) -> Result<i32, DrawingAreaErrorKind<std::io::Error>> {
+        let k = self.shown.len();
+        let (_, chart_top) = chart.backend_coord(&(0.0, k as f64 - 0.5));
+        let (right, _) = chart.backend_coord(&(self.axis.max, 0.0));
+        let vx = right + 16;
+        root.draw(&Text::new(
+            "ΔAIC [95 % interval]",
+            (vx, chart_top - 6),
+            anchored(bold(12.0, INK), HPos::Left, VPos::Bottom),
+        ))?;
+        Ok(vx)
+    }
+
+    /// Model `i`'s row: its interval as a bar with caps, its ΔAIC as a dot
+    /// (a diamond for the best), its values in the column at `vx`.
+    fn draw_model(
+        &self,
+        root: &Area,
+        chart: &mut FitChart,
+        vx: i32,
+        i: usize,
+        m: &ModelDelta,
+    ) -> Drawn {
+        let y = self.row_y(i);
+        if let Some((a, b)) = interval_of(m) {
+            let cap = 0.18;
+            chart.draw_series(
+                [
+                    vec![(a, y), (b, y)],
+                    vec![(a, y - cap), (a, y + cap)],
+                    vec![(b, y - cap), (b, y + cap)],
+                ]
+                .into_iter()
+                .map(|path| PathElement::new(path, INK.stroke_width(2))),
+            )?;
+        }
+        if m.best {
+            chart.draw_series(std::iter::once(diamond((m.delta_aic, y), GOLD)))?;
+        } else {
+            chart.draw_series(std::iter::once(Circle::new(
+                (m.delta_aic, y),
+                5,
+                BLUE.filled(),
+            )))?;
+        }
+        let (_, ty) = chart.backend_coord(&(0.0, y));
+        root.draw(&Text::new(
+            format!("{} {}", delta(m.delta_aic), interval_text(m)),
+            (vx, ty),
+            anchored(font(12.0, INK), HPos::Left, VPos::Center),
+        ))
+    }
 }
 
 /// The recovery of a plan: which model wins, by AIC, the studies simulated
@@ -285,38 +369,56 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
             "Which model wins, by AIC, the studies simulated from each user model appears here once the plan's recovery is computed.",
         );
     }
-    let title = format!(
-        "{TITLE}: {} participants per condition, ε = {}",
-        m.participants_per_condition,
-        number(m.lapse)
-    );
-    let cols = m.winning.len();
-    let share = |i: usize, j: usize| {
-        m.shares
-            .get(i)
-            .and_then(|r| r.get(j))
-            .copied()
-            .filter(|s| s.is_finite())
-            .map(|s| s.clamp(0.0, 1.0))
-    };
-    let percent = |s: f64| format!("{:.0} %", 100.0 * s);
-    const ROWS_TITLE: &str = "Generating model";
-    let row_label_w = m
-        .generating
-        .iter()
-        .map(|r| text_width(r, 14.0))
-        .fold(text_width(ROWS_TITLE, 14.0), f64::max)
-        .clamp(60.0, 200.0) as i32;
-    let left = 16 + row_label_w + 12;
-    let cell_w = ((WIDTH as i32 - left - 24) / cols as i32).clamp(40, 96);
-    let cell_h = 40;
-    let max_chars = ((cell_w - 4) as f64 / (12.0 * CHAR_EM)).floor() as usize;
-    let headers: Vec<Vec<String>> = m.winning.iter().map(|s| wrap(s, max_chars)).collect();
-    let header_lines = headers.iter().map(Vec::len).max().unwrap_or(1) as i32;
-    let grid_top = 48 + 40 + header_lines * 15 + 8;
-    let grid_bottom = grid_top + m.generating.len() as i32 * cell_h;
-    let height = (grid_bottom + 64) as u32;
-    let desc = format!(
+    let grid = Grid::new(m, TITLE);
+    render(
+        grid.height,
+        &format!(
+            "{}: the share of simulated studies each model wins, per generating model",
+            grid.title
+        ),
+        &describe_recovery(m),
+        |root| {
+            grid.draw_headings(root)?;
+            for i in 0..m.generating.len() {
+                grid.draw_row(root, i)?;
+            }
+            grid.draw_scale(root)
+        },
+    )
+}
+
+/// The share of row `i`'s studies column `j` won, within 0…1; None where
+/// it is missing or not finite.
+fn share(m: &RecoveryMatrix, i: usize, j: usize) -> Option<f64> {
+    m.shares
+        .get(i)
+        .and_then(|r| r.get(j))
+        .copied()
+        .filter(|s| s.is_finite())
+        .map(|s| s.clamp(0.0, 1.0))
+}
+
+fn percent(s: f64) -> String {
+    format!("{:.0} %", 100.0 * s)
+}
+
+/// A cell's fill for share `s`, from white to dark blue, and the ink that
+/// reads on it.
+fn shade(s: f64) -> (RGBColor, RGBColor) {
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * s).round() as u8;
+    (
+        RGBColor(
+            mix(0xff, BLUE_DARK.0),
+            mix(0xff, BLUE_DARK.1),
+            mix(0xff, BLUE_DARK.2),
+        ),
+        if s > 0.45 { PAPER } else { INK },
+    )
+}
+
+/// The matrix' description: the setting, then every row's shares as text.
+fn describe_recovery(m: &RecoveryMatrix) -> String {
+    format!(
         "{} simulated studies per generating model (rows), each with {} participants per condition answering with lapse rate {}; each cell is the share of a row's studies won by the column's model (smallest AIC). {}",
         m.studies,
         m.participants_per_condition,
@@ -329,7 +431,7 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
                     .winning
                     .iter()
                     .enumerate()
-                    .map(|(j, c)| match share(i, j) {
+                    .map(|(j, c)| match share(m, i, j) {
                         Some(s) => format!("{c} {}", percent(s)),
                         None => format!("{c} missing"),
                     })
@@ -339,131 +441,183 @@ pub fn recovery_matrix(m: &RecoveryMatrix) -> String {
             })
             .collect::<Vec<_>>()
             .join(" ")
-    );
-    let shade = |s: f64| {
-        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * s).round() as u8;
-        (
-            RGBColor(
-                mix(0xff, BLUE_DARK.0),
-                mix(0xff, BLUE_DARK.1),
-                mix(0xff, BLUE_DARK.2),
-            ),
-            if s > 0.45 { PAPER } else { INK },
-        )
-    };
-
-    render(
-        height,
-        &format!("{title}: the share of simulated studies each model wins, per generating model"),
-        &desc,
-        |root| {
-            let grid_w = cell_w * cols as i32;
-            self::title(root, &title)?;
-            root.draw(&Text::new(
-                format!(
-                    "Share of {} simulated studies per row won by each model (smallest AIC)",
-                    m.studies
-                ),
-                (WIDTH as i32 / 2, 48),
-                anchored(font(12.0, MUTED), HPos::Center, VPos::Center),
-            ))?;
-            root.draw(&Text::new(
-                "Model winning by AIC",
-                (left + grid_w / 2, 72),
-                anchored(font(14.0, INK), HPos::Center, VPos::Center),
-            ))?;
-            root.draw(&Text::new(
-                ROWS_TITLE,
-                (left - 12, grid_top - 8),
-                anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
-            ))?;
-            for (j, lines) in headers.iter().enumerate() {
-                let cx = left + cell_w * j as i32 + cell_w / 2;
-                let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
-                for (l, line) in lines.iter().enumerate() {
-                    root.draw(&Text::new(
-                        line.clone(),
-                        (cx, first + 15 * l as i32),
-                        anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
-                    ))?;
-                }
-            }
-            for (i, row) in m.generating.iter().enumerate() {
-                let y = grid_top + cell_h * i as i32;
-                root.draw(&Text::new(
-                    row.clone(),
-                    (left - 12, y + cell_h / 2),
-                    anchored(font(14.0, INK), HPos::Right, VPos::Center),
-                ))?;
-                for j in 0..cols {
-                    let x = left + cell_w * j as i32;
-                    let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + cell_h - 2);
-                    let (fill, ink, text) = match share(i, j) {
-                        Some(s) => {
-                            let (fill, ink) = shade(s);
-                            (fill, if s == 0.0 { MUTED } else { ink }, percent(s))
-                        }
-                        None => (PAPER, MUTED, "\u{2013}".to_string()),
-                    };
-                    root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
-                    let own = m.winning.get(j) == Some(row);
-                    root.draw(&Rectangle::new(
-                        [(x0, y0), (x1, y1)],
-                        if own {
-                            GOLD.stroke_width(3)
-                        } else {
-                            BORDER.stroke_width(1)
-                        },
-                    ))?;
-                    root.draw(&Text::new(
-                        text,
-                        (x + cell_w / 2, y + cell_h / 2),
-                        anchored(font(14.0, ink), HPos::Center, VPos::Center),
-                    ))?;
-                }
-            }
-            // The scale, and what the outline means.
-            let ly = grid_bottom + 30;
-            let caption = "Share of the row's studies:";
-            root.draw(&Text::new(
-                caption,
-                (left, ly),
-                anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
-            ))?;
-            let mut x = left + text_width(caption, 12.0) as i32 + 12;
-            for step in 0..=4 {
-                let s = step as f64 / 4.0;
-                let (fill, ink) = shade(s);
-                root.draw(&Rectangle::new(
-                    [(x, ly - 11), (x + 44, ly + 11)],
-                    fill.filled(),
-                ))?;
-                root.draw(&Rectangle::new(
-                    [(x, ly - 11), (x + 44, ly + 11)],
-                    BORDER.stroke_width(1),
-                ))?;
-                root.draw(&Text::new(
-                    percent(s),
-                    (x + 22, ly),
-                    anchored(
-                        font(12.0, if s == 0.0 { MUTED } else { ink }),
-                        HPos::Center,
-                        VPos::Center,
-                    ),
-                ))?;
-                x += 48;
-            }
-            x += 16;
-            root.draw(&Rectangle::new(
-                [(x, ly - 9), (x + 18, ly + 9)],
-                GOLD.stroke_width(3),
-            ))?;
-            root.draw(&Text::new(
-                "recovered",
-                (x + 26, ly),
-                anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
-            ))?;
-            Ok(())
-        },
     )
+}
+
+/// The title of the rows' labels.
+const ROWS_TITLE: &str = "Generating model";
+/// Height of a cell of the matrix (px).
+const CELL_H: i32 = 40;
+
+/// The matrix' layout, worked out before drawing: the cells' size, the
+/// wrapped column headers and where the grid starts and ends.
+struct Grid<'m> {
+    m: &'m RecoveryMatrix,
+    title: String,
+    cols: usize,
+    /// The grid's left edge (px), right of the rows' labels.
+    left: i32,
+    cell_w: i32,
+    headers: Vec<Vec<String>>,
+    grid_top: i32,
+    grid_bottom: i32,
+    height: u32,
+}
+
+impl<'m> Grid<'m> {
+    fn new(m: &'m RecoveryMatrix, title: &str) -> Grid<'m> {
+        let title = format!(
+            "{title}: {} participants per condition, ε = {}",
+            m.participants_per_condition,
+            number(m.lapse)
+        );
+        let cols = m.winning.len();
+        let row_label_w = m
+            .generating
+            .iter()
+            .map(|r| text_width(r, 14.0))
+            .fold(text_width(ROWS_TITLE, 14.0), f64::max)
+            .clamp(60.0, 200.0) as i32;
+        let left = 16 + row_label_w + 12;
+        let cell_w = ((WIDTH as i32 - left - 24) / cols as i32).clamp(40, 96);
+        let max_chars = ((cell_w - 4) as f64 / (12.0 * CHAR_EM)).floor() as usize;
+        let headers: Vec<Vec<String>> = m.winning.iter().map(|s| wrap(s, max_chars)).collect();
+        let header_lines = headers.iter().map(Vec::len).max().unwrap_or(1) as i32;
+        let grid_top = 48 + 40 + header_lines * 15 + 8;
+        let grid_bottom = grid_top + m.generating.len() as i32 * CELL_H;
+        let height = (grid_bottom + 64) as u32;
+        Grid {
+            m,
+            title,
+            cols,
+            left,
+            cell_w,
+            headers,
+            grid_top,
+            grid_bottom,
+            height,
+        }
+    }
+
+    /// The title, what a cell is, both axes' titles and the column headers.
+    fn draw_headings(&self, root: &Area) -> Drawn {
+        let (left, cell_w, grid_top) = (self.left, self.cell_w, self.grid_top);
+        let grid_w = cell_w * self.cols as i32;
+        title(root, &self.title)?;
+        root.draw(&Text::new(
+            format!(
+                "Share of {} simulated studies per row won by each model (smallest AIC)",
+                self.m.studies
+            ),
+            (WIDTH as i32 / 2, 48),
+            anchored(font(12.0, MUTED), HPos::Center, VPos::Center),
+        ))?;
+        root.draw(&Text::new(
+            "Model winning by AIC",
+            (left + grid_w / 2, 72),
+            anchored(font(14.0, INK), HPos::Center, VPos::Center),
+        ))?;
+        root.draw(&Text::new(
+            ROWS_TITLE,
+            (left - 12, grid_top - 8),
+            anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
+        ))?;
+        for (j, lines) in self.headers.iter().enumerate() {
+            let cx = left + cell_w * j as i32 + cell_w / 2;
+            let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
+            for (l, line) in lines.iter().enumerate() {
+                root.draw(&Text::new(
+                    line.clone(),
+                    (cx, first + 15 * l as i32),
+                    anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
+                ))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Row `i`: its label, then each cell shaded with its share, outlined in
+    /// gold where the column is the row's own model.
+    fn draw_row(&self, root: &Area, i: usize) -> Drawn {
+        let (left, cell_w) = (self.left, self.cell_w);
+        let row = &self.m.generating[i];
+        let y = self.grid_top + CELL_H * i as i32;
+        root.draw(&Text::new(
+            row.clone(),
+            (left - 12, y + CELL_H / 2),
+            anchored(font(14.0, INK), HPos::Right, VPos::Center),
+        ))?;
+        for j in 0..self.cols {
+            let x = left + cell_w * j as i32;
+            let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + CELL_H - 2);
+            let (fill, ink, text) = match share(self.m, i, j) {
+                Some(s) => {
+                    let (fill, ink) = shade(s);
+                    (fill, if s == 0.0 { MUTED } else { ink }, percent(s))
+                }
+                None => (PAPER, MUTED, "\u{2013}".to_string()),
+            };
+            root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
+            let own = self.m.winning.get(j) == Some(row);
+            root.draw(&Rectangle::new(
+                [(x0, y0), (x1, y1)],
+                if own {
+                    GOLD.stroke_width(3)
+                } else {
+                    BORDER.stroke_width(1)
+                },
+            ))?;
+            root.draw(&Text::new(
+                text,
+                (x + cell_w / 2, y + CELL_H / 2),
+                anchored(font(14.0, ink), HPos::Center, VPos::Center),
+            ))?;
+        }
+        Ok(())
+    }
+
+    /// The scale under the grid, and what the outline means.
+    fn draw_scale(&self, root: &Area) -> Drawn {
+        let left = self.left;
+        let ly = self.grid_bottom + 30;
+        let caption = "Share of the row's studies:";
+        root.draw(&Text::new(
+            caption,
+            (left, ly),
+            anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
+        ))?;
+        let mut x = left + text_width(caption, 12.0) as i32 + 12;
+        for step in 0..=4 {
+            let s = step as f64 / 4.0;
+            let (fill, ink) = shade(s);
+            root.draw(&Rectangle::new(
+                [(x, ly - 11), (x + 44, ly + 11)],
+                fill.filled(),
+            ))?;
+            root.draw(&Rectangle::new(
+                [(x, ly - 11), (x + 44, ly + 11)],
+                BORDER.stroke_width(1),
+            ))?;
+            root.draw(&Text::new(
+                percent(s),
+                (x + 22, ly),
+                anchored(
+                    font(12.0, if s == 0.0 { MUTED } else { ink }),
+                    HPos::Center,
+                    VPos::Center,
+                ),
+            ))?;
+            x += 48;
+        }
+        x += 16;
+        root.draw(&Rectangle::new(
+            [(x, ly - 9), (x + 18, ly + 9)],
+            GOLD.stroke_width(3),
+        ))?;
+        root.draw(&Text::new(
+            "recovered",
+            (x + 26, ly),
+            anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
+        ))
+    }
 }

@@ -40,24 +40,7 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
         .copied()
         .filter(|&(x, y)| plottable(x) && plottable(y))
         .collect();
-    // Jittered by their index in the input, so one answer keeps its place
-    // whatever else is plotted.
-    let answers: Vec<(usize, f64, f64)> = points
-        .iter()
-        .enumerate()
-        .map(|(i, &(x, y))| (i, x as f64, y as f64))
-        .filter(|&(_, x, y)| plottable(x) && plottable(y))
-        .collect();
-    let mut at_value: std::collections::BTreeMap<(i64, i64), usize> = Default::default();
-    let drawn: Vec<(usize, f64, f64)> = answers
-        .iter()
-        .copied()
-        .filter(|&(i, _, _)| {
-            let seen = at_value.entry(points[i]).or_default();
-            *seen += 1;
-            *seen <= MAX_DOTS_PER_VALUE
-        })
-        .collect();
+    let (answers, drawn) = answers_of(points);
     let answer_legend = if drawn.len() < answers.len() {
         format!(
             "answer (n = {}, jittered, \u{2264} {MAX_DOTS_PER_VALUE} shown per value)",
@@ -73,16 +56,7 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
             "Each answer's helpful environments (count) against its confidence score (points) appears here once answers arrive.",
         );
     }
-    let xs = answers.iter().map(|a| a.1).chain(means.iter().map(|m| m.0));
-    let ys = answers.iter().map(|a| a.2).chain(means.iter().map(|m| m.1));
-    let (x_lo, x_hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
-    let (y_lo, y_hi) = ys.fold((-5.0f64, 5.0f64), |(a, b), y| (a.min(y), b.max(y)));
-    let (x_lo, x_hi) = (x_lo.floor(), x_hi.ceil());
-    let (y_lo, y_hi) = (y_lo.floor(), y_hi.ceil());
-    let x_ticks = integer_ticks(x_lo as i64, x_hi as i64, 12);
-    let y_ticks = integer_ticks(y_lo as i64, y_hi as i64, 12);
+    let axes = Axes::fitting(&answers, &means);
     let desc = format!(
         "{} answers and {} cell means. Cell means (helpful environments, confidence score): {}.",
         answers.len(),
@@ -112,38 +86,7 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
                     ),
                 ],
             )?;
-            let mut chart = below_legend(root).build_cartesian_2d(
-                Ticked {
-                    range: x_lo - 0.7..x_hi + 0.7,
-                    ticks: x_ticks,
-                },
-                Ticked {
-                    range: y_lo - 0.7..y_hi + 0.7,
-                    ticks: y_ticks,
-                },
-            )?;
-            let tick = |v: &f64| number(*v);
-            house_mesh(&mut chart.configure_mesh())
-                .x_label_formatter(&tick)
-                .y_label_formatter(&tick)
-                .x_desc("Helpful environments of the answer (count)")
-                .y_desc("Confidence score of the answer (points)")
-                .draw()?;
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(x_lo - 0.7, 0.0), (x_hi + 0.7, 0.0)],
-                GREY.stroke_width(1),
-            )))?;
-            let (rx, ry) = chart.backend_coord(&(x_hi + 0.7, 0.0));
-            root.draw(&Text::new(
-                "correct \u{2191}",
-                (rx - 6, ry - 4),
-                anchored(font(12.0, MUTED), HPos::Right, VPos::Bottom),
-            ))?;
-            root.draw(&Text::new(
-                "wrong \u{2193}",
-                (rx - 6, ry + 4),
-                anchored(font(12.0, MUTED), HPos::Right, VPos::Top),
-            ))?;
+            let mut chart = axes.chart(root)?;
             chart.draw_series(drawn.iter().map(|&(i, x, y)| {
                 let at = (x + JITTER * jitter(i, 0), y + JITTER * jitter(i, 1));
                 Circle::new(at, 3, BLUE.mix(0.45).filled())
@@ -152,4 +95,110 @@ pub fn helpful_vs_score(points: &[(i64, i64)], cell_means: &[(f64, f64)]) -> Str
             Ok(())
         },
     )
+}
+
+/// An answer as plotted: its index in the input (which sets its jitter),
+/// its helpful environments and its score.
+type Answer = (usize, f64, f64);
+
+/// The plottable answers, each with its index in `points`, and those of
+/// them drawn (at most [`MAX_DOTS_PER_VALUE`] per value, the first ones).
+fn answers_of(points: &[(i64, i64)]) -> (Vec<Answer>, Vec<Answer>) {
+    // Jittered by their index in the input, so one answer keeps its place
+    // whatever else is plotted.
+    let answers: Vec<Answer> = points
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| (i, x as f64, y as f64))
+        .filter(|&(_, x, y)| plottable(x) && plottable(y))
+        .collect();
+    let mut at_value: std::collections::BTreeMap<(i64, i64), usize> = Default::default();
+    let drawn: Vec<Answer> = answers
+        .iter()
+        .copied()
+        .filter(|&(i, _, _)| {
+            let seen = at_value.entry(points[i]).or_default();
+            *seen += 1;
+            *seen <= MAX_DOTS_PER_VALUE
+        })
+        .collect();
+    (answers, drawn)
+}
+
+/// The plot's chart: helpful environments along x, the score up y.
+type HelpfulChart<'b> = ChartContext<'b, SVGBackend<'b>, Cartesian2d<Ticked, Ticked>>;
+
+/// Both axes' whole-number ends: every answer and mean, and the score's
+/// −5…5 whatever the data.
+struct Axes {
+    x_lo: f64,
+    x_hi: f64,
+    y_lo: f64,
+    y_hi: f64,
+}
+
+impl Axes {
+    fn fitting(answers: &[Answer], means: &[(f64, f64)]) -> Axes {
+        let xs = answers.iter().map(|a| a.1).chain(means.iter().map(|m| m.0));
+        let ys = answers.iter().map(|a| a.2).chain(means.iter().map(|m| m.1));
+        let (x_lo, x_hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+        let (y_lo, y_hi) = ys.fold((-5.0f64, 5.0f64), |(a, b), y| (a.min(y), b.max(y)));
+        Axes {
+            x_lo: x_lo.floor(),
+            x_hi: x_hi.ceil(),
+            y_lo: y_lo.floor(),
+            y_hi: y_hi.ceil(),
+        }
+    }
+
+    /// The chart under the legend with integer ticks, its mesh and the line
+    /// at score 0 between "correct" above and "wrong" below.
+    fn chart<'b>(
+        &self,
+        root: &Area<'b>,
+    ) -> Result<HelpfulChart<'b>, DrawingAreaErrorKind<std::io::Error>> {
+        let Axes {
+            x_lo,
+            x_hi,
+            y_lo,
+            y_hi,
+        } = *self;
+        let x_ticks = integer_ticks(x_lo as i64, x_hi as i64, 12);
+        let y_ticks = integer_ticks(y_lo as i64, y_hi as i64, 12);
+        let mut chart = below_legend(root).build_cartesian_2d(
+            Ticked {
+                range: x_lo - 0.7..x_hi + 0.7,
+                ticks: x_ticks,
+            },
+            Ticked {
+                range: y_lo - 0.7..y_hi + 0.7,
+                ticks: y_ticks,
+            },
+        )?;
+        let tick = |v: &f64| number(*v);
+        house_mesh(&mut chart.configure_mesh())
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .x_desc("Helpful environments of the answer (count)")
+            .y_desc("Confidence score of the answer (points)")
+            .draw()?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(x_lo - 0.7, 0.0), (x_hi + 0.7, 0.0)],
+            GREY.stroke_width(1),
+        )))?;
+        let (rx, ry) = chart.backend_coord(&(x_hi + 0.7, 0.0));
+        root.draw(&Text::new(
+            "correct \u{2191}",
+            (rx - 6, ry - 4),
+            anchored(font(12.0, MUTED), HPos::Right, VPos::Bottom),
+        ))?;
+        root.draw(&Text::new(
+            "wrong \u{2193}",
+            (rx - 6, ry + 4),
+            anchored(font(12.0, MUTED), HPos::Right, VPos::Top),
+        ))?;
+        Ok(chart)
+    }
 }

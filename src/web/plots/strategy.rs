@@ -26,30 +26,25 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
             "The number of training examples per strategy for each condition appears once the plan is known.",
         );
     }
-    let cols = strategies.len();
-    let max_count = rows
-        .iter()
-        .flat_map(|r| r.counts.iter().take(cols))
-        .copied()
-        .max()
-        .unwrap_or(0);
-    let scale = max_count.max(4);
-    let row_label_w = rows
-        .iter()
-        .map(|r| text_width(&r.label, 14.0))
-        .fold(0.0, f64::max)
-        .clamp(60.0, 240.0) as i32;
-    let left = 16 + row_label_w + 12;
-    let cell_w = ((WIDTH as i32 - left - 24) / cols as i32).clamp(24, 80);
-    let cell_h = 40;
-    let max_chars = ((cell_w - 4) as f64 / (12.0 * CHAR_EM)).floor() as usize;
-    let headers: Vec<Vec<String>> = strategies.iter().map(|s| wrap(s, max_chars)).collect();
-    let header_lines = headers.iter().map(Vec::len).max().unwrap_or(1) as i32;
-    let grid_top = 48 + 20 + header_lines * 15 + 8;
-    let grid_bottom = grid_top + rows.len() as i32 * cell_h;
-    let height = (grid_bottom + 64) as u32;
-    let desc = rows
-        .iter()
+    let grid = Grid::new(rows, strategies);
+    render(
+        grid.height,
+        &format!("{TITLE}: number of training examples of each strategy, per condition"),
+        &describe(rows, strategies),
+        |root| {
+            title(root, TITLE)?;
+            grid.draw_headings(root)?;
+            for (i, row) in rows.iter().enumerate() {
+                grid.draw_row(root, i, row)?;
+            }
+            grid.draw_scale(root)
+        },
+    )
+}
+
+/// The grid's description: every condition's count per strategy as text.
+fn describe(rows: &[StrategyRow], strategies: &[&str]) -> String {
+    rows.iter()
         .map(|r| {
             let cells = strategies
                 .iter()
@@ -63,9 +58,66 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
             format!("{}: {cells}.", r.label)
         })
         .collect::<Vec<_>>()
-        .join(" ");
-    let shade = |count: usize| {
-        let t = count as f64 / scale as f64;
+        .join(" ")
+}
+
+/// Height of a cell of the grid (px).
+const CELL_H: i32 = 40;
+
+/// The grid's layout, worked out before drawing: the colour scale, the
+/// cells' size, the wrapped headers and where the grid starts and ends.
+struct Grid {
+    cols: usize,
+    /// The count shaded darkest: 4 or the largest, whichever is more.
+    scale: usize,
+    /// The grid's left edge (px), right of the conditions' labels.
+    left: i32,
+    cell_w: i32,
+    headers: Vec<Vec<String>>,
+    grid_top: i32,
+    grid_bottom: i32,
+    height: u32,
+}
+
+impl Grid {
+    fn new(rows: &[StrategyRow], strategies: &[&str]) -> Grid {
+        let cols = strategies.len();
+        let max_count = rows
+            .iter()
+            .flat_map(|r| r.counts.iter().take(cols))
+            .copied()
+            .max()
+            .unwrap_or(0);
+        let scale = max_count.max(4);
+        let row_label_w = rows
+            .iter()
+            .map(|r| text_width(&r.label, 14.0))
+            .fold(0.0, f64::max)
+            .clamp(60.0, 240.0) as i32;
+        let left = 16 + row_label_w + 12;
+        let cell_w = ((WIDTH as i32 - left - 24) / cols as i32).clamp(24, 80);
+        let max_chars = ((cell_w - 4) as f64 / (12.0 * CHAR_EM)).floor() as usize;
+        let headers: Vec<Vec<String>> = strategies.iter().map(|s| wrap(s, max_chars)).collect();
+        let header_lines = headers.iter().map(Vec::len).max().unwrap_or(1) as i32;
+        let grid_top = 48 + 20 + header_lines * 15 + 8;
+        let grid_bottom = grid_top + rows.len() as i32 * CELL_H;
+        let height = (grid_bottom + 64) as u32;
+        Grid {
+            cols,
+            scale,
+            left,
+            cell_w,
+            headers,
+            grid_top,
+            grid_bottom,
+            height,
+        }
+    }
+
+    /// A cell's fill for `count`, from white to dark blue, and the ink that
+    /// reads on it.
+    fn shade(&self, count: usize) -> (RGBColor, RGBColor) {
+        let t = count as f64 / self.scale as f64;
         let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
         (
             RGBColor(
@@ -75,101 +127,107 @@ pub fn strategy_grid(rows: &[StrategyRow], strategies: &[&str]) -> String {
             ),
             if t > 0.45 { PAPER } else { INK },
         )
-    };
+    }
 
-    render(
-        height,
-        &format!("{TITLE}: number of training examples of each strategy, per condition"),
-        &desc,
-        |root| {
-            let grid_w = cell_w * cols as i32;
-            title(root, TITLE)?;
-            root.draw(&Text::new(
-                "Strategy of the example",
-                (left + grid_w / 2, 52),
-                anchored(font(14.0, INK), HPos::Center, VPos::Center),
-            ))?;
-            root.draw(&Text::new(
-                "Condition",
-                (left - 12, grid_top - 8),
-                anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
-            ))?;
-            for (j, lines) in headers.iter().enumerate() {
-                let cx = left + cell_w * j as i32 + cell_w / 2;
-                let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
-                for (l, line) in lines.iter().enumerate() {
-                    root.draw(&Text::new(
-                        line.clone(),
-                        (cx, first + 15 * l as i32),
-                        anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
-                    ))?;
-                }
-            }
-            for (i, row) in rows.iter().enumerate() {
-                let y = grid_top + cell_h * i as i32;
+    /// Both axes' titles and the strategies' headers over their columns.
+    fn draw_headings(&self, root: &Area) -> Drawn {
+        let (left, cell_w, grid_top) = (self.left, self.cell_w, self.grid_top);
+        let grid_w = cell_w * self.cols as i32;
+        root.draw(&Text::new(
+            "Strategy of the example",
+            (left + grid_w / 2, 52),
+            anchored(font(14.0, INK), HPos::Center, VPos::Center),
+        ))?;
+        root.draw(&Text::new(
+            "Condition",
+            (left - 12, grid_top - 8),
+            anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
+        ))?;
+        for (j, lines) in self.headers.iter().enumerate() {
+            let cx = left + cell_w * j as i32 + cell_w / 2;
+            let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
+            for (l, line) in lines.iter().enumerate() {
                 root.draw(&Text::new(
-                    row.label.clone(),
-                    (left - 12, y + cell_h / 2),
-                    anchored(font(14.0, INK), HPos::Right, VPos::Center),
+                    line.clone(),
+                    (cx, first + 15 * l as i32),
+                    anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
                 ))?;
-                for j in 0..cols {
-                    let x = left + cell_w * j as i32;
-                    let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + cell_h - 2);
-                    let (fill, text_colour, text) = match row.counts.get(j) {
-                        Some(&c) => {
-                            let (fill, ink) = shade(c);
-                            (fill, if c == 0 { GREY } else { ink }, c.to_string())
-                        }
-                        None => (PAPER, GREY, "\u{2013}".to_string()),
-                    };
-                    root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
-                    root.draw(&Rectangle::new(
-                        [(x0, y0), (x1, y1)],
-                        BORDER.stroke_width(1),
-                    ))?;
-                    root.draw(&Text::new(
-                        text,
-                        (x + cell_w / 2, y + cell_h / 2),
-                        anchored(font(14.0, text_colour), HPos::Center, VPos::Center),
-                    ))?;
-                }
             }
-            // The scale: a few swatches from 0 to the darkest.
-            let ly = grid_bottom + 30;
-            let caption = "Examples per cell (count):";
-            root.draw(&Text::new(
-                caption,
-                (left, ly),
-                anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
-            ))?;
-            let mut x = left + text_width(caption, 12.0) as i32 + 12;
-            let steps: Vec<usize> = if scale <= 8 {
-                (0..=scale).collect()
-            } else {
-                (0..=4).map(|k| k * scale / 4).collect()
+        }
+        Ok(())
+    }
+
+    /// Row `i`: the condition's label, then a shaded cell per strategy with
+    /// its count ("–" where the count is missing).
+    fn draw_row(&self, root: &Area, i: usize, row: &StrategyRow) -> Drawn {
+        let (left, cell_w) = (self.left, self.cell_w);
+        let y = self.grid_top + CELL_H * i as i32;
+        root.draw(&Text::new(
+            row.label.clone(),
+            (left - 12, y + CELL_H / 2),
+            anchored(font(14.0, INK), HPos::Right, VPos::Center),
+        ))?;
+        for j in 0..self.cols {
+            let x = left + cell_w * j as i32;
+            let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + CELL_H - 2);
+            let (fill, text_colour, text) = match row.counts.get(j) {
+                Some(&c) => {
+                    let (fill, ink) = self.shade(c);
+                    (fill, if c == 0 { GREY } else { ink }, c.to_string())
+                }
+                None => (PAPER, GREY, "\u{2013}".to_string()),
             };
-            for c in steps {
-                let (fill, ink) = shade(c);
-                root.draw(&Rectangle::new(
-                    [(x, ly - 11), (x + 26, ly + 11)],
-                    fill.filled(),
-                ))?;
-                root.draw(&Rectangle::new(
-                    [(x, ly - 11), (x + 26, ly + 11)],
-                    BORDER.stroke_width(1),
-                ))?;
-                root.draw(&Text::new(
-                    c.to_string(),
-                    (x + 13, ly),
-                    anchored(
-                        font(12.0, if c == 0 { GREY } else { ink }),
-                        HPos::Center,
-                        VPos::Center,
-                    ),
-                ))?;
-                x += 30;
-            }
-            Ok(())
-        },
-    )
+            root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
+            root.draw(&Rectangle::new(
+                [(x0, y0), (x1, y1)],
+                BORDER.stroke_width(1),
+            ))?;
+            root.draw(&Text::new(
+                text,
+                (x + cell_w / 2, y + CELL_H / 2),
+                anchored(font(14.0, text_colour), HPos::Center, VPos::Center),
+            ))?;
+        }
+        Ok(())
+    }
+
+    /// The scale under the grid: a few swatches from 0 to the darkest.
+    fn draw_scale(&self, root: &Area) -> Drawn {
+        let (left, scale) = (self.left, self.scale);
+        let ly = self.grid_bottom + 30;
+        let caption = "Examples per cell (count):";
+        root.draw(&Text::new(
+            caption,
+            (left, ly),
+            anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
+        ))?;
+        let mut x = left + text_width(caption, 12.0) as i32 + 12;
+        let steps: Vec<usize> = if scale <= 8 {
+            (0..=scale).collect()
+        } else {
+            (0..=4).map(|k| k * scale / 4).collect()
+        };
+        for c in steps {
+            let (fill, ink) = self.shade(c);
+            root.draw(&Rectangle::new(
+                [(x, ly - 11), (x + 26, ly + 11)],
+                fill.filled(),
+            ))?;
+            root.draw(&Rectangle::new(
+                [(x, ly - 11), (x + 26, ly + 11)],
+                BORDER.stroke_width(1),
+            ))?;
+            root.draw(&Text::new(
+                c.to_string(),
+                (x + 13, ly),
+                anchored(
+                    font(12.0, if c == 0 { GREY } else { ink }),
+                    HPos::Center,
+                    VPos::Center,
+                ),
+            ))?;
+            x += 30;
+        }
+        Ok(())
+    }
 }
