@@ -439,85 +439,16 @@ impl Shared {
 pub async fn run(config: SimConfig, progress: Option<ProgressBar>) -> anyhow::Result<Summary> {
     config.check().map_err(anyhow::Error::msg)?;
     let start = Instant::now();
-    let record = match &config.record {
-        Some(path) => Some(Mutex::new(std::fs::File::create(path).with_context(
-            || format!("creating the --record file {}", path.display()),
-        )?)),
-        None => None,
-    };
-    let client = reqwest::Client::builder()
-        .redirect(reqwest::redirect::Policy::none())
-        .timeout(config.request_timeout)
-        .user_agent(concat!("exemplar-simulate/", env!("CARGO_PKG_VERSION")))
-        .build()
-        .context("building the HTTP client")?;
-    let mut shared = Shared {
-        deadline: start + config.max_duration,
-        config,
-        client,
-        pilot: None,
-        tally: Mutex::new(Tally::default()),
-        record,
-        progress: progress.clone(),
-    };
+    let mut shared = Shared::new(config, start, progress.clone())?;
     if let AnswerModel::Learner(kind) = shared.config.model {
-        let pilot: Pilot = shared
-            .admin_json("/admin/api/pilot")
-            .await
-            .context("reading the server's pilot (GET /admin/api/pilot)")?;
-        if !pilot.models().contains(&kind.name()) {
-            anyhow::bail!(
-                "the server's pilot has no user model {:?} (it has {:?})",
-                kind.name(),
-                pilot.models()
-            );
-        }
-        shared.pilot = Some(pilot);
+        shared.pilot = Some(shared.read_pilot(kind).await?);
     }
     let shared = Arc::new(shared);
     let n = shared.config.participants;
     if let Some(p) = &progress {
         p.set_length(n as u64);
     }
-    let next = Arc::new(AtomicUsize::new(0));
-    let mut workers = tokio::task::JoinSet::new();
-    for _ in 0..shared.config.concurrency.min(n) {
-        let (shared, next) = (shared.clone(), next.clone());
-        workers.spawn(async move {
-            let mut done = Vec::new();
-            loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n || Instant::now() >= shared.deadline {
-                    break;
-                }
-                let mut outcome = ParticipantOutcome::new(i, shared.config.entry.of(i));
-                let result = tokio::select! {
-                    r = journey::take_part(&shared, &mut outcome) => r,
-                    _ = tokio::time::sleep_until(shared.deadline) => {
-                        outcome.stopped = Some("--max-seconds reached".into());
-                        Ok(())
-                    }
-                };
-                if let Some(p) = &shared.progress {
-                    p.inc(1);
-                }
-                done.push(outcome);
-                result?;
-            }
-            anyhow::Ok(done)
-        });
-    }
-    let mut outcomes: Vec<ParticipantOutcome> = Vec::with_capacity(n);
-    let mut failure = None;
-    while let Some(r) = workers.join_next().await {
-        match r.context("a simulated participant panicked")? {
-            Ok(done) => outcomes.extend(done),
-            Err(e) => failure = Some(e),
-        }
-    }
-    if let Some(e) = failure {
-        return Err(e);
-    }
+    let mut outcomes = take_part_all(&shared, n).await?;
     let mut started: Vec<bool> = vec![false; n];
     for o in &outcomes {
         started[o.participant] = true;
@@ -532,6 +463,113 @@ pub async fn run(config: SimConfig, progress: Option<ProgressBar>) -> anyhow::Re
         p.finish_and_clear();
     }
     let shared = Arc::into_inner(shared).context("participants still running")?;
+    Ok(summarise(shared, outcomes, start))
+}
+
+impl Shared {
+    /// What the run's participants share: the record file (created
+    /// empty), an HTTP client that follows no redirect, the deadline.
+    fn new(
+        config: SimConfig,
+        start: Instant,
+        progress: Option<ProgressBar>,
+    ) -> anyhow::Result<Shared> {
+        let record = match &config.record {
+            Some(path) => Some(Mutex::new(std::fs::File::create(path).with_context(
+                || format!("creating the --record file {}", path.display()),
+            )?)),
+            None => None,
+        };
+        let client = reqwest::Client::builder()
+            .redirect(reqwest::redirect::Policy::none())
+            .timeout(config.request_timeout)
+            .user_agent(concat!("exemplar-simulate/", env!("CARGO_PKG_VERSION")))
+            .build()
+            .context("building the HTTP client")?;
+        Ok(Shared {
+            deadline: start + config.max_duration,
+            config,
+            client,
+            pilot: None,
+            tally: Mutex::new(Tally::default()),
+            record,
+            progress,
+        })
+    }
+
+    /// The server's pilot, which must hold the user model `kind` the
+    /// participants answer as.
+    async fn read_pilot(&self, kind: ModelKind) -> anyhow::Result<Pilot> {
+        let pilot: Pilot = self
+            .admin_json("/admin/api/pilot")
+            .await
+            .context("reading the server's pilot (GET /admin/api/pilot)")?;
+        if !pilot.models().contains(&kind.name()) {
+            anyhow::bail!(
+                "the server's pilot has no user model {:?} (it has {:?})",
+                kind.name(),
+                pilot.models()
+            );
+        }
+        Ok(pilot)
+    }
+}
+
+/// Participants `0..n` taken in turn by `--concurrency` workers; the
+/// outcomes of those started (an error of one ends the run).
+async fn take_part_all(shared: &Arc<Shared>, n: usize) -> anyhow::Result<Vec<ParticipantOutcome>> {
+    let next = Arc::new(AtomicUsize::new(0));
+    let mut workers = tokio::task::JoinSet::new();
+    for _ in 0..shared.config.concurrency.min(n) {
+        workers.spawn(worker(shared.clone(), next.clone(), n));
+    }
+    let mut outcomes: Vec<ParticipantOutcome> = Vec::with_capacity(n);
+    let mut failure = None;
+    while let Some(r) = workers.join_next().await {
+        match r.context("a simulated participant panicked")? {
+            Ok(done) => outcomes.extend(done),
+            Err(e) => failure = Some(e),
+        }
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    Ok(outcomes)
+}
+
+/// One worker: takes the next participant not yet started until there is
+/// none or the deadline has passed, which stops the one under way.
+async fn worker(
+    shared: Arc<Shared>,
+    next: Arc<AtomicUsize>,
+    n: usize,
+) -> anyhow::Result<Vec<ParticipantOutcome>> {
+    let mut done = Vec::new();
+    loop {
+        let i = next.fetch_add(1, Ordering::Relaxed);
+        if i >= n || Instant::now() >= shared.deadline {
+            break;
+        }
+        let mut outcome = ParticipantOutcome::new(i, shared.config.entry.of(i));
+        let result = tokio::select! {
+            r = journey::take_part(&shared, &mut outcome) => r,
+            _ = tokio::time::sleep_until(shared.deadline) => {
+                outcome.stopped = Some("--max-seconds reached".into());
+                Ok(())
+            }
+        };
+        if let Some(p) = &shared.progress {
+            p.inc(1);
+        }
+        done.push(outcome);
+        result?;
+    }
+    anyhow::Ok(done)
+}
+
+/// The run's summary from every participant's outcome and the tally.
+fn summarise(shared: Shared, outcomes: Vec<ParticipantOutcome>, start: Instant) -> Summary {
+    let n = shared.config.participants;
     let tally = shared.tally.into_inner().expect("tally lock");
     let completed = outcomes.iter().filter(|o| o.completed()).count();
     let refused = outcomes.iter().filter(|o| o.refused()).count();
@@ -540,7 +578,7 @@ pub async fn run(config: SimConfig, progress: Option<ProgressBar>) -> anyhow::Re
         *refusals.entry(message).or_default() += 1;
     }
     let config = &shared.config;
-    Ok(Summary {
+    Summary {
         url: config.url.to_string(),
         run_id: config.run_id.clone(),
         model: config.model.name().to_string(),
@@ -560,7 +598,7 @@ pub async fn run(config: SimConfig, progress: Option<ProgressBar>) -> anyhow::Re
         learner: matches!(config.model, AnswerModel::Learner(_)).then_some(tally.learner),
         participants: outcomes,
         acknowledged: tally.acks,
-    })
+    }
 }
 
 #[cfg(test)]

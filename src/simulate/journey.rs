@@ -11,7 +11,7 @@ use reqwest::StatusCode;
 use tokio::time::Instant;
 
 use super::answers::{Answerer, StepKind, TestAnswer};
-use super::html::{Page, read_page};
+use super::html::{Form, Page, read_page};
 use super::pilot::{LearnerQuestion, SessionView};
 use super::summary::{Ack, ParticipantOutcome};
 use super::{AnswerModel, Failure, Reply, Shared};
@@ -123,170 +123,269 @@ async fn get_retrying(
 /// this future at the deadline). An error ends the whole run (a broken
 /// record file).
 pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> anyhow::Result<()> {
-    let answerer = Answerer::new(shared.config.seed, out.participant as u64);
-    out.final_step = "not entered".into();
-    let entry = entry_url(shared, out);
-    let mut backoff = Backoff::default();
-    let resume = loop {
-        let Some(reply) = get_retrying(shared, &entry, &mut backoff, out).await else {
-            return Ok(());
-        };
-        if reply.status.is_redirection() {
-            match reply.location.clone() {
-                Some(l) => break l,
-                None => {
-                    shared.error("redirect without location");
-                    out.stopped = Some("the entry link redirected nowhere".into());
-                    return Ok(());
+    let mut journey = Journey {
+        answerer: Answerer::new(shared.config.seed, out.participant as u64),
+        shared,
+        out,
+        backoff: Backoff::default(),
+        session: None,
+        paused_for: None,
+        refused_in_a_row: 0,
+    };
+    match journey.run().await {
+        Err(Stop::Run(e)) => Err(e),
+        Ok(()) | Err(Stop::Recorded) => Ok(()),
+    }
+}
+
+/// Why a journey stops.
+enum Stop {
+    /// `out` records how it ended: done, refused, or stopped and why.
+    Recorded,
+    /// The whole run must end (a broken record file).
+    Run(anyhow::Error),
+}
+
+impl From<anyhow::Error> for Stop {
+    fn from(e: anyhow::Error) -> Stop {
+        Stop::Run(e)
+    }
+}
+
+/// A participant's journey in progress: the stages of [`take_part`] and
+/// what they share between steps.
+struct Journey<'a> {
+    shared: &'a Shared,
+    out: &'a mut ParticipantOutcome,
+    answerer: Answerer,
+    backoff: Backoff,
+    /// The server's view of the session, read at the first test question
+    /// when answering as a learner.
+    session: Option<SessionView>,
+    /// The step last paused on (a step shown again is not read again).
+    paused_for: Option<StepKind>,
+    refused_in_a_row: u32,
+}
+
+impl Journey<'_> {
+    /// Enters, then answers step after step until the journey stops.
+    async fn run(&mut self) -> Result<(), Stop> {
+        self.out.final_step = "not entered".into();
+        let resume = self.enter().await?;
+        let (page_url, token) = self.session_link(&resume)?;
+        self.out.token = Some(token.clone());
+        self.out.final_step = "consent".into();
+        self.backoff.reset();
+        loop {
+            self.take_step(&page_url, &token).await?;
+        }
+    }
+
+    /// Records that the journey stopped, and why.
+    fn stopped(&mut self, why: String) -> Stop {
+        self.out.stopped = Some(why);
+        Stop::Recorded
+    }
+
+    /// Waits out a failure with the backoff (and the server's Retry-After);
+    /// stops once the retry budget is spent.
+    async fn wait_or_give_up(&mut self, retry_after: Option<u64>) -> Result<(), Stop> {
+        if self.backoff.wait(self.shared, retry_after).await {
+            Ok(())
+        } else {
+            Err(self.stopped(GAVE_UP.into()))
+        }
+    }
+
+    /// GETs `url`, retrying failures of the connection.
+    async fn get(&mut self, url: &reqwest::Url) -> Result<Reply, Stop> {
+        get_retrying(self.shared, url, &mut self.backoff, self.out)
+            .await
+            .ok_or(Stop::Recorded)
+    }
+
+    /// Follows the entry link until it redirects to the session; returns
+    /// where to (a refusal, or a failure past the retry budget, stops).
+    async fn enter(&mut self) -> Result<String, Stop> {
+        let entry = entry_url(self.shared, self.out);
+        loop {
+            let reply = self.get(&entry).await?;
+            if reply.status.is_redirection() {
+                match reply.location.clone() {
+                    Some(l) => return Ok(l),
+                    None => {
+                        self.shared.error("redirect without location");
+                        return Err(self.stopped("the entry link redirected nowhere".into()));
+                    }
                 }
             }
-        }
-        if reply.status == StatusCode::TOO_MANY_REQUESTS {
-            wait_limited(&reply).await;
-            continue;
-        }
-        let polite = matches!(read_page(&reply.body), Page::Refusal { polite: true, .. });
-        if reply.status.is_client_error() || polite {
-            out.final_step = "refused".into();
-            out.refusal = Some(match read_page(&reply.body) {
-                Page::Refusal { message, .. } => message,
-                _ => reply.status.to_string(),
-            });
-            return Ok(());
-        }
-        if reply.status.is_server_error() {
-            if !backoff.wait(shared, reply.retry_after).await {
-                out.stopped = Some(GAVE_UP.into());
-                return Ok(());
+            if reply.status == StatusCode::TOO_MANY_REQUESTS {
+                wait_limited(&reply).await;
+                continue;
             }
-            continue;
+            let polite = matches!(read_page(&reply.body), Page::Refusal { polite: true, .. });
+            if reply.status.is_client_error() || polite {
+                self.out.final_step = "refused".into();
+                self.out.refusal = Some(match read_page(&reply.body) {
+                    Page::Refusal { message, .. } => message,
+                    _ => reply.status.to_string(),
+                });
+                return Err(Stop::Recorded);
+            }
+            if reply.status.is_server_error() {
+                self.wait_or_give_up(reply.retry_after).await?;
+                continue;
+            }
+            self.shared.error("entry without a session");
+            return Err(self.stopped(format!(
+                "the entry link answered {} without a session",
+                reply.status
+            )));
         }
-        shared.error("entry without a session");
-        out.stopped = Some(format!(
-            "the entry link answered {} without a session",
-            reply.status
-        ));
-        return Ok(());
-    };
-    let Ok(page_url) = shared.url(&resume) else {
-        shared.error("bad link");
-        out.stopped = Some(format!("the entry link redirected to {resume:?}"));
-        return Ok(());
-    };
-    let token = match page_url.path().strip_prefix("/s/") {
-        Some(t) if !t.is_empty() && !t.contains('/') => t.to_string(),
-        _ => {
-            shared.error("bad link");
-            out.stopped = Some(format!(
-                "the entry link redirected to {resume:?}, not a session"
-            ));
-            return Ok(());
-        }
-    };
-    out.token = Some(token.clone());
-    out.final_step = "consent".into();
-    backoff.reset();
-    let mut session: Option<SessionView> = None;
-    let mut paused_for: Option<StepKind> = None;
-    let mut refused_in_a_row = 0;
-    loop {
-        let Some(reply) = get_retrying(shared, &page_url, &mut backoff, out).await else {
-            return Ok(());
+    }
+
+    /// The session page the entry link redirected to, and its token.
+    fn session_link(&mut self, resume: &str) -> Result<(reqwest::Url, String), Stop> {
+        let Ok(page_url) = self.shared.url(resume) else {
+            self.shared.error("bad link");
+            return Err(self.stopped(format!("the entry link redirected to {resume:?}")));
         };
-        if reply.status == StatusCode::TOO_MANY_REQUESTS {
-            wait_limited(&reply).await;
-            continue;
-        }
-        if reply.status.is_server_error() {
-            if !backoff.wait(shared, reply.retry_after).await {
-                out.stopped = Some(GAVE_UP.into());
-                return Ok(());
+        match page_url.path().strip_prefix("/s/") {
+            Some(t) if !t.is_empty() && !t.contains('/') => {
+                let token = t.to_string();
+                Ok((page_url, token))
             }
-            continue;
-        }
-        if reply.status != StatusCode::OK {
-            out.stopped = Some(format!("GET /s/… answered {}", message_of(&reply)));
-            return Ok(());
-        }
-        backoff.reset();
-        let form = match read_page(&reply.body) {
-            Page::Done { code } => {
-                out.final_step = "done".into();
-                out.completion_code = Some(code);
-                return Ok(());
-            }
-            Page::Step(form) => form,
             _ => {
-                shared.error("unexpected page");
-                out.stopped = Some("the session page has no form and no completion code".into());
-                return Ok(());
+                self.shared.error("bad link");
+                Err(self.stopped(format!(
+                    "the entry link redirected to {resume:?}, not a session"
+                )))
             }
-        };
-        let Some(step) = StepKind::from_action(&form.action, &token) else {
-            shared.error("unexpected page");
-            out.stopped = Some(format!("the page's form posts to {:?}", form.action));
-            return Ok(());
-        };
-        out.final_step = step.name().into();
-        out.final_index = step.index();
-        if let Some(pace) = shared.config.pace
-            && paused_for != Some(step)
-        {
-            tokio::time::sleep(answerer.pause(step, pace)).await;
-            paused_for = Some(step);
         }
-        let learner = match (step, shared.config.model, &shared.pilot) {
-            (StepKind::Test(k), AnswerModel::Learner(kind), Some(pilot)) => {
-                if session.is_none() {
-                    match shared
-                        .admin_json::<SessionView>(&format!("/admin/api/sessions/{token}"))
-                        .await
-                    {
-                        Ok(s) => session = Some(s),
-                        Err(e) => {
-                            shared.error("session view");
-                            out.stopped = Some(format!("{e:#}"));
-                            return Ok(());
-                        }
-                    }
-                }
-                let s = session.as_ref().expect("just read");
-                match pilot
-                    .questions(&s.condition, kind.name())
-                    .and_then(|qs| LearnerQuestion::for_position(s, qs, k))
-                {
-                    Ok(q) => Some(q),
-                    Err(e) => {
-                        shared.error("pilot mismatch");
-                        out.stopped = Some(e);
-                        return Ok(());
-                    }
-                }
-            }
-            _ => None,
+    }
+
+    /// One step: the current page's form, filled after a pause and posted.
+    async fn take_step(&mut self, page_url: &reqwest::Url, token: &str) -> Result<(), Stop> {
+        let form = self.current_form(page_url).await?;
+        let Some(step) = StepKind::from_action(&form.action, token) else {
+            self.shared.error("unexpected page");
+            return Err(self.stopped(format!("the page's form posts to {:?}", form.action)));
         };
+        self.out.final_step = step.name().into();
+        self.out.final_index = step.index();
+        if let Some(pace) = self.shared.config.pace
+            && self.paused_for != Some(step)
+        {
+            tokio::time::sleep(self.answerer.pause(step, pace)).await;
+            self.paused_for = Some(step);
+        }
+        let learner = self.learner_question(step, token).await?;
         let test = match &learner {
             Some(q) => TestAnswer::Learner(q),
             None => TestAnswer::Random,
         };
-        let fields = match answerer.fields(step, &form, test) {
+        let fields = match self.answerer.fields(step, &form, test) {
             Ok(f) => f,
             Err(e) => {
-                shared.error("unfillable form");
-                out.stopped = Some(e);
-                return Ok(());
+                self.shared.error("unfillable form");
+                return Err(self.stopped(e));
             }
         };
-        let Ok(action) = shared.url(&form.action) else {
-            shared.error("bad link");
-            out.stopped = Some(format!("the form posts to {:?}", form.action));
-            return Ok(());
+        let Ok(action) = self.shared.url(&form.action) else {
+            self.shared.error("bad link");
+            return Err(self.stopped(format!("the form posts to {:?}", form.action)));
         };
+        self.post(step, action, fields, learner.as_ref(), token)
+            .await
+    }
+
+    /// GETs the session page until it shows a step's form (a 429 or a 5xx
+    /// is waited out); the done page ends the journey.
+    async fn current_form(&mut self, page_url: &reqwest::Url) -> Result<Form, Stop> {
+        loop {
+            let reply = self.get(page_url).await?;
+            if reply.status == StatusCode::TOO_MANY_REQUESTS {
+                wait_limited(&reply).await;
+                continue;
+            }
+            if reply.status.is_server_error() {
+                self.wait_or_give_up(reply.retry_after).await?;
+                continue;
+            }
+            if reply.status != StatusCode::OK {
+                return Err(self.stopped(format!("GET /s/… answered {}", message_of(&reply))));
+            }
+            self.backoff.reset();
+            return match read_page(&reply.body) {
+                Page::Done { code } => {
+                    self.out.final_step = "done".into();
+                    self.out.completion_code = Some(code);
+                    Err(Stop::Recorded)
+                }
+                Page::Step(form) => Ok(form),
+                _ => {
+                    self.shared.error("unexpected page");
+                    Err(self.stopped("the session page has no form and no completion code".into()))
+                }
+            };
+        }
+    }
+
+    /// The learner's question at a test step when answering as the pilot's
+    /// learner (the session's view read once); None otherwise.
+    async fn learner_question(
+        &mut self,
+        step: StepKind,
+        token: &str,
+    ) -> Result<Option<LearnerQuestion>, Stop> {
+        let shared = self.shared;
+        let (StepKind::Test(k), AnswerModel::Learner(kind), Some(pilot)) =
+            (step, shared.config.model, &shared.pilot)
+        else {
+            return Ok(None);
+        };
+        if self.session.is_none() {
+            match shared
+                .admin_json::<SessionView>(&format!("/admin/api/sessions/{token}"))
+                .await
+            {
+                Ok(s) => self.session = Some(s),
+                Err(e) => {
+                    shared.error("session view");
+                    return Err(self.stopped(format!("{e:#}")));
+                }
+            }
+        }
+        let s = self.session.as_ref().expect("just read");
+        match pilot
+            .questions(&s.condition, kind.name())
+            .and_then(|qs| LearnerQuestion::for_position(s, qs, k))
+        {
+            Ok(q) => Ok(Some(q)),
+            Err(e) => {
+                shared.error("pilot mismatch");
+                Err(self.stopped(e))
+            }
+        }
+    }
+
+    /// Posts the answer: acknowledged (a redirect), waited out (429, 5xx,
+    /// no answer: the next GET shows where the participant is) or refused
+    /// (three times in a row stops).
+    async fn post(
+        &mut self,
+        step: StepKind,
+        action: reqwest::Url,
+        fields: Vec<(String, String)>,
+        learner: Option<&LearnerQuestion>,
+        token: &str,
+    ) -> Result<(), Stop> {
+        let shared = self.shared;
         match shared.send(shared.client.post(action).form(&fields)).await {
             Ok(r) if r.status.is_redirection() => {
-                refused_in_a_row = 0;
-                out.answers_acknowledged += 1;
-                if let Some(q) = &learner {
+                self.refused_in_a_row = 0;
+                self.out.answers_acknowledged += 1;
+                if let Some(q) = learner {
                     let chosen = fields
                         .iter()
                         .find(|(k, _)| k == "choice")
@@ -297,7 +396,7 @@ pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> 
                     }
                 }
                 shared.acknowledged(Ack {
-                    token: token.clone(),
+                    token: token.to_string(),
                     step: step.name().into(),
                     index: step.index(),
                     fields: fields.into_iter().filter(|(k, _)| k != "nonce").collect(),
@@ -307,20 +406,16 @@ pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> 
             Ok(r) if r.status.is_server_error() => {
                 // An error answer: nothing was stored. The GET shows where
                 // the participant is.
-                if !backoff.wait(shared, r.retry_after).await {
-                    out.stopped = Some(GAVE_UP.into());
-                    return Ok(());
-                }
+                self.wait_or_give_up(r.retry_after).await?;
             }
             Ok(r) => {
-                refused_in_a_row += 1;
-                if refused_in_a_row >= 3 {
-                    out.stopped = Some(format!(
+                self.refused_in_a_row += 1;
+                if self.refused_in_a_row >= 3 {
+                    return Err(self.stopped(format!(
                         "the server refused the {} answer three times: {}",
                         step.name(),
                         message_of(&r)
-                    ));
-                    return Ok(());
+                    )));
                 }
             }
             Err(Failure(kind)) => {
@@ -329,11 +424,9 @@ pub(crate) async fn take_part(shared: &Shared, out: &mut ParticipantOutcome) -> 
                 if kind != "connect" {
                     shared.unconfirmed();
                 }
-                if !backoff.wait(shared, None).await {
-                    out.stopped = Some(GAVE_UP.into());
-                    return Ok(());
-                }
+                self.wait_or_give_up(None).await?;
             }
         }
+        Ok(())
     }
 }
