@@ -8,11 +8,11 @@ use axum::response::{Html, IntoResponse, Redirect, Response};
 
 use askama::Template;
 
-use super::AppState;
 use super::error::WebError;
 use super::extract::Query;
 use super::templates::LandingPage;
 use super::tokens::{new_completion_code, new_session_token};
+use super::{AppState, Ready};
 use crate::store::{Arrival, Assignment, Balance};
 use crate::study::{Mode, Platform};
 
@@ -112,52 +112,16 @@ impl Entry {
     }
 }
 
+/// `GET /`: the landing page, or an arrival admitted (a redirect to its
+/// session) or refused.
 pub async fn enter(
     State(state): State<AppState>,
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Response, WebError> {
     let entry = Entry::parse(&params)?;
-    let base = |platform, mode| Arrival {
-        study_id: state.config.study.id.clone(),
-        platform,
-        mode,
-        worker_hash: None,
-        assignment_id: None,
-        hit_id: None,
-        turk_submit_to: None,
-        prolific_study_id: None,
-        prolific_session_id: None,
-        token: new_session_token(),
-        completion_code: new_completion_code(),
-        plan_id: None,
-    };
     let arrival = match entry {
-        Entry::Landing => {
-            return Ok(Html(
-                LandingPage {
-                    preview: false,
-                    debug: state.config.study.direct_links,
-                    title: &state.config.study.title,
-                    time_estimate: &state.config.study.time_estimate,
-                    payment: &state.config.study.payment,
-                }
-                .render()?,
-            )
-            .into_response());
-        }
-        Entry::Preview => {
-            return Ok(Html(
-                LandingPage {
-                    preview: true,
-                    debug: false,
-                    title: &state.config.study.title,
-                    time_estimate: &state.config.study.time_estimate,
-                    payment: &state.config.study.payment,
-                }
-                .render()?,
-            )
-            .into_response());
-        }
+        Entry::Landing => return landing(&state, false),
+        Entry::Preview => return landing(&state, true),
         Entry::Mturk {
             assignment_id,
             hit_id,
@@ -169,7 +133,8 @@ pub async fn enter(
             assignment_id: Some(assignment_id),
             hit_id: Some(hit_id),
             turk_submit_to: Some(turk_submit_to),
-            ..base(
+            ..new_arrival(
+                &state,
                 Platform::Mturk,
                 if sandbox { Mode::Sandbox } else { Mode::Live },
             )
@@ -182,29 +147,76 @@ pub async fn enter(
             worker_hash: Some(state.keys.worker_hash(Platform::Prolific.name(), &pid)),
             prolific_study_id: Some(study_id),
             prolific_session_id: Some(session_id),
-            ..base(Platform::Prolific, Mode::Live)
+            ..new_arrival(&state, Platform::Prolific, Mode::Live)
         },
         Entry::Direct if !state.config.study.direct_links => {
             return Err(WebError::DirectLinksOff);
         }
-        Entry::Direct => base(Platform::Direct, Mode::Debug),
+        Entry::Direct => new_arrival(&state, Platform::Direct, Mode::Debug),
     };
     let ready = state.ready()?;
     let arrival = Arrival {
         plan_id: Some(ready.plan_id),
         ..arrival
     };
+    let balance = balance(&state, ready, arrival.mode);
+    let admitted = state.writes.assign(arrival.clone(), balance).await?;
+    admitted_or_refused(&arrival, admitted)
+}
+
+/// The study's description: for a visitor without study parameters, or
+/// for an MTurk worker previewing the HIT (without the debug link).
+fn landing(state: &AppState, preview: bool) -> Result<Response, WebError> {
+    Ok(Html(
+        LandingPage {
+            preview,
+            debug: !preview && state.config.study.direct_links,
+            title: &state.config.study.title,
+            time_estimate: &state.config.study.time_estimate,
+            payment: &state.config.study.payment,
+        }
+        .render()?,
+    )
+    .into_response())
+}
+
+/// An arrival on `platform` in `mode` with a fresh session token and
+/// completion code; the platform's ids are filled in by the caller.
+fn new_arrival(state: &AppState, platform: Platform, mode: Mode) -> Arrival {
+    Arrival {
+        study_id: state.config.study.id.clone(),
+        platform,
+        mode,
+        worker_hash: None,
+        assignment_id: None,
+        hit_id: None,
+        turk_submit_to: None,
+        prolific_study_id: None,
+        prolific_session_id: None,
+        token: new_session_token(),
+        completion_code: new_completion_code(),
+        plan_id: None,
+    }
+}
+
+/// What the assignment balances over, now: the active conditions, the
+/// sessions still in progress and, outside debug mode, the target.
+fn balance(state: &AppState, ready: &Ready, mode: Mode) -> Balance {
     let now = state.clock.now_ms();
-    let balance = Balance {
+    Balance {
         active: state.config.study.active_conditions.clone(),
         questions: ready.plan.questions.len(),
         study_seed: state.config.study.seed,
         cutoff_ms: now - state.config.in_progress_cutoff().as_millis() as i64,
         now_ms: now,
         // Debug sessions never fill the study, nor are refused when it is full.
-        target: (arrival.mode != Mode::Debug).then_some(state.config.study.target_per_condition),
-    };
-    let admitted = state.writes.assign(arrival.clone(), balance).await?;
+        target: (mode != Mode::Debug).then_some(state.config.study.target_per_condition),
+    }
+}
+
+/// The answer to an arrival: its session, the session it resumes, or why
+/// it is refused.
+fn admitted_or_refused(arrival: &Arrival, admitted: Assignment) -> Result<Response, WebError> {
     match admitted {
         Assignment::Created(p) => {
             tracing::info!(condition = %p.condition, mode = %p.mode, platform = %p.platform, "participant admitted");

@@ -13,11 +13,11 @@ use askama::Template;
 
 use super::super::error::WebError;
 use super::super::extract::Path;
-use super::super::{AppState, OPTION_LETTERS};
+use super::super::{AppState, OPTION_LETTERS, Ready};
 use super::auth::Identity;
 use super::dashboard::participant_id;
 use super::iso_time;
-use crate::store::{self, AuditEntry, ParticipantRow, StepEventRow};
+use crate::store::{self, AuditEntry, ParticipantRow, ResponseRow, StepEventRow, TrainingRow};
 use crate::study::scoring::{ParticipantScore, confidence_score};
 use crate::study::snapshot::PlanSnapshot;
 
@@ -121,87 +121,27 @@ pub async fn show_participant(
         None => None,
     };
     let snapshot: Option<&PlanSnapshot> = own.as_ref();
-    let plan_note = match (p.plan_id, snapshot) {
-        (Some(pid), Some(_)) if pid == ready.plan_id => None,
-        (Some(pid), Some(_)) => Some(format!(
-            "This participant was served plan {pid}; the server now serves plan {}. The scenes below are drawn from the current domain.",
-            ready.plan_id
-        )),
-        _ => Some("No plan snapshot is recorded for this participant.".into()),
-    };
-    let star = ready.domain.hypotheses.star;
+    let plan_note = plan_note(p.plan_id, snapshot, ready);
     let steps = store::step_events_of(&state.pool, id)
         .await?
         .iter()
         .map(step_view)
         .collect();
-    let mut training = Vec::new();
-    for t in store::training_rows(&state.pool, study, None, Some(id)).await? {
-        let strategy = snapshot
-            .and_then(|s| s.condition(p.condition))
-            .and_then(|c| c.examples.get(t.position as usize))
-            .map(|e| e.strategy.clone())
-            .unwrap_or_default();
-        training.push(TrainingView {
-            position: t.position + 1,
-            environment_id: t.environment_id,
-            strategy,
-            seconds: seconds(t.shown_at, t.finished_at),
-            replays: t.replays,
-            scene: format!("t{}", t.position),
-            svg: ready.render_scene(
-                &format!("t{}", t.position),
-                t.environment_id as usize,
-                star,
-            )?,
-        });
-    }
+    let training = store::training_rows(&state.pool, study, None, Some(id))
+        .await?
+        .iter()
+        .map(|t| training_view(ready, snapshot, &p, t))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let responses = store::response_rows(&state.pool, study, None, Some(id)).await?;
     let score = ParticipantScore::of(
         responses
             .iter()
             .map(|a| (a.correct, a.confidence.clamp(1, 5) as u8)),
     );
-    let mut answers = Vec::new();
-    for a in &responses {
-        let order: Vec<i64> = serde_json::from_str(&a.option_order).map_err(|e| {
-            anyhow::anyhow!("participant {id}'s stored option order does not parse: {e}")
-        })?;
-        let question = snapshot.and_then(|s| s.questions.get(a.question_index as usize));
-        let mut options = Vec::new();
-        for (k, &h) in order.iter().enumerate() {
-            let letter = OPTION_LETTERS[k.min(3)];
-            options.push(OptionView {
-                letter,
-                hypothesis: h,
-                strategy: question
-                    .and_then(|q| q.options.iter().find(|o| o.hypothesis as i64 == h))
-                    .map(|o| o.strategy.clone())
-                    .unwrap_or_default(),
-                chosen: k as i64 == a.choice_position,
-                correct: h == star as i64,
-                scene: format!("q{}{letter}", a.position),
-                svg: ready.render_scene(
-                    &format!("q{}{letter}", a.position),
-                    a.environment_id as usize,
-                    h as usize,
-                )?,
-            });
-        }
-        answers.push(AnswerView {
-            position: a.position + 1,
-            question_index: a.question_index,
-            environment_id: a.environment_id,
-            strategy: question.map(|q| q.strategy.clone()).unwrap_or_default(),
-            options,
-            correct: a.correct,
-            confidence: a.confidence,
-            confidence_score: confidence_score(a.correct, a.confidence.clamp(1, 5) as u8),
-            helpful: snapshot
-                .and_then(|s| s.helpful_environments(p.condition, a.question_index as usize)),
-            seconds: seconds(a.shown_at, a.answered_at),
-        });
-    }
+    let answers = responses
+        .iter()
+        .map(|a| answer_view(ready, snapshot, &p, a))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let audit = store::audit_entries(&state.pool, study, Some(id), 50)
         .await?
         .into_iter()
@@ -231,4 +171,98 @@ pub async fn show_participant(
         p,
     };
     Ok(Html(page.render()?).into_response())
+}
+
+/// A note when the scenes cannot be those the participant saw: they were
+/// served another plan than the current one, or their plan's snapshot is
+/// missing.
+fn plan_note(
+    plan_id: Option<i64>,
+    snapshot: Option<&PlanSnapshot>,
+    ready: &Ready,
+) -> Option<String> {
+    match (plan_id, snapshot) {
+        (Some(pid), Some(_)) if pid == ready.plan_id => None,
+        (Some(pid), Some(_)) => Some(format!(
+            "This participant was served plan {pid}; the server now serves plan {}. The scenes below are drawn from the current domain.",
+            ready.plan_id
+        )),
+        _ => Some("No plan snapshot is recorded for this participant.".into()),
+    }
+}
+
+/// A training example as shown, with its strategy from the participant's
+/// plan and its scene under θ*.
+fn training_view(
+    ready: &Ready,
+    snapshot: Option<&PlanSnapshot>,
+    p: &ParticipantRow,
+    t: &TrainingRow,
+) -> anyhow::Result<TrainingView> {
+    let star = ready.domain.hypotheses.star;
+    let strategy = snapshot
+        .and_then(|s| s.condition(p.condition))
+        .and_then(|c| c.examples.get(t.position as usize))
+        .map(|e| e.strategy.clone())
+        .unwrap_or_default();
+    Ok(TrainingView {
+        position: t.position + 1,
+        environment_id: t.environment_id,
+        strategy,
+        seconds: seconds(t.shown_at, t.finished_at),
+        replays: t.replays,
+        scene: format!("t{}", t.position),
+        svg: ready.render_scene(&format!("t{}", t.position), t.environment_id as usize, star)?,
+    })
+}
+
+/// A test answer with its options in the order the participant saw them,
+/// each with its scene, and what they chose.
+fn answer_view(
+    ready: &Ready,
+    snapshot: Option<&PlanSnapshot>,
+    p: &ParticipantRow,
+    a: &ResponseRow,
+) -> anyhow::Result<AnswerView> {
+    let star = ready.domain.hypotheses.star;
+    let order: Vec<i64> = serde_json::from_str(&a.option_order).map_err(|e| {
+        anyhow::anyhow!(
+            "participant {}'s stored option order does not parse: {e}",
+            p.id
+        )
+    })?;
+    let question = snapshot.and_then(|s| s.questions.get(a.question_index as usize));
+    let mut options = Vec::new();
+    for (k, &h) in order.iter().enumerate() {
+        let letter = OPTION_LETTERS[k.min(3)];
+        options.push(OptionView {
+            letter,
+            hypothesis: h,
+            strategy: question
+                .and_then(|q| q.options.iter().find(|o| o.hypothesis as i64 == h))
+                .map(|o| o.strategy.clone())
+                .unwrap_or_default(),
+            chosen: k as i64 == a.choice_position,
+            correct: h == star as i64,
+            scene: format!("q{}{letter}", a.position),
+            svg: ready.render_scene(
+                &format!("q{}{letter}", a.position),
+                a.environment_id as usize,
+                h as usize,
+            )?,
+        });
+    }
+    Ok(AnswerView {
+        position: a.position + 1,
+        question_index: a.question_index,
+        environment_id: a.environment_id,
+        strategy: question.map(|q| q.strategy.clone()).unwrap_or_default(),
+        options,
+        correct: a.correct,
+        confidence: a.confidence,
+        confidence_score: confidence_score(a.correct, a.confidence.clamp(1, 5) as u8),
+        helpful: snapshot
+            .and_then(|s| s.helpful_environments(p.condition, a.question_index as usize)),
+        seconds: seconds(a.shown_at, a.answered_at),
+    })
 }
