@@ -129,15 +129,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
 
 fn print_report(r: &Report) {
     if let Some(v) = &r.validation {
-        println!(
-            "validation of theta*'s optimum over {} environments: {} off the road, {} avoidable collisions {:?}, {} unavoidable collisions {:?}",
-            v.environments,
-            v.off_road.len(),
-            v.avoidable_collisions.len(),
-            v.avoidable_collisions,
-            v.unavoidable_collisions.len(),
-            v.unavoidable_collisions
-        );
+        print_validation(v);
     }
     println!(
         "{} environments x {} hypotheses (theta* = #{})",
@@ -157,6 +149,30 @@ fn print_report(r: &Report) {
             r.load.cache_file.display()
         );
     }
+    print_library(r);
+    print_merges(&r.merges);
+    for (what, g) in [("smoothed", &r.gap), ("exact", &r.gap_exact)] {
+        let Some(g) = g else { continue };
+        print_gap(what, g);
+    }
+}
+
+/// `--validate`: θ*'s optimum off the road or colliding, and where.
+fn print_validation(v: &Validation) {
+    println!(
+        "validation of theta*'s optimum over {} environments: {} off the road, {} avoidable collisions {:?}, {} unavoidable collisions {:?}",
+        v.environments,
+        v.off_road.len(),
+        v.avoidable_collisions.len(),
+        v.avoidable_collisions,
+        v.unavoidable_collisions.len(),
+        v.unavoidable_collisions
+    );
+}
+
+/// The library's stages (solves, candidates, seconds) and the environments
+/// per class and per strategy of θ*'s optimum.
+fn print_library(r: &Report) {
     let s = &r.precompute;
     println!(
         "  goal-only library: {} solves, {:.1} s; {} normalisation rounds",
@@ -180,7 +196,10 @@ fn print_report(r: &Report) {
     for (k, v) in &r.environments_per_theta_star_strategy {
         println!("  {k:<18} {v:>6}");
     }
-    let m = &r.merges;
+}
+
+/// How θ*'s merges and passes end.
+fn print_merges(m: &MergeCompletion) {
     println!(
         "theta*'s merges: {} of {} merging environments finish in the right lane ({:.1}%); unfinished though a clean finish exists: {} {:?}; no clean finish in the library: {}",
         m.finished,
@@ -195,44 +214,46 @@ fn print_report(r: &Report) {
         m.brake_pass,
         m.brake_pass_behind_at_end.len()
     );
-    for (what, g) in [("smoothed", &r.gap), ("exact", &r.gap_exact)] {
-        let Some(g) = g else { continue };
+}
+
+/// `--check-gap`: the optimality gap against the `what` reference, and the
+/// eight worst pairs.
+fn print_gap(what: &str, g: &GapReport) {
+    println!(
+        "optimality gap against the {what} reference over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; {} above 1%; library at least as good in {}",
+        g.pairs,
+        g.seed,
+        100.0 * g.median,
+        100.0 * g.p90,
+        100.0 * g.p99,
+        100.0 * g.max,
+        g.above_one_percent,
+        g.library_better_or_equal
+    );
+    println!(
+        "  goal-only optima: {} pairs, worst {:.4}%; the other car matters: {} pairs, p90 {:.4}%, worst {:.4}%",
+        g.goal_only_pairs,
+        100.0 * g.goal_only_max,
+        g.interacting_pairs,
+        100.0 * g.interacting_p90,
+        100.0 * g.interacting_max
+    );
+    for w in g.worst.iter().take(8) {
+        let e = Environment::from_id(w.env).expect("valid");
         println!(
-            "optimality gap against the {what} reference over {} random pairs (seed {}): median {:.4}%, p90 {:.4}%, p99 {:.4}%, max {:.4}%; {} above 1%; library at least as good in {}",
-            g.pairs,
-            g.seed,
-            100.0 * g.median,
-            100.0 * g.p90,
-            100.0 * g.p99,
-            100.0 * g.max,
-            g.above_one_percent,
-            g.library_better_or_equal
+            "  env {} ({:?}, gap {}, lane {:?}, v {} -> {} over {} s), hypothesis {}{}: library {:.5}, reference {:.5} ({:.3}%)",
+            w.env,
+            e.goal,
+            e.gap,
+            e.lane,
+            e.initial_speed,
+            e.final_speed,
+            e.accel_time,
+            w.hypothesis,
+            if w.goal_only { " (goal-only)" } else { "" },
+            w.library_reward,
+            w.reference_reward,
+            100.0 * w.relative_gap
         );
-        println!(
-            "  goal-only optima: {} pairs, worst {:.4}%; the other car matters: {} pairs, p90 {:.4}%, worst {:.4}%",
-            g.goal_only_pairs,
-            100.0 * g.goal_only_max,
-            g.interacting_pairs,
-            100.0 * g.interacting_p90,
-            100.0 * g.interacting_max
-        );
-        for w in g.worst.iter().take(8) {
-            let e = Environment::from_id(w.env).expect("valid");
-            println!(
-                "  env {} ({:?}, gap {}, lane {:?}, v {} -> {} over {} s), hypothesis {}{}: library {:.5}, reference {:.5} ({:.3}%)",
-                w.env,
-                e.goal,
-                e.gap,
-                e.lane,
-                e.initial_speed,
-                e.final_speed,
-                e.accel_time,
-                w.hypothesis,
-                if w.goal_only { " (goal-only)" } else { "" },
-                w.library_reward,
-                w.reference_reward,
-                100.0 * w.relative_gap
-            );
-        }
     }
 }
