@@ -263,6 +263,33 @@ pub fn analyse(
     answers: &[AnswerOutcome],
     planner: PlannerInput,
 ) -> Analysis {
+    let (scores, accuracies) = by_condition(participants);
+    let summaries = summaries(conditions, &scores, &accuracies);
+    let study1_two_way = study1_two_way(&scores);
+    let study1_one_way = study1_one_way(&scores);
+    let study2_two_way = study2_two_way(&scores);
+    let comparisons = comparisons(&scores);
+    let helpful = helpful_correlation(answers);
+    let planner = plan_sample_size(planner, &comparisons);
+    Analysis {
+        participants: participants.len(),
+        answers: answers.len(),
+        conditions: summaries,
+        study1_two_way,
+        study1_one_way,
+        study2_two_way,
+        comparisons,
+        helpful,
+        planner,
+        caution: PEEKING_CAUTION,
+    }
+}
+
+/// Each condition's participants' confidence scores, and their accuracies
+/// (of those who answered), in the participants' order.
+fn by_condition(
+    participants: &[ParticipantOutcome],
+) -> (BTreeMap<Condition, Vec<f64>>, BTreeMap<Condition, Vec<f64>>) {
     let mut scores: BTreeMap<Condition, Vec<f64>> = BTreeMap::new();
     let mut accuracies: BTreeMap<Condition, Vec<f64>> = BTreeMap::new();
     for p in participants {
@@ -274,6 +301,16 @@ pub fn analyse(
             accuracies.entry(p.condition).or_default().push(a);
         }
     }
+    (scores, accuracies)
+}
+
+/// A summary per condition: `conditions` in their order, then any other
+/// that has data.
+fn summaries(
+    conditions: &[Condition],
+    scores: &BTreeMap<Condition, Vec<f64>>,
+    accuracies: &BTreeMap<Condition, Vec<f64>>,
+) -> Vec<ConditionSummary> {
     let mut order: Vec<Condition> = conditions.to_vec();
     for c in scores.keys() {
         if !order.contains(c) {
@@ -281,7 +318,7 @@ pub fn analyse(
         }
     }
     let empty = Vec::new();
-    let summaries = order
+    order
         .iter()
         .map(|c| ConditionSummary {
             condition: *c,
@@ -289,11 +326,14 @@ pub fn analyse(
             score: mean_with_interval(scores.get(c).unwrap_or(&empty)),
             accuracy: mean_with_interval(accuracies.get(c).unwrap_or(&empty)),
         })
-        .collect();
+        .collect()
+}
 
+/// Study 1: distance × determinism over the noise conditions.
+fn study1_two_way(scores: &BTreeMap<Condition, Vec<f64>>) -> TwoWay {
     use Condition::*;
-    let study1_two_way = two_way(
-        &scores,
+    two_way(
+        scores,
         "distance",
         vec!["reward", "euclid", "strategy"],
         "determinism",
@@ -304,19 +344,28 @@ pub fn analyse(
             vec![Some(Strategy), None],
         ],
         "The strategy-based models coincide for both effects, so the strategy condition is coded deterministic and the strategy × probabilistic cell is empty: the interaction then has 1 degree of freedom (reward/euclid × det/prob).",
-    );
+    )
+}
+
+/// Study 1: one-way ANOVA over its conditions that have data.
+fn study1_one_way(scores: &BTreeMap<Condition, Vec<f64>>) -> Computed<stats::OneWayAnova> {
     let first: Vec<Vec<f64>> = Condition::ALL
         .iter()
         .filter(|c| c.in_first_study())
         .filter_map(|c| scores.get(c).cloned())
         .collect();
-    let study1_one_way = if first.len() < 2 {
+    if first.len() < 2 {
         Err(NotComputable::TooFewGroups { got: first.len() }).into()
     } else {
         stats::one_way_anova(&first).into()
-    };
-    let study2_two_way = two_way(
-        &scores,
+    }
+}
+
+/// Study 2: coverage × model.
+fn study2_two_way(scores: &BTreeMap<Condition, Vec<f64>>) -> TwoWay {
+    use Condition::*;
+    two_way(
+        scores,
         "coverage",
         vec!["without", "with"],
         "model",
@@ -326,8 +375,13 @@ pub fn analyse(
             vec![Some(CoverageRandom), Some(CoverageNoise)],
         ],
         "random and det-euclid (noise*) are the study's conditions without coverage; coverage-random and coverage-noise add coverage to each (paper §7).",
-    );
+    )
+}
 
+/// The paper's pairwise comparisons: Welch's t each, Holm-adjusted over
+/// those that could be computed.
+fn comparisons(scores: &BTreeMap<Condition, Vec<f64>>) -> Vec<PairComparison> {
+    let empty = Vec::new();
     let welch: Vec<Computed<stats::WelchTest>> = COMPARISONS
         .iter()
         .map(|(a, b)| {
@@ -343,7 +397,7 @@ pub fn analyse(
         .filter_map(|w| w.value().map(|w| w.p))
         .collect();
     let mut holm = stats::holm(&raw_p).unwrap_or_default().into_iter();
-    let comparisons: Vec<PairComparison> = COMPARISONS
+    COMPARISONS
         .iter()
         .zip(welch)
         .map(|(&(a, b), welch)| PairComparison {
@@ -352,8 +406,12 @@ pub fn analyse(
             b,
             welch,
         })
-        .collect();
+        .collect()
+}
 
+/// Pearson's r between helpful environments and confidence score, over
+/// the answers and over the (condition, question) cells.
+fn helpful_correlation(answers: &[AnswerOutcome]) -> HelpfulCorrelation {
     let with_helpful: Vec<(f64, f64)> = answers
         .iter()
         .filter_map(|a| {
@@ -385,12 +443,16 @@ pub fn analyse(
         .collect();
     let cx: Vec<f64> = cells.iter().map(|c| c.helpful_environments).collect();
     let cy: Vec<f64> = cells.iter().map(|c| c.mean_score).collect();
-    let helpful = HelpfulCorrelation {
+    HelpfulCorrelation {
         per_answer: stats::pearson(&hx, &hy).into(),
         per_cell: stats::pearson(&cx, &cy).into(),
         cells,
-    };
+    }
+}
 
+/// The planner: n per condition for the input's effect, and for the effect
+/// each comparison observed so far.
+fn plan_sample_size(planner: PlannerInput, comparisons: &[PairComparison]) -> Planner {
     let observed = comparisons
         .iter()
         .filter_map(|c| {
@@ -404,22 +466,10 @@ pub fn analyse(
             })
         })
         .collect();
-    let planner = Planner {
+    Planner {
         sample_size: stats::sample_size(planner.effect_size, planner.alpha, planner.power).into(),
         input: planner,
         observed,
-    };
-    Analysis {
-        participants: participants.len(),
-        answers: answers.len(),
-        conditions: summaries,
-        study1_two_way,
-        study1_one_way,
-        study2_two_way,
-        comparisons,
-        helpful,
-        planner,
-        caution: PEEKING_CAUTION,
     }
 }
 

@@ -140,49 +140,140 @@ fn project(x: &DMatrix<f64>, y: &DVector<f64>) -> (DVector<f64>, usize) {
 /// each computed as ‖ŷ_larger − ŷ_smaller‖² (nested projections), with
 /// df = the difference of the two designs' ranks.
 pub fn two_way_anova<C: AsRef<[f64]>>(cells: &[Vec<C>]) -> Result<TwoWayAnova> {
-    let levels_b = cells.first().map_or(0, Vec::len);
-    for (row, r) in cells.iter().enumerate() {
-        if r.len() != levels_b {
-            return Err(NotComputable::RaggedGrid {
-                row,
-                got: r.len(),
-                expected: levels_b,
-            });
-        }
-    }
-    let levels_a = cells.len();
-    let mut obs: Vec<(usize, usize, f64)> = Vec::new();
-    for (i, r) in cells.iter().enumerate() {
-        for (j, c) in r.iter().enumerate() {
-            check_finite(c.as_ref())?;
-            obs.extend(c.as_ref().iter().map(|&y| (i, j, y)));
-        }
-    }
-    let used = |along_a: bool| {
-        let count = if along_a { levels_a } else { levels_b };
-        (0..count)
-            .filter(|&l| {
-                obs.iter()
-                    .any(|&(i, j, _)| if along_a { i == l } else { j == l })
-            })
-            .count()
-    };
-    for (along_a, factor) in [(true, "A"), (false, "B")] {
-        let got = used(along_a);
-        if got < 2 {
-            return Err(NotComputable::TooFewLevels { factor, got });
-        }
-    }
+    let grid = Grid::of(cells)?;
+    let obs = &grid.obs;
     let n = obs.len();
     let grand = obs.iter().map(|o| o.2).sum::<f64>() / n as f64;
     // Centred: the fits all have an intercept, so nothing changes but the
     // rounding.
     let y = DVector::from_iterator(n, obs.iter().map(|o| o.2 - grand));
 
-    // Treatment coding: intercept, A levels 1.., B levels 1.., products.
-    let indicator = |on: bool| if on { 1.0 } else { 0.0 };
-    let design = |with_a: bool, with_b: bool, with_ab: bool| {
-        let rows: Vec<Vec<f64>> = obs
+    let (fit_a, rank_a) = project(&grid.design(Model::A), &y);
+    let (fit_b, rank_b) = project(&grid.design(Model::B), &y);
+    let (fit_add, rank_add) = project(&grid.design(Model::Additive), &y);
+    let (fit_full, rank_full) = project(&grid.design(Model::Full), &y);
+
+    if n <= rank_full {
+        return Err(NotComputable::NoResidualDf);
+    }
+    let df_res = n - rank_full;
+    // Zero exactly when every cell is constant; the projection would leave
+    // rounding noise of order ε‖y‖ instead.
+    let cells_constant = cells
+        .iter()
+        .flatten()
+        .all(|c| c.as_ref().is_empty() || is_constant(c.as_ref()));
+    if cells_constant {
+        return Err(NotComputable::ZeroResidual);
+    }
+    let rss = (&y - &fit_full).norm_squared();
+    let mse = rss / df_res as f64;
+    Ok(TwoWayAnova {
+        n,
+        a: term(&fit_add, &fit_b, rank_add - rank_b, mse, df_res),
+        b: term(&fit_add, &fit_a, rank_add - rank_a, mse, df_res),
+        interaction: term(&fit_full, &fit_add, rank_full - rank_add, mse, df_res),
+        residual: Residual {
+            sum_sq: rss,
+            df: df_res,
+        },
+    })
+}
+
+/// A term of the table from the fits of the larger and the smaller model,
+/// `df` apart, against the full model's mean square error `mse`.
+fn term(
+    larger: &DVector<f64>,
+    smaller: &DVector<f64>,
+    df: usize,
+    mse: f64,
+    df_res: usize,
+) -> AnovaTerm {
+    let sum_sq = (larger - smaller).norm_squared();
+    let test = if df == 0 {
+        Err(NotComputable::NoTermDf)
+    } else {
+        let f = sum_sq / df as f64 / mse;
+        Ok(FTest {
+            f,
+            p: f_upper_p(f, df as f64, df_res as f64),
+        })
+    };
+    AnovaTerm { sum_sq, df, test }
+}
+
+/// The models compared: factor A alone, B alone, both (additive), and both
+/// with their interaction.
+#[derive(Clone, Copy, PartialEq)]
+enum Model {
+    A,
+    B,
+    Additive,
+    Full,
+}
+
+/// A two-way grid's observations in the cells' order, each with its level
+/// i of factor A and j of factor B.
+struct Grid {
+    obs: Vec<(usize, usize, f64)>,
+    levels_a: usize,
+    levels_b: usize,
+}
+
+impl Grid {
+    /// The observations of a rectangular grid of finite values in which
+    /// each factor has at least two levels observed.
+    fn of<C: AsRef<[f64]>>(cells: &[Vec<C>]) -> Result<Grid> {
+        let levels_b = cells.first().map_or(0, Vec::len);
+        for (row, r) in cells.iter().enumerate() {
+            if r.len() != levels_b {
+                return Err(NotComputable::RaggedGrid {
+                    row,
+                    got: r.len(),
+                    expected: levels_b,
+                });
+            }
+        }
+        let levels_a = cells.len();
+        let mut obs: Vec<(usize, usize, f64)> = Vec::new();
+        for (i, r) in cells.iter().enumerate() {
+            for (j, c) in r.iter().enumerate() {
+                check_finite(c.as_ref())?;
+                obs.extend(c.as_ref().iter().map(|&y| (i, j, y)));
+            }
+        }
+        let used = |along_a: bool| {
+            let count = if along_a { levels_a } else { levels_b };
+            (0..count)
+                .filter(|&l| {
+                    obs.iter()
+                        .any(|&(i, j, _)| if along_a { i == l } else { j == l })
+                })
+                .count()
+        };
+        for (along_a, factor) in [(true, "A"), (false, "B")] {
+            let got = used(along_a);
+            if got < 2 {
+                return Err(NotComputable::TooFewLevels { factor, got });
+            }
+        }
+        Ok(Grid {
+            obs,
+            levels_a,
+            levels_b,
+        })
+    }
+
+    /// The design matrix of `model` in treatment coding: intercept, A
+    /// levels 1.., B levels 1.., products.
+    fn design(&self, model: Model) -> DMatrix<f64> {
+        let (levels_a, levels_b) = (self.levels_a, self.levels_b);
+        let with_a = model != Model::B;
+        let with_b = model != Model::A;
+        let with_ab = model == Model::Full;
+        let indicator = |on: bool| if on { 1.0 } else { 0.0 };
+        let rows: Vec<Vec<f64>> = self
+            .obs
             .iter()
             .map(|&(i, j, _)| {
                 let mut row = vec![1.0];
@@ -200,51 +291,8 @@ pub fn two_way_anova<C: AsRef<[f64]>>(cells: &[Vec<C>]) -> Result<TwoWayAnova> {
                 row
             })
             .collect();
-        DMatrix::from_fn(n, rows[0].len(), |r, c| rows[r][c])
-    };
-    let (fit_a, rank_a) = project(&design(true, false, false), &y);
-    let (fit_b, rank_b) = project(&design(false, true, false), &y);
-    let (fit_add, rank_add) = project(&design(true, true, false), &y);
-    let (fit_full, rank_full) = project(&design(true, true, true), &y);
-
-    if n <= rank_full {
-        return Err(NotComputable::NoResidualDf);
+        DMatrix::from_fn(self.obs.len(), rows[0].len(), |r, c| rows[r][c])
     }
-    let df_res = n - rank_full;
-    // Zero exactly when every cell is constant; the projection would leave
-    // rounding noise of order ε‖y‖ instead.
-    let cells_constant = cells
-        .iter()
-        .flatten()
-        .all(|c| c.as_ref().is_empty() || is_constant(c.as_ref()));
-    if cells_constant {
-        return Err(NotComputable::ZeroResidual);
-    }
-    let rss = (&y - &fit_full).norm_squared();
-    let mse = rss / df_res as f64;
-    let term = |larger: &DVector<f64>, smaller: &DVector<f64>, df: usize| {
-        let sum_sq = (larger - smaller).norm_squared();
-        let test = if df == 0 {
-            Err(NotComputable::NoTermDf)
-        } else {
-            let f = sum_sq / df as f64 / mse;
-            Ok(FTest {
-                f,
-                p: f_upper_p(f, df as f64, df_res as f64),
-            })
-        };
-        AnovaTerm { sum_sq, df, test }
-    };
-    Ok(TwoWayAnova {
-        n,
-        a: term(&fit_add, &fit_b, rank_add - rank_b),
-        b: term(&fit_add, &fit_a, rank_add - rank_a),
-        interaction: term(&fit_full, &fit_add, rank_full - rank_add),
-        residual: Residual {
-            sum_sq: rss,
-            df: df_res,
-        },
-    })
 }
 
 #[cfg(test)]
