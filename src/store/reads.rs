@@ -7,6 +7,17 @@ use sqlx::{FromRow, SqliteConnection, SqlitePool};
 
 use crate::study::{Condition, Mode, Platform, Status};
 
+/// The SQL condition on `participants p` that makes a participant valid
+/// (completed, passed the control question, not excluded by hand), with
+/// the study id and mode bound: written once for every query of the valid
+/// participants.
+macro_rules! valid_participant {
+    () => {
+        "p.study_id = ? AND p.mode = ? AND p.status = 'completed' AND p.control_passed = 1
+         AND p.id NOT IN (SELECT participant_id FROM exclusions)"
+    };
+}
+
 /// Participants of one (mode, condition) by where they are. The categories
 /// overlap as the dashboard shows them: `completed` = `valid` + the
 /// completed ones among `excluded`.
@@ -521,14 +532,13 @@ pub async fn valid_answers(
     // refresh of the dashboard, and at study scale handing tens of
     // thousands of rows one by one from SQLite's thread to the caller took
     // several times as long as the query (benches/admin.rs).
-    let (json,): (String,) = sqlx::query_as(
+    let (json,): (String,) = sqlx::query_as(concat!(
         "SELECT json_group_array(json_array(a.participant_id, a.position, p.condition, p.plan_id,
                     a.question_index, a.chosen_hypothesis, a.correct, a.confidence))
          FROM test_answers a JOIN participants p ON p.id = a.participant_id
-         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
-           AND p.control_passed = 1
-           AND p.id NOT IN (SELECT participant_id FROM exclusions)",
-    )
+         WHERE ",
+        valid_participant!()
+    ))
     .bind(study_id)
     .bind(mode)
     .fetch_one(db)
@@ -575,13 +585,13 @@ pub async fn valid_per_plan(
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<Vec<(Option<i64>, i64)>> {
-    sqlx::query_as(
+    sqlx::query_as(concat!(
         "SELECT p.plan_id, COUNT(*) FROM participants p
-         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
-           AND p.control_passed = 1
-           AND p.id NOT IN (SELECT participant_id FROM exclusions)
-         GROUP BY p.plan_id",
-    )
+         WHERE ",
+        valid_participant!(),
+        "
+         GROUP BY p.plan_id"
+    ))
     .bind(study_id)
     .bind(mode)
     .fetch_all(db)
@@ -596,12 +606,11 @@ pub async fn valid_set_version(
     study_id: &str,
     mode: Mode,
 ) -> sqlx::Result<(i64, i64)> {
-    sqlx::query_as(
+    sqlx::query_as(concat!(
         "SELECT COUNT(*), COALESCE(SUM(p.id), 0) FROM participants p
-         WHERE p.study_id = ? AND p.mode = ? AND p.status = 'completed'
-           AND p.control_passed = 1
-           AND p.id NOT IN (SELECT participant_id FROM exclusions)",
-    )
+         WHERE ",
+        valid_participant!()
+    ))
     .bind(study_id)
     .bind(mode)
     .fetch_one(db)

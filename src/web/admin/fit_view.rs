@@ -333,13 +333,7 @@ async fn fit_now(state: &AppState, mode: Mode) -> Result<FitView, WebError> {
     state
         .fits
         .background("the fit", move || {
-            let choices: Vec<Choice> = rows
-                .iter()
-                .filter(|r| r.plan_id == Some(plan_id))
-                .map(store::ValidAnswer::choice)
-                .collect();
-            let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
-            everyone.dedup();
+            let (choices, everyone) = choices_under(&rows, plan_id);
             let (responses, _) = design.0.responses(&choices);
             let report =
                 report(&design.0, &responses, RESAMPLES, SEED).map_err(anyhow::Error::from)?;
@@ -347,7 +341,7 @@ async fn fit_now(state: &AppState, mode: Mode) -> Result<FitView, WebError> {
             Ok::<_, WebError>(FitView {
                 version,
                 plan_id,
-                left_out: everyone.len() - responses.len(),
+                left_out: everyone - responses.len(),
                 report,
                 plot,
             })
@@ -546,4 +540,21 @@ pub async fn fit_json(
             .map_err(|e| WebError::AdminInvalid(format!("mode: {e} (sandbox, live or debug)")))?,
     };
     Ok(Json(state.fits.latest(&state, mode).await?))
+}
+
+/// The choices of the valid answers `rows` given under plan `plan_id`, and
+/// how many valid participants `rows` holds under any plan (`rows` in
+/// participant order, as the store reads them).
+pub(in crate::web::admin) fn choices_under(
+    rows: &[store::ValidAnswer],
+    plan_id: i64,
+) -> (Vec<Choice>, usize) {
+    let choices = rows
+        .iter()
+        .filter(|r| r.plan_id == Some(plan_id))
+        .map(store::ValidAnswer::choice)
+        .collect();
+    let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
+    everyone.dedup();
+    (choices, everyone.len())
 }

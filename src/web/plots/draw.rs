@@ -321,3 +321,31 @@ pub(super) fn title_and_legend(root: &Area, text: &str, items: &[(Marker, String
     }
     Ok(())
 }
+
+/// A grid's headings: the rows' title at the corner (right-aligned, left of
+/// the grid) and each column's header lines, bottom-aligned over the cells
+/// of a grid at `(left, cell width, top)`.
+pub(super) fn column_headers(
+    root: &Area,
+    rows_title: &str,
+    headers: &[Vec<String>],
+    (left, cell_w, grid_top): (i32, i32, i32),
+) -> Drawn {
+    root.draw(&Text::new(
+        rows_title,
+        (left - 12, grid_top - 8),
+        anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
+    ))?;
+    for (j, lines) in headers.iter().enumerate() {
+        let cx = left + cell_w * j as i32 + cell_w / 2;
+        let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
+        for (l, line) in lines.iter().enumerate() {
+            root.draw(&Text::new(
+                line.clone(),
+                (cx, first + 15 * l as i32),
+                anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
+            ))?;
+        }
+    }
+    Ok(())
+}

@@ -138,23 +138,7 @@ impl Grid {
             (left + grid_w / 2, 52),
             anchored(font(14.0, INK), HPos::Center, VPos::Center),
         ))?;
-        root.draw(&Text::new(
-            "Condition",
-            (left - 12, grid_top - 8),
-            anchored(font(14.0, INK), HPos::Right, VPos::Bottom),
-        ))?;
-        for (j, lines) in self.headers.iter().enumerate() {
-            let cx = left + cell_w * j as i32 + cell_w / 2;
-            let first = grid_top - 8 - 15 * (lines.len() as i32 - 1);
-            for (l, line) in lines.iter().enumerate() {
-                root.draw(&Text::new(
-                    line.clone(),
-                    (cx, first + 15 * l as i32),
-                    anchored(font(12.0, INK), HPos::Center, VPos::Bottom),
-                ))?;
-            }
-        }
-        Ok(())
+        column_headers(root, "Condition", &self.headers, (left, cell_w, grid_top))
     }
 
     /// Row `i`: the condition's label, then a shaded cell per strategy with

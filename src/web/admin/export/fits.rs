@@ -5,7 +5,7 @@
 
 use super::super::super::AppState;
 use super::super::super::error::WebError;
-use super::super::fit_view::{FitView, RESAMPLES, SEED, fit_plot};
+use super::super::fit_view::{FitView, RESAMPLES, SEED, choices_under, fit_plot};
 use crate::store;
 use crate::study::Mode;
 use crate::study::fit::report::{FitReport, report};
@@ -118,16 +118,10 @@ pub async fn start_export_fits(
                     rows = Some(store::valid_answers(&mut *conn, study, mode).await?);
                 }
                 let rows = rows.as_deref().unwrap_or_default();
-                let choices: Vec<Choice> = rows
-                    .iter()
-                    .filter(|r| r.plan_id == Some(plan_id))
-                    .map(store::ValidAnswer::choice)
-                    .collect();
-                let mut everyone: Vec<i64> = rows.iter().map(|r| r.participant_id).collect();
-                everyone.dedup();
+                let (choices, everyone) = choices_under(rows, plan_id);
                 Pending::Computing {
                     handle: compute_for_export(state, ready, plan_id, snapshot, choices),
-                    offer: (plan_id == ready.plan_id).then_some(everyone.len()),
+                    offer: (plan_id == ready.plan_id).then_some(everyone),
                 }
             };
             out.push(PendingFit { entry, report });
