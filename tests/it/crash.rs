@@ -102,14 +102,6 @@ impl Drop for Server {
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// The acknowledged answers recorded so far (JSON lines, written as they
 /// arrive; a line being written at this moment is left for later).
 pub fn recorded(path: &Path) -> Vec<Ack> {
@@ -228,7 +220,8 @@ async fn crash_study(participants: usize, cycles: usize, pace: f64) {
     .unwrap();
     let mut server = Server {
         dir: dir.path().to_path_buf(),
-        port: free_port(),
+        // A port no other test can take while this server restarts.
+        port: crate::one_server::restartable_port(),
         child: None,
         starts: 0,
     };

@@ -20,14 +20,6 @@ struct Serve {
     child: Option<Child>,
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// The reduced grid's cache, shared with the crash test (written
 /// atomically): its precompute is not the point here.
 fn shared_cache() -> PathBuf {
@@ -44,7 +36,8 @@ impl Serve {
         Serve {
             dir: dir.to_path_buf(),
             db: dir.join("exemplar.db"),
-            port: free_port(),
+            // A port no other test can take while this server restarts.
+            port: crate::one_server::restartable_port(),
             child: None,
         }
     }

@@ -16,6 +16,32 @@ pub fn free_port() -> u16 {
         .port()
 }
 
+/// A free port the system never hands out on its own: below the ephemeral
+/// range (`/proc/sys/net/ipv4/ip_local_port_range`; 32768 by default), so
+/// that while a test's server is killed and restarted on it, no other
+/// test's `bind(…:0)` (servers, clients) can take it in between and be
+/// mistaken for the restarted server. One range of 1,000 ports below the
+/// ephemeral ones, tried from an offset of this process's id; a port some
+/// other program holds is skipped.
+pub fn restartable_port() -> u16 {
+    use std::sync::atomic::{AtomicU16, Ordering};
+    static NEXT: AtomicU16 = AtomicU16::new(0);
+    let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|r| r.split_whitespace().next()?.parse::<u16>().ok())
+        .unwrap_or(32768);
+    let base = low.saturating_sub(1000).max(1024);
+    let start = (std::process::id() % 1000) as u16;
+    for _ in 0..1000 {
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let port = base + (start + k) % 1000;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free port in {base}..{}", base + 1000)
+}
+
 pub fn serve(port: u16, db: &Path) -> Child {
     serve_with(port, db, ("1000", &cache_dir()), &[])
 }
