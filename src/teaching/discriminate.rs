@@ -42,17 +42,15 @@
 
 use std::collections::{HashMap, HashSet};
 
-use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::distances::DistanceTable;
 use super::models::{ModelKind, UserModel};
 use super::pilot::{belief, best_shares, option_rewards};
-use super::questions::{OptionPools, SelectedQuestion};
+use super::questions::{OptionPools, SelectedQuestion, eligible_shuffled, physical_key};
 use super::select::ConditionSelection;
 use super::{TeachingConfig, TeachingError, streams};
-use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -306,12 +304,6 @@ fn best_of(domain: &Domain, q: &SelectedQuestion) -> Best {
     Best::of(rewards.iter().map(best_shares).collect())
 }
 
-fn physical_key(env_id: usize) -> crate::driving::env::PhysicalKey {
-    Environment::from_id(env_id)
-        .expect("valid id")
-        .physical_key()
-}
-
 /// How well `questions` separate the plan's models (any rule's questions).
 pub fn discrimination(
     domain: &Domain,
@@ -355,11 +347,7 @@ pub fn select_discriminative(
         .into_iter()
         .filter(|s| s.class() != EnvClass::Other)
     {
-        let mut eligible: Vec<usize> = (0..table.environments())
-            .filter(|&i| table.env_strategy(i) == strategy)
-            .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
-            .collect();
-        eligible.shuffle(&mut rng);
+        let eligible = eligible_shuffled(table, strategy, &used, &mut rng);
         let mut pool = Vec::new();
         let mut environments = 0;
         for i in eligible {

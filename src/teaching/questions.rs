@@ -80,10 +80,27 @@ enum Entry {
     OwnGoalOnly(usize),
 }
 
-fn physical_key(env_id: usize) -> crate::driving::env::PhysicalKey {
+pub(super) fn physical_key(env_id: usize) -> crate::driving::env::PhysicalKey {
     Environment::from_id(env_id)
         .expect("valid id")
         .physical_key()
+}
+
+/// The environments where θ* takes `strategy` and whose physical situation
+/// no training example shows (`used`), in `rng`'s shuffled order: where a
+/// test question of that strategy may come from.
+pub(super) fn eligible_shuffled(
+    table: &DistanceTable,
+    strategy: Strategy,
+    used: &HashSet<crate::driving::env::PhysicalKey>,
+    rng: &mut impl rand::Rng,
+) -> Vec<usize> {
+    let mut eligible: Vec<usize> = (0..table.environments())
+        .filter(|&i| table.env_strategy(i) == strategy)
+        .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
+        .collect();
+    eligible.shuffle(rng);
+    eligible
 }
 
 pub fn select_questions(
@@ -102,11 +119,7 @@ pub fn select_questions(
         .into_iter()
         .filter(|s| s.class() != EnvClass::Other)
     {
-        let mut eligible: Vec<usize> = (0..table.environments())
-            .filter(|&i| table.env_strategy(i) == strategy)
-            .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
-            .collect();
-        eligible.shuffle(&mut rng);
+        let eligible = eligible_shuffled(table, strategy, &used, &mut rng);
         let question = eligible
             .iter()
             .find_map(|&i| question_in(domain, table, i, config.question_threshold, &mut rng));
