@@ -1,9 +1,13 @@
-//! A small reader of the study's pages, as much of HTML as a browser needs
-//! to fill in and submit the page's one form: the `<form method="post">`
-//! tag's action, its `<input>` tags (name, type, value, required), the
+//! A reader of the study's pages, as much of HTML as a browser needs to
+//! fill in and submit the page's one form: the `<form method="post">`'s
+//! action, its `<input>`s (name, type, value, required, min, max), the
 //! completion code of the done page, and the message of a refusal page.
-//! The pages are the server's own templates (`templates/*.html`), so tag
-//! and attribute syntax is regular; attribute values are unescaped.
+//! The parsing (tags, attributes, character references) is `scraper`'s,
+//! html5ever underneath, as a browser parses.
+
+use std::sync::LazyLock;
+
+use scraper::{ElementRef, Html, Selector};
 
 /// One `<input>` of a form.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -61,206 +65,81 @@ pub enum Page {
     Other,
 }
 
+/// A selector of the pages' templates (`templates/*.html`), parsed once.
+macro_rules! selector {
+    ($css:literal) => {{
+        static S: LazyLock<Selector> =
+            LazyLock::new(|| Selector::parse($css).expect(concat!("the selector ", $css)));
+        &*S
+    }};
+}
+
 /// Reads a page.
 pub fn read_page(html: &str) -> Page {
-    if let Some(code) = element_text(html, "id=\"completion-code\"") {
+    let page = Html::parse_document(html);
+    if let Some(code) = page.select(selector!("#completion-code")).next() {
         return Page::Done {
-            code: code.trim().to_string(),
+            code: text_of(code).trim().to_string(),
         };
     }
-    if let Some(form) = post_form(html) {
+    if let Some(form) = post_form(&page) {
         return Page::Step(form);
     }
-    if let Some((message, polite)) = refusal(html) {
+    if let Some((message, polite)) = refusal(&page) {
         return Page::Refusal { message, polite };
     }
     Page::Other
 }
 
-/// The first `<form method="post" …>` and the inputs up to its `</form>`.
-pub fn post_form(html: &str) -> Option<Form> {
-    let mut rest = html;
-    while let Some(at) = rest.find("<form") {
-        let (attrs, after) = tag_attributes(&rest[at + "<form".len()..])?;
-        let is_post = attr(&attrs, "method").is_some_and(|m| m.eq_ignore_ascii_case("post"));
-        if is_post {
-            let action = attr(&attrs, "action")?.to_string();
-            let body = &after[..after.find("</form>").unwrap_or(after.len())];
-            return Some(Form {
-                action,
-                inputs: inputs(body),
-            });
-        }
-        rest = after;
-    }
-    None
+/// The first `<form method="post" …>` (method in any case) and the inputs
+/// inside it; None when there is none, or it has no action.
+fn post_form(page: &Html) -> Option<Form> {
+    let form = page.select(selector!("form[method]")).find(|f| {
+        f.attr("method")
+            .is_some_and(|m| m.eq_ignore_ascii_case("post"))
+    })?;
+    Some(Form {
+        action: form.attr("action")?.to_string(),
+        inputs: form.select(selector!("input[name]")).map(input).collect(),
+    })
 }
 
-fn inputs(body: &str) -> Vec<Input> {
-    let mut out = Vec::new();
-    let mut rest = body;
-    while let Some(at) = rest.find("<input") {
-        let Some((attrs, after)) = tag_attributes(&rest[at + "<input".len()..]) else {
-            break;
-        };
-        if let Some(name) = attr(&attrs, "name") {
-            out.push(Input {
-                name: name.to_string(),
-                kind: attr(&attrs, "type").unwrap_or("text").to_ascii_lowercase(),
-                value: attr(&attrs, "value").map(str::to_string),
-                required: attrs.iter().any(|(k, _)| k == "required"),
-                min: attr(&attrs, "min").map(str::to_string),
-                max: attr(&attrs, "max").map(str::to_string),
-            });
-        }
-        rest = after;
+fn input(e: ElementRef<'_>) -> Input {
+    let attr = |name| e.attr(name).map(str::to_string);
+    Input {
+        name: attr("name").unwrap_or_default(),
+        kind: e.attr("type").unwrap_or("text").to_ascii_lowercase(),
+        value: attr("value"),
+        required: e.attr("required").is_some(),
+        min: attr("min"),
+        max: attr("max"),
     }
-    out
 }
 
-/// The error page's `<p class="polite|error" …><strong>message</strong>`.
-fn refusal(html: &str) -> Option<(String, bool)> {
-    let polite = html.contains("<p class=\"polite\"");
-    if !polite && !html.contains("<p class=\"error\"") {
-        return None;
-    }
-    let marker = if polite {
-        "<p class=\"polite\""
-    } else {
-        "<p class=\"error\""
+/// The error page's `<p class="polite|error" …><strong>message</strong>`
+/// (templates/error.html), its closing full stop dropped.
+fn refusal(page: &Html) -> Option<(String, bool)> {
+    let (strong, polite) = match page.select(selector!("p.polite strong")).next() {
+        Some(s) => (s, true),
+        None => (page.select(selector!("p.error strong")).next()?, false),
     };
-    let at = html.find(marker)?;
-    let strong = html[at..].find("<strong>")? + at + "<strong>".len();
-    let end = html[strong..].find("</strong>")? + strong;
-    let message = unescape(&html[strong..end]);
+    let message = text_of(strong);
     let message = message.trim_end_matches('.').trim().to_string();
     Some((message, polite))
 }
 
-/// The text of the element whose opening tag contains `marker`, up to the
-/// next tag.
-fn element_text(html: &str, marker: &str) -> Option<String> {
-    let at = html.find(marker)?;
-    let open_end = html[at..].find('>')? + at + 1;
-    let close = html[open_end..].find('<')? + open_end;
-    Some(unescape(&html[open_end..close]))
-}
-
-/// The attributes of a tag whose name was just read, and the text after
-/// the tag's `>`. Values may be double-quoted, single-quoted or bare;
-/// attributes without a value (`required`) get an empty one.
-fn tag_attributes(s: &str) -> Option<(Vec<(String, String)>, &str)> {
-    let bytes = s.as_bytes();
-    let mut i = 0;
-    let mut attrs = Vec::new();
-    loop {
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i >= bytes.len() {
-            return None;
-        }
-        match bytes[i] {
-            b'>' => return Some((attrs, &s[i + 1..])),
-            b'/' => {
-                i += 1;
-                continue;
-            }
-            _ => {}
-        }
-        let start = i;
-        while i < bytes.len()
-            && !bytes[i].is_ascii_whitespace()
-            && !matches!(bytes[i], b'=' | b'>' | b'/')
-        {
-            i += 1;
-        }
-        let name = s[start..i].to_ascii_lowercase();
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        let mut value = String::new();
-        if i < bytes.len() && bytes[i] == b'=' {
-            i += 1;
-            while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-                i += 1;
-            }
-            if i >= bytes.len() {
-                return None;
-            }
-            let quote = bytes[i];
-            if quote == b'"' || quote == b'\'' {
-                let end = s[i + 1..].find(quote as char)? + i + 1;
-                value = unescape(&s[i + 1..end]);
-                i = end + 1;
-            } else {
-                let vstart = i;
-                while i < bytes.len() && !bytes[i].is_ascii_whitespace() && bytes[i] != b'>' {
-                    i += 1;
-                }
-                value = unescape(&s[vstart..i]);
-            }
-        }
-        if !name.is_empty() {
-            attrs.push((name, value));
-        }
-    }
-}
-
-fn attr<'a>(attrs: &'a [(String, String)], name: &str) -> Option<&'a str> {
-    attrs
-        .iter()
-        .find(|(k, _)| k == name)
-        .map(|(_, v)| v.as_str())
-}
-
-/// Undoes askama's HTML escaping (and numeric character references).
-fn unescape(s: &str) -> String {
-    if !s.contains('&') {
-        return s.to_string();
-    }
-    let mut out = String::with_capacity(s.len());
-    let mut rest = s;
-    while let Some(at) = rest.find('&') {
-        out.push_str(&rest[..at]);
-        rest = &rest[at..];
-        let Some(end) = rest.find(';').filter(|&e| e <= 10) else {
-            out.push('&');
-            rest = &rest[1..];
-            continue;
-        };
-        let entity = &rest[1..end];
-        let decoded = match entity {
-            "amp" => Some('&'),
-            "lt" => Some('<'),
-            "gt" => Some('>'),
-            "quot" => Some('"'),
-            "apos" => Some('\''),
-            _ => entity
-                .strip_prefix("#x")
-                .or_else(|| entity.strip_prefix("#X"))
-                .and_then(|h| u32::from_str_radix(h, 16).ok())
-                .or_else(|| entity.strip_prefix('#').and_then(|d| d.parse().ok()))
-                .and_then(char::from_u32),
-        };
-        match decoded {
-            Some(c) => {
-                out.push(c);
-                rest = &rest[end + 1..];
-            }
-            None => {
-                out.push('&');
-                rest = &rest[1..];
-            }
-        }
-    }
-    out.push_str(rest);
-    out
+/// An element's text, its descendants' included.
+fn text_of(e: ElementRef<'_>) -> String {
+    e.text().collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn form_of(html: &str) -> Option<Form> {
+        post_form(&Html::parse_document(html))
+    }
 
     const TEST_PAGE: &str = r#"<main><progress class="progress" max="100" value="40">40 %</progress>
 <form method="post" action="/s/abc&#x2f;def/test/2">
@@ -337,17 +216,47 @@ mod tests {
     fn a_get_form_is_not_the_page_form() {
         let html = r#"<form action="/search"><input name="q"></form>
 <form method="POST" action="/s/t/consent"><input type="checkbox" name="agree" value="yes" required></form>"#;
-        let form = post_form(html).unwrap();
+        let form = form_of(html).unwrap();
         assert_eq!(form.action, "/s/t/consent");
         assert_eq!(form.inputs[0].kind, "checkbox");
-        assert!(post_form("<p>no form</p>").is_none());
+        assert!(form_of("<p>no form</p>").is_none());
         // A tag cut short is no form.
-        assert!(post_form("<form method=\"post\" action=\"/x").is_none());
+        assert!(form_of("<form method=\"post\" action=\"/x").is_none());
     }
 
     #[test]
-    fn unescaping_handles_named_numeric_and_stray_ampersands() {
-        assert_eq!(unescape("a&amp;b&lt;&gt;&quot;&#39;&#x41;"), "a&b<>\"'A");
-        assert_eq!(unescape("fish & chips &bogus; &"), "fish & chips &bogus; &");
+    fn character_references_are_decoded_in_text_and_attribute_values() {
+        let html = r#"<p class="error"><strong>&lt;b&gt; &quot;x&quot; &#39;y&#39; &#x41;&#65; fish & chips &bogus;</strong>.</p>
+<form method="post" action="/s/t/a?x=1&amp;y=2"><input type=hidden name=n value='&#x3C;&amp;&#62;'></form>"#;
+        let Page::Step(form) = read_page(html) else {
+            panic!("not a step page");
+        };
+        assert_eq!(form.action, "/s/t/a?x=1&y=2");
+        assert_eq!(form.hidden("n"), Some("<&>"));
+        let refusal = html.replace("<form", "<div").replace("</form>", "</div>");
+        assert_eq!(
+            read_page(&refusal),
+            Page::Refusal {
+                message: "<b> \"x\" 'y' AA fish & chips &bogus;".into(),
+                polite: false
+            }
+        );
+    }
+
+    #[test]
+    fn inputs_without_a_name_are_left_out_and_a_post_form_needs_an_action() {
+        let form = form_of(
+            r#"<form method="post" action="/s/t/consent"><input type="submit" value="Go"><input name="agree" type="CHECKBOX"></form>"#,
+        )
+        .unwrap();
+        assert_eq!(form.inputs.len(), 1);
+        assert_eq!(
+            (
+                form.inputs[0].kind.as_str(),
+                form.inputs[0].value.as_deref()
+            ),
+            ("checkbox", None)
+        );
+        assert!(form_of(r#"<form method="post"><input name="x"></form>"#).is_none());
     }
 }
