@@ -5,6 +5,7 @@ pub mod cli;
 pub mod config;
 pub mod driving;
 pub mod preflight;
+pub mod quantile;
 pub mod seeded;
 pub mod simulate;
 pub mod store;

@@ -3,22 +3,19 @@
 
 use std::time::Duration;
 
-/// The `p` quantile (0..=1, nearest rank) of sorted latencies, in ms.
-pub fn percentile(sorted: &[Duration], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[i].as_secs_f64() * 1e3
-}
+use exemplar::quantile::quantile;
 
-/// Count, p50, p99 and max of latencies, in ms, as JSON.
+/// Count, p50, p99 and max of latencies, in ms, as JSON; percentiles by
+/// the crate's one rule ([`quantile`]: type 7, linear between order
+/// statistics); all 0 for no latencies.
 pub fn summary(mut v: Vec<Duration>) -> serde_json::Value {
     v.sort();
+    let ms: Vec<f64> = v.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+    let at = |q: f64| if ms.is_empty() { 0.0 } else { quantile(&ms, q) };
     serde_json::json!({
-        "count": v.len(),
-        "p50_ms": percentile(&v, 0.50),
-        "p99_ms": percentile(&v, 0.99),
-        "max_ms": percentile(&v, 1.0),
+        "count": ms.len(),
+        "p50_ms": at(0.50),
+        "p99_ms": at(0.99),
+        "max_ms": at(1.0),
     })
 }

@@ -19,6 +19,7 @@ use super::objective::Problem;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 use super::strategy;
+use crate::quantile::quantile;
 use crate::seeded::{self, ChaCha8Rng};
 
 pub const REFERENCE_STARTS: usize = 32;
@@ -49,8 +50,8 @@ pub struct GapReport {
     pub p90: f64,
     pub p99: f64,
     pub max: f64,
-    /// Pairs whose gap exceeds 1 % (the p99 of N pairs is at most 1 % when
-    /// no more than N/100 of them do).
+    /// Pairs whose gap exceeds 1 % (the p99 of N pairs, type 7, is at most
+    /// 1 % when fewer than N/100 of them do).
     pub above_one_percent: usize,
     pub library_better_or_equal: usize,
     /// Pairs whose optimum is the goal-only optimum, and their worst gap.
@@ -140,14 +141,6 @@ pub fn reference_rewards(
 /// The smoothed reference optimum's reward (see [`reference_rewards`]).
 pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
     reference_rewards(domain, i, h, rng, false).0
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let idx = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[idx]
 }
 
 /// Whether the optimum of hypothesis h in environment index i is its own
@@ -265,16 +258,16 @@ fn summarise(mut samples: Vec<GapSample>, seed: u64) -> GapReport {
     GapReport {
         pairs: samples.len(),
         seed,
-        median: percentile(&gaps, 0.5),
-        p90: percentile(&gaps, 0.9),
-        p99: percentile(&gaps, 0.99),
+        median: quantile(&gaps, 0.5),
+        p90: quantile(&gaps, 0.9),
+        p99: quantile(&gaps, 0.99),
         max: gaps.last().copied().unwrap_or(f64::NAN),
         above_one_percent: gaps.iter().filter(|&&g| g > 0.01).count(),
         library_better_or_equal: samples.iter().filter(|s| s.relative_gap <= 0.0).count(),
         goal_only_pairs: own.len(),
         goal_only_max: own.last().copied().unwrap_or(0.0),
         interacting_pairs: inter.len(),
-        interacting_p90: percentile(&inter, 0.9),
+        interacting_p90: quantile(&inter, 0.9),
         interacting_max: inter.last().copied().unwrap_or(0.0),
         worst: samples.into_iter().take(10).collect(),
     }

@@ -7,6 +7,8 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
+use crate::quantile::quantile;
+
 /// An answer the server acknowledged: it answered the POST with a redirect
 /// to the participant's next step. One JSON line of `--record`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -76,17 +78,17 @@ pub struct Latency {
 }
 
 impl Latency {
-    /// Nearest-rank percentiles of `ms`.
+    /// The percentiles of `ms` ([`quantile`]: type 7, linear between
+    /// order statistics).
     pub fn of(mut ms: Vec<f64>) -> Latency {
         if ms.is_empty() {
             return Latency::default();
         }
         ms.sort_by(f64::total_cmp);
-        let rank = |p: f64| ms[((p * ms.len() as f64).ceil() as usize).clamp(1, ms.len()) - 1];
         Latency {
             requests: ms.len(),
-            p50_ms: rank(0.50),
-            p99_ms: rank(0.99),
+            p50_ms: quantile(&ms, 0.50),
+            p99_ms: quantile(&ms, 0.99),
             max_ms: ms[ms.len() - 1],
         }
     }
@@ -216,12 +218,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn percentiles_are_nearest_rank() {
+    fn percentiles_interpolate_between_order_statistics() {
+        // numpy.quantile(range(1, 101), [0.5, 0.99]) = [50.5, 99.01].
         let l = Latency::of((1..=100).rev().map(f64::from).collect());
-        assert_eq!(
-            (l.requests, l.p50_ms, l.p99_ms, l.max_ms),
-            (100, 50.0, 99.0, 100.0)
-        );
+        assert_eq!((l.requests, l.max_ms), (100, 100.0));
+        assert!((l.p50_ms - 50.5).abs() < 1e-12, "{l:?}");
+        assert!((l.p99_ms - 99.01).abs() < 1e-12, "{l:?}");
         let one = Latency::of(vec![7.0]);
         assert_eq!((one.p50_ms, one.p99_ms), (7.0, 7.0));
         assert_eq!(Latency::of(vec![]), Latency::default());

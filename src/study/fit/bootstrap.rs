@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::{Counts, FitModel, Fitter, Responses};
-use crate::study::stats::quantile;
+use crate::quantile::quantile;
 
 /// Resamples when none are asked for.
 pub const DEFAULT_RESAMPLES: usize = 1000;

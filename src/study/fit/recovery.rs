@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::{Counts, FitModel, Fitter};
-use crate::study::stats::quantile;
+use crate::quantile::quantile;
 use crate::teaching::models::UserModel;
 
 /// Simulated studies per (model, lapse rate) when none are asked for.
