@@ -33,7 +33,7 @@ use tokio::time::Instant;
 
 pub use answers::{Answerer, StepKind};
 pub use html::{Form, Input, Page, read_page};
-pub use pilot::{LearnerQuestion, Pilot, SessionView};
+pub use pilot::{LearnerQuestion, Pilot};
 pub use summary::{Ack, Latency, LearnerCheck, ParticipantOutcome, Summary};
 
 use crate::teaching::models::ModelKind;
@@ -504,11 +504,11 @@ impl Shared {
             .admin_json("/admin/api/pilot")
             .await
             .context("reading the server's pilot (GET /admin/api/pilot)")?;
-        if !pilot.models().contains(&kind.name()) {
+        if !pilot.models().contains(&kind) {
+            let names: Vec<&str> = pilot.models().into_iter().map(ModelKind::name).collect();
             anyhow::bail!(
-                "the server's pilot has no user model {:?} (it has {:?})",
+                "the server's pilot has no user model {:?} (it has {names:?})",
                 kind.name(),
-                pilot.models()
             );
         }
         Ok(pilot)

@@ -12,9 +12,10 @@ use tokio::time::Instant;
 
 use super::answers::{Answerer, StepKind, TestAnswer};
 use super::html::{Form, Page, read_page};
-use super::pilot::{LearnerQuestion, SessionView};
+use super::pilot::LearnerQuestion;
 use super::summary::{Ack, ParticipantOutcome};
 use super::{AnswerModel, Failure, Reply, Shared};
+use crate::web::admin::api::SessionView;
 
 /// Consecutive failures of one participant: exponential backoff with
 /// jitter, from 100 ms up to 5 s, for at most the retry budget.
@@ -358,7 +359,7 @@ impl Journey<'_> {
         }
         let s = self.session.as_ref().expect("just read");
         match pilot
-            .questions(&s.condition, kind.name())
+            .questions(s.condition, kind)
             .and_then(|qs| LearnerQuestion::for_position(s, qs, k))
         {
             Ok(q) => Ok(Some(q)),

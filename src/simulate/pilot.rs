@@ -2,11 +2,23 @@
 //! pilot (`GET /admin/api/pilot`: per condition and user model, each test
 //! question's choice distribution over its options in the plan's canonical
 //! order, and the confidence stated with each choice) and the session view
-//! (`GET /admin/api/sessions/{token}`: the hypotheses this participant sees
-//! at each displayed position). [`LearnerQuestion::for_position`] joins
-//! them into a distribution over displayed positions.
+//! (`GET /admin/api/sessions/{token}`, the server's own
+//! [`SessionView`]: the hypotheses this participant sees at each displayed
+//! position). [`LearnerQuestion::for_position`] joins them into a
+//! distribution over displayed positions.
+//!
+//! The pilot is read into the fields the simulator uses, typed as the
+//! server's (`Condition`, `ModelKind`): the server's own type,
+//! `teaching::Pilot`, is serialize-only (teaching's types have no
+//! `Deserialize`).
 
-use serde::Deserialize;
+use std::str::FromStr;
+
+use serde::{Deserialize, Deserializer};
+
+use crate::study::Condition;
+use crate::teaching::ModelKind;
+use crate::web::admin::api::SessionView;
 
 /// `GET /admin/api/pilot`.
 #[derive(Debug, Clone, Deserialize)]
@@ -16,7 +28,7 @@ pub struct Pilot {
 
 #[derive(Debug, Clone, Deserialize)]
 pub struct PilotCondition {
-    pub condition: String,
+    pub condition: Condition,
     #[serde(default)]
     pub training: Vec<usize>,
     pub by_model: Vec<PilotModel>,
@@ -24,10 +36,17 @@ pub struct PilotCondition {
 
 #[derive(Debug, Clone, Deserialize)]
 pub struct PilotModel {
-    pub model: String,
+    #[serde(deserialize_with = "model_kind")]
+    pub model: ModelKind,
     #[serde(default)]
     pub expected_accuracy: Option<f64>,
     pub questions: Vec<PilotQuestion>,
+}
+
+/// A user model by the name the server writes (`ModelKind::name`).
+fn model_kind<'de, D: Deserializer<'de>>(d: D) -> Result<ModelKind, D::Error> {
+    let name = String::deserialize(d)?;
+    ModelKind::from_str(&name).map_err(serde::de::Error::custom)
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -43,21 +62,6 @@ pub struct PilotQuestion {
     pub confidence: Vec<f64>,
 }
 
-/// `GET /admin/api/sessions/{token}`.
-#[derive(Debug, Clone, Deserialize)]
-pub struct SessionView {
-    pub condition: String,
-    pub questions: Vec<SessionQuestion>,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct SessionQuestion {
-    pub position: usize,
-    pub environment_id: usize,
-    /// The hypothesis at each displayed position.
-    pub shown: Vec<usize>,
-}
-
 /// One test question as a learner answers it, in displayed positions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnerQuestion {
@@ -71,27 +75,30 @@ pub struct LearnerQuestion {
 
 impl Pilot {
     /// The pilot's questions for `condition` under `model`.
-    pub fn questions(&self, condition: &str, model: &str) -> Result<&[PilotQuestion], String> {
-        let c = self
+    pub fn questions(
+        &self,
+        condition: Condition,
+        model: ModelKind,
+    ) -> Result<&[PilotQuestion], String> {
+        let (c, m) = (condition.name(), model.name());
+        let pc = self
             .conditions
             .iter()
-            .find(|c| c.condition == condition)
-            .ok_or_else(|| format!("the pilot has no condition {condition:?}"))?;
-        let m = c
+            .find(|pc| pc.condition == condition)
+            .ok_or_else(|| format!("the pilot has no condition {c:?}"))?;
+        let pm = pc
             .by_model
             .iter()
-            .find(|m| m.model == model)
-            .ok_or_else(|| {
-                format!("the pilot of condition {condition:?} has no user model {model:?}")
-            })?;
-        Ok(&m.questions)
+            .find(|pm| pm.model == model)
+            .ok_or_else(|| format!("the pilot of condition {c:?} has no user model {m:?}"))?;
+        Ok(&pm.questions)
     }
 
-    /// The model names the pilot covers (those of its first condition).
-    pub fn models(&self) -> Vec<&str> {
+    /// The user models the pilot covers (those of its first condition).
+    pub fn models(&self) -> Vec<ModelKind> {
         self.conditions
             .first()
-            .map(|c| c.by_model.iter().map(|m| m.model.as_str()).collect())
+            .map(|c| c.by_model.iter().map(|m| m.model).collect())
             .unwrap_or_default()
     }
 }
@@ -138,12 +145,6 @@ impl LearnerQuestion {
             return Err(format!(
                 "the pilot's question in environment {} does not have four options",
                 pq.environment_id
-            ));
-        }
-        if sq.shown.len() != 4 {
-            return Err(format!(
-                "the session shows {} options at position {position}, not 4",
-                sq.shown.len()
             ));
         }
         let mut choice = [0.0; 4];
@@ -218,7 +219,7 @@ mod tests {
     fn canonical_options_map_onto_displayed_positions() {
         let pilot: Pilot = serde_json::from_str(pilot_json()).unwrap();
         let session: SessionView = serde_json::from_str(session_json()).unwrap();
-        let qs = pilot.questions("exact", "exact").unwrap();
+        let qs = pilot.questions(Condition::Exact, ModelKind::Exact).unwrap();
         // Environment 7 at position 1: shown [30, 10, 40, 20] = canonical
         // [2, 0, 3, 1], so P = [0.75, 0, 0, 0.25], confidences [4, 1, 1, 2].
         let q = LearnerQuestion::for_position(&session, qs, 1).unwrap();
@@ -229,7 +230,7 @@ mod tests {
         let q = LearnerQuestion::for_position(&session, qs, 0).unwrap();
         assert_eq!(q.choice, [0.0, 0.0, 0.0, 1.0]);
         assert_eq!((q.correct, q.confidence[3]), (3, 5));
-        assert_eq!(pilot.models(), vec!["exact"]);
+        assert_eq!(pilot.models(), vec![ModelKind::Exact]);
     }
 
     #[test]
@@ -257,18 +258,18 @@ mod tests {
         let mut session: SessionView = serde_json::from_str(session_json()).unwrap();
         assert!(
             pilot
-                .questions("random", "exact")
+                .questions(Condition::Random, ModelKind::Exact)
                 .unwrap_err()
                 .contains("\"random\"")
         );
         assert!(
             pilot
-                .questions("exact", "strategy")
+                .questions(Condition::Exact, ModelKind::Strategy)
                 .unwrap_err()
                 .contains("\"strategy\"")
         );
-        let qs = pilot.questions("exact", "exact").unwrap();
-        session.questions[1].shown = vec![30, 10, 40, 99];
+        let qs = pilot.questions(Condition::Exact, ModelKind::Exact).unwrap();
+        session.questions[1].shown = [30, 10, 40, 99];
         let e = LearnerQuestion::for_position(&session, qs, 1).unwrap_err();
         assert!(e.contains("hypothesis 99"), "{e}");
         session.questions[1].environment_id = 5;

@@ -36,8 +36,10 @@ impl Step {
 }
 
 /// What a step is, without its position: the one table of the names stored
-/// (`step_events.kind`) and reported (the admin API's `step`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// (`step_events.kind`) and reported (the admin API's `step`, serde under
+/// the same names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum StepKind {
     Consent,
     Instructions,
@@ -181,6 +183,23 @@ pub fn participant_seed(study_seed: u64, arrival: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_step_kind_is_serialized_and_read_back_as_its_name() {
+        for kind in [
+            StepKind::Consent,
+            StepKind::Instructions,
+            StepKind::Training,
+            StepKind::Test,
+            StepKind::Control,
+            StepKind::Demographics,
+            StepKind::Done,
+        ] {
+            let json = serde_json::to_string(&kind).unwrap();
+            assert_eq!(json, format!("\"{}\"", kind.name()));
+            assert_eq!(serde_json::from_str::<StepKind>(&json).unwrap(), kind);
+        }
+    }
 
     #[test]
     fn steps_run_consent_instructions_training_tests_control_demographics_done() {

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use axum::Json;
 use axum::extract::State;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::super::AppState;
 use super::super::error::WebError;
@@ -102,7 +102,7 @@ pub async fn pilot_json(
 }
 
 /// A test question as one participant is shown it.
-#[derive(Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShownQuestion {
     /// Position in the participant's question order (0-based; the test
     /// step `/s/{token}/test/{position}`).
@@ -113,15 +113,15 @@ pub struct ShownQuestion {
     pub shown: [usize; 4],
 }
 
-/// What one participant is shown.
-#[derive(Serialize)]
+/// What one participant is shown (also what the simulator reads back).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionView {
     pub participant_id: i64,
     pub condition: crate::study::Condition,
     pub mode: crate::study::Mode,
     /// The current step's kind (consent, instructions, training, test,
     /// control, demographics, done).
-    pub step: &'static str,
+    pub step: crate::study::journey::StepKind,
     /// Training environment ids, in the order shown.
     pub training: Vec<usize>,
     /// Every test question in the order shown.
@@ -193,8 +193,37 @@ pub async fn session_json(
         participant_id: p.id,
         condition: p.condition,
         mode: p.mode,
-        step: journey.step(p.step as u32).kind().name(),
+        step: journey.step(p.step as u32).kind(),
         training: plan.training_of(p.condition).to_vec(),
         questions,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::journey::StepKind;
+    use crate::study::{Condition, Mode};
+
+    #[test]
+    fn the_session_view_keeps_its_wire_format_and_reads_back_as_sent() {
+        let view = SessionView {
+            participant_id: 3,
+            condition: Condition::CoverageNoise,
+            mode: Mode::Debug,
+            step: StepKind::Demographics,
+            training: vec![3, 9],
+            questions: vec![ShownQuestion {
+                position: 0,
+                environment_id: 8,
+                shown: [41, 31, 21, 11],
+            }],
+        };
+        let json = serde_json::to_string(&view).unwrap();
+        assert_eq!(
+            json,
+            r#"{"participant_id":3,"condition":"coverage-noise","mode":"debug","step":"demographics","training":[3,9],"questions":[{"position":0,"environment_id":8,"shown":[41,31,21,11]}]}"#
+        );
+        assert_eq!(serde_json::from_str::<SessionView>(&json).unwrap(), view);
+    }
 }
