@@ -504,8 +504,11 @@ impl Shared {
             .admin_json("/admin/api/pilot")
             .await
             .context("reading the server's pilot (GET /admin/api/pilot)")?;
-        if !pilot.models().contains(&kind) {
-            let names: Vec<&str> = pilot.models().into_iter().map(ModelKind::name).collect();
+        if !pilot::models(&pilot).contains(&kind) {
+            let names: Vec<&str> = pilot::models(&pilot)
+                .into_iter()
+                .map(ModelKind::name)
+                .collect();
             anyhow::bail!(
                 "the server's pilot has no user model {:?} (it has {names:?})",
                 kind.name(),

@@ -358,8 +358,7 @@ impl Journey<'_> {
             }
         }
         let s = self.session.as_ref().expect("just read");
-        match pilot
-            .questions(s.condition, kind)
+        match super::pilot::questions(pilot, s.condition, kind)
             .and_then(|qs| LearnerQuestion::for_position(s, qs, k))
         {
             Ok(q) => Ok(Some(q)),

@@ -7,59 +7,37 @@
 //! position). [`LearnerQuestion::for_position`] joins them into a
 //! distribution over displayed positions.
 //!
-//! The pilot is read into the fields the simulator uses, typed as the
-//! server's (`Condition`, `ModelKind`): the server's own type,
-//! `teaching::Pilot`, is serialize-only (teaching's types have no
-//! `Deserialize`).
-
-use std::str::FromStr;
-
-use serde::{Deserialize, Deserializer};
+//! Both are read into the server's own types (`teaching::Pilot`,
+//! [`SessionView`]).
 
 use crate::study::Condition;
 use crate::teaching::ModelKind;
+pub use crate::teaching::pilot::{Pilot, QuestionPilot};
 use crate::web::admin::api::SessionView;
 
-/// `GET /admin/api/pilot`.
-#[derive(Debug, Clone, Deserialize)]
-pub struct Pilot {
-    pub conditions: Vec<PilotCondition>,
+/// The pilot's questions for `condition` under `model`.
+pub fn questions(
+    pilot: &Pilot,
+    condition: Condition,
+    model: ModelKind,
+) -> Result<&[QuestionPilot], String> {
+    let (c, m) = (condition.name(), model.name());
+    let pc = pilot
+        .conditions
+        .iter()
+        .find(|pc| pc.condition == condition)
+        .ok_or_else(|| format!("the pilot has no condition {c:?}"))?;
+    let pm = pc
+        .by_model
+        .iter()
+        .find(|pm| pm.model == model)
+        .ok_or_else(|| format!("the pilot of condition {c:?} has no user model {m:?}"))?;
+    Ok(&pm.questions)
 }
 
-#[derive(Debug, Clone, Deserialize)]
-pub struct PilotCondition {
-    pub condition: Condition,
-    #[serde(default)]
-    pub training: Vec<usize>,
-    pub by_model: Vec<PilotModel>,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct PilotModel {
-    #[serde(deserialize_with = "model_kind")]
-    pub model: ModelKind,
-    #[serde(default)]
-    pub expected_accuracy: Option<f64>,
-    pub questions: Vec<PilotQuestion>,
-}
-
-/// A user model by the name the server writes (`ModelKind::name`).
-fn model_kind<'de, D: Deserializer<'de>>(d: D) -> Result<ModelKind, D::Error> {
-    let name = String::deserialize(d)?;
-    ModelKind::from_str(&name).map_err(serde::de::Error::custom)
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct PilotQuestion {
-    pub environment_id: usize,
-    /// Hypothesis index of each option, canonical order.
-    pub options: Vec<usize>,
-    /// Index into `options` of the correct one (θ*'s trajectory).
-    pub correct: usize,
-    /// Probability that the learner picks each option.
-    pub choice: Vec<f64>,
-    /// The confidence (1–5) the learner states with each option.
-    pub confidence: Vec<f64>,
+/// The user models the pilot covers.
+pub fn models(pilot: &Pilot) -> Vec<ModelKind> {
+    pilot.models.iter().map(|m| m.kind).collect()
 }
 
 /// One test question as a learner answers it, in displayed positions.
@@ -73,43 +51,13 @@ pub struct LearnerQuestion {
     pub correct: usize,
 }
 
-impl Pilot {
-    /// The pilot's questions for `condition` under `model`.
-    pub fn questions(
-        &self,
-        condition: Condition,
-        model: ModelKind,
-    ) -> Result<&[PilotQuestion], String> {
-        let (c, m) = (condition.name(), model.name());
-        let pc = self
-            .conditions
-            .iter()
-            .find(|pc| pc.condition == condition)
-            .ok_or_else(|| format!("the pilot has no condition {c:?}"))?;
-        let pm = pc
-            .by_model
-            .iter()
-            .find(|pm| pm.model == model)
-            .ok_or_else(|| format!("the pilot of condition {c:?} has no user model {m:?}"))?;
-        Ok(&pm.questions)
-    }
-
-    /// The user models the pilot covers (those of its first condition).
-    pub fn models(&self) -> Vec<ModelKind> {
-        self.conditions
-            .first()
-            .map(|c| c.by_model.iter().map(|m| m.model).collect())
-            .unwrap_or_default()
-    }
-}
-
 impl LearnerQuestion {
     /// The learner's answer distribution for the question the participant
     /// sees at `position`, mapping the pilot's canonical options onto the
     /// displayed ones through the session's `shown`.
     pub fn for_position(
         session: &SessionView,
-        questions: &[PilotQuestion],
+        questions: &[QuestionPilot],
         position: usize,
     ) -> Result<LearnerQuestion, String> {
         let sq = session
@@ -137,14 +85,10 @@ impl LearnerQuestion {
                     sq.environment_id
                 )
             })?;
-        if pq.options.len() != 4
-            || pq.choice.len() != 4
-            || pq.confidence.len() != 4
-            || pq.correct >= 4
-        {
+        if pq.correct >= 4 {
             return Err(format!(
-                "the pilot's question in environment {} does not have four options",
-                pq.environment_id
+                "the pilot's question in environment {} names option {} as correct, not one of 0..3",
+                pq.environment_id, pq.correct
             ));
         }
         let mut choice = [0.0; 4];
@@ -169,7 +113,7 @@ impl LearnerQuestion {
                 return Err(format!("the pilot's choice probability {pj} is not one"));
             }
             choice[p] = pj;
-            confidence[p] = pq.confidence[j].round().clamp(1.0, 5.0) as u8;
+            confidence[p] = pq.confidence[j].clamp(1, 5);
             if j == pq.correct {
                 correct = Some(p);
             }
@@ -219,7 +163,7 @@ mod tests {
     fn canonical_options_map_onto_displayed_positions() {
         let pilot: Pilot = serde_json::from_str(pilot_json()).unwrap();
         let session: SessionView = serde_json::from_str(session_json()).unwrap();
-        let qs = pilot.questions(Condition::Exact, ModelKind::Exact).unwrap();
+        let qs = questions(&pilot, Condition::Exact, ModelKind::Exact).unwrap();
         // Environment 7 at position 1: shown [30, 10, 40, 20] = canonical
         // [2, 0, 3, 1], so P = [0.75, 0, 0, 0.25], confidences [4, 1, 1, 2].
         let q = LearnerQuestion::for_position(&session, qs, 1).unwrap();
@@ -230,7 +174,7 @@ mod tests {
         let q = LearnerQuestion::for_position(&session, qs, 0).unwrap();
         assert_eq!(q.choice, [0.0, 0.0, 0.0, 1.0]);
         assert_eq!((q.correct, q.confidence[3]), (3, 5));
-        assert_eq!(pilot.models(), vec![ModelKind::Exact]);
+        assert_eq!(models(&pilot), vec![ModelKind::Exact]);
     }
 
     #[test]
@@ -257,18 +201,16 @@ mod tests {
         let pilot: Pilot = serde_json::from_str(pilot_json()).unwrap();
         let mut session: SessionView = serde_json::from_str(session_json()).unwrap();
         assert!(
-            pilot
-                .questions(Condition::Random, ModelKind::Exact)
+            questions(&pilot, Condition::Random, ModelKind::Exact)
                 .unwrap_err()
                 .contains("\"random\"")
         );
         assert!(
-            pilot
-                .questions(Condition::Exact, ModelKind::Strategy)
+            questions(&pilot, Condition::Exact, ModelKind::Strategy)
                 .unwrap_err()
                 .contains("\"strategy\"")
         );
-        let qs = pilot.questions(Condition::Exact, ModelKind::Exact).unwrap();
+        let qs = questions(&pilot, Condition::Exact, ModelKind::Exact).unwrap();
         session.questions[1].shown = [30, 10, 40, 99];
         let e = LearnerQuestion::for_position(&session, qs, 1).unwrap_err();
         assert!(e.contains("hypothesis 99"), "{e}");

@@ -34,7 +34,7 @@
 //! milliseconds on the full grid, against seconds for the plan it scores.
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::distances::{DistanceTable, REWARD_TOLERANCE};
 use super::models::{ModelKind, UserModel, posterior_weights};
@@ -91,7 +91,7 @@ pub fn belief(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f
 }
 
 /// What a learner does on one question.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QuestionPilot {
     pub environment_id: usize,
     /// Hypothesis of each option, in the plan's canonical order.
@@ -151,7 +151,7 @@ pub struct PilotCondition {
 }
 
 /// A user model as the pilot reports it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelEntry {
     pub kind: ModelKind,
     pub label: String,
@@ -159,7 +159,7 @@ pub struct ModelEntry {
     pub parameter: Option<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelPilot {
     pub model: ModelKind,
     /// Mean over questions of P(correct) (share, 0 … 1).
@@ -169,7 +169,7 @@ pub struct ModelPilot {
     pub questions: Vec<QuestionPilot>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConditionPilot {
     pub condition: Condition,
     /// Training environment ids, in order.
@@ -179,7 +179,7 @@ pub struct ConditionPilot {
 }
 
 /// The pilot of every (condition, model).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Pilot {
     pub models: Vec<ModelEntry>,
     pub conditions: Vec<ConditionPilot>,
