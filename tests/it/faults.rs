@@ -332,9 +332,12 @@ async fn a_full_database_is_logged_once_a_minute_and_every_request_gets_a_status
     config.concurrency = 16;
     config.pace = None;
     config.entry = exemplar::simulate::EntryMix::Mixed;
-    // They give up on a database that stays full.
+    // They give up on a database that stays full; those whose page loads
+    // keep succeeding (each success resets the backoff) are stopped by the
+    // deadline, after many refusals: enough to show that the fault is
+    // logged once, not once per refusal.
     config.retry_budget = Duration::from_secs(6);
-    config.max_duration = Duration::from_secs(50);
+    config.max_duration = Duration::from_secs(12);
     let summary = exemplar::simulate::run(config, None).await.unwrap();
     eprintln!(
         "{} completed, {} unfinished, errors {:?}",
