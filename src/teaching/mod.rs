@@ -69,17 +69,16 @@ pub enum Condition {
 }
 
 impl Condition {
-    pub const ALL: [Condition; 9] = [
-        Condition::Exact,
-        Condition::DetReward,
-        Condition::DetEuclid,
-        Condition::Strategy,
-        Condition::ProbReward,
-        Condition::ProbEuclid,
-        Condition::Random,
-        Condition::CoverageRandom,
-        Condition::CoverageNoise,
-    ];
+    /// The paper's nine: [`Condition::EVERY`] but `fitted`.
+    pub const ALL: [Condition; 9] = {
+        let mut all = [Condition::Exact; 9];
+        let mut i = 0;
+        while i < 9 {
+            all[i] = Condition::EVERY[i];
+            i += 1;
+        }
+        all
+    };
 
     /// Every condition a plan can hold: the nine, and `fitted`.
     pub const EVERY: [Condition; 10] = [
@@ -520,9 +519,12 @@ mod tests {
 
     #[test]
     fn condition_names_round_trip_and_unknown_names_are_named_in_the_error() {
-        for c in Condition::ALL {
+        for c in Condition::EVERY {
             assert_eq!(c.name().parse::<Condition>().unwrap(), c);
         }
+        // The paper's nine are every condition but the fitted one.
+        assert_eq!(Condition::ALL[..], Condition::EVERY[..9]);
+        assert_eq!(Condition::EVERY[9], Condition::Fitted);
         let e = "noise-star".parse::<Condition>().unwrap_err();
         assert!(e.to_string().contains("\"noise-star\""), "{e}");
     }
