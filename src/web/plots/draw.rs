@@ -50,6 +50,55 @@ pub(super) fn anchored(style: TextStyle<'static>, h: HPos, v: VPos) -> TextStyle
 }
 
 /// Approximate width of `s` at `px` pixels.
+/// White mixed towards dark blue by `t` in [0, 1], and the ink that reads
+/// on it: the grid plots' cells and scales.
+pub(super) fn blue_shade(t: f64) -> (RGBColor, RGBColor) {
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+    (
+        RGBColor(
+            mix(0xff, BLUE_DARK.0),
+            mix(0xff, BLUE_DARK.1),
+            mix(0xff, BLUE_DARK.2),
+        ),
+        if t > 0.45 { PAPER } else { INK },
+    )
+}
+
+/// A grid plot's scale: its caption at (left, y), then one bordered swatch
+/// `width` wide per (fill, ink, label), 4 apart. Returns the x after the
+/// last swatch.
+pub(super) fn swatch_scale(
+    root: &Area,
+    (left, y): (i32, i32),
+    caption: &str,
+    swatches: &[(RGBColor, RGBColor, String)],
+    width: i32,
+) -> Result<i32, DrawingAreaErrorKind<std::io::Error>> {
+    root.draw(&Text::new(
+        caption,
+        (left, y),
+        anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
+    ))?;
+    let mut x = left + text_width(caption, 12.0) as i32 + 12;
+    for (fill, ink, label) in swatches {
+        root.draw(&Rectangle::new(
+            [(x, y - 11), (x + width, y + 11)],
+            fill.filled(),
+        ))?;
+        root.draw(&Rectangle::new(
+            [(x, y - 11), (x + width, y + 11)],
+            BORDER.stroke_width(1),
+        ))?;
+        root.draw(&Text::new(
+            label.as_str(),
+            (x + width / 2, y),
+            anchored(font(12.0, *ink), HPos::Center, VPos::Center),
+        ))?;
+        x += width + 4;
+    }
+    Ok(x)
+}
+
 pub(super) fn text_width(s: &str, px: f64) -> f64 {
     s.chars().count() as f64 * px * CHAR_EM
 }

@@ -402,20 +402,6 @@ fn percent(s: f64) -> String {
     format!("{:.0} %", 100.0 * s)
 }
 
-/// A cell's fill for share `s`, from white to dark blue, and the ink that
-/// reads on it.
-fn shade(s: f64) -> (RGBColor, RGBColor) {
-    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * s).round() as u8;
-    (
-        RGBColor(
-            mix(0xff, BLUE_DARK.0),
-            mix(0xff, BLUE_DARK.1),
-            mix(0xff, BLUE_DARK.2),
-        ),
-        if s > 0.45 { PAPER } else { INK },
-    )
-}
-
 /// The matrix' description: the setting, then every row's shares as text.
 fn describe_recovery(m: &RecoveryMatrix) -> String {
     format!(
@@ -536,7 +522,7 @@ impl<'m> Grid<'m> {
             let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + CELL_H - 2);
             let (fill, ink, text) = match share(self.m, i, j) {
                 Some(s) => {
-                    let (fill, ink) = shade(s);
+                    let (fill, ink) = blue_shade(s);
                     (fill, if s == 0.0 { MUTED } else { ink }, percent(s))
                 }
                 None => (PAPER, MUTED, "\u{2013}".to_string()),
@@ -562,38 +548,16 @@ impl<'m> Grid<'m> {
 
     /// The scale under the grid, and what the outline means.
     fn draw_scale(&self, root: &Area) -> Drawn {
-        let left = self.left;
         let ly = self.grid_bottom + 30;
+        let swatches: Vec<_> = (0..=4)
+            .map(|step| {
+                let s = step as f64 / 4.0;
+                let (fill, ink) = blue_shade(s);
+                (fill, if s == 0.0 { MUTED } else { ink }, percent(s))
+            })
+            .collect();
         let caption = "Share of the row's studies:";
-        root.draw(&Text::new(
-            caption,
-            (left, ly),
-            anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
-        ))?;
-        let mut x = left + text_width(caption, 12.0) as i32 + 12;
-        for step in 0..=4 {
-            let s = step as f64 / 4.0;
-            let (fill, ink) = shade(s);
-            root.draw(&Rectangle::new(
-                [(x, ly - 11), (x + 44, ly + 11)],
-                fill.filled(),
-            ))?;
-            root.draw(&Rectangle::new(
-                [(x, ly - 11), (x + 44, ly + 11)],
-                BORDER.stroke_width(1),
-            ))?;
-            root.draw(&Text::new(
-                percent(s),
-                (x + 22, ly),
-                anchored(
-                    font(12.0, if s == 0.0 { MUTED } else { ink }),
-                    HPos::Center,
-                    VPos::Center,
-                ),
-            ))?;
-            x += 48;
-        }
-        x += 16;
+        let x = swatch_scale(root, (self.left, ly), caption, &swatches, 44)? + 16;
         root.draw(&Rectangle::new(
             [(x, ly - 9), (x + 18, ly + 9)],
             GOLD.stroke_width(3),

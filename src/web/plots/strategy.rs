@@ -117,16 +117,7 @@ impl Grid {
     /// A cell's fill for `count`, from white to dark blue, and the ink that
     /// reads on it.
     fn shade(&self, count: usize) -> (RGBColor, RGBColor) {
-        let t = count as f64 / self.scale as f64;
-        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
-        (
-            RGBColor(
-                mix(0xff, BLUE_DARK.0),
-                mix(0xff, BLUE_DARK.1),
-                mix(0xff, BLUE_DARK.2),
-            ),
-            if t > 0.45 { PAPER } else { INK },
-        )
+        blue_shade(count as f64 / self.scale as f64)
     }
 
     /// Both axes' titles and the strategies' headers over their columns.
@@ -177,41 +168,21 @@ impl Grid {
 
     /// The scale under the grid: a few swatches from 0 to the darkest.
     fn draw_scale(&self, root: &Area) -> Drawn {
-        let (left, scale) = (self.left, self.scale);
-        let ly = self.grid_bottom + 30;
-        let caption = "Examples per cell (count):";
-        root.draw(&Text::new(
-            caption,
-            (left, ly),
-            anchored(font(12.0, MUTED), HPos::Left, VPos::Center),
-        ))?;
-        let mut x = left + text_width(caption, 12.0) as i32 + 12;
+        let scale = self.scale;
         let steps: Vec<usize> = if scale <= 8 {
             (0..=scale).collect()
         } else {
             (0..=4).map(|k| k * scale / 4).collect()
         };
-        for c in steps {
-            let (fill, ink) = self.shade(c);
-            root.draw(&Rectangle::new(
-                [(x, ly - 11), (x + 26, ly + 11)],
-                fill.filled(),
-            ))?;
-            root.draw(&Rectangle::new(
-                [(x, ly - 11), (x + 26, ly + 11)],
-                BORDER.stroke_width(1),
-            ))?;
-            root.draw(&Text::new(
-                c.to_string(),
-                (x + 13, ly),
-                anchored(
-                    font(12.0, if c == 0 { GREY } else { ink }),
-                    HPos::Center,
-                    VPos::Center,
-                ),
-            ))?;
-            x += 30;
-        }
+        let swatches: Vec<_> = steps
+            .into_iter()
+            .map(|c| {
+                let (fill, ink) = self.shade(c);
+                (fill, if c == 0 { GREY } else { ink }, c.to_string())
+            })
+            .collect();
+        let at = (self.left, self.grid_bottom + 30);
+        swatch_scale(root, at, "Examples per cell (count):", &swatches, 26)?;
         Ok(())
     }
 }
