@@ -9,30 +9,19 @@
 //! missing). `EXEMPLAR_BENCH_EVERY=K` uses every K-th environment instead.
 
 use std::hint::black_box;
-use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use exemplar::driving::cache;
-use exemplar::driving::env::N_ENVIRONMENTS;
-use exemplar::driving::library::PrecomputeSettings;
 use exemplar::study::fit::recovery::{self, RecoverySettings};
 use exemplar::study::fit::report::report;
 use exemplar::study::fit::{Design, Fitter};
 use exemplar::teaching::{self, ModelKind, TeachingConfig};
 
+#[path = "support/domain.rs"]
+mod domain;
+use domain::bench_domain;
+
 fn benches(c: &mut Criterion) {
-    let dir = std::env::var_os("EXEMPLAR_CACHE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("./data/cache"));
-    let every: usize = std::env::var("EXEMPLAR_BENCH_EVERY")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1);
-    let settings = PrecomputeSettings {
-        environments: (every > 1).then(|| (0..N_ENVIRONMENTS).step_by(every).collect()),
-        ..PrecomputeSettings::default()
-    };
-    let (domain, _) = cache::load_or_compute(&dir, &settings, true);
+    let domain = bench_domain();
     let table = teaching::DistanceTable::from_domain(&domain, domain.hypotheses.star);
     let plan =
         teaching::plan_with_table(&domain, &table, &TeachingConfig::default()).expect("a plan");

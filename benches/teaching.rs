@@ -9,27 +9,16 @@
 //! every K-th environment instead.
 
 use std::hint::black_box;
-use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use exemplar::driving::cache;
-use exemplar::driving::env::N_ENVIRONMENTS;
-use exemplar::driving::library::PrecomputeSettings;
 use exemplar::teaching::{self, DistanceTable, TeachingConfig};
 
+#[path = "support/domain.rs"]
+mod domain;
+use domain::bench_domain;
+
 fn benches(c: &mut Criterion) {
-    let dir = std::env::var_os("EXEMPLAR_CACHE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("./data/cache"));
-    let every: usize = std::env::var("EXEMPLAR_BENCH_EVERY")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1);
-    let settings = PrecomputeSettings {
-        environments: (every > 1).then(|| (0..N_ENVIRONMENTS).step_by(every).collect()),
-        ..PrecomputeSettings::default()
-    };
-    let (domain, _) = cache::load_or_compute(&dir, &settings, true);
+    let domain = bench_domain();
     let star = domain.hypotheses.star;
     let config = TeachingConfig::default();
     let table = DistanceTable::from_domain(&domain, star);

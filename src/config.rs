@@ -13,7 +13,7 @@ use std::time::Duration;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use crate::driving::hypotheses::{Hypotheses, parse_theta};
+use crate::driving::hypotheses::Hypotheses;
 use crate::driving::library::PrecomputeSettings;
 use crate::study::Condition;
 use crate::teaching::{QuestionRule, TeachingConfig};
@@ -174,39 +174,6 @@ impl Default for TeachingSettings {
     }
 }
 
-impl TeachingSettings {
-    /// The `EXEMPLAR_TEACHING_*` overrides.
-    fn apply_env<G: Fn(&str) -> Option<String>>(&mut self, env: &Env<G>) -> anyhow::Result<()> {
-        let t = self;
-        env.set("EXEMPLAR_TEACHING_SEED", &mut t.seed)?;
-        env.set("EXEMPLAR_TEACHING_EPSILON", &mut t.epsilon)?;
-        env.set(
-            "EXEMPLAR_TEACHING_QUESTION_THRESHOLD",
-            &mut t.question_threshold,
-        )?;
-        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_THETA_STAR") {
-            t.theta_star = Some(
-                parse_theta(&v)
-                    .map_err(|e| anyhow::anyhow!("EXEMPLAR_TEACHING_THETA_STAR={v:?}: {e}"))?,
-            );
-        }
-        env.set("EXEMPLAR_TEACHING_MAX_EXAMPLES", &mut t.max_examples)?;
-        env.set_list("EXEMPLAR_TEACHING_PARAMETER_GRID", &mut t.parameter_grid)?;
-        env.set("EXEMPLAR_TEACHING_MIN_RISE", &mut t.min_rise)?;
-        env.set("EXEMPLAR_TEACHING_RANDOM_LENGTH", &mut t.random_length)?;
-        env.set(
-            "EXEMPLAR_TEACHING_RANDOM_SEQUENCES",
-            &mut t.random_sequences,
-        )?;
-        env.set("EXEMPLAR_TEACHING_QUESTIONS", &mut t.questions)?;
-        // Set to the empty string: no fitted condition.
-        if let Some(v) = (env.0)("EXEMPLAR_TEACHING_FITTED") {
-            t.fitted = (!v.trim().is_empty()).then(|| PathBuf::from(v.trim()));
-        }
-        Ok(())
-    }
-}
-
 /// How long the server waits for clients, and how much it takes at once.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -316,6 +283,79 @@ fn parse_flag(name: &str, v: &str) -> anyhow::Result<bool> {
         "1" | "true" | "yes" => Ok(true),
         "0" | "false" | "no" => Ok(false),
         _ => anyhow::bail!("{name} must be 0 or 1, not {v:?}"),
+    }
+}
+
+/// `EXEMPLAR_<SECTION>_<KEY>` for every key of a section, by the key's
+/// serde name (upper case), so that no key is named twice: each variable
+/// set is read as its key's current JSON type (a number, a string, a flag
+/// as 0/1, a comma-separated list; for a key that is unset, the empty
+/// string leaves it unset, a comma-separated value is a list, a number a
+/// number, anything else a string) and must then fit the section's type;
+/// one that does not is named with its value.
+fn section_env<T>(
+    section: &str,
+    slot: &mut T,
+    get: &impl Fn(&str) -> Option<String>,
+) -> anyhow::Result<()>
+where
+    T: Serialize + serde::de::DeserializeOwned,
+{
+    use serde_json::Value;
+    let Value::Object(mut map) = serde_json::to_value(&*slot)? else {
+        anyhow::bail!("[{section}] is not a table");
+    };
+    let keys: Vec<String> = map.keys().cloned().collect();
+    let mut changed = false;
+    for key in keys {
+        let name = format!("EXEMPLAR_{}_{}", section, key).to_uppercase();
+        let Some(raw) = get(&name) else { continue };
+        let bad = |e: &dyn std::fmt::Display| anyhow::anyhow!("{name}={raw:?} is not valid: {e}");
+        let value = env_value(&map[&key], raw.trim()).map_err(|e| bad(&e))?;
+        map.insert(key, value);
+        serde_json::from_value::<T>(Value::Object(map.clone())).map_err(|e| bad(&e))?;
+        changed = true;
+    }
+    if changed {
+        *slot = serde_json::from_value(Value::Object(map))?;
+    }
+    Ok(())
+}
+
+/// An environment variable's text as a value of the JSON type of `like`.
+fn env_value(like: &serde_json::Value, v: &str) -> Result<serde_json::Value, String> {
+    use serde_json::Value;
+    let number = |s: &str| -> Result<Value, String> {
+        let s = s.trim();
+        let n = match like {
+            Value::Number(n) if n.is_u64() => s.parse::<u64>().ok().map(Into::into),
+            Value::Number(n) if n.is_i64() => s.parse::<i64>().ok().map(Into::into),
+            _ => s.parse::<f64>().ok().and_then(serde_json::Number::from_f64),
+        };
+        n.map(Value::Number)
+            .ok_or_else(|| format!("{s:?} is not a number of this setting's kind"))
+    };
+    match like {
+        Value::Number(_) => number(v),
+        Value::Bool(_) => parse_flag("the flag", v)
+            .map(Value::Bool)
+            .map_err(|e| e.to_string()),
+        Value::String(_) => Ok(Value::String(v.to_string())),
+        Value::Array(items) => {
+            let first = items.first().cloned().unwrap_or(Value::Null);
+            v.split(',')
+                .map(|s| env_value(&first, s.trim()))
+                .collect::<Result<Vec<_>, _>>()
+                .map(Value::Array)
+        }
+        Value::Null if v.is_empty() => Ok(Value::Null),
+        Value::Null if v.contains(',') => v
+            .split(',')
+            .map(&number)
+            .collect::<Result<Vec<_>, _>>()
+            .map(Value::Array),
+        Value::Null => Ok(number(v).unwrap_or_else(|_| Value::String(v.to_string()))),
+        Value::Object(_) => Err("a table cannot be set from one variable".into()),
     }
 }
 
@@ -505,30 +545,8 @@ impl Config {
             "EXEMPLAR_TRUST_FORWARDED_FOR",
             &mut self.server.trust_forwarded_for,
         )?;
-        let p = &mut self.precompute;
-        env.set("EXEMPLAR_PRECOMPUTE_REFINE", &mut p.refine)?;
-        env.set(
-            "EXEMPLAR_PRECOMPUTE_REFINE_ITERATIONS",
-            &mut p.refine_iterations,
-        )?;
-        env.set(
-            "EXEMPLAR_PRECOMPUTE_REFINE_PATIENCE",
-            &mut p.refine_patience,
-        )?;
-        env.set(
-            "EXEMPLAR_PRECOMPUTE_REFINE_MIN_GAIN",
-            &mut p.refine_min_gain,
-        )?;
-        env.set("EXEMPLAR_PRECOMPUTE_BLEND_ROUNDS", &mut p.blend_rounds)?;
-        env.set(
-            "EXEMPLAR_PRECOMPUTE_EXACT_POLISH_ITERATIONS",
-            &mut p.exact_polish_iterations,
-        )?;
-        env.set(
-            "EXEMPLAR_PRECOMPUTE_EXACT_POLISH_CANDIDATES",
-            &mut p.exact_polish_candidates,
-        )?;
-        self.teaching.apply_env(&env)
+        section_env("precompute", &mut self.precompute, &env.0)?;
+        section_env("teaching", &mut self.teaching, &env.0)
     }
 
     /// The precompute the configuration describes.

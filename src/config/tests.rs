@@ -203,3 +203,43 @@ fn a_bad_setting_names_itself_and_its_value() {
         }
     }
 }
+
+#[test]
+fn every_key_of_precompute_and_teaching_has_its_environment_variable() {
+    let defaults = Config::default().to_json();
+    for section in ["precompute", "teaching"] {
+        let keys = defaults[section].as_object().unwrap();
+        for (key, value) in keys {
+            // Each key set to a value of its kind, as text.
+            let text = match value {
+                serde_json::Value::Number(n) if n.is_u64() => (n.as_u64().unwrap() + 1).to_string(),
+                serde_json::Value::Number(n) => (n.as_f64().unwrap() / 2.0).to_string(),
+                serde_json::Value::Array(items) => items
+                    .iter()
+                    .take(3)
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+                serde_json::Value::String(s) if key == "questions" => {
+                    assert_eq!(s, "paper");
+                    "discriminative".to_string()
+                }
+                serde_json::Value::Null if key == "theta_star" => "-64,-0.1,-1,-0.1,-0.5".into(),
+                serde_json::Value::Null if key == "fitted" => continue, // read from a file
+                other => panic!("[{section}] {key} = {other}: no case for it in this test"),
+            };
+            let name = format!("EXEMPLAR_{section}_{key}").to_uppercase();
+            let mut c = Config::default();
+            c.apply_env(|n| (n == name).then(|| text.clone()))
+                .unwrap_or_else(|e| panic!("{name}={text}: {e:#}"));
+            let after = c.to_json();
+            assert_ne!(after[section][key], *value, "{name}={text} changed nothing");
+            // Only that key.
+            for (other, v) in keys {
+                if other != key {
+                    assert_eq!(after[section][other], *v, "{name} moved {other}");
+                }
+            }
+        }
+    }
+}

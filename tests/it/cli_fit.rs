@@ -65,29 +65,7 @@ fn fit_reads_the_answers_a_real_server_stored_and_refuses_another_domain() {
     assert_eq!(empty["pooled"]["reason"], "no_participants", "{empty}");
     assert_eq!(empty["conditions"].as_array().unwrap().len(), 9);
 
-    let url = format!("http://127.0.0.1:{port}");
-    let (code, _, err) = exemplar(
-        &[
-            "simulate",
-            "--url",
-            &url,
-            "--participants",
-            "27",
-            "--concurrency",
-            "3",
-            "--model",
-            "det-euclid",
-            "--no-pauses",
-            "--entry",
-            "direct",
-            "--seed",
-            "4",
-            "--admin-token",
-            TOKEN,
-        ],
-        None,
-    );
-    assert_eq!(code, 0, "{err}");
+    det_euclid_learners(port);
     // Read while the server runs (the database is opened read-only).
     let fit = fit_json(&db, &["--bootstrap", "40"]);
     stop(server);
@@ -160,13 +138,8 @@ fn fit_reads_the_answers_a_real_server_stored_and_refuses_another_domain() {
     assert!(err.contains("--plan 9"), "{err}");
 }
 
-/// A server on `grid` answered by 27 simulated det-euclid learners: the
-/// fit of their answers (`exemplar fit --json`, no bootstrap).
-fn fit_of_a_study(dir: &Path, grid: (&str, &Path)) -> Value {
-    let db = dir.join("answered.db");
-    let port = free_port();
-    let server = serve_with(port, &db, grid, &[]);
-    wait_ready(port);
+/// 27 simulated det-euclid learners (seed 4) take the study on `port`.
+fn det_euclid_learners(port: u16) {
     let url = format!("http://127.0.0.1:{port}");
     let (code, _, err) = exemplar(
         &[
@@ -190,6 +163,16 @@ fn fit_of_a_study(dir: &Path, grid: (&str, &Path)) -> Value {
         None,
     );
     assert_eq!(code, 0, "{err}");
+}
+
+/// A server on `grid` answered by 27 simulated det-euclid learners: the
+/// fit of their answers (`exemplar fit --json`, no bootstrap).
+fn fit_of_a_study(dir: &Path, grid: (&str, &Path)) -> Value {
+    let db = dir.join("answered.db");
+    let port = free_port();
+    let server = serve_with(port, &db, grid, &[]);
+    wait_ready(port);
+    det_euclid_learners(port);
     stop(server);
     let (code, out, err) = exemplar(
         &[

@@ -64,6 +64,37 @@ pub(super) fn blue_shade(t: f64) -> (RGBColor, RGBColor) {
     )
 }
 
+/// One cell of a grid plot: its fill, the ink of its text, the text, and
+/// its outline.
+pub(super) type Cell = (RGBColor, RGBColor, String, ShapeStyle);
+
+/// One row of a grid plot at height `y`: its label right-aligned before
+/// `left`, then its cells, each `cell_w` × `cell_h` with a 2-pixel gap.
+pub(super) fn grid_row(
+    root: &Area,
+    label: &str,
+    (left, y, cell_w, cell_h): (i32, i32, i32, i32),
+    cells: impl IntoIterator<Item = Cell>,
+) -> Drawn {
+    root.draw(&Text::new(
+        label,
+        (left - 12, y + cell_h / 2),
+        anchored(font(14.0, INK), HPos::Right, VPos::Center),
+    ))?;
+    for (j, (fill, ink, text, outline)) in cells.into_iter().enumerate() {
+        let x = left + cell_w * j as i32;
+        let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + cell_h - 2);
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], outline))?;
+        root.draw(&Text::new(
+            text,
+            (x + cell_w / 2, y + cell_h / 2),
+            anchored(font(14.0, ink), HPos::Center, VPos::Center),
+        ))?;
+    }
+    Ok(())
+}
+
 /// A grid plot's scale: its caption at (left, y), then one bordered swatch
 /// `width` wide per (fill, ink, label), 4 apart. Returns the x after the
 /// last swatch.

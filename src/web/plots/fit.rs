@@ -509,17 +509,9 @@ impl<'m> Grid<'m> {
     /// Row `i`: its label, then each cell shaded with its share, outlined in
     /// gold where the column is the row's own model.
     fn draw_row(&self, root: &Area, i: usize) -> Drawn {
-        let (left, cell_w) = (self.left, self.cell_w);
         let row = &self.m.generating[i];
         let y = self.grid_top + CELL_H * i as i32;
-        root.draw(&Text::new(
-            row.clone(),
-            (left - 12, y + CELL_H / 2),
-            anchored(font(14.0, INK), HPos::Right, VPos::Center),
-        ))?;
-        for j in 0..self.cols {
-            let x = left + cell_w * j as i32;
-            let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + CELL_H - 2);
+        let cells = (0..self.cols).map(|j| {
             let (fill, ink, text) = match share(self.m, i, j) {
                 Some(s) => {
                     let (fill, ink) = blue_shade(s);
@@ -527,23 +519,15 @@ impl<'m> Grid<'m> {
                 }
                 None => (PAPER, MUTED, "\u{2013}".to_string()),
             };
-            root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
             let own = self.m.winning.get(j) == Some(row);
-            root.draw(&Rectangle::new(
-                [(x0, y0), (x1, y1)],
-                if own {
-                    GOLD.stroke_width(3)
-                } else {
-                    BORDER.stroke_width(1)
-                },
-            ))?;
-            root.draw(&Text::new(
-                text,
-                (x + cell_w / 2, y + CELL_H / 2),
-                anchored(font(14.0, ink), HPos::Center, VPos::Center),
-            ))?;
-        }
-        Ok(())
+            let outline = if own {
+                GOLD.stroke_width(3)
+            } else {
+                BORDER.stroke_width(1)
+            };
+            (fill, ink, text, outline)
+        });
+        grid_row(root, row, (self.left, y, self.cell_w, CELL_H), cells)
     }
 
     /// The scale under the grid, and what the outline means.

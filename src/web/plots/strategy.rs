@@ -135,35 +135,19 @@ impl Grid {
     /// Row `i`: the condition's label, then a shaded cell per strategy with
     /// its count ("–" where the count is missing).
     fn draw_row(&self, root: &Area, i: usize, row: &StrategyRow) -> Drawn {
-        let (left, cell_w) = (self.left, self.cell_w);
         let y = self.grid_top + CELL_H * i as i32;
-        root.draw(&Text::new(
-            row.label.clone(),
-            (left - 12, y + CELL_H / 2),
-            anchored(font(14.0, INK), HPos::Right, VPos::Center),
-        ))?;
-        for j in 0..self.cols {
-            let x = left + cell_w * j as i32;
-            let (x0, y0, x1, y1) = (x + 2, y + 2, x + cell_w - 2, y + CELL_H - 2);
-            let (fill, text_colour, text) = match row.counts.get(j) {
+        let cells = (0..self.cols).map(|j| {
+            let (fill, ink, text) = match row.counts.get(j) {
                 Some(&c) => {
                     let (fill, ink) = self.shade(c);
                     (fill, if c == 0 { GREY } else { ink }, c.to_string())
                 }
                 None => (PAPER, GREY, "\u{2013}".to_string()),
             };
-            root.draw(&Rectangle::new([(x0, y0), (x1, y1)], fill.filled()))?;
-            root.draw(&Rectangle::new(
-                [(x0, y0), (x1, y1)],
-                BORDER.stroke_width(1),
-            ))?;
-            root.draw(&Text::new(
-                text,
-                (x + cell_w / 2, y + CELL_H / 2),
-                anchored(font(14.0, text_colour), HPos::Center, VPos::Center),
-            ))?;
-        }
-        Ok(())
+            (fill, ink, text, BORDER.stroke_width(1))
+        });
+        let at = (self.left, y, self.cell_w, CELL_H);
+        grid_row(root, &row.label, at, cells)
     }
 
     /// The scale under the grid: a few swatches from 0 to the darkest.
