@@ -322,6 +322,33 @@ where
     Ok(())
 }
 
+/// Sets the keys of `section` that `overrides` serialises (its unset
+/// options skipped), by serde name: the command line's `[precompute]`
+/// flags. An override that is not a key of the section, or does not fit
+/// it, is an error.
+pub fn merge_keys<T, O>(section: &mut T, overrides: &O) -> anyhow::Result<()>
+where
+    T: Serialize + serde::de::DeserializeOwned,
+    O: Serialize,
+{
+    use serde_json::Value;
+    let (Value::Object(mut map), Value::Object(set)) = (
+        serde_json::to_value(&*section)?,
+        serde_json::to_value(overrides)?,
+    ) else {
+        anyhow::bail!("a section and its overrides are tables");
+    };
+    if set.is_empty() {
+        return Ok(());
+    }
+    for (key, value) in set {
+        anyhow::ensure!(map.contains_key(&key), "{key} is not a key of the section");
+        map.insert(key, value);
+    }
+    *section = serde_json::from_value(Value::Object(map))?;
+    Ok(())
+}
+
 /// An environment variable's text as a value of the JSON type of `like`.
 fn env_value(like: &serde_json::Value, v: &str) -> Result<serde_json::Value, String> {
     use serde_json::Value;

@@ -92,35 +92,52 @@ pub struct DomainArgs {
     /// 1 = all) [env: EXEMPLAR_EVERY; default: 1].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub every: Option<u32>,
+    #[command(flatten)]
+    pub precompute: PrecomputeFlags,
+    /// Recompute even if a valid cache exists (the cache is then rewritten).
+    #[arg(long)]
+    pub no_cache: bool,
+}
+
+/// The `[precompute]` settings as command-line options, each named as its
+/// key (`--refine-min-gain` sets `refine_min_gain`); applied by their serde
+/// names, so a key is written here and in [`crate::config::PrecomputeConfig`]
+/// only (a test checks the two agree).
+#[derive(Args, Debug, Clone, Default, serde::Serialize)]
+pub struct PrecomputeFlags {
     /// At most this many interacting hypotheses solved individually per
     /// environment (the precompute's main accuracy/speed trade-off).
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub refine: Option<usize>,
     /// iLQR iterations of each refinement solve.
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub refine_iterations: Option<usize>,
     /// Stop refining an environment after this many consecutive solves
     /// that each gained less than --refine-min-gain.
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub refine_patience: Option<usize>,
     /// Relative reward gain below which a refinement solve counts as
     /// finding nothing new (e.g. 0.003).
     #[arg(long, value_parser = parse_min_gain)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub refine_min_gain: Option<f64>,
     /// Rounds of midpoint blends between neighbouring hypotheses'
     /// candidates (0 = none).
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub blend_rounds: Option<usize>,
     /// iLQR iterations per ε of the exact polish of the interacting
     /// environments' best candidates (0 = none).
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub exact_polish_iterations: Option<usize>,
     /// At most this many candidates polished per interacting environment.
     #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub exact_polish_candidates: Option<usize>,
-    /// Recompute even if a valid cache exists (the cache is then rewritten).
-    #[arg(long)]
-    pub no_cache: bool,
 }
 
 impl DomainArgs {
@@ -141,20 +158,8 @@ impl DomainArgs {
         }
         set(&mut c.cache_dir, &self.cache_dir);
         set(&mut c.every, &self.every);
-        let p = &mut c.precompute;
-        set(&mut p.refine, &self.refine);
-        set(&mut p.refine_iterations, &self.refine_iterations);
-        set(&mut p.refine_patience, &self.refine_patience);
-        set(&mut p.refine_min_gain, &self.refine_min_gain);
-        set(&mut p.blend_rounds, &self.blend_rounds);
-        set(
-            &mut p.exact_polish_iterations,
-            &self.exact_polish_iterations,
-        );
-        set(
-            &mut p.exact_polish_candidates,
-            &self.exact_polish_candidates,
-        );
+        crate::config::merge_keys(&mut c.precompute, &self.precompute)
+            .expect("every flag is a key of [precompute]");
     }
 }
 

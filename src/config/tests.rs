@@ -243,3 +243,30 @@ fn every_key_of_precompute_and_teaching_has_its_environment_variable() {
         }
     }
 }
+
+#[test]
+fn every_precompute_flag_is_a_key_of_the_section_and_every_key_a_flag() {
+    use crate::cli::PrecomputeFlags;
+    let flags = PrecomputeFlags {
+        refine: Some(1),
+        refine_iterations: Some(2),
+        refine_patience: Some(3),
+        refine_min_gain: Some(0.25),
+        blend_rounds: Some(4),
+        exact_polish_iterations: Some(5),
+        exact_polish_candidates: Some(6),
+    };
+    let mut p = PrecomputeConfig::default();
+    merge_keys(&mut p, &flags).unwrap();
+    let set = serde_json::to_value(&flags).unwrap();
+    let all = serde_json::to_value(&p).unwrap();
+    // Every key set, to its flag's value.
+    assert_eq!(
+        set, all,
+        "a key of [precompute] without a flag, or the reverse"
+    );
+    // Unset flags change nothing.
+    let mut q = PrecomputeConfig::default();
+    merge_keys(&mut q, &PrecomputeFlags::default()).unwrap();
+    assert_eq!(q, PrecomputeConfig::default());
+}
