@@ -15,24 +15,22 @@ use crate::teaching::ModelKind;
 pub use crate::teaching::pilot::{Pilot, QuestionPilot};
 use crate::web::admin::api::SessionView;
 
-/// The pilot's questions for `condition` under `model`.
+/// The pilot's questions for `condition` under `model` ([`Pilot::get`]).
 pub fn questions(
     pilot: &Pilot,
     condition: Condition,
     model: ModelKind,
 ) -> Result<&[QuestionPilot], String> {
-    let (c, m) = (condition.name(), model.name());
-    let pc = pilot
-        .conditions
-        .iter()
-        .find(|pc| pc.condition == condition)
-        .ok_or_else(|| format!("the pilot has no condition {c:?}"))?;
-    let pm = pc
-        .by_model
-        .iter()
-        .find(|pm| pm.model == model)
-        .ok_or_else(|| format!("the pilot of condition {c:?} has no user model {m:?}"))?;
-    Ok(&pm.questions)
+    pilot
+        .get(condition, model)
+        .map(|pm| &pm.questions[..])
+        .ok_or_else(|| {
+            format!(
+                "the pilot has no user model {:?} in condition {:?}",
+                model.name(),
+                condition.name()
+            )
+        })
 }
 
 /// The user models the pilot covers.
