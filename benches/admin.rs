@@ -650,11 +650,11 @@ async fn time_store_queries(
     time!("participant_row", store::participant_row(pool, study, id));
     time!(
         "response_rows_one_participant",
-        store::response_rows(pool, study, None, Some(id))
+        store::response_rows(pool, study, store::RowsOf::Participant(id))
     );
     time!(
         "training_rows_one_participant",
-        store::training_rows(pool, study, None, Some(id))
+        store::training_rows(pool, study, store::RowsOf::Participant(id))
     );
     if std::env::args().any(|a| a == "--explore") {
         let plain = "SELECT a.participant_id, p.condition, p.plan_id, a.question_index, a.correct,

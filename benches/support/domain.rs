@@ -21,5 +21,5 @@ pub fn bench_domain() -> Domain {
         environments: (every > 1).then(|| (0..N_ENVIRONMENTS).step_by(every).collect()),
         ..PrecomputeSettings::default()
     };
-    cache::load_or_compute(&dir, &settings, true).0
+    cache::load_or_compute(&dir, &settings, cache::CacheUse::Reuse).0
 }

@@ -228,7 +228,7 @@ fn run_fit(args: &FitArgs) -> anyhow::Result<()> {
         Some(id) => {
             let snapshot = &plans[&id];
             let (domain, _) =
-                super::precompute::load_domain(&config, !args.teaching.domain.no_cache);
+                super::precompute::load_domain(&config, args.teaching.domain.cache_use());
             let key = hex::encode(crate::driving::cache::key(&config.precompute_settings()));
             if snapshot.theta_star_index >= domain.hypotheses.len() {
                 return Err(UsageError(format!(

@@ -99,6 +99,17 @@ pub struct DomainArgs {
     pub no_cache: bool,
 }
 
+impl DomainArgs {
+    /// What `--no-cache` asks of the domain's cache.
+    pub fn cache_use(&self) -> crate::driving::cache::CacheUse {
+        if self.no_cache {
+            crate::driving::cache::CacheUse::Recompute
+        } else {
+            crate::driving::cache::CacheUse::Reuse
+        }
+    }
+}
+
 /// The `[precompute]` settings as command-line options, each named as its
 /// key (`--refine-min-gain` sets `refine_min_gain`); applied by their serde
 /// names, so a key is written here and in [`crate::config::PrecomputeConfig`]

@@ -15,7 +15,7 @@ pub struct ModelArgs {
 
 pub fn run(args: ModelArgs) -> anyhow::Result<()> {
     let config = args.domain.load_config()?;
-    let (domain, _) = super::precompute::load_domain(&config, !args.domain.no_cache);
+    let (domain, _) = super::precompute::load_domain(&config, args.domain.cache_use());
     let out = ModelDescription::of(&domain);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);

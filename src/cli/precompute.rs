@@ -42,16 +42,16 @@ pub struct PrecomputeArgs {
     pub gap_seed: u64,
 }
 
-/// Loads or computes the domain the configuration describes (`use_cache`:
-/// unless `--no-cache`), with a progress bar on a terminal and log lines
-/// otherwise.
-pub fn load_domain(config: &Config, use_cache: bool) -> (Domain, LoadReport) {
+/// Loads or computes the domain the configuration describes (from a valid
+/// cache as `cache` allows), with a progress bar on a terminal and log
+/// lines otherwise.
+pub fn load_domain(config: &Config, cache: cache::CacheUse) -> (Domain, LoadReport) {
     let settings = config.precompute_settings();
     if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let bar = super::progress::TerminalBar::default();
-        cache::load_or_compute_observed(&config.cache_dir, &settings, use_cache, &bar)
+        cache::load_or_compute_observed(&config.cache_dir, &settings, cache, &bar)
     } else {
-        cache::load_or_compute(&config.cache_dir, &settings, use_cache)
+        cache::load_or_compute(&config.cache_dir, &settings, cache)
     }
 }
 
@@ -79,7 +79,7 @@ struct Report {
 
 pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
     let config = args.domain.load_config()?;
-    let (domain, load) = load_domain(&config, !args.domain.no_cache);
+    let (domain, load) = load_domain(&config, args.domain.cache_use());
     let mut per_class = BTreeMap::new();
     let mut per_strategy = BTreeMap::new();
     let star = domain.hypotheses.star;
@@ -96,8 +96,16 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
                 &domain,
                 n,
                 args.gap_seed,
-                args.gap_interacting_only,
-                args.exact,
+                if args.gap_interacting_only {
+                    gap::Pairs::Interacting
+                } else {
+                    gap::Pairs::Any
+                },
+                if args.exact {
+                    gap::References::SmoothedAndExact
+                } else {
+                    gap::References::Smoothed
+                },
             );
             (Some(smoothed), exact)
         }

@@ -95,7 +95,7 @@ impl TeachingArgs {
     /// Loads the domain and plans the teaching.
     pub fn plan(&self) -> anyhow::Result<(Domain, DistanceTable, TeachingPlan)> {
         let (config, teaching) = self.config()?;
-        let (domain, _) = super::precompute::load_domain(&config, !self.domain.no_cache);
+        let (domain, _) = super::precompute::load_domain(&config, self.domain.cache_use());
         let t = std::time::Instant::now();
         let target = teaching.target.unwrap_or(domain.hypotheses.star);
         let table = DistanceTable::from_domain(&domain, target);

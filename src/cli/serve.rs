@@ -84,7 +84,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     }
     let settings = config.precompute_settings();
     let teaching = config.teaching_config()?;
-    let use_cache = !args.domain.no_cache;
+    let cache = args.domain.cache_use();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -94,7 +94,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             config,
             Preparation::Precompute {
                 settings,
-                use_cache,
+                cache,
                 plan: Box::new(move |domain: &Domain| teaching_plan(domain, &teaching)),
             },
         )

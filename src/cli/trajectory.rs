@@ -57,7 +57,7 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
             .into());
         }
     }
-    let (domain, _) = super::precompute::load_domain(&config, !args.domain.no_cache);
+    let (domain, _) = super::precompute::load_domain(&config, args.domain.cache_use());
     let Some(i) = domain.index_of(env.id) else {
         return Err(UsageError(format!(
             "environment {} is not in the reduced grid (--every {}); use an id that is a multiple of it",

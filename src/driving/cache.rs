@@ -456,31 +456,36 @@ pub struct LoadReport {
     pub cache_file: PathBuf,
 }
 
-/// The domain from the cache when valid, else computed (progress as log
-/// lines) and cached.
+/// Whether a load may take the domain from a valid cache.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CacheUse {
+    /// A valid cache is loaded; a missing or stale one is rebuilt.
+    Reuse,
+    /// Computed whatever the cache holds, and the cache rewritten
+    /// (`--no-cache`).
+    Recompute,
+}
+
+/// The domain from the cache when valid (and `cache` allows), else
+/// computed (progress as log lines) and cached.
 pub fn load_or_compute(
     dir: &Path,
     settings: &PrecomputeSettings,
-    use_cache: bool,
+    cache: CacheUse,
 ) -> (Domain, LoadReport) {
-    load_or_compute_observed(
-        dir,
-        settings,
-        use_cache,
-        &super::progress::LogLines::default(),
-    )
+    load_or_compute_observed(dir, settings, cache, &super::progress::LogLines::default())
 }
 
 /// [`load_or_compute`], a computation reporting to `progress`.
 pub fn load_or_compute_observed(
     dir: &Path,
     settings: &PrecomputeSettings,
-    use_cache: bool,
+    cache: CacheUse,
     progress: &dyn super::progress::Progress,
 ) -> (Domain, LoadReport) {
     let t = std::time::Instant::now();
     let file = path(dir);
-    let problem = if use_cache {
+    let problem = if cache == CacheUse::Reuse {
         match load(dir, settings) {
             Ok(d) => {
                 tracing::info!("loaded the precomputed domain from {}", file.display());

@@ -75,16 +75,36 @@ fn random_start(rng: &mut ChaCha8Rng) -> Controls {
     u
 }
 
+/// Which references a gap check measures against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum References {
+    /// The smoothed reference alone.
+    Smoothed,
+    /// The smoothed one and the exact one (the best of the smoothed
+    /// solutions and their continuations towards |Δh|), from the same
+    /// starts.
+    SmoothedAndExact,
+}
+
+/// Which (environment, hypothesis) pairs a gap check draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pairs {
+    /// Any pair, uniformly.
+    Any,
+    /// Only pairs where the other car matters (the hard ones).
+    Interacting,
+}
+
 /// The reference optima's rewards for hypothesis `h` in environment index
-/// `i`: the smoothed reference's, and with `exact` the exact one's (the best
-/// of the smoothed solutions and their continuations towards |Δh|).
+/// `i`: the smoothed reference's, and the exact one's if `references` asks.
 pub fn reference_rewards(
     domain: &Domain,
     i: usize,
     h: usize,
     rng: &mut ChaCha8Rng,
-    exact: bool,
+    references: References,
 ) -> (f64, Option<f64>) {
+    let exact = references == References::SmoothedAndExact;
     let env = Environment::from_id(domain.env_ids[i]).expect("valid");
     let track = env.other_track();
     let theta = &domain.hypotheses.thetas[h];
@@ -140,7 +160,7 @@ pub fn reference_rewards(
 
 /// The smoothed reference optimum's reward (see [`reference_rewards`]).
 pub fn reference_reward(domain: &Domain, i: usize, h: usize, rng: &mut ChaCha8Rng) -> f64 {
-    reference_rewards(domain, i, h, rng, false).0
+    reference_rewards(domain, i, h, rng, References::Smoothed).0
 }
 
 /// Whether the optimum of hypothesis h in environment index i is its own
@@ -152,11 +172,10 @@ fn is_goal_only(domain: &Domain, i: usize, h: usize) -> bool {
         .is_none_or(|&b| b == super::library::OWN_GOAL_ONLY)
 }
 
-/// The gap on `pairs` random pairs against the smoothed reference; with
-/// `interacting_only`, only pairs where the other car matters (the hard
-/// ones) are drawn.
-pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, interacting_only: bool) -> GapReport {
-    check_gaps(domain, pairs, seed, interacting_only, false).smoothed
+/// The gap on `pairs` random pairs of kind `draw` against the smoothed
+/// reference.
+pub fn check_gap(domain: &Domain, pairs: usize, seed: u64, draw: Pairs) -> GapReport {
+    check_gaps(domain, pairs, seed, draw, References::Smoothed).smoothed
 }
 
 /// The gaps against both references, on the same pairs.
@@ -167,14 +186,13 @@ pub struct GapChecks {
     pub exact: Option<GapReport>,
 }
 
-/// [`check_gap`], and with `exact` also the gap against the exact
-/// reference, from the same starts.
+/// [`check_gap`] against each of `references`, on the same pairs.
 pub fn check_gaps(
     domain: &Domain,
     pairs: usize,
     seed: u64,
-    interacting_only: bool,
-    exact: bool,
+    draw: Pairs,
+    references: References,
 ) -> GapChecks {
     let mut rng = seeded::stream(seed, GAP_STREAM);
     let mut picks: Vec<(usize, usize, u64)> = Vec::with_capacity(pairs);
@@ -184,7 +202,7 @@ pub fn check_gaps(
         let i = rng.random_range(0..domain.env_ids.len());
         let h = rng.random_range(0..domain.hypotheses.len());
         let s: u64 = rng.random();
-        if interacting_only && is_goal_only(domain, i, h) {
+        if draw == Pairs::Interacting && is_goal_only(domain, i, h) {
             continue;
         }
         picks.push((i, h, s));
@@ -196,7 +214,7 @@ pub fn check_gaps(
             let env = Environment::from_id(domain.env_ids[i]).expect("valid");
             let o = domain.optimum(i, h);
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
-            let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, exact);
+            let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, references);
             Measured {
                 env: env.id,
                 hypothesis: h,
@@ -226,7 +244,8 @@ pub fn check_gaps(
     };
     GapChecks {
         smoothed: report(&|m| m.smoothed),
-        exact: exact.then(|| report(&|m| m.exact.expect("exact reference computed"))),
+        exact: (references == References::SmoothedAndExact)
+            .then(|| report(&|m| m.exact.expect("exact reference computed"))),
     }
 }
 

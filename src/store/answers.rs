@@ -23,7 +23,7 @@ pub enum Answer {
         question_index: usize,
         environment_id: usize,
         /// Hypothesis index of each option, in the order shown.
-        option_order: Vec<usize>,
+        option_order: [usize; 4],
         choice_position: usize,
         chosen_hypothesis: usize,
         correct: bool,
@@ -73,6 +73,12 @@ impl Answer {
             Answer::Control { .. } => StepKind::Control,
             Answer::Demographics { .. } => StepKind::Demographics,
         }
+    }
+
+    /// Whether storing this answer completes the participation: the
+    /// demographics are every journey's last step (`study::journey`).
+    pub fn completes(&self) -> bool {
+        self.kind() == StepKind::Demographics
     }
 }
 
@@ -146,8 +152,8 @@ const DEMOGRAPHICS: &str = concat!(
 );
 
 /// Stores the answer of step `step` and advances the participant to the
-/// next step, if and only if they are at `step`. `last` marks the final
-/// answer, which completes the participation. Inside a write transaction
+/// next step, if and only if they are at `step`; the last answer (see
+/// [`Answer::completes`]) completes the participation. Inside a write transaction
 /// the caller holds (the server's is [`super::Writer`]'s group commit).
 /// Returns the participant as stored after it, or None if they were no
 /// longer at `step` (a concurrent submit won): then nothing was written.
@@ -161,7 +167,6 @@ pub async fn record_answer_in(
     participant_id: i64,
     step: u32,
     answer: &Answer,
-    last: bool,
     now_ms: i64,
 ) -> sqlx::Result<Option<Participant>> {
     let control_passed = match answer {
@@ -178,7 +183,7 @@ pub async fn record_answer_in(
     let query = sqlx::query_as::<_, Participant>(sql)
         .bind(now_ms)
         .bind(control_passed)
-        .bind(last)
+        .bind(answer.completes())
         .bind(participant_id)
         .bind(step)
         .bind(answer.kind().name());
@@ -206,7 +211,7 @@ pub async fn record_answer_in(
             .bind(*position as i64)
             .bind(*question_index as i64)
             .bind(*environment_id as i64)
-            .bind(serde_json::to_string(option_order).expect("numbers serialise"))
+            .bind(OptionOrder::from(*option_order))
             .bind(*choice_position as i64)
             .bind(*chosen_hypothesis as i64)
             .bind(*correct)
@@ -223,13 +228,18 @@ pub async fn record_answer_in(
     Ok(advanced.pop())
 }
 
+/// The hypothesis index of each of a test question's four options, in the
+/// order shown: a column of JSON text (`[9,1,4,2]`), read and written
+/// typed, so that a stored order is four indices or its row does not read.
+pub type OptionOrder = sqlx::types::Json<[usize; 4]>;
+
 /// A stored test answer.
 #[derive(Debug, Clone, FromRow, PartialEq)]
 pub struct TestAnswerRow {
     pub position: i64,
     pub question_index: i64,
     pub environment_id: i64,
-    pub option_order: String,
+    pub option_order: OptionOrder,
     pub choice_position: i64,
     pub chosen_hypothesis: i64,
     pub correct: bool,

@@ -309,7 +309,7 @@ pub struct ResponseRow {
     pub position: i64,
     pub question_index: i64,
     pub environment_id: i64,
-    pub option_order: String,
+    pub option_order: super::OptionOrder,
     pub choice_position: i64,
     pub chosen_hypothesis: i64,
     pub correct: bool,
@@ -334,23 +334,40 @@ pub const RESPONSE_ROW_SELECT: &str = "SELECT a.participant_id, p.mode, p.condit
      LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
-/// Test answers of a study (one mode, or all; one participant, or all), by
-/// participant and position.
+/// Whose rows of a study a read returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowsOf {
+    /// Every participant's.
+    Study,
+    /// The participants' of one mode (live or preview).
+    Mode(Mode),
+    /// One participant's, by id.
+    Participant(i64),
+}
+
+impl RowsOf {
+    fn mode(self) -> Option<Mode> {
+        match self {
+            RowsOf::Mode(m) => Some(m),
+            _ => None,
+        }
+    }
+
+    fn participant(self) -> Option<i64> {
+        match self {
+            RowsOf::Participant(id) => Some(id),
+            _ => None,
+        }
+    }
+}
+
+/// Test answers of a study, of `whose`, by participant and position.
 pub async fn response_rows(
     pool: &SqlitePool,
     study_id: &str,
-    mode: Option<Mode>,
-    participant_id: Option<i64>,
+    whose: RowsOf,
 ) -> sqlx::Result<Vec<ResponseRow>> {
-    by_participant_and_position(
-        pool,
-        RESPONSE_ROW_SELECT,
-        "a",
-        study_id,
-        mode,
-        participant_id,
-    )
-    .await
+    by_participant_and_position(pool, RESPONSE_ROW_SELECT, "a", study_id, whose).await
 }
 
 /// The rows of `select` of a study's export, streamed in (participant,
@@ -385,15 +402,14 @@ async fn by_participant_and_position<T>(
     select: &str,
     alias: &str,
     study_id: &str,
-    mode: Option<Mode>,
-    participant_id: Option<i64>,
+    whose: RowsOf,
 ) -> sqlx::Result<Vec<T>>
 where
     T: for<'r> FromRow<'r, sqlx::sqlite::SqliteRow> + Send + Unpin,
 {
     // `?3 IS NULL OR …` cannot use an index: one participant's rows are
     // found by the primary key only with a plain equality beside it.
-    let one = if participant_id.is_some() {
+    let one = if whose.participant().is_some() {
         format!(" AND {alias}.participant_id = ?3")
     } else {
         String::new()
@@ -401,8 +417,8 @@ where
     let sql = format!("{select}{one} ORDER BY {alias}.participant_id, {alias}.position");
     sqlx::query_as::<_, T>(sqlx::AssertSqlSafe(sql))
         .bind(study_id)
-        .bind(mode)
-        .bind(participant_id)
+        .bind(whose.mode())
+        .bind(whose.participant())
         .fetch_all(pool)
         .await
 }
@@ -429,23 +445,14 @@ pub const TRAINING_ROW_SELECT: &str = "SELECT t.participant_id, p.mode, p.condit
      LEFT JOIN exclusions e ON e.participant_id = p.id
      WHERE p.study_id = ?1 AND (?2 IS NULL OR p.mode = ?2) AND (?3 IS NULL OR p.id = ?3)";
 
-/// Training examples shown (one mode, or all; one participant, or all), by
-/// participant and position.
+/// Training examples shown in a study, to `whose`, by participant and
+/// position.
 pub async fn training_rows(
     pool: &SqlitePool,
     study_id: &str,
-    mode: Option<Mode>,
-    participant_id: Option<i64>,
+    whose: RowsOf,
 ) -> sqlx::Result<Vec<TrainingRow>> {
-    by_participant_and_position(
-        pool,
-        TRAINING_ROW_SELECT,
-        "t",
-        study_id,
-        mode,
-        participant_id,
-    )
-    .await
+    by_participant_and_position(pool, TRAINING_ROW_SELECT, "t", study_id, whose).await
 }
 
 /// One step of a participant's journey: when it was shown and answered.

@@ -54,7 +54,6 @@ enum Job {
         participant_id: i64,
         step: u32,
         answer: Answer,
-        last: bool,
         now_ms: i64,
     },
     Shown {
@@ -261,14 +260,12 @@ impl Writer {
         participant_id: i64,
         step: u32,
         answer: Answer,
-        last: bool,
         now_ms: i64,
     ) -> sqlx::Result<Recorded> {
         let job = Job::Answer {
             participant_id,
             step,
             answer,
-            last,
             now_ms,
         };
         match self.send(job).await? {
@@ -487,11 +484,8 @@ async fn run_job(tx: &mut SqliteConnection, job: &Job) -> sqlx::Result<Outcome> 
             participant_id,
             step,
             answer,
-            last,
             now_ms,
-        } => Outcome::Answer(
-            record_answer_in(tx, *participant_id, *step, answer, *last, *now_ms).await?,
-        ),
+        } => Outcome::Answer(record_answer_in(tx, *participant_id, *step, answer, *now_ms).await?),
         Job::Shown {
             participant_id,
             token,

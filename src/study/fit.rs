@@ -44,10 +44,12 @@ use super::stats::{NotComputable, serialize_computed};
 use crate::teaching::models::{Metric, ModelKind, UserModel};
 
 pub use design::{Choice, Counts, Design, DesignGroup, FitError, Responses};
+pub use lapse::{best_lapse, best_lapse_from, log_likelihood};
 
 pub mod bootstrap;
 mod design;
 pub mod fitted;
+mod lapse;
 pub mod recovery;
 pub mod report;
 #[cfg(test)]
@@ -75,6 +77,16 @@ pub fn grid() -> Vec<f64> {
 }
 
 /// A model the fit compares: one of the six user models, or chance.
+/// How far a model's maximum is searched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Search {
+    /// Golden-section or exact step search after the grid (reported fits).
+    Refined,
+    /// The best grid point, with a parabolic step for probabilistic models
+    /// (bootstrap and recovery).
+    Grid,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum FitModel {
     User(ModelKind),
@@ -145,107 +157,6 @@ impl FromStr for FitModel {
             .map(FitModel::User)
             .map_err(|_| UnknownFitModel(s.to_string()))
     }
-}
-
-/// ln L at lapse rate `lapse`: Σ n·ln((1 − ε)π + ε/4) over the cells with
-/// n > 0; −∞ when a chosen option has probability 0.
-pub fn log_likelihood(counts: &[f64], pi: &[f64], lapse: f64) -> f64 {
-    counts
-        .iter()
-        .zip(pi)
-        .filter(|(n, _)| **n > 0.0)
-        .map(|(n, p)| n * ((1.0 - lapse) * p + lapse / 4.0).ln())
-        .sum()
-}
-
-/// The lapse rate ε ∈ [0, 1] that maximises [`log_likelihood`], and the
-/// maximum. ln L(ε) is concave, with derivative
-/// g(ε) = Σ n·(¼ − π)/((1 − ε)π + ε/4), decreasing in ε: ε = 1 when
-/// g(1) = N − 4·Σ nπ ≥ 0 (the model predicts the choices no better than
-/// chance), ε = 0 when every chosen option has π > 0 and g(0) ≤ 0, else the
-/// root of g, by Newton steps kept inside a shrinking bracket.
-pub fn best_lapse(counts: &[f64], pi: &[f64]) -> (f64, f64) {
-    best_lapse_from(counts, pi, 0.5)
-}
-
-/// [`best_lapse`], the Newton steps starting from `start` (a neighbouring
-/// grid point's ε: the same root in a few steps).
-pub fn best_lapse_from(counts: &[f64], pi: &[f64], start: f64) -> (f64, f64) {
-    // One pass for N, Σnπ and g(0) (which is +∞ when a chosen option has
-    // π = 0).
-    let (mut total, mut explained, mut g0) = (0.0, 0.0, 0.0);
-    for (&n, &p) in counts.iter().zip(pi) {
-        if n > 0.0 {
-            total += n;
-            explained += n * p;
-            g0 += n * (0.25 - p) / p;
-        }
-    }
-    if total == 0.0 {
-        return (0.0, 0.0);
-    }
-    if total - 4.0 * explained >= 0.0 {
-        return (1.0, total * 0.25f64.ln());
-    }
-    if g0 <= 0.0 {
-        return (0.0, log_likelihood(counts, pi, 0.0));
-    }
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    let mut e = if start > 0.0 && start < 1.0 {
-        start
-    } else {
-        0.5
-    };
-    for _ in 0..200 {
-        let (g, dg) = lapse_derivatives(counts, pi, e);
-        if g > 0.0 {
-            lo = e;
-        } else {
-            hi = e;
-        }
-        let newton = if dg < 0.0 { e - g / dg } else { f64::NAN };
-        let next = if newton > lo && newton < hi {
-            newton
-        } else {
-            0.5 * (lo + hi)
-        };
-        let done = (next - e).abs() <= LAPSE_TOLERANCE || hi - lo <= LAPSE_TOLERANCE;
-        e = next;
-        if done {
-            break;
-        }
-    }
-    (e, log_likelihood(counts, pi, e))
-}
-
-/// g(ε) and g′(ε) for 0 < ε < 1 (where every denominator is positive, so
-/// cells with n = 0 add exactly 0 and need no test): four running sums, so
-/// that the loop vectorises, added in a fixed order.
-fn lapse_derivatives(counts: &[f64], pi: &[f64], e: f64) -> (f64, f64) {
-    let (mut g, mut dg) = ([0.0f64; 4], [0.0f64; 4]);
-    let (keep, floor) = (1.0 - e, e / 4.0);
-    let mut chunks = counts.chunks_exact(4).zip(pi.chunks_exact(4));
-    for (n, p) in chunks.by_ref() {
-        for k in 0..4 {
-            let a = 0.25 - p[k];
-            let inv = 1.0 / (keep * p[k] + floor);
-            let t = n[k] * a * inv;
-            g[k] += t;
-            dg[k] -= t * a * inv;
-        }
-    }
-    let rest = counts.len() - counts.len() % 4;
-    for (n, p) in counts[rest..].iter().zip(&pi[rest..]) {
-        let a = 0.25 - p;
-        let inv = 1.0 / (keep * p + floor);
-        let t = n * a * inv;
-        g[0] += t;
-        dg[0] -= t * a * inv;
-    }
-    (
-        (g[0] + g[1]) + (g[2] + g[3]),
-        (dg[0] + dg[1]) + (dg[2] + dg[3]),
-    )
 }
 
 /// The likelihood-ratio test of a model against chance.
@@ -399,16 +310,13 @@ impl<'a> Fitter<'a> {
     }
 
     /// The maximum of `model` on the scope's counts (`counts` already
-    /// gathered to `scope`). `refine`: golden-section or exact step search
-    /// after the grid (the reported fits); without, the best grid point
-    /// (bootstrap and recovery, with a parabolic step for probabilistic
-    /// models).
+    /// gathered to `scope`), searched as `search` says.
     pub fn maximum(
         &self,
         model: FitModel,
         counts: &[f64],
         scope: &[usize],
-        refine: bool,
+        search: Search,
     ) -> Maximum {
         let kind = match model {
             FitModel::Chance => {
@@ -450,11 +358,11 @@ impl<'a> Fitter<'a> {
             log_likelihood: profile[k].1,
         };
         let deterministic = matches!(kind, ModelKind::DetReward | ModelKind::DetEuclid);
-        match (refine, deterministic) {
-            (false, true) => at_grid,
-            (false, false) => self.parabolic(at_grid, k, &profile),
-            (true, true) => self.exact_steps(kind, counts, scope, at_grid),
-            (true, false) => self.golden(kind, counts, scope, k),
+        match (search, deterministic) {
+            (Search::Grid, true) => at_grid,
+            (Search::Grid, false) => self.parabolic(at_grid, k, &profile),
+            (Search::Refined, true) => self.exact_steps(kind, counts, scope, at_grid),
+            (Search::Refined, false) => self.golden(kind, counts, scope, k),
         }
     }
 
@@ -557,7 +465,7 @@ impl<'a> Fitter<'a> {
         &self,
         counts: &Counts,
         scope: &[usize],
-        refine: bool,
+        search: Search,
     ) -> Result<ScopeFit, NotComputable> {
         let participants: usize = scope.iter().map(|&g| counts.per_group[g]).sum();
         if participants == 0 {
@@ -567,7 +475,7 @@ impl<'a> Fitter<'a> {
         let answers = participants * self.design.questions.len();
         let maxima: Vec<Maximum> = FitModel::ALL
             .par_iter()
-            .map(|&m| self.maximum(m, &cells, scope, refine))
+            .map(|&m| self.maximum(m, &cells, scope, search))
             .collect();
         Ok(self.compare(&maxima, &cells, scope, participants, answers))
     }

@@ -28,7 +28,7 @@ pub enum Preparation {
     /// the plan with `plan` (teaching's selection connects here).
     Precompute {
         settings: PrecomputeSettings,
-        use_cache: bool,
+        cache: crate::driving::cache::CacheUse,
         plan: PlanBuilder,
     },
 }
@@ -107,7 +107,7 @@ impl Application {
             Preparation::Later => {}
             Preparation::Precompute {
                 settings,
-                use_cache,
+                cache,
                 plan,
             } => {
                 let state = state.clone();
@@ -116,7 +116,7 @@ impl Application {
                     let result = tokio::task::spawn_blocking(move || {
                         let domain_key = hex::encode(crate::driving::cache::key(&settings));
                         let (domain, report) =
-                            crate::driving::cache::load_or_compute(&dir, &settings, use_cache);
+                            crate::driving::cache::load_or_compute(&dir, &settings, cache);
                         tracing::info!(
                             cache_used = report.cache_used,
                             seconds = report.seconds,

@@ -330,10 +330,9 @@ async fn submit(
         resume: resume.clone(),
     })?;
     if number == current {
-        let last = step == Step::Demographics;
         match state
             .writes
-            .record_answer(s.p.id, number, answer.clone(), last, state.clock.now_ms())
+            .record_answer(s.p.id, number, answer.clone(), state.clock.now_ms())
             .await?
         {
             Recorded::Stored => return Ok(Redirect::to(&resume).into_response()),
@@ -546,7 +545,7 @@ pub async fn record_test_answer(
             position: k,
             question_index: q,
             environment_id: question.environment_id,
-            option_order: shown.to_vec(),
+            option_order: shown,
             choice_position,
             chosen_hypothesis: chosen,
             correct: chosen == question.options[question.correct],

@@ -3,7 +3,7 @@
 
 use std::fs;
 
-use exemplar::driving::cache::{self, CacheError};
+use exemplar::driving::cache::{self, CacheError, CacheUse};
 use exemplar::driving::library::PrecomputeSettings;
 
 fn small() -> PrecomputeSettings {
@@ -27,9 +27,9 @@ fn tempdir(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
 #[test]
 fn second_load_uses_the_cache_and_returns_the_same_domain() {
     let (_guard, dir) = tempdir("roundtrip");
-    let (a, first) = cache::load_or_compute(&dir, &small(), true);
+    let (a, first) = cache::load_or_compute(&dir, &small(), CacheUse::Reuse);
     assert!(!first.cache_used);
-    let (b, second) = cache::load_or_compute(&dir, &small(), true);
+    let (b, second) = cache::load_or_compute(&dir, &small(), CacheUse::Reuse);
     assert!(second.cache_used);
     assert_eq!(a.libraries, b.libraries);
     assert_eq!(a.goal_only, b.goal_only);
@@ -41,7 +41,7 @@ fn second_load_uses_the_cache_and_returns_the_same_domain() {
 fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     let (_guard, dir) = tempdir("bad");
     let settings = small();
-    let (good, _) = cache::load_or_compute(&dir, &settings, true);
+    let (good, _) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     let file = cache::path(&dir);
     let bytes = fs::read(&file).unwrap();
 
@@ -54,7 +54,7 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
         cache::load(&dir, &settings),
         Err(CacheError::Corrupt)
     ));
-    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, true);
+    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     assert!(!report.cache_used);
     assert!(report.cache_problem.unwrap().contains("corrupt"));
     assert_eq!(rebuilt.libraries, good.libraries);
@@ -94,7 +94,7 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     let mut other = settings.clone();
     other.environments = Some(vec![0, 1]);
     assert!(matches!(cache::load(&dir, &other), Err(CacheError::Stale)));
-    let (d, report) = cache::load_or_compute(&dir, &other, true);
+    let (d, report) = cache::load_or_compute(&dir, &other, CacheUse::Reuse);
     assert!(!report.cache_used);
     assert_eq!(d.env_ids, vec![0, 1]);
 }
@@ -103,7 +103,7 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
 fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
     let (_guard, dir) = tempdir("format");
     let settings = small();
-    let (good, _) = cache::load_or_compute(&dir, &settings, true);
+    let (good, _) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     let file = cache::path(&dir);
     let mut bytes = fs::read(&file).unwrap();
     // Format version 1 (the hand-written codec), after the magic.
@@ -113,7 +113,7 @@ fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
         cache::load(&dir, &settings),
         Err(CacheError::Format(1))
     ));
-    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, true);
+    let (rebuilt, report) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     assert!(!report.cache_used);
     let problem = report.cache_problem.unwrap();
     assert!(problem.contains("format version 1"), "{problem}");
@@ -128,7 +128,7 @@ fn a_cache_of_the_old_format_is_reported_by_its_version_and_rebuilt() {
 fn a_well_formed_payload_with_inconsistent_contents_is_refused() {
     let (_guard, dir) = tempdir("sizes");
     let settings = small();
-    let (mut domain, _) = cache::load_or_compute(&dir, &settings, true);
+    let (mut domain, _) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     let n = domain.goal_only[0].controls.len();
     assert_eq!(n, domain.hypotheses.len());
     domain.goal_only[0].controls.pop();
@@ -152,7 +152,7 @@ fn a_well_formed_payload_with_inconsistent_contents_is_refused() {
 fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
     let (_guard, dir) = tempdir("decode");
     let settings = small();
-    cache::load_or_compute(&dir, &settings, true);
+    cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     let file = cache::path(&dir);
     let bytes = fs::read(&file).unwrap();
     let (header, payload) = bytes.split_at(cache::HEADER_LEN);
@@ -166,7 +166,7 @@ fn a_payload_that_does_not_decode_is_refused_even_with_a_valid_checksum() {
     fs::write(&file, &forged).unwrap();
     let err = cache::load(&dir, &settings).unwrap_err();
     assert!(matches!(err, CacheError::Decode(_)), "{err}");
-    let (_, report) = cache::load_or_compute(&dir, &settings, true);
+    let (_, report) = cache::load_or_compute(&dir, &settings, CacheUse::Reuse);
     assert!(!report.cache_used);
     assert!(report.cache_problem.unwrap().contains("does not decode"));
 }

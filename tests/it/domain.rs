@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 
 use exemplar::driving::env::{Environment, Goal};
 use exemplar::driving::features::Normalization;
-use exemplar::driving::gap::check_gap;
+use exemplar::driving::gap::{Pairs, check_gap};
 use exemplar::driving::library::{
     PrecomputeSettings, merge_completion, precompute, validate_theta_star,
 };
@@ -97,7 +97,7 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
     eprintln!("the default plan's scenes: {checked} framed, {zoomed} zoomed out");
 
     // A small sample of the optimality gap against the 32-start reference.
-    let gap = check_gap(&domain, 40, 7, false);
+    let gap = check_gap(&domain, 40, 7, Pairs::Any);
     assert!(gap.median <= 1e-3, "median gap {}", gap.median);
     assert!(
         gap.goal_only_max <= 1e-2,

@@ -35,7 +35,7 @@ pub fn domain() -> &'static Domain {
         std::fs::create_dir_all(&dir).expect("the test scratch directory");
         let lock = std::fs::File::create(dir.join(".lock")).expect("the lock file");
         lock.lock().expect("the lock on the every-5th cache");
-        let (domain, _) = cache::load_or_compute(&dir, &settings(), true);
+        let (domain, _) = cache::load_or_compute(&dir, &settings(), cache::CacheUse::Reuse);
         drop(lock);
         domain
     })

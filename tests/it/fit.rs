@@ -8,7 +8,7 @@ use serde_json::Value;
 
 use exemplar::study::fit::recovery::{RecoverySettings, recovery};
 use exemplar::study::fit::{
-    Design, DesignGroup, FitModel, Fitter, Responses, ScopeFit, log_likelihood,
+    Design, DesignGroup, FitModel, Fitter, Responses, ScopeFit, Search, log_likelihood,
 };
 use exemplar::teaching::{ModelKind, TestQuestion};
 
@@ -132,7 +132,7 @@ fn maxima_equal_scipys_to_1e_6_in_log_parameter_and_lapse() {
             ]
         };
         fitter
-            .fit_scope(&counts, &groups, true)
+            .fit_scope(&counts, &groups, Search::Refined)
             .expect("participants")
     };
     let mut checked = 0;

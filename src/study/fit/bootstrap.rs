@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Counts, FitModel, Fitter, Responses};
+use super::{Counts, FitModel, Fitter, Responses, Search};
 use crate::quantile::quantile;
 
 /// Resamples when none are asked for.
@@ -102,7 +102,7 @@ pub fn bootstrap(
             scopes
                 .iter()
                 .map(|scope| {
-                    let fit = fitter.fit_scope(&counts, scope, false).ok()?;
+                    let fit = fitter.fit_scope(&counts, scope, Search::Grid).ok()?;
                     Some(Draw {
                         estimates: fit
                             .models

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Counts, FitModel, Fitter};
+use super::{Counts, FitModel, Fitter, Search};
 use crate::quantile::quantile;
 use crate::teaching::models::UserModel;
 
@@ -195,7 +195,7 @@ pub fn recovery(
                         per_group: vec![settings.participants_per_condition; groups],
                     };
                     let fit = fitter
-                        .fit_scope(&counts, &all, false)
+                        .fit_scope(&counts, &all, Search::Grid)
                         .expect("every group has participants");
                     let own = fit.get(FitModel::User(model.kind()));
                     Study {
@@ -283,7 +283,9 @@ pub fn divergences(fitter: &Fitter<'_>, generators: &[UserModel]) -> Vec<Diverge
                 .iter()
                 .filter(move |&&m| m != generating && m != FitModel::Chance)
                 .map(|&fitted| {
-                    let best = fitter.maximum(fitted, &pi, &all, true).log_likelihood;
+                    let best = fitter
+                        .maximum(fitted, &pi, &all, Search::Refined)
+                        .log_likelihood;
                     let d = (own - best).max(0.0);
                     Divergence {
                         generating,

@@ -7,7 +7,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::bootstrap::{Bootstrap, bootstrap};
-use super::{Design, FitError, Fitter, GRID_PER_DECADE, LOG10_MAX, LOG10_MIN, Responses, ScopeFit};
+use super::{
+    Design, FitError, Fitter, GRID_PER_DECADE, LOG10_MAX, LOG10_MIN, Responses, ScopeFit, Search,
+};
 use crate::study::Condition;
 use crate::study::stats::{NotComputable, serialize_computed};
 
@@ -71,7 +73,7 @@ pub fn report(
     scopes.extend(all.iter().map(|&g| vec![g]));
     let fits: Vec<Result<ScopeFit, NotComputable>> = scopes
         .iter()
-        .map(|scope| fitter.fit_scope(&counts, scope, true))
+        .map(|scope| fitter.fit_scope(&counts, scope, Search::Refined))
         .collect();
     let mut boots = if resamples == 0 {
         vec![None; scopes.len()]

@@ -161,7 +161,7 @@ fn a_deterministic_models_estimate_is_the_best_step_of_tau_with_its_interval() {
     ]);
     let counts = d.counts(&people).unwrap();
     let fit = fitter
-        .fit_scope(&counts, &fitter.all_groups(), true)
+        .fit_scope(&counts, &fitter.all_groups(), Search::Refined)
         .unwrap();
     let det = fit.get(FitModel::User(ModelKind::DetReward));
     let steps = [1e-5, 0.5, 2.0, 10.0];
@@ -204,7 +204,7 @@ fn a_probabilistic_models_estimate_is_a_local_maximum_no_grid_point_beats() {
     ]);
     let counts = d.counts(&people).unwrap();
     let fit = fitter
-        .fit_scope(&counts, &fitter.all_groups(), true)
+        .fit_scope(&counts, &fitter.all_groups(), Search::Refined)
         .unwrap();
     for kind in [ModelKind::ProbReward, ModelKind::ProbEuclid] {
         let m = fit.get(FitModel::User(kind));
@@ -242,7 +242,7 @@ fn information_criteria_weights_and_the_test_against_chance_follow_their_formula
     ]);
     let counts = d.counts(&people).unwrap();
     let fit = fitter
-        .fit_scope(&counts, &fitter.all_groups(), true)
+        .fit_scope(&counts, &fitter.all_groups(), Search::Refined)
         .unwrap();
     assert_eq!((fit.participants, fit.answers), (5, 10));
     let chance = fit.get(FitModel::Chance);
@@ -279,7 +279,7 @@ fn an_answer_a_model_rules_out_makes_its_likelihood_without_lapse_not_computable
     let people = participants(&[(0, [2, 2]), (1, [2, 0])]);
     let counts = d.counts(&people).unwrap();
     let fit = fitter
-        .fit_scope(&counts, &fitter.all_groups(), true)
+        .fit_scope(&counts, &fitter.all_groups(), Search::Refined)
         .unwrap();
     let exact = fit.get(FitModel::User(ModelKind::Exact));
     assert_eq!(
@@ -297,7 +297,7 @@ fn no_participants_and_malformed_answers_are_refused_with_the_reason() {
     let fitter = Fitter::new(&d);
     let counts = d.counts(&[]).unwrap();
     assert_eq!(
-        fitter.fit_scope(&counts, &[0, 1], true),
+        fitter.fit_scope(&counts, &[0, 1], Search::Refined),
         Err(NotComputable::NoParticipants)
     );
     let bad = |group, choices: Vec<usize>| d.counts(&[Responses { group, choices }]).unwrap_err();
@@ -451,7 +451,7 @@ fn the_bootstraps_log_likelihood_and_delta_aic_intervals_are_those_of_the_resamp
         .clone()
         .unwrap();
     let counts = d.counts(&alike).unwrap();
-    let grid_fit = fitter.fit_scope(&counts, &all, false).unwrap();
+    let grid_fit = fitter.fit_scope(&counts, &all, Search::Grid).unwrap();
     for (m, f) in b.models.iter().zip(&grid_fit.models) {
         assert_eq!(m.model, f.model);
         assert_eq!(m.log_likelihood_ci95, [f.log_likelihood; 2], "{}", m.model);

@@ -167,20 +167,7 @@ pub async fn session_json(
             anyhow::anyhow!("participant {}'s question {q} is not in the plan", p.id)
         })?;
         let shown = match answered.iter().find(|a| a.position == position as i64) {
-            Some(a) => {
-                let stored: Vec<usize> = serde_json::from_str(&a.option_order).map_err(|e| {
-                    anyhow::anyhow!(
-                        "participant {}'s stored option order does not parse: {e}",
-                        p.id
-                    )
-                })?;
-                <[usize; 4]>::try_from(stored.as_slice()).map_err(|_| {
-                    anyhow::anyhow!(
-                        "participant {}'s stored option order {stored:?} is not four options",
-                        p.id
-                    )
-                })?
-            }
+            Some(a) => a.option_order.0,
             None => plan.shown_options(p.seed(), q),
         };
         questions.push(ShownQuestion {

@@ -43,7 +43,7 @@ pub struct TrainingView {
 
 pub struct OptionView {
     pub letter: char,
-    pub hypothesis: i64,
+    pub hypothesis: usize,
     pub strategy: String,
     pub chosen: bool,
     pub correct: bool,
@@ -127,12 +127,13 @@ pub async fn show_participant(
         .iter()
         .map(step_view)
         .collect();
-    let training = store::training_rows(&state.pool, study, None, Some(id))
+    let training = store::training_rows(&state.pool, study, store::RowsOf::Participant(id))
         .await?
         .iter()
         .map(|t| training_view(ready, snapshot, &p, t))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let responses = store::response_rows(&state.pool, study, None, Some(id)).await?;
+    let responses =
+        store::response_rows(&state.pool, study, store::RowsOf::Participant(id)).await?;
     let score = ParticipantScore::of(
         responses
             .iter()
@@ -225,30 +226,24 @@ fn answer_view(
     a: &ResponseRow,
 ) -> anyhow::Result<AnswerView> {
     let star = ready.domain.hypotheses.star;
-    let order: Vec<i64> = serde_json::from_str(&a.option_order).map_err(|e| {
-        anyhow::anyhow!(
-            "participant {}'s stored option order does not parse: {e}",
-            p.id
-        )
-    })?;
     let question = snapshot.and_then(|s| s.questions.get(a.question_index as usize));
     let mut options = Vec::new();
-    for (k, &h) in order.iter().enumerate() {
-        let letter = OPTION_LETTERS[k.min(3)];
+    for (k, h) in a.option_order.0.into_iter().enumerate() {
+        let letter = OPTION_LETTERS[k];
         options.push(OptionView {
             letter,
             hypothesis: h,
             strategy: question
-                .and_then(|q| q.options.iter().find(|o| o.hypothesis as i64 == h))
+                .and_then(|q| q.options.iter().find(|o| o.hypothesis == h))
                 .map(|o| o.strategy.clone())
                 .unwrap_or_default(),
             chosen: k as i64 == a.choice_position,
-            correct: h == star as i64,
+            correct: h == star,
             scene: format!("q{}{letter}", a.position),
             svg: ready.render_scene(
                 &format!("q{}{letter}", a.position),
                 a.environment_id as usize,
-                h as usize,
+                h,
             )?,
         });
     }

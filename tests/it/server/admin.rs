@@ -586,8 +586,7 @@ async fn the_live_analysis_summarises_the_valid_participants_and_shows_its_plots
     let rows = store::response_rows(
         &app.state.pool,
         &app.config.study.id,
-        Some(exemplar::study::Mode::Live),
-        None,
+        store::RowsOf::Mode(exemplar::study::Mode::Live),
     )
     .await
     .unwrap();

@@ -117,8 +117,7 @@ async fn every_export_parses_back_to_what_the_database_holds() {
     let stored = store::response_rows(
         &app.state.pool,
         &app.config.study.id,
-        Some(exemplar::study::Mode::Live),
-        None,
+        store::RowsOf::Mode(exemplar::study::Mode::Live),
     )
     .await
     .unwrap();
@@ -131,7 +130,7 @@ async fn every_export_parses_back_to_what_the_database_holds() {
         assert_eq!(row["environment_id"], a.environment_id.to_string());
         assert_eq!(row["chosen_hypothesis"], a.chosen_hypothesis.to_string());
         assert_eq!(row["correct"], if a.correct { "1" } else { "0" });
-        let order: Vec<i64> = serde_json::from_str(&a.option_order).unwrap();
+        let order = a.option_order.0;
         assert_eq!(
             row["option_hypotheses"],
             order

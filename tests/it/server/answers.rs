@@ -15,11 +15,10 @@ async fn record(
     p: &Participant,
     step: u32,
     answer: &Answer,
-    last: bool,
     now_ms: i64,
 ) -> Option<Participant> {
     let mut tx = pools.write.begin().await.unwrap();
-    let stored = store::record_answer_in(&mut tx, p.id, step, answer, last, now_ms)
+    let stored = store::record_answer_in(&mut tx, p.id, step, answer, now_ms)
         .await
         .unwrap();
     tx.commit().await.unwrap();
@@ -66,13 +65,13 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
     assert_eq!(p.step, 0);
 
     // Consent, never recorded as shown: shown and answered now.
-    let after = record(&pools, &p, 0, &Answer::Consent, false, 1_000)
+    let after = record(&pools, &p, 0, &Answer::Consent, 1_000)
         .await
         .expect("at step 0");
     assert_eq!((after.step, after.last_active_at), (1, 1_000));
     // The same form again (a double submit): nothing is written.
     assert!(
-        record(&pools, &p, 0, &Answer::Consent, false, 1_500)
+        record(&pools, &p, 0, &Answer::Consent, 1_500)
             .await
             .is_none()
     );
@@ -89,7 +88,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         environment_id: 77,
         replays: 2,
     };
-    record(&pools, &p, 1, &training, false, 9_000)
+    record(&pools, &p, 1, &training, 9_000)
         .await
         .expect("at step 1");
     let view: (i64, i64, i64, i64) = sqlx::query_as(
@@ -102,11 +101,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
     .unwrap();
     assert_eq!(view, (77, 2_000, 9_000, 2));
     // A stale training answer for the step just done: no second view.
-    assert!(
-        record(&pools, &p, 1, &training, false, 9_500)
-            .await
-            .is_none()
-    );
+    assert!(record(&pools, &p, 1, &training, 9_500).await.is_none());
     assert_eq!(rows(&pools, "training_views", &p).await, 1);
 
     // A test answer, shown at 10,000.
@@ -115,7 +110,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         position: 0,
         question_index: 3,
         environment_id: 5,
-        option_order: vec![9, 1, 4, 2],
+        option_order: [9, 1, 4, 2],
         choice_position: 2,
         chosen_hypothesis: 4,
         correct: true,
@@ -125,7 +120,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
             played: Some([true, true, false, true]),
         },
     };
-    record(&pools, &p, 2, &test, false, 12_000)
+    record(&pools, &p, 2, &test, 12_000)
         .await
         .expect("at step 2");
     let stored = store::test_answer_at(&pools.read, p.id, 0)
@@ -135,7 +130,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
     assert_eq!(
         (
             stored.question_index,
-            stored.option_order.as_str(),
+            stored.option_order.0,
             stored.choice_position,
             stored.chosen_hypothesis,
             stored.correct,
@@ -143,8 +138,14 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
             stored.shown_at,
             stored.answered_at
         ),
-        (3, "[9,1,4,2]", 2, 4, true, 5, 10_000, 12_000)
+        (3, [9, 1, 4, 2], 2, 4, true, 5, 10_000, 12_000)
     );
+    // The order is kept as the JSON text the exports and older rows have.
+    let (text,): (String,) = sqlx::query_as("SELECT option_order FROM test_answers")
+        .fetch_one(&pools.read)
+        .await
+        .unwrap();
+    assert_eq!(text, "[9,1,4,2]");
     assert_eq!(
         (
             stored.option_replays.as_deref(),
@@ -152,7 +153,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         ),
         (Some("[0,2,0,1]"), Some("[1,1,0,1]"))
     );
-    assert!(record(&pools, &p, 2, &test, false, 12_001).await.is_none());
+    assert!(record(&pools, &p, 2, &test, 12_001).await.is_none());
     assert_eq!(rows(&pools, "test_answers", &p).await, 1);
 
     // The control question sets control_passed with its row.
@@ -160,7 +161,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         choice: "blue".into(),
         passed: false,
     };
-    let after = record(&pools, &p, 3, &control, false, 13_000)
+    let after = record(&pools, &p, 3, &control, 13_000)
         .await
         .expect("at step 3");
     assert_eq!(after.control_passed, Some(false));
@@ -174,7 +175,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         age: 33,
         gender: "other".into(),
     };
-    let after = record(&pools, &p, 4, &demographics, true, 14_000)
+    let after = record(&pools, &p, 4, &demographics, 14_000)
         .await
         .expect("at step 4");
     assert_eq!(after.status, Status::Completed);
@@ -184,11 +185,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         Some((33, "other".into()))
     );
     // A stale demographics answer: no second row, still completed once.
-    assert!(
-        record(&pools, &p, 4, &demographics, true, 15_000)
-            .await
-            .is_none()
-    );
+    assert!(record(&pools, &p, 4, &demographics, 15_000).await.is_none());
     assert_eq!(rows(&pools, "demographics", &p).await, 1);
     assert_eq!(rows(&pools, "control_answers", &p).await, 1);
     let steps: Vec<i64> = events(&pools, &p).await.iter().map(|e| e.0).collect();
@@ -209,7 +206,7 @@ async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were()
         position: 0,
         question_index: 0,
         environment_id: 5,
-        option_order: vec![0, 1, 2, 3],
+        option_order: [0, 1, 2, 3],
         choice_position: 9,
         chosen_hypothesis: 4,
         correct: true,
@@ -217,7 +214,7 @@ async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were()
         viewing: store::OptionViewing::default(),
     };
     let mut tx = pools.write.begin().await.unwrap();
-    let refused = store::record_answer_in(&mut tx, p.id, 0, &bad, false, 1_000).await;
+    let refused = store::record_answer_in(&mut tx, p.id, 0, &bad, 1_000).await;
     assert!(refused.is_err(), "choice position 9 breaks the CHECK");
     tx.rollback().await.unwrap();
     let again = store::participant_by_token(&pools.read, &p.token)

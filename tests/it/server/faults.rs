@@ -316,7 +316,13 @@ async fn an_unwritable_cache_directory_serves_the_domain_from_memory() {
     let settings = crate::helpers::reduced_settings();
     let (domain, report) = tokio::task::spawn_blocking({
         let (dir, settings) = (cache_dir.clone(), settings.clone());
-        move || exemplar::driving::cache::load_or_compute(&dir, &settings, true)
+        move || {
+            exemplar::driving::cache::load_or_compute(
+                &dir,
+                &settings,
+                exemplar::driving::cache::CacheUse::Reuse,
+            )
+        }
     })
     .await
     .unwrap();
@@ -330,7 +336,7 @@ async fn an_unwritable_cache_directory_serves_the_domain_from_memory() {
         |c| c.cache_dir = cache_dir.clone(),
         Preparation::Precompute {
             settings,
-            use_cache: true,
+            cache: exemplar::driving::cache::CacheUse::Reuse,
             plan: Box::new(|domain| Ok(exemplar::study::plan::StudyPlan::for_tests(domain))),
         },
     )

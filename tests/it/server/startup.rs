@@ -26,7 +26,7 @@ async fn the_background_precompute_turns_readyz_200_while_healthz_answers_throug
         |_| {},
         Preparation::Precompute {
             settings: reduced_settings(),
-            use_cache: true,
+            cache: exemplar::driving::cache::CacheUse::Reuse,
             plan: Box::new(|domain| Ok(StudyPlan::for_tests(domain))),
         },
     )
@@ -51,7 +51,7 @@ async fn a_plan_that_cannot_be_built_leaves_the_server_unready() {
         |_| {},
         Preparation::Precompute {
             settings: reduced_settings(),
-            use_cache: true,
+            cache: exemplar::driving::cache::CacheUse::Reuse,
             plan: Box::new(move |_| {
                 let _ = tx.send(());
                 anyhow::bail!("no selection")

@@ -224,13 +224,7 @@ async fn write_responses(
         filter.mode,
     );
     w.rows(rows, |a| {
-        let order: Vec<usize> = serde_json::from_str(&a.option_order).map_err(|e| {
-            anyhow::anyhow!(
-                "participant {}'s stored option order {:?} does not parse: {e}",
-                a.participant_id,
-                a.option_order
-            )
-        })?;
+        let order = a.option_order.0;
         let plan = a.plan_id.and_then(|id| plans.get(&id));
         let question = plan.and_then(|p| p.questions.get(a.question_index as usize));
         let strategy_of = |h: usize| -> String {
