@@ -14,13 +14,14 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
 use crate::driving::hypotheses::Hypotheses;
-use crate::driving::library::PrecomputeSettings;
+use crate::driving::library::{PrecomputeSettings, PrecomputeTuning};
 use crate::study::Condition;
 use crate::teaching::{QuestionRule, TeachingConfig};
 
 mod env;
 mod keys;
 
+use crate::driving::env::EnvId;
 pub use env::merge_keys;
 use env::{Env, section_env};
 pub use keys::{create_key, load_or_create_key, read_key, write_private};
@@ -47,7 +48,7 @@ pub struct Config {
     /// Compute only every K-th environment (1 = the full grid).
     pub every: u32,
     /// The precompute's accuracy/speed settings (part of the cache key).
-    pub precompute: PrecomputeConfig,
+    pub precompute: PrecomputeTuning,
     /// Teaching's settings: how the training sequences and test questions
     /// are selected (the plan `serve` shows, `select` prints).
     pub teaching: TeachingSettings,
@@ -72,47 +73,6 @@ pub struct TestingConfig {
 impl TestingConfig {
     pub fn is_unset(&self) -> bool {
         *self == TestingConfig::default()
-    }
-}
-
-/// The precompute's settings a user may change (the rest of
-/// [`PrecomputeSettings`] is the model's). Defaults: [`PrecomputeSettings`]'s.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PrecomputeConfig {
-    /// At most this many interacting hypotheses solved individually per
-    /// environment (the main accuracy/speed trade-off).
-    pub refine: usize,
-    /// iLQR iterations of each refinement solve.
-    pub refine_iterations: usize,
-    /// Stop refining an environment after this many consecutive solves
-    /// that each gained less than `refine_min_gain`.
-    pub refine_patience: usize,
-    /// Relative reward gain below which a refinement solve counts as
-    /// finding nothing new; in [0, 1).
-    pub refine_min_gain: f64,
-    /// Rounds of midpoint blends between neighbouring hypotheses'
-    /// candidates (0 = none).
-    pub blend_rounds: usize,
-    /// iLQR iterations per ε of the exact polish of the interacting
-    /// environments' best candidates (0 = none).
-    pub exact_polish_iterations: usize,
-    /// At most this many candidates polished per interacting environment.
-    pub exact_polish_candidates: usize,
-}
-
-impl Default for PrecomputeConfig {
-    fn default() -> Self {
-        let s = PrecomputeSettings::default();
-        PrecomputeConfig {
-            refine: s.refine_per_environment,
-            refine_iterations: s.refine_iterations,
-            refine_patience: s.refine_patience,
-            refine_min_gain: s.refine_min_gain,
-            blend_rounds: s.blend_rounds,
-            exact_polish_iterations: s.exact_polish_iterations,
-            exact_polish_candidates: s.exact_polish_candidates,
-        }
     }
 }
 
@@ -294,7 +254,7 @@ impl Default for Config {
             admin: AdminConfig::default(),
             server: ServerConfig::default(),
             every: 1,
-            precompute: PrecomputeConfig::default(),
+            precompute: PrecomputeTuning::default(),
             teaching: TeachingSettings::default(),
             study: StudyConfig::default(),
             testing: TestingConfig::default(),
@@ -426,23 +386,12 @@ impl Config {
 
     /// The precompute the configuration describes.
     pub fn precompute_settings(&self) -> PrecomputeSettings {
-        let p = &self.precompute;
         let mut s = PrecomputeSettings {
-            refine_per_environment: p.refine,
-            refine_iterations: p.refine_iterations,
-            refine_patience: p.refine_patience,
-            refine_min_gain: p.refine_min_gain,
-            blend_rounds: p.blend_rounds,
-            exact_polish_iterations: p.exact_polish_iterations,
-            exact_polish_candidates: p.exact_polish_candidates,
+            tuning: self.precompute.clone(),
             ..PrecomputeSettings::default()
         };
         if self.every > 1 {
-            s.environments = Some(
-                (0..crate::driving::env::N_ENVIRONMENTS)
-                    .step_by(self.every as usize)
-                    .collect(),
-            );
+            s.environments = Some(EnvId::every(self.every as usize));
         }
         s
     }

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use exemplar::driving::cache;
-use exemplar::driving::env::N_ENVIRONMENTS;
+use exemplar::driving::env::EnvId;
 use exemplar::driving::library::{Domain, PrecomputeSettings};
 
 pub fn bench_domain() -> Domain {
@@ -18,7 +18,7 @@ pub fn bench_domain() -> Domain {
         .and_then(|v| v.parse().ok())
         .unwrap_or(1);
     let settings = PrecomputeSettings {
-        environments: (every > 1).then(|| (0..N_ENVIRONMENTS).step_by(every).collect()),
+        environments: (every > 1).then(|| EnvId::every(every)),
         ..PrecomputeSettings::default()
     };
     cache::load_or_compute(&dir, &settings, cache::CacheUse::Reuse).0

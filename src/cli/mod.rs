@@ -112,7 +112,7 @@ impl DomainArgs {
 
 /// The `[precompute]` settings as command-line options, each named as its
 /// key (`--refine-min-gain` sets `refine_min_gain`); applied by their serde
-/// names, so a key is written here and in [`crate::config::PrecomputeConfig`]
+/// names, so a key is written here and in [`crate::driving::library::PrecomputeTuning`]
 /// only (a test checks the two agree).
 #[derive(Args, Debug, Clone, Default, serde::Serialize)]
 pub struct PrecomputeFlags {

@@ -5,7 +5,7 @@ use clap::Args;
 use super::{DomainArgs, UsageError};
 use crate::driving::describe::TrajectoryDescription;
 use crate::driving::dynamics::{self, Controls, States};
-use crate::driving::env::{Environment, OtherTrack};
+use crate::driving::env::{EnvId, Environment, OtherTrack};
 use crate::driving::features::Features;
 use crate::driving::hypotheses::parse_theta;
 use crate::driving::library::Domain;
@@ -19,7 +19,7 @@ use crate::driving::strategy;
 pub struct TrajectoryArgs {
     /// Environment id (0..21215).
     #[arg(long)]
-    pub env: usize,
+    pub env: EnvId,
     /// Index of a hypothesis in Θ.
     #[arg(long)]
     pub hypothesis: Option<usize>,

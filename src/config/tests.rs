@@ -129,8 +129,8 @@ fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_
     // Untouched keys keep their defaults.
     assert_eq!(t.min_rise, TeachingConfig::default().min_rise);
     let s = f.precompute_settings();
-    assert_eq!((s.refine_per_environment, s.blend_rounds), (7, 1));
-    assert_eq!(s.environments.as_ref().map(|e| e[1]), Some(3));
+    assert_eq!((s.tuning.refine, s.tuning.blend_rounds), (7, 1));
+    assert_eq!(s.environments.as_ref().map(|e| e[1]), Some(EnvId(3)));
 
     let env = [
         ("EXEMPLAR_EVERY", "11"),
@@ -256,7 +256,7 @@ fn every_precompute_flag_is_a_key_of_the_section_and_every_key_a_flag() {
         exact_polish_iterations: Some(5),
         exact_polish_candidates: Some(6),
     };
-    let mut p = PrecomputeConfig::default();
+    let mut p = PrecomputeTuning::default();
     merge_keys(&mut p, &flags).unwrap();
     let set = serde_json::to_value(&flags).unwrap();
     let all = serde_json::to_value(&p).unwrap();
@@ -266,7 +266,7 @@ fn every_precompute_flag_is_a_key_of_the_section_and_every_key_a_flag() {
         "a key of [precompute] without a flag, or the reverse"
     );
     // Unset flags change nothing.
-    let mut q = PrecomputeConfig::default();
+    let mut q = PrecomputeTuning::default();
     merge_keys(&mut q, &PrecomputeFlags::default()).unwrap();
-    assert_eq!(q, PrecomputeConfig::default());
+    assert_eq!(q, PrecomputeTuning::default());
 }

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::dynamics::Controls;
+use super::env::EnvId;
 use super::features::{Features, Normalization};
 use super::hypotheses::Hypotheses;
 use super::library::{
@@ -84,7 +85,7 @@ struct PayloadOut<'a> {
     normalization: &'a Normalization,
     #[serde(serialize_with = "goal_only::serialize")]
     goal_only: &'a [GoalOnlyLibrary],
-    env_ids: &'a [usize],
+    env_ids: &'a [EnvId],
     #[serde(serialize_with = "libraries::serialize")]
     libraries: &'a [EnvLibrary],
     stats: &'a PrecomputeStats,
@@ -96,7 +97,7 @@ struct PayloadIn {
     normalization: Normalization,
     #[serde(deserialize_with = "goal_only::deserialize")]
     goal_only: Vec<GoalOnlyLibrary>,
-    env_ids: Vec<usize>,
+    env_ids: Vec<EnvId>,
     #[serde(deserialize_with = "libraries::deserialize")]
     libraries: Vec<EnvLibrary>,
     stats: PrecomputeStats,

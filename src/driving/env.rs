@@ -2,9 +2,54 @@
 //! and the motion of one other car. Ids are the position in a fixed nested
 //! enumeration (documented in `docs/model.md`) and are part of the interface.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::params::{DT, LANE_WIDTH, STEPS};
+
+/// An environment's id: its place in the full grid's enumeration
+/// ([`Environment::from_id`]), the same in every reduced grid, the cache,
+/// plans, URLs and the database. Not an index into a domain's arrays: that
+/// is [`super::library::Domain::index_of`]'s answer. Serialised as its
+/// number.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default,
+)]
+#[serde(transparent)]
+pub struct EnvId(pub usize);
+
+impl EnvId {
+    /// Every `step`-th id of the full grid, from 0 (a reduced grid).
+    pub fn every(step: usize) -> Vec<EnvId> {
+        (0..N_ENVIRONMENTS)
+            .step_by(step.max(1))
+            .map(EnvId)
+            .collect()
+    }
+
+    /// The id of a row the database stores (the store writes only ids of
+    /// the grid, which [`Environment::from_id`] checks again).
+    pub fn from_stored(id: i64) -> EnvId {
+        EnvId(usize::try_from(id).unwrap_or(usize::MAX))
+    }
+
+    /// The id as the database stores it.
+    pub fn as_i64(self) -> i64 {
+        self.0 as i64
+    }
+}
+
+impl std::fmt::Display for EnvId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::str::FromStr for EnvId {
+    type Err = std::num::ParseIntError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.parse().map(EnvId)
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
@@ -66,7 +111,7 @@ pub const N_ENVIRONMENTS: usize = 2 * GAPS.len() * 3 * INITIAL_SPEEDS.len() * PR
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Environment {
-    pub id: usize,
+    pub id: EnvId,
     pub goal: Goal,
     pub gap: f64,
     pub lane: Lane,
@@ -77,7 +122,7 @@ pub struct Environment {
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 #[error("unknown environment id {0}: ids run from 0 to {max}", max = N_ENVIRONMENTS - 1)]
-pub struct UnknownEnvironment(pub usize);
+pub struct UnknownEnvironment(pub EnvId);
 
 /// The other car's motion of an environment, as exact integers (speeds and
 /// times in tenths): see [`Environment::motion_key`].
@@ -103,11 +148,11 @@ impl Environment {
     /// goal, gap, lane, initial speed, profile (profile 0 is constant speed;
     /// profile 1 + 4i + j has acceleration time ACCEL_TIMES[1 + i] and final
     /// speed FINAL_SPEEDS[j]).
-    pub fn from_id(id: usize) -> Result<Self, UnknownEnvironment> {
-        if id >= N_ENVIRONMENTS {
+    pub fn from_id(id: EnvId) -> Result<Self, UnknownEnvironment> {
+        if id.0 >= N_ENVIRONMENTS {
             return Err(UnknownEnvironment(id));
         }
-        let mut r = id;
+        let mut r = id.0;
         let profile = r % PROFILES;
         r /= PROFILES;
         let speed = r % INITIAL_SPEEDS.len();
@@ -136,17 +181,17 @@ impl Environment {
     }
 
     pub fn all() -> impl Iterator<Item = Environment> {
-        (0..N_ENVIRONMENTS).map(|id| Environment::from_id(id).expect("id in range"))
+        (0..N_ENVIRONMENTS).map(|id| Environment::from_id(EnvId(id)).expect("id in range"))
     }
 
     /// The id of the environment with the same other car and the other goal.
-    pub fn other_goal_id(&self) -> usize {
+    pub fn other_goal_id(&self) -> EnvId {
         let half = N_ENVIRONMENTS / 2;
-        if self.id < half {
-            self.id + half
+        EnvId(if self.id.0 < half {
+            self.id.0 + half
         } else {
-            self.id - half
-        }
+            self.id.0 - half
+        })
     }
 
     /// An identifier of the other car's motion: environments with equal keys
@@ -235,23 +280,23 @@ mod tests {
         let all: Vec<_> = Environment::all().collect();
         assert_eq!(all.len(), 21_216);
         for (i, e) in all.iter().enumerate() {
-            assert_eq!(e.id, i);
+            assert_eq!(e.id, EnvId(i));
         }
         assert_eq!(
-            Environment::from_id(21_216),
-            Err(UnknownEnvironment(21_216))
+            Environment::from_id(EnvId(21_216)),
+            Err(UnknownEnvironment(EnvId(21_216)))
         );
     }
 
     #[test]
     fn first_and_last_ids_are_the_documented_corners() {
-        let first = Environment::from_id(0).unwrap();
+        let first = Environment::from_id(EnvId(0)).unwrap();
         assert_eq!(first.goal, Goal::MergeRight);
         assert_eq!(first.gap, -240.0);
         assert_eq!(first.lane, Lane::Left);
         assert_eq!(first.initial_speed, 20.0);
         assert_eq!(first.accel_time, 0.0);
-        let last = Environment::from_id(21_215).unwrap();
+        let last = Environment::from_id(EnvId(21_215)).unwrap();
         assert_eq!(last.goal, Goal::Forward);
         assert_eq!(last.gap, 240.0);
         assert_eq!(last.lane, Lane::Right);

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dynamics::{self, Controls, round_controls};
-use super::env::Environment;
+use super::env::{EnvId, Environment};
 use super::features;
 use super::library::Domain;
 use super::objective::Problem;
@@ -31,7 +31,7 @@ const GAP_STREAM: u64 = 0;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GapSample {
-    pub env: usize,
+    pub env: EnvId,
     pub hypothesis: usize,
     pub library_reward: f64,
     pub reference_reward: f64,
@@ -251,7 +251,7 @@ pub fn check_gaps(
 
 /// One pair of [`check_gaps`]: the library's reward and the references'.
 struct Measured {
-    env: usize,
+    env: EnvId,
     hypothesis: usize,
     library: f64,
     smoothed: f64,

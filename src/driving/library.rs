@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dynamics::{self, Controls};
-use super::env::{Environment, Goal, N_ENVIRONMENTS, PhysicalKey};
+use super::env::{EnvId, Environment, Goal, N_ENVIRONMENTS, PhysicalKey};
 use super::features::{self, Features, Normalization};
 use super::hypotheses::Hypotheses;
 use super::optimize::SolverSettings;
@@ -55,29 +55,23 @@ pub use select::*;
 pub use specific::*;
 pub use validate::*;
 
-/// Settings of the precompute. Every field is part of the cache key.
-#[derive(Debug, Clone, Serialize)]
-pub struct PrecomputeSettings {
-    /// Exponent half-width of Θ (3 → 2,401 hypotheses).
-    pub theta_half_width: i32,
-    /// Environment ids to compute; None = all 21,216.
-    pub environments: Option<Vec<usize>>,
-    pub max_iterations: usize,
-    /// Design hypotheses (exponent offsets from θ*) to which every local
-    /// optimum found under θ* is continued.
-    pub design: Vec<[i32; 4]>,
-    /// Exponents of the coarse sub-grid of goal-only optima added to every
-    /// interacting environment's library.
-    pub coarse_exponents: Vec<i32>,
+/// The precompute's settings a user may change: `[precompute]` of the
+/// configuration, `EXEMPLAR_PRECOMPUTE_<KEY>` and the command line's
+/// flags, all by these names (docs/study.example.toml); the rest of
+/// [`PrecomputeSettings`] is the model's. Part of the cache key.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PrecomputeTuning {
     /// At most this many interacting hypotheses per environment solved
-    /// individually (chosen by farthest-point sampling in exponent space).
-    pub refine_per_environment: usize,
+    /// individually (chosen by farthest-point sampling in exponent space):
+    /// the main accuracy/speed trade-off.
+    pub refine: usize,
     /// iLQR iterations of each refinement solve (warm-started).
     pub refine_iterations: usize,
     /// The refinement of an environment stops early once this many
     /// consecutive solves have each raised their hypothesis's reward by
-    /// less than `refine_min_gain` (relative) over its best candidate: the
-    /// library already serves that environment's hypotheses.
+    /// less than `refine_min_gain` (relative, in [0, 1)) over its best
+    /// candidate: the library already serves that environment's hypotheses.
     pub refine_patience: usize,
     pub refine_min_gain: f64,
     /// Rounds of midpoint blends between the candidates of neighbouring
@@ -88,6 +82,39 @@ pub struct PrecomputeSettings {
     pub exact_polish_iterations: usize,
     /// At most this many candidates polished per interacting environment.
     pub exact_polish_candidates: usize,
+}
+
+impl Default for PrecomputeTuning {
+    fn default() -> Self {
+        PrecomputeTuning {
+            refine: 128,
+            refine_iterations: 20,
+            refine_patience: 16,
+            refine_min_gain: 3e-3,
+            blend_rounds: 2,
+            exact_polish_iterations: 10,
+            exact_polish_candidates: 16,
+        }
+    }
+}
+
+/// Settings of the precompute. Every field is part of the cache key.
+#[derive(Debug, Clone, Serialize)]
+pub struct PrecomputeSettings {
+    /// Exponent half-width of Θ (3 → 2,401 hypotheses).
+    pub theta_half_width: i32,
+    /// Environment ids to compute; None = all 21,216.
+    pub environments: Option<Vec<EnvId>>,
+    pub max_iterations: usize,
+    /// Design hypotheses (exponent offsets from θ*) to which every local
+    /// optimum found under θ* is continued.
+    pub design: Vec<[i32; 4]>,
+    /// Exponents of the coarse sub-grid of goal-only optima added to every
+    /// interacting environment's library.
+    pub coarse_exponents: Vec<i32>,
+    /// What a user may change, flattened into the key by its own names.
+    #[serde(flatten)]
+    pub tuning: PrecomputeTuning,
 }
 
 impl Default for PrecomputeSettings {
@@ -106,13 +133,7 @@ impl Default for PrecomputeSettings {
             max_iterations: 60,
             design,
             coarse_exponents: vec![-3, 0, 3],
-            refine_per_environment: 128,
-            refine_iterations: 20,
-            refine_patience: 16,
-            refine_min_gain: 3e-3,
-            blend_rounds: 2,
-            exact_polish_iterations: 10,
-            exact_polish_candidates: 16,
+            tuning: PrecomputeTuning::default(),
         }
     }
 }
@@ -167,7 +188,7 @@ pub struct Domain {
     pub normalization: Normalization,
     pub goal_only: [GoalOnlyLibrary; 2],
     /// Environment ids, in order; `libraries[i]` belongs to `env_ids[i]`.
-    pub env_ids: Vec<usize>,
+    pub env_ids: Vec<EnvId>,
     pub libraries: Vec<EnvLibrary>,
     pub stats: PrecomputeStats,
 }
@@ -201,9 +222,11 @@ pub struct Optimum {
 }
 
 impl Domain {
-    pub fn index_of(&self, env_id: usize) -> Option<usize> {
+    /// The index of environment `env_id` in this domain's arrays, if the
+    /// domain's grid has it.
+    pub fn index_of(&self, env_id: EnvId) -> Option<usize> {
         if self.env_ids.len() == N_ENVIRONMENTS {
-            return Some(env_id).filter(|&i| i < N_ENVIRONMENTS);
+            return Some(env_id.0).filter(|&i| i < N_ENVIRONMENTS);
         }
         self.env_ids.binary_search(&env_id).ok()
     }
@@ -312,7 +335,7 @@ struct Precompute<'a> {
     hyps: Hypotheses,
     solver: SolverSettings,
     /// The environments' ids (sorted, distinct) and the environments.
-    env_ids: Vec<usize>,
+    env_ids: Vec<EnvId>,
     envs: Vec<Environment>,
     norm: Normalization,
     /// Indexed by goal.
@@ -329,14 +352,14 @@ impl<'a> Precompute<'a> {
             max_iterations: settings.max_iterations,
             ..SolverSettings::default()
         };
-        let env_ids: Vec<usize> = match &settings.environments {
+        let env_ids: Vec<EnvId> = match &settings.environments {
             Some(ids) => {
                 let mut ids = ids.clone();
                 ids.sort_unstable();
                 ids.dedup();
                 ids
             }
-            None => (0..N_ENVIRONMENTS).collect(),
+            None => (0..N_ENVIRONMENTS).map(EnvId).collect(),
         };
         let envs: Vec<Environment> = env_ids
             .iter()
@@ -635,11 +658,7 @@ mod tests {
         use crate::driving::env::N_ENVIRONMENTS;
         let settings = PrecomputeSettings {
             theta_half_width: 1,
-            environments: Some(
-                (0..N_ENVIRONMENTS)
-                    .step_by(N_ENVIRONMENTS / 12 + 1)
-                    .collect(),
-            ),
+            environments: Some(EnvId::every(N_ENVIRONMENTS / 12 + 1)),
             ..Default::default()
         };
         let seen = Counting::default();

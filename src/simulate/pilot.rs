@@ -139,6 +139,7 @@ impl LearnerQuestion {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::driving::env::EnvId;
 
     fn pilot_json() -> &'static str {
         r#"{"models":[{"kind":"exact","label":"Exact","parameter":null}],
@@ -212,7 +213,7 @@ mod tests {
         session.questions[1].shown = [30, 10, 40, 99];
         let e = LearnerQuestion::for_position(&session, qs, 1).unwrap_err();
         assert!(e.contains("hypothesis 99"), "{e}");
-        session.questions[1].environment_id = 5;
+        session.questions[1].environment_id = EnvId(5);
         let e = LearnerQuestion::for_position(&session, qs, 1).unwrap_err();
         assert!(e.contains("environment 5"), "{e}");
         let e = LearnerQuestion::for_position(&session, qs, 4).unwrap_err();

@@ -6,6 +6,7 @@ use sqlx::{FromRow, SqliteConnection, SqlitePool};
 
 use super::Participant;
 
+use crate::driving::env::EnvId;
 use crate::study::journey::StepKind;
 
 /// What a step's answer holds.
@@ -15,13 +16,13 @@ pub enum Answer {
     Instructions,
     Training {
         position: usize,
-        environment_id: usize,
+        environment_id: EnvId,
         replays: u32,
     },
     Test {
         position: usize,
         question_index: usize,
-        environment_id: usize,
+        environment_id: EnvId,
         /// Hypothesis index of each option, in the order shown.
         option_order: [usize; 4],
         choice_position: usize,
@@ -195,7 +196,7 @@ pub async fn record_answer_in(
             replays,
         } => query
             .bind(*position as i64)
-            .bind(*environment_id as i64)
+            .bind(environment_id.as_i64())
             .bind(*replays),
         Answer::Test {
             position,
@@ -210,7 +211,7 @@ pub async fn record_answer_in(
         } => query
             .bind(*position as i64)
             .bind(*question_index as i64)
-            .bind(*environment_id as i64)
+            .bind(environment_id.as_i64())
             .bind(OptionOrder::from(*option_order))
             .bind(*choice_position as i64)
             .bind(*chosen_hypothesis as i64)

@@ -8,6 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::Serialize;
 
 use super::Condition;
+use crate::driving::env::EnvId;
 use crate::driving::library::Domain;
 use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
 use crate::teaching::{DistanceTable, FittedModel, QuestionRule, TeachingConfig, UserModel};
@@ -18,7 +19,7 @@ pub use crate::teaching::TestQuestion;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StudyPlan {
     /// Training environment ids of each condition, in selection order.
-    pub training: BTreeMap<Condition, Vec<usize>>,
+    pub training: BTreeMap<Condition, Vec<EnvId>>,
     pub questions: Vec<TestQuestion>,
     /// How teaching selected it (each condition's P after every example,
     /// the τ/λ search, why selection stopped; the user models), as
@@ -42,7 +43,7 @@ pub enum PlanError {
     #[error("condition {0} has an empty training sequence")]
     EmptyTraining(Condition),
     #[error("environment {0} is not in the precomputed domain")]
-    UnknownEnvironment(usize),
+    UnknownEnvironment(EnvId),
     #[error("hypothesis {0} is out of range (the domain has {1})")]
     UnknownHypothesis(usize, usize),
     #[error("the plan has no test questions")]
@@ -50,12 +51,12 @@ pub enum PlanError {
     #[error("test question {0}: option {1} is not θ*'s trajectory")]
     WrongCorrectOption(usize, usize),
     #[error("test environment {0} is also a training environment")]
-    TestUsedForTraining(usize),
+    TestUsedForTraining(EnvId),
 }
 
 impl StudyPlan {
     /// The training sequence of a condition.
-    pub fn training_of(&self, c: Condition) -> &[usize] {
+    pub fn training_of(&self, c: Condition) -> &[EnvId] {
         self.training.get(&c).map(Vec::as_slice).unwrap_or(&[])
     }
 
@@ -68,7 +69,7 @@ impl StudyPlan {
                 Some(_) => {}
             }
         }
-        let training: BTreeSet<usize> = self.training.values().flatten().copied().collect();
+        let training: BTreeSet<EnvId> = self.training.values().flatten().copied().collect();
         for &e in &training {
             domain.index_of(e).ok_or(PlanError::UnknownEnvironment(e))?;
         }
@@ -166,7 +167,7 @@ impl StudyPlan {
         let mut used = BTreeSet::new();
         for (k, c) in Condition::ALL.into_iter().enumerate() {
             let len = 2 + k % 3;
-            let seq: Vec<usize> = (0..len)
+            let seq: Vec<EnvId> = (0..len)
                 .map(|j| ids[(k + 3 * j) % (ids.len() / 2)])
                 .collect();
             used.extend(seq.iter().copied());

@@ -2,6 +2,7 @@
 //! definition of each, used by the dashboard, the API, the analysis and the
 //! exports.
 
+use crate::driving::env::EnvId;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
@@ -66,7 +67,7 @@ pub fn helpful_for(answer: Strategy, shown: &[Strategy]) -> i64 {
 }
 
 /// θ*'s strategy in each environment (None for one not in the domain).
-pub fn theta_star_strategies(domain: &Domain, env_ids: &[usize]) -> Vec<Option<Strategy>> {
+pub fn theta_star_strategies(domain: &Domain, env_ids: &[EnvId]) -> Vec<Option<Strategy>> {
     let star = domain.hypotheses.star;
     env_ids
         .iter()
@@ -78,8 +79,8 @@ pub fn theta_star_strategies(domain: &Domain, env_ids: &[usize]) -> Vec<Option<S
 /// environments they saw and the question's environment.
 pub fn helpful_environments_of(
     domain: &Domain,
-    training: &[usize],
-    question_env: usize,
+    training: &[EnvId],
+    question_env: EnvId,
 ) -> Option<i64> {
     let shown: Vec<Strategy> = theta_star_strategies(domain, training)
         .into_iter()

@@ -11,6 +11,7 @@ use super::Condition;
 use super::journey::Journey;
 use super::plan::StudyPlan;
 use super::scoring::{helpful_environments, opposite};
+use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
@@ -51,7 +52,7 @@ pub struct ConditionSnapshot {
 /// One training example: θ*'s optimal trajectory in an environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExampleSnapshot {
-    pub environment_id: usize,
+    pub environment_id: EnvId,
     pub goal: String,
     /// θ*'s strategy there (`Strategy::name`).
     pub strategy: String,
@@ -59,7 +60,7 @@ pub struct ExampleSnapshot {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QuestionSnapshot {
-    pub environment_id: usize,
+    pub environment_id: EnvId,
     pub goal: String,
     /// θ*'s strategy (the correct answer's) and the other strategy of its class.
     pub strategy: String,
@@ -76,7 +77,7 @@ pub struct OptionSnapshot {
     pub strategy: String,
 }
 
-fn goal_name(env_id: usize) -> String {
+fn goal_name(env_id: EnvId) -> String {
     Environment::from_id(env_id)
         .map(|e| e.goal.name().to_string())
         .unwrap_or_default()
@@ -87,7 +88,7 @@ impl PlanSnapshot {
     /// against it).
     pub fn new(domain: &Domain, plan: &StudyPlan, domain_key: Option<String>) -> PlanSnapshot {
         let star = domain.hypotheses.star;
-        let strategy = |env_id: usize, h: usize| -> Strategy {
+        let strategy = |env_id: EnvId, h: usize| -> Strategy {
             let i = domain.index_of(env_id).expect("the plan was validated");
             domain.optimum(i, h).strategy
         };

@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::driving::dynamics::{self, Controls, States};
+use crate::driving::env::EnvId;
 use crate::driving::env::{Environment, Goal};
 use crate::driving::features::{self, Features};
 use crate::driving::library::{Domain, EnvLibrary, OWN_GOAL_ONLY};
@@ -36,7 +37,7 @@ pub const REWARD_TOLERANCE: f64 = 1e-12;
 /// other domains).
 #[derive(Debug, Clone)]
 pub struct EnvDistances {
-    pub env_id: usize,
+    pub env_id: EnvId,
     pub class: EnvClass,
     /// Per hypothesis, reward-based distance (≥ 0; 0 for the target).
     pub reward: Vec<f64>,
@@ -77,7 +78,7 @@ pub struct DistanceTable {
     /// Environment index of each profile's lowest-id member.
     representative: Vec<usize>,
     members: Vec<u32>,
-    env_ids: Vec<usize>,
+    env_ids: Vec<EnvId>,
     env_class: Vec<EnvClass>,
     env_profile: Vec<u32>,
     pub stats: TableStats,
@@ -171,7 +172,7 @@ impl DistanceTable {
     pub fn environments(&self) -> usize {
         self.env_ids.len()
     }
-    pub fn env_id(&self, i: usize) -> usize {
+    pub fn env_id(&self, i: usize) -> EnvId {
         self.env_ids[i]
     }
     pub fn env_class(&self, i: usize) -> EnvClass {
@@ -208,7 +209,7 @@ impl DistanceTable {
         self.same_strategy_row(p)[h / 64] >> (h % 64) & 1 == 1
     }
     /// Environment index of an environment id, if present.
-    pub fn index_of(&self, env_id: usize) -> Option<usize> {
+    pub fn index_of(&self, env_id: EnvId) -> Option<usize> {
         self.env_ids.binary_search(&env_id).ok()
     }
 
@@ -301,7 +302,7 @@ impl DistanceTable {
     fn assemble(
         hypotheses: usize,
         target: usize,
-        env_ids: Vec<usize>,
+        env_ids: Vec<EnvId>,
         env_class: Vec<EnvClass>,
         rows: Vec<Option<Rows>>,
         fill: impl Fn(usize) -> Rows,
@@ -560,7 +561,7 @@ mod tests {
 
     fn env(id: usize, reward: &[f64], euclid: &[f64], strategy: &[Strategy]) -> EnvDistances {
         EnvDistances {
-            env_id: id,
+            env_id: EnvId(id),
             class: EnvClass::Merging,
             reward: reward.to_vec(),
             euclid: euclid.to_vec(),
@@ -583,7 +584,7 @@ mod tests {
         assert_eq!(t.environments(), 3);
         assert_eq!(t.profiles(), 2);
         // Sorted by id: 4, 5, 9; 4 and 9 share profile 0.
-        assert_eq!(t.env_id(0), 4);
+        assert_eq!(t.env_id(0), EnvId(4));
         assert_eq!(t.profile_of(0), t.profile_of(2));
         assert_eq!(t.representative(t.profile_of(2)), 0);
         assert_eq!(t.members(0), 2);

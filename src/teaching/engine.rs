@@ -330,7 +330,7 @@ mod tests {
         let ids: Vec<usize> = run
             .shown_environments(&t)
             .iter()
-            .map(|&i| t.env_id(i))
+            .map(|&i| t.env_id(i).0)
             .collect();
         assert_eq!(ids, vec![2, 3]);
         assert_eq!(

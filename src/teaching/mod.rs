@@ -487,6 +487,7 @@ pub fn strategy_names() -> [&'static str; 9] {
 #[cfg(test)]
 pub(crate) mod fixtures {
     use super::distances::{DistanceTable, EnvDistances};
+    use crate::driving::env::EnvId;
     use crate::driving::strategy::Strategy;
 
     /// Four hypotheses (θ0 = θ*), four environments: env 1 rules out θ1,
@@ -494,7 +495,7 @@ pub(crate) mod fixtures {
     pub fn four_environments() -> DistanceTable {
         use Strategy::*;
         let e = |id, r: [f64; 4], s: Strategy| EnvDistances {
-            env_id: id,
+            env_id: EnvId(id),
             class: s.class(),
             reward: r.to_vec(),
             euclid: r.map(|v| 10.0 * v).to_vec(),

@@ -289,13 +289,14 @@ mod tests {
     //! Posteriors worked by hand below, with l_θ* = 1 always, so
     //! P = 1 / (1 + w1 + w2).
     use super::*;
+    use crate::driving::env::EnvId;
     use crate::driving::strategy::{EnvClass, Strategy};
     use crate::teaching::distances::EnvDistances;
 
     fn table() -> DistanceTable {
         use Strategy::{MergeAhead as A, MergeBehind as B};
         let e = |id, r: [f64; 3], x: [f64; 3], s: [Strategy; 3]| EnvDistances {
-            env_id: id,
+            env_id: EnvId(id),
             class: EnvClass::Merging,
             reward: r.to_vec(),
             euclid: x.to_vec(),

@@ -39,6 +39,7 @@ use serde::{Deserialize, Serialize};
 use super::distances::{DistanceTable, REWARD_TOLERANCE};
 use super::models::{ModelKind, UserModel, posterior_weights};
 use super::{Condition, TeachingPlan, TestQuestion};
+use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 
@@ -93,7 +94,7 @@ pub fn belief(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f
 /// What a learner does on one question.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QuestionPilot {
-    pub environment_id: usize,
+    pub environment_id: EnvId,
     /// Hypothesis of each option, in the plan's canonical order.
     pub options: [usize; 4],
     /// Index into `options` of θ*'s trajectory.
@@ -147,7 +148,7 @@ pub fn option_rewards(domain: &Domain, i: usize, options: &[usize; 4]) -> Vec<[f
 #[derive(Debug, Clone, PartialEq)]
 pub struct PilotCondition {
     pub condition: Condition,
-    pub training: Vec<usize>,
+    pub training: Vec<EnvId>,
 }
 
 /// A user model as the pilot reports it.
@@ -173,7 +174,7 @@ pub struct ModelPilot {
 pub struct ConditionPilot {
     pub condition: Condition,
     /// Training environment ids, in order.
-    pub training: Vec<usize>,
+    pub training: Vec<EnvId>,
     /// One entry per model, in the order of [`Pilot::models`].
     pub by_model: Vec<ModelPilot>,
 }
@@ -199,14 +200,14 @@ impl Pilot {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PilotError {
     #[error("environment {0} is not in the domain's distance table")]
-    UnknownEnvironment(usize),
+    UnknownEnvironment(EnvId),
     #[error("hypothesis {0} is out of range: Θ has {1} hypotheses")]
     UnknownHypothesis(usize, usize),
     #[error(
         "test question in environment {environment_id}: correct option {correct} is not one of 0..3"
     )]
     CorrectOutOfRange {
-        environment_id: usize,
+        environment_id: EnvId,
         correct: usize,
     },
     #[error("the distance table has {table} hypotheses but the domain {domain}")]
@@ -410,7 +411,7 @@ mod tests {
 
     fn table() -> DistanceTable {
         let e = |id, r: [f64; 3]| EnvDistances {
-            env_id: id,
+            env_id: EnvId(id),
             class: EnvClass::Merging,
             reward: r.to_vec(),
             euclid: r.to_vec(),
@@ -483,19 +484,19 @@ mod tests {
         let t = table();
         let questions = [
             TestQuestion {
-                environment_id: 100,
+                environment_id: EnvId(100),
                 options: [5, 6, 0, 7],
                 correct: 2,
             },
             TestQuestion {
-                environment_id: 200,
+                environment_id: EnvId(200),
                 options: [0, 1, 2, 3],
                 correct: 0,
             },
         ];
         let conditions = [PilotCondition {
             condition: Condition::Exact,
-            training: vec![10],
+            training: vec![EnvId(10)],
         }];
         let p = pilot_with_shares(
             &t,
@@ -508,7 +509,7 @@ mod tests {
         assert_eq!(p.models[0].kind, ModelKind::Exact);
         assert_eq!(p.models[1].parameter, Some(std::f64::consts::LN_2 / 2.0));
         let c = &p.conditions[0];
-        assert_eq!(c.training, vec![10]);
+        assert_eq!(c.training, vec![EnvId(10)]);
         let exact = p.get(Condition::Exact, ModelKind::Exact).unwrap();
         assert!(close(exact.expected_accuracy, 0.75));
         assert!(close(exact.expected_score, 5.5));
@@ -594,7 +595,7 @@ mod tests {
     fn unknown_environments_and_bad_correct_indices_are_refused() {
         let t = table();
         let q = |correct| TestQuestion {
-            environment_id: 100,
+            environment_id: EnvId(100),
             options: [0, 1, 2, 0],
             correct,
         };
@@ -603,13 +604,13 @@ mod tests {
             &[UserModel::Exact],
             &[PilotCondition {
                 condition: Condition::Exact,
-                training: vec![10, 30],
+                training: vec![EnvId(10), EnvId(30)],
             }],
             &[q(0)],
             &[question_a()],
         )
         .unwrap_err();
-        assert_eq!(e, PilotError::UnknownEnvironment(30));
+        assert_eq!(e, PilotError::UnknownEnvironment(EnvId(30)));
         let e =
             pilot_with_shares(&t, &[UserModel::Exact], &[], &[q(4)], &[question_a()]).unwrap_err();
         assert!(e.to_string().contains("correct option 4"), "{e}");

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use super::distances::{DistanceTable, Path, mean_position_distance, path_of_controls as path};
 use super::{TeachingConfig, TeachingError, streams};
+use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::library::{Domain, OWN_GOAL_ONLY};
 use crate::driving::strategy::{EnvClass, Strategy};
@@ -39,7 +40,7 @@ pub struct QuestionOption {
 /// trajectories, each the optimal trajectory of a hypothesis there.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TestQuestion {
-    pub environment_id: usize,
+    pub environment_id: EnvId,
     /// Hypothesis index (into `domain.hypotheses`) of each option, in the
     /// canonical order (participants see them shuffled).
     pub options: [usize; 4],
@@ -54,7 +55,7 @@ pub struct SelectedQuestion {
     /// The strategy θ*'s optimum takes here.
     pub strategy: Strategy,
     pub class: EnvClass,
-    pub env_id: usize,
+    pub env_id: EnvId,
     #[serde(skip)]
     pub env_index: usize,
     pub options: Vec<QuestionOption>,
@@ -80,7 +81,7 @@ enum Entry {
     OwnGoalOnly(usize),
 }
 
-pub(super) fn physical_key(env_id: usize) -> crate::driving::env::PhysicalKey {
+pub(super) fn physical_key(env_id: EnvId) -> crate::driving::env::PhysicalKey {
     Environment::from_id(env_id)
         .expect("valid id")
         .physical_key()
@@ -154,7 +155,7 @@ fn question_in(
 pub(super) struct OptionPools {
     strategy: Strategy,
     class: EnvClass,
-    env_id: usize,
+    env_id: EnvId,
     env_index: usize,
     star: (QuestionOption, Path),
     same: Vec<(QuestionOption, Path)>,

@@ -23,12 +23,13 @@ use super::distances::DistanceTable;
 use super::engine::{GreedyOptions, GreedyRun, Phase, StopReason, greedy};
 use super::models::{ModelKind, UserModel, posterior_trace};
 use super::{Condition, TeachingConfig};
+use crate::driving::env::EnvId;
 use crate::driving::strategy::{EnvClass, Strategy};
 
 /// One greedy pick (a repeat of an earlier environment included).
 #[derive(Debug, Clone, Serialize)]
 pub struct Pick {
-    pub env_id: usize,
+    pub env_id: EnvId,
     pub phase: Phase,
     /// P_M(θ*) after this pick, counting repeats.
     pub p_after: f64,
@@ -55,7 +56,7 @@ pub struct ConditionSelection {
     /// The environments shown, in order (indices into the domain).
     #[serde(skip)]
     pub environment_indices: Vec<usize>,
-    pub environment_ids: Vec<usize>,
+    pub environment_ids: Vec<EnvId>,
     pub classes: Vec<EnvClass>,
     pub strategies: Vec<Strategy>,
     /// The model under which `p_after` is computed: the optimised one, or

@@ -21,6 +21,7 @@ use super::templates::{
     OptionView, TestPage, TrainingPage,
 };
 use super::{AppState, Ready};
+use crate::driving::env::EnvId;
 use crate::driving::env::{Environment, Goal};
 use crate::store::{self, Answer, Participant, Recorded};
 use crate::study::journey::{CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step};
@@ -107,7 +108,7 @@ impl<'a> Session<'a> {
         Ok((q, self.plan().shown_options(self.p.seed(), q)))
     }
 
-    fn scene(&self, id: &str, env_id: usize, h: usize) -> Result<Arc<Piece>, WebError> {
+    fn scene(&self, id: &str, env_id: EnvId, h: usize) -> Result<Arc<Piece>, WebError> {
         Ok(self.ready.scene(id, env_id, h)?)
     }
 }
@@ -119,7 +120,7 @@ fn legend_figure() -> &'static str {
     &FIGURE
 }
 
-fn goal_text(env_id: usize) -> &'static str {
+fn goal_text(env_id: EnvId) -> &'static str {
     match Environment::from_id(env_id).map(|e| e.goal) {
         Ok(Goal::MergeRight) => "merge into the right lane",
         _ => "drive forward",

@@ -3,6 +3,7 @@
 
 use super::{gzip, svg};
 use crate::driving::dynamics::rollout;
+use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::library::Domain;
 use crate::study::plan::StudyPlan;
@@ -21,11 +22,11 @@ pub struct Ready {
     pub plan_id: i64,
     /// Every scene the plan can show, rendered and compressed once:
     /// (element id, environment id, hypothesis) → SVG.
-    scenes: HashMap<(String, usize, usize), Arc<gzip::Piece>>,
+    scenes: HashMap<(String, EnvId, usize), Arc<gzip::Piece>>,
     /// The frame of each test question's environment (fitted to its four
     /// options, shared by them) and of each training example's (fitted to
     /// θ*'s trajectory): environment id → frame.
-    frames: HashMap<usize, svg::Frame>,
+    frames: HashMap<EnvId, svg::Frame>,
 }
 
 impl Ready {
@@ -78,7 +79,7 @@ impl Ready {
             }
         }
         ready.frames = frames;
-        let mut wanted: Vec<(String, usize, usize)> = Vec::new();
+        let mut wanted: Vec<(String, EnvId, usize)> = Vec::new();
         for &e in ready.plan.training.values().flatten() {
             wanted.push((TRAINING_SCENE.to_string(), e, star));
         }
@@ -105,7 +106,7 @@ impl Ready {
 
     /// The frame that keeps the other car and every one of `hypotheses`'
     /// optima in environment `env_id` in view.
-    fn fit_frame(&self, env_id: usize, hypotheses: &[usize]) -> anyhow::Result<svg::Frame> {
+    fn fit_frame(&self, env_id: EnvId, hypotheses: &[usize]) -> anyhow::Result<svg::Frame> {
         let i = self
             .domain
             .index_of(env_id)
@@ -122,7 +123,7 @@ impl Ready {
     /// The frame scenes of environment `env_id` are shown in: the plan's
     /// (a test question's, shared by its options, or a training
     /// example's), else one fitted to hypothesis `h`'s optimum alone.
-    pub fn frame(&self, env_id: usize, h: usize) -> anyhow::Result<svg::Frame> {
+    pub fn frame(&self, env_id: EnvId, h: usize) -> anyhow::Result<svg::Frame> {
         match self.frames.get(&env_id) {
             Some(frame) => Ok(frame.clone()),
             None => self.fit_frame(env_id, &[h]),
@@ -132,7 +133,7 @@ impl Ready {
     /// The SVG of hypothesis `h`'s optimal trajectory in environment
     /// `env_id`, with its compressed blocks (rendered now if the plan does
     /// not show it).
-    pub fn scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<Arc<gzip::Piece>> {
+    pub fn scene(&self, id: &str, env_id: EnvId, h: usize) -> anyhow::Result<Arc<gzip::Piece>> {
         match self.scenes.get(&(id.to_string(), env_id, h)) {
             Some(scene) => Ok(scene.clone()),
             None => Ok(Arc::new(gzip::Piece::new(
@@ -144,7 +145,7 @@ impl Ready {
     /// Renders hypothesis `h`'s optimum in environment `env_id` afresh, as
     /// element `id` (ids must be unique on a page: the replay refers to
     /// them), in the environment's frame ([`Ready::frame`]).
-    pub fn render_scene(&self, id: &str, env_id: usize, h: usize) -> anyhow::Result<String> {
+    pub fn render_scene(&self, id: &str, env_id: EnvId, h: usize) -> anyhow::Result<String> {
         let i = self
             .domain
             .index_of(env_id)

@@ -4,12 +4,17 @@
 use std::fs;
 
 use exemplar::driving::cache::{self, CacheError, CacheUse};
+use exemplar::driving::env::EnvId;
 use exemplar::driving::library::PrecomputeSettings;
 
 fn small() -> PrecomputeSettings {
     PrecomputeSettings {
         theta_half_width: 1,
-        environments: Some(vec![0, 1, 500, 3000, 3001, 10000, 12000, 15000, 20000]),
+        environments: Some(
+            [0, 1, 500, 3000, 3001, 10000, 12000, 15000, 20000]
+                .map(EnvId)
+                .to_vec(),
+        ),
         ..PrecomputeSettings::default()
     }
 }
@@ -92,11 +97,11 @@ fn corrupt_truncated_and_stale_caches_are_detected_and_rebuilt() {
     // Stale: built from other inputs.
     fs::write(&file, &bytes).unwrap();
     let mut other = settings.clone();
-    other.environments = Some(vec![0, 1]);
+    other.environments = Some(vec![EnvId(0), EnvId(1)]);
     assert!(matches!(cache::load(&dir, &other), Err(CacheError::Stale)));
     let (d, report) = cache::load_or_compute(&dir, &other, CacheUse::Reuse);
     assert!(!report.cache_used);
-    assert_eq!(d.env_ids, vec![0, 1]);
+    assert_eq!(d.env_ids, vec![EnvId(0), EnvId(1)]);
 }
 
 #[test]

@@ -343,7 +343,7 @@ fn the_fitted_condition_teaches_with_the_fit_of_a_real_study() {
     let ids: Vec<u64> = served
         .examples
         .iter()
-        .map(|e| e.environment_id as u64)
+        .map(|e| e.environment_id.0 as u64)
         .collect();
     let selected: Vec<u64> = fitted["environment_ids"]
         .as_array()

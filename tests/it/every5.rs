@@ -11,12 +11,12 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use exemplar::driving::cache;
-use exemplar::driving::env::N_ENVIRONMENTS;
+use exemplar::driving::env::EnvId;
 use exemplar::driving::library::{Domain, PrecomputeSettings};
 
 pub fn settings() -> PrecomputeSettings {
     PrecomputeSettings {
-        environments: Some((0..N_ENVIRONMENTS).step_by(5).collect()),
+        environments: Some(EnvId::every(5)),
         ..PrecomputeSettings::default()
     }
 }

@@ -6,6 +6,7 @@
 
 use serde_json::Value;
 
+use exemplar::driving::env::EnvId;
 use exemplar::study::fit::recovery::{RecoverySettings, recovery};
 use exemplar::study::fit::{
     Design, DesignGroup, FitModel, Fitter, Responses, ScopeFit, Search, log_likelihood,
@@ -37,7 +38,7 @@ fn design(r: &Value) -> Design {
         .unwrap()
         .iter()
         .map(|q| TestQuestion {
-            environment_id: q["environment_id"].as_u64().unwrap() as usize,
+            environment_id: EnvId(q["environment_id"].as_u64().unwrap() as usize),
             options: serde_json::from_value(q["options"].clone()).unwrap(),
             correct: q["correct"].as_u64().unwrap() as usize,
         })

@@ -28,7 +28,7 @@ pub fn assert_every_scene_keeps_both_cars_in_view(
         Ready::new(Arc::new(domain), study.clone()).expect("every scene framed and rendered");
     let domain = &ready.domain;
     let star = domain.hypotheses.star;
-    let mut scenes: Vec<(usize, Vec<usize>)> = study
+    let mut scenes: Vec<(exemplar::driving::env::EnvId, Vec<usize>)> = study
         .training
         .values()
         .flatten()

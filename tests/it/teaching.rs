@@ -15,6 +15,7 @@ use std::collections::HashSet;
 use std::sync::OnceLock;
 
 use exemplar::driving::dynamics::rollout;
+use exemplar::driving::env::EnvId;
 use exemplar::driving::env::Environment;
 use exemplar::driving::library::Domain;
 use exemplar::driving::strategy::{EnvClass, Strategy};
@@ -286,7 +287,7 @@ fn coverage_random_has_exactly_one_environment_per_strategy() {
 fn random_baseline_has_eight_distinct_environments_of_median_exact_informativeness() {
     let f = fixture();
     let c = f.plan.condition(Condition::Random);
-    let ids: HashSet<usize> = c.environment_ids.iter().copied().collect();
+    let ids: HashSet<EnvId> = c.environment_ids.iter().copied().collect();
     assert_eq!(ids.len(), 8);
     let d = c.random_draws.as_ref().unwrap();
     assert_eq!(d.sequences, 1000);
@@ -590,7 +591,7 @@ fn selection_is_reproducible_to_the_bit_and_the_seed_moves_the_random_draws() {
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&a.p_after), bits(&b.p_after));
     }
-    let ids = |p: &TeachingPlan| -> Vec<usize> { p.questions.iter().map(|q| q.env_id).collect() };
+    let ids = |p: &TeachingPlan| -> Vec<EnvId> { p.questions.iter().map(|q| q.env_id).collect() };
     assert_eq!(ids(&f.plan), ids(&again));
     let other = teaching::plan_with_table(
         f.domain,

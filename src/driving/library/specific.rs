@@ -88,13 +88,13 @@ pub struct Refinement {
 impl Refinement {
     pub fn of(settings: &PrecomputeSettings) -> Self {
         Refinement {
-            max_hypotheses: settings.refine_per_environment,
-            iterations: settings.refine_iterations,
-            patience: settings.refine_patience,
-            min_gain: settings.refine_min_gain,
-            blend_rounds: settings.blend_rounds,
-            exact_polish_iterations: settings.exact_polish_iterations,
-            exact_polish_candidates: settings.exact_polish_candidates,
+            max_hypotheses: settings.tuning.refine,
+            iterations: settings.tuning.refine_iterations,
+            patience: settings.tuning.refine_patience,
+            min_gain: settings.tuning.refine_min_gain,
+            blend_rounds: settings.tuning.blend_rounds,
+            exact_polish_iterations: settings.tuning.exact_polish_iterations,
+            exact_polish_candidates: settings.tuning.exact_polish_candidates,
             within_ranges: true,
         }
     }

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::driving::dynamics;
-use crate::driving::env::Environment;
+use crate::driving::env::{EnvId, Environment};
 use crate::driving::features;
 use crate::driving::params::{FEASIBILITY_TOLERANCE, STEPS};
 use crate::driving::strategy::{self, EnvClass, Strategy};
@@ -17,18 +17,18 @@ use super::Domain;
 pub struct Validation {
     pub environments: usize,
     /// Environments where θ*'s trajectory leaves the road or breaks a bound.
-    pub off_road: Vec<usize>,
+    pub off_road: Vec<EnvId>,
     /// Environments where θ*'s trajectory overlaps the other car although
     /// some trajectory of the environment's library does not.
-    pub avoidable_collisions: Vec<usize>,
+    pub avoidable_collisions: Vec<EnvId>,
     /// Environments where every library trajectory overlaps the other car.
-    pub unavoidable_collisions: Vec<usize>,
+    pub unavoidable_collisions: Vec<EnvId>,
 }
 
 /// Validates θ*'s optimum in every environment of the domain.
 pub fn validate_theta_star(domain: &Domain) -> Validation {
     let star = domain.hypotheses.star;
-    let per_env: Vec<(usize, bool, Option<bool>)> = (0..domain.env_ids.len())
+    let per_env: Vec<(EnvId, bool, Option<bool>)> = (0..domain.env_ids.len())
         .into_par_iter()
         .map(|i| {
             let id = domain.env_ids[i];
@@ -74,19 +74,19 @@ pub struct MergeCompletion {
     pub finished: usize,
     /// Merging environments where θ*'s optimum does not finish although
     /// some trajectory of the library does, without touching the other car.
-    pub unfinished_but_feasible: Vec<usize>,
+    pub unfinished_but_feasible: Vec<EnvId>,
     /// Merging environments where no library trajectory finishes cleanly.
-    pub unfinished_infeasible: Vec<usize>,
+    pub unfinished_infeasible: Vec<EnvId>,
     /// Braking environments whose θ*'s optimum passes (leaves the lane)...
     pub brake_pass: usize,
     /// ...and of those, the ones still behind the other car at the end.
-    pub brake_pass_behind_at_end: Vec<usize>,
+    pub brake_pass_behind_at_end: Vec<EnvId>,
 }
 
 /// [`MergeCompletion`] of a domain.
 pub fn merge_completion(domain: &Domain) -> MergeCompletion {
     let star = domain.hypotheses.star;
-    let per_env: Vec<(usize, EnvClass, Strategy, bool, bool, bool)> = (0..domain.env_ids.len())
+    let per_env: Vec<(EnvId, EnvClass, Strategy, bool, bool, bool)> = (0..domain.env_ids.len())
         .into_par_iter()
         .filter(|&i| {
             matches!(

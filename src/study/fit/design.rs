@@ -13,6 +13,7 @@ use crate::teaching::pilot::{PilotError, question_shares};
 use crate::teaching::questions::TestQuestion;
 
 use super::{LOG10_MAX, LOG10_MIN};
+use crate::driving::env::EnvId;
 use crate::study::snapshot::PlanSnapshot;
 
 /// One stored answer, as the fit reads it.
@@ -132,14 +133,14 @@ impl Design {
 pub struct DesignGroup {
     pub condition: Condition,
     /// Training environment ids, in the order shown.
-    pub training: Vec<usize>,
+    pub training: Vec<EnvId>,
 }
 
 /// Why a design or a set of answers cannot be fitted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FitError {
     #[error("environment {0} is not in the domain's distance table")]
-    UnknownEnvironment(usize),
+    UnknownEnvironment(EnvId),
     /// A test question the domain does not have (the pilot's checks).
     #[error(transparent)]
     Question(#[from] PilotError),

@@ -10,6 +10,7 @@ use super::bootstrap::{Bootstrap, bootstrap};
 use super::{
     Design, FitError, Fitter, GRID_PER_DECADE, LOG10_MAX, LOG10_MIN, Responses, ScopeFit, Search,
 };
+use crate::driving::env::EnvId;
 use crate::study::Condition;
 use crate::study::stats::{NotComputable, serialize_computed};
 
@@ -26,7 +27,7 @@ pub struct GridInfo {
 pub struct GroupInfo {
     pub condition: Condition,
     /// Training environment ids, in the order shown.
-    pub training: Vec<usize>,
+    pub training: Vec<EnvId>,
     pub participants: usize,
 }
 

@@ -7,6 +7,7 @@
 use super::bootstrap::bootstrap;
 use super::recovery::{RecoverySettings, draw, recovery};
 use super::*;
+use crate::driving::env::EnvId;
 use crate::driving::strategy::{EnvClass, Strategy};
 use crate::study::Condition;
 use crate::teaching::distances::{DistanceTable, EnvDistances};
@@ -15,7 +16,7 @@ use crate::teaching::questions::TestQuestion;
 
 fn table() -> DistanceTable {
     let e = |id, r: [f64; 3]| EnvDistances {
-        env_id: id,
+        env_id: EnvId(id),
         class: EnvClass::Merging,
         reward: r.to_vec(),
         euclid: r.to_vec(),
@@ -33,8 +34,8 @@ fn shares(rewards: [[f64; 4]; 3]) -> Vec<[f64; 4]> {
 }
 
 fn design() -> Design {
-    let q = |environment_id, correct| TestQuestion {
-        environment_id,
+    let q = |id, correct| TestQuestion {
+        environment_id: EnvId(id),
         options: [0, 1, 2, 0],
         correct,
     };
@@ -43,11 +44,11 @@ fn design() -> Design {
         vec![
             DesignGroup {
                 condition: Condition::Exact,
-                training: vec![10],
+                training: vec![EnvId(10)],
             },
             DesignGroup {
                 condition: Condition::Random,
-                training: vec![20],
+                training: vec![EnvId(20)],
             },
         ],
         vec![q(30, 2), q(40, 0)],
@@ -329,12 +330,15 @@ fn no_participants_and_malformed_answers_are_refused_with_the_reason() {
         &table(),
         vec![DesignGroup {
             condition: Condition::Exact,
-            training: vec![99],
+            training: vec![EnvId(99)],
         }],
         d.questions.clone(),
         d.shares.clone(),
     );
-    assert_eq!(unknown.unwrap_err(), FitError::UnknownEnvironment(99));
+    assert_eq!(
+        unknown.unwrap_err(),
+        FitError::UnknownEnvironment(EnvId(99))
+    );
 }
 
 #[test]

@@ -12,6 +12,7 @@ use super::super::AppState;
 use super::super::error::WebError;
 use super::super::extract::{Path, Query};
 use crate::driving::describe::{ModelDescription, TrajectoryDescription};
+use crate::driving::env::EnvId;
 use crate::driving::env::N_ENVIRONMENTS;
 use crate::study::snapshot::{ConditionSnapshot, QuestionSnapshot};
 
@@ -57,7 +58,7 @@ pub async fn trajectory_json(
     Query(params): Query<HashMap<String, String>>,
 ) -> Result<Json<TrajectoryDescription>, WebError> {
     let domain = &state.ready()?.domain;
-    let env_id: usize = raw_id.parse().map_err(|_| {
+    let env_id: EnvId = raw_id.parse().map_err(|_| {
         WebError::AdminNotFound(format!(
             "there is no environment {raw_id:?} (ids are 0 to {})",
             N_ENVIRONMENTS - 1
@@ -107,7 +108,7 @@ pub struct ShownQuestion {
     /// Position in the participant's question order (0-based; the test
     /// step `/s/{token}/test/{position}`).
     pub position: usize,
-    pub environment_id: usize,
+    pub environment_id: EnvId,
     /// Hypothesis of the option at each displayed position 0..3 (the radio
     /// button's `value` on the test page).
     pub shown: [usize; 4],
@@ -123,7 +124,7 @@ pub struct SessionView {
     /// control, demographics, done).
     pub step: crate::study::journey::StepKind,
     /// Training environment ids, in the order shown.
-    pub training: Vec<usize>,
+    pub training: Vec<EnvId>,
     /// Every test question in the order shown.
     pub questions: Vec<ShownQuestion>,
 }
@@ -199,10 +200,10 @@ mod tests {
             condition: Condition::CoverageNoise,
             mode: Mode::Debug,
             step: StepKind::Demographics,
-            training: vec![3, 9],
+            training: vec![EnvId(3), EnvId(9)],
             questions: vec![ShownQuestion {
                 position: 0,
-                environment_id: 8,
+                environment_id: EnvId(8),
                 shown: [41, 31, 21, 11],
             }],
         };

@@ -17,6 +17,7 @@ use super::super::{AppState, OPTION_LETTERS, Ready};
 use super::auth::Identity;
 use super::dashboard::participant_id;
 use super::iso_time;
+use crate::driving::env::EnvId;
 use crate::store::{self, AuditEntry, ParticipantRow, ResponseRow, StepEventRow, TrainingRow};
 use crate::study::scoring::{ParticipantScore, confidence_score};
 use crate::study::snapshot::PlanSnapshot;
@@ -213,7 +214,11 @@ fn training_view(
         seconds: seconds(t.shown_at, t.finished_at),
         replays: t.replays,
         scene: format!("t{}", t.position),
-        svg: ready.render_scene(&format!("t{}", t.position), t.environment_id as usize, star)?,
+        svg: ready.render_scene(
+            &format!("t{}", t.position),
+            EnvId::from_stored(t.environment_id),
+            star,
+        )?,
     })
 }
 
@@ -242,7 +247,7 @@ fn answer_view(
             scene: format!("q{}{letter}", a.position),
             svg: ready.render_scene(
                 &format!("q{}{letter}", a.position),
-                a.environment_id as usize,
+                EnvId::from_stored(a.environment_id),
                 h,
             )?,
         });

@@ -7,6 +7,7 @@ use reqwest::StatusCode;
 use reqwest::header::{COOKIE, SET_COOKIE};
 
 use crate::helpers::{ADMIN_TOKEN, TestApp, attr_after, location, spawn_app};
+use exemplar::driving::env::EnvId;
 
 /// A concrete path for a route template.
 fn concrete(path: &str) -> String {
@@ -679,7 +680,7 @@ async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_th
     assert_eq!(v["mode"], "debug");
     assert_eq!(v["step"], "consent");
     let ready = app.state.ready().unwrap();
-    let training: Vec<usize> = serde_json::from_value(v["training"].clone()).unwrap();
+    let training: Vec<EnvId> = serde_json::from_value(v["training"].clone()).unwrap();
     assert_eq!(training, ready.plan.training_of(p.condition));
     assert_eq!(v["questions"].as_array().unwrap().len(), 6);
     // Walk to the first test question.
@@ -698,7 +699,7 @@ async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_th
         let k: usize = action.rsplit('/').next().unwrap().parse().unwrap();
         let q = &v["questions"][k];
         assert_eq!(q["position"], k);
-        let env = q["environment_id"].as_u64().unwrap() as usize;
+        let env = EnvId(q["environment_id"].as_u64().unwrap() as usize);
         let shown: [usize; 4] = serde_json::from_value(q["shown"].clone()).unwrap();
         let question = ready
             .plan
@@ -803,7 +804,7 @@ async fn the_pilot_predicts_every_condition_under_every_model_with_choice_distri
     for c in conditions {
         let condition: exemplar::study::Condition =
             c["condition"].as_str().unwrap().parse().unwrap();
-        let training: Vec<usize> = serde_json::from_value(c["training"].clone()).unwrap();
+        let training: Vec<EnvId> = serde_json::from_value(c["training"].clone()).unwrap();
         assert_eq!(training, ready.plan.training_of(condition));
         let by_model = c["by_model"].as_array().unwrap();
         assert_eq!(by_model.len(), 6);
@@ -813,7 +814,7 @@ async fn the_pilot_predicts_every_condition_under_every_model_with_choice_distri
             let mut p_correct = 0.0;
             let mut score = 0.0;
             for (q, plan_q) in questions.iter().zip(&ready.plan.questions) {
-                assert_eq!(q["environment_id"], plan_q.environment_id);
+                assert_eq!(q["environment_id"], plan_q.environment_id.0);
                 let options: [usize; 4] = serde_json::from_value(q["options"].clone()).unwrap();
                 assert_eq!(options, plan_q.options, "the plan's canonical order");
                 assert_eq!(q["correct"], plan_q.correct);

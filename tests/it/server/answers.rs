@@ -7,6 +7,7 @@ use exemplar::study::Status;
 use exemplar::study::journey::StepKind;
 
 use super::balance::admit;
+use exemplar::driving::env::EnvId;
 
 /// Records one answer in a transaction of its own, as the writer's
 /// fallback does.
@@ -85,7 +86,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
     assert_eq!(shown(&pools, &p, 1, StepKind::Training, 2_500).await, 2_000);
     let training = Answer::Training {
         position: 0,
-        environment_id: 77,
+        environment_id: EnvId(77),
         replays: 2,
     };
     record(&pools, &p, 1, &training, 9_000)
@@ -109,7 +110,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
     let test = Answer::Test {
         position: 0,
         question_index: 3,
-        environment_id: 5,
+        environment_id: EnvId(5),
         option_order: [9, 1, 4, 2],
         choice_position: 2,
         chosen_hypothesis: 4,
@@ -205,7 +206,7 @@ async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were()
     let bad = Answer::Test {
         position: 0,
         question_index: 0,
-        environment_id: 5,
+        environment_id: EnvId(5),
         option_order: [0, 1, 2, 3],
         choice_position: 9,
         chosen_hypothesis: 4,

@@ -4,6 +4,7 @@
 use std::sync::{Arc, OnceLock};
 
 use exemplar::config::Config;
+use exemplar::driving::env::EnvId;
 use exemplar::driving::env::N_ENVIRONMENTS;
 use exemplar::driving::library::{Domain, PrecomputeSettings, precompute};
 use exemplar::store::{self, TableCounts};
@@ -64,11 +65,7 @@ pub async fn spawn_app_with(configure: impl FnOnce(&mut Config), prepared: bool)
 pub fn reduced_settings() -> PrecomputeSettings {
     PrecomputeSettings {
         theta_half_width: 1,
-        environments: Some(
-            (0..N_ENVIRONMENTS)
-                .step_by(N_ENVIRONMENTS / 24 + 1)
-                .collect(),
-        ),
+        environments: Some(EnvId::every(N_ENVIRONMENTS / 24 + 1)),
         ..Default::default()
     }
 }

@@ -8,6 +8,7 @@ use exemplar::study::{Condition, Mode, Platform, Status};
 use reqwest::StatusCode;
 
 use crate::helpers::{answer_fields, page_form, spawn_app, spawn_app_with};
+use exemplar::driving::env::EnvId;
 
 #[tokio::test]
 async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_submit_form() {
@@ -67,11 +68,15 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
     .collect();
     assert_eq!(
         shown,
-        training.iter().map(|&e| e as i64).collect::<Vec<_>>()
+        training.iter().map(|e| e.as_i64()).collect::<Vec<_>>()
     );
     for a in &answers {
-        let h =
-            helpful_environments_of(&ready.domain, training, a.environment_id as usize).unwrap();
+        let h = helpful_environments_of(
+            &ready.domain,
+            training,
+            EnvId::from_stored(a.environment_id),
+        )
+        .unwrap();
         assert!(h.unsigned_abs() as usize <= training.len());
     }
     let score = ParticipantScore::of(

@@ -8,6 +8,7 @@ use exemplar::web::Preparation;
 use reqwest::StatusCode;
 
 use crate::helpers::{TestApp, reduced_settings, spawn_app_preparing};
+use exemplar::driving::env::EnvId;
 
 async fn wait_for_ready(app: &TestApp, limit: Duration) -> bool {
     let deadline = Instant::now() + limit;
@@ -80,7 +81,10 @@ async fn a_plan_with_an_environment_outside_the_domain_is_refused_naming_it() {
         .await
         .unwrap();
     let mut plan = StudyPlan::for_tests(&domain);
-    let missing = (0..21_216).find(|e| domain.index_of(*e).is_none()).unwrap();
+    let missing = (0..21_216)
+        .map(EnvId)
+        .find(|e| domain.index_of(*e).is_none())
+        .unwrap();
     plan.questions[0].environment_id = missing;
     let err = tokio::task::spawn_blocking(move || exemplar::web::Ready::new(domain, plan))
         .await
