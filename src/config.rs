@@ -116,6 +116,11 @@ pub struct TeachingSettings {
     /// τ/λ, selects the `fitted` condition's sequence (none: no `fitted`
     /// condition).
     pub fitted: Option<PathBuf>,
+    /// δ: an environment where θ*'s optimum beats every trajectory of
+    /// another strategy by less than this reward is *ambiguous*; `precompute`
+    /// counts them and `select` names the plan's scenes that are
+    /// (driving::margins). > 0.
+    pub margin: f64,
 }
 
 impl Default for TeachingSettings {
@@ -133,6 +138,7 @@ impl Default for TeachingSettings {
             random_sequences: t.random_sequences,
             questions: t.questions,
             fitted: None,
+            margin: crate::driving::margins::DEFAULT_MARGIN,
         }
     }
 }
@@ -456,6 +462,8 @@ impl Config {
         );
         check_min_gain(self.precompute.refine_min_gain)
             .map_err(|e| anyhow::anyhow!("precompute.refine_min_gain {e}"))?;
+        crate::driving::margins::check_margin(self.teaching.margin)
+            .map_err(|e| anyhow::anyhow!("teaching.margin {e}"))?;
         self.teaching_config()?;
         anyhow::ensure!(!self.study.id.is_empty(), "the study id must not be empty");
         anyhow::ensure!(

@@ -13,6 +13,7 @@ use crate::driving::gap::{self, GapChecks, GapReport};
 use crate::driving::library::{
     Domain, MergeCompletion, PrecomputeStats, Validation, merge_completion, validate_theta_star,
 };
+use crate::driving::margins::MarginReport;
 
 #[derive(Args, Debug)]
 pub struct PrecomputeArgs {
@@ -67,6 +68,9 @@ struct Report {
     environments_per_class: BTreeMap<&'static str, usize>,
     environments_per_theta_star_strategy: BTreeMap<&'static str, usize>,
     merges: MergeCompletion,
+    /// How decisively θ*'s optimum wins over another strategy, and the
+    /// ambiguous environments at `[teaching] margin` δ.
+    margins: MarginReport,
     /// Against the smoothed reference.
     #[serde(skip_serializing_if = "Option::is_none")]
     gap: Option<GapReport>,
@@ -123,6 +127,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
         environments_per_class: per_class,
         environments_per_theta_star_strategy: per_strategy,
         merges: merge_completion(&domain),
+        margins: MarginReport::of(&domain, star, config.teaching.margin),
         gap,
         gap_exact,
         validation: args.validate.then(|| validate_theta_star(&domain)),
@@ -159,6 +164,7 @@ fn print_report(r: &Report) {
     }
     print_library(r);
     print_merges(&r.merges);
+    print_margins(&r.margins);
     for (what, g) in [("smoothed", &r.gap), ("exact", &r.gap_exact)] {
         let Some(g) = g else { continue };
         print_gap(what, g);
@@ -204,6 +210,41 @@ fn print_library(r: &Report) {
     for (k, v) in &r.environments_per_theta_star_strategy {
         println!("  {k:<18} {v:>6}");
     }
+}
+
+/// How decisively θ*'s optima win, and which do not by δ.
+fn print_margins(m: &MarginReport) {
+    let q = m.quantiles;
+    println!(
+        "theta*'s margins over another strategy ({} environments): min {:.2e}, 1% {:.2e}, 5% {:.2e}, median {:.2e}",
+        m.with_rival, q.min, q.p1, q.p5, q.median
+    );
+    let listed: Vec<String> = m
+        .environments
+        .iter()
+        .take(12)
+        .map(|e| {
+            format!(
+                "{} ({} by {:.1e} over {})",
+                e.env_id,
+                e.strategy.name(),
+                e.margin,
+                e.rival.name()
+            )
+        })
+        .collect();
+    println!(
+        "{} ambiguous at delta = {}{}{}",
+        m.ambiguous,
+        m.delta,
+        if listed.is_empty() { "" } else { ": " },
+        listed.join(", ")
+            + if m.ambiguous > listed.len() {
+                ", ... (--json lists all)"
+            } else {
+                ""
+            }
+    );
 }
 
 /// How θ*'s merges and passes end.

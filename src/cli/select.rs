@@ -129,11 +129,15 @@ struct Output<'a> {
     conditions: Vec<&'a teaching::ConditionSelection>,
     questions: &'a [teaching::SelectedQuestion],
     discrimination: &'a teaching::Discrimination,
+    /// The plan's scenes that are ambiguous at `[teaching] margin`.
+    ambiguity: teaching::ambiguity::PlanAmbiguity,
 }
 
 pub fn run(args: SelectArgs) -> anyhow::Result<()> {
     let a = &args.teaching;
+    let (config, _) = a.config()?;
     let (domain, table, plan) = a.plan()?;
+    let ambiguity = teaching::ambiguity::check(&domain, &plan, config.teaching.margin);
     let conditions: Vec<_> = plan
         .conditions
         .iter()
@@ -152,6 +156,7 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
             conditions,
             questions: &plan.questions,
             discrimination: &plan.discrimination,
+            ambiguity,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
@@ -186,7 +191,36 @@ pub fn run(args: SelectArgs) -> anyhow::Result<()> {
         );
     }
     print_discrimination(&plan.discrimination);
+    print_ambiguity(&ambiguity);
     Ok(())
+}
+
+/// The plan's scenes that rounding could decide.
+fn print_ambiguity(a: &teaching::ambiguity::PlanAmbiguity) {
+    use teaching::ambiguity::Ambiguity;
+    println!(
+        "\nambiguous scenes at margin {} (docs/model.md, \"Margins\"): {} of {}",
+        a.delta,
+        a.ambiguous.len(),
+        a.scenes
+    );
+    for s in &a.ambiguous {
+        let why = match s.why {
+            Ambiguity::ThetaStar {
+                strategy,
+                rival,
+                margin,
+            } => format!(
+                "θ*'s {} beats {} by {margin:.1e}",
+                strategy.name(),
+                rival.name()
+            ),
+            Ambiguity::Option { hypothesis, margin } => {
+                format!("option #{hypothesis} is its own best by {margin:.1e}")
+            }
+        };
+        println!("  env {:>5} ({}): {why}", s.env_id, s.shown_in.join(", "));
+    }
 }
 
 /// How far apart the questions put the models: the pairs least told apart.

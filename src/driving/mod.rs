@@ -24,6 +24,7 @@
 //! | `library/columns.rs` | … many rewards at once: 5-vectors held in columns |
 //! | `library/validate.rs` | … the checks of θ\*'s optimum |
 //! | [`strategy`] | classes and strategies (Fig. 1) |
+//! | [`margins`] | how decisively each optimum wins against another strategy; ambiguity at δ |
 //! | [`progress`] | how the precompute reports its progress |
 //! | [`cache`] | the precompute's disk cache |
 //! | [`gap`] | the optimality gap against a multi-start reference |
@@ -38,6 +39,7 @@ pub mod gap;
 pub mod hypotheses;
 pub mod ilqr;
 pub mod library;
+pub mod margins;
 pub mod objective;
 pub mod optimize;
 pub mod params;

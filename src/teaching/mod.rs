@@ -16,8 +16,10 @@
 //! draws the random sequences; [`select`] builds the nine conditions'
 //! sequences (with the τ/λ search); [`questions`] the six test questions;
 //! [`evaluate`] Table 2 and Fig. 2; [`pilot`] the predicted test
-//! performance of every (condition, model).
+//! performance of every (condition, model); [`ambiguity`] which scenes of
+//! a plan the solver's rounding could decide.
 
+pub mod ambiguity;
 pub mod baselines;
 pub mod discriminate;
 pub mod distances;

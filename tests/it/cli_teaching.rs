@@ -51,6 +51,35 @@ fn epsilon_seed_and_threshold_out_of_range_are_refused_by_value() {
 }
 
 #[test]
+fn a_margin_that_is_not_above_zero_is_refused_by_name() {
+    for (value, names) in [
+        ("0", "teaching.margin 0"),
+        ("-0.5", "teaching.margin -0.5"),
+        ("nan", "EXEMPLAR_TEACHING_MARGIN"),
+        ("many", "EXEMPLAR_TEACHING_MARGIN"),
+    ] {
+        for command in ["select", "precompute"] {
+            let out = Command::new(env!("CARGO_BIN_EXE_exemplar"))
+                .args([command, "--json"])
+                .env("EXEMPLAR_TEACHING_MARGIN", value)
+                .env(
+                    "EXEMPLAR_CACHE_DIR",
+                    std::env::temp_dir().join("exemplar-cli-test-unused"),
+                )
+                .output()
+                .expect("runs");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{command} margin {value}: {err}"
+            );
+            assert!(err.contains(names), "{command} margin {value}: {err}");
+        }
+    }
+}
+
+#[test]
 fn theta_star_outside_the_hypothesis_space_is_refused_with_the_weights() {
     refused(&["select", "--theta-star", "-64,-0.3,-1,-0.1,-0.5"], "-0.3");
     let (code, _, err) = exemplar(&["evaluate", "--theta-star", "-64,-0.3,-1,-0.1,-0.5"]);
@@ -106,6 +135,14 @@ fn select_and_evaluate_print_the_nine_sequences_and_table_2_on_a_reduced_grid() 
         assert_eq!(ids.len(), c["strategies"].as_array().unwrap().len());
     }
     assert_eq!(v["questions"].as_array().unwrap().len(), 6);
+    // The plan's scenes checked against δ: each one listed is below it.
+    let a = &v["ambiguity"];
+    assert_eq!(a["delta"], 0.001);
+    assert!(a["scenes"].as_u64().unwrap() >= 6, "{a}");
+    for s in a["ambiguous"].as_array().unwrap() {
+        assert!(s["why"]["margin"].as_f64().unwrap() < 0.001, "{s}");
+        assert!(!s["shown_in"].as_array().unwrap().is_empty(), "{s}");
+    }
     // The reward distances clamped to 0 are counted, goal-only ones
     // included, and are solver noise: none is a library optimum beaten
     // by more than rounding (which would be a solver fault).

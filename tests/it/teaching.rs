@@ -712,3 +712,73 @@ fn every_scene_of_the_plan_is_framed_with_both_cars_in_view_at_every_step() {
     assert_eq!(checked, training + 24);
     assert!(zoomed < checked / 2, "{zoomed} of {checked} zoomed out");
 }
+
+/// θ*'s margins on the reduced grid: every optimum is the best of its
+/// library (a margin is never negative), a rival always takes another
+/// strategy, exactly the environments below δ are listed, and the counts
+/// add up; the plan's check lists only scenes below δ, and a larger δ only
+/// adds to it.
+#[test]
+fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
+    use exemplar::driving::margins::{MarginReport, margins};
+    use exemplar::teaching::ambiguity::{self, Ambiguity};
+    let f = fixture();
+    let star = f.domain.hypotheses.star;
+    let all = margins(f.domain, star);
+    let delta = 1e-3;
+    let mut below = Vec::new();
+    for (i, m) in all.iter().enumerate() {
+        let class = f.domain.libraries[i].class;
+        let Some(m) = m else {
+            assert_eq!(class, EnvClass::Other, "env index {i}");
+            continue;
+        };
+        assert_eq!(m.strategy, f.domain.optimum(i, star).strategy);
+        if let Some((rival, r)) = m.rival {
+            assert_ne!(rival, m.strategy);
+            assert!(m.gap() >= 0.0, "env index {i}: {} over {r}", m.reward);
+            if m.gap() < delta {
+                below.push(f.domain.env_ids[i]);
+            }
+        }
+    }
+    let report = MarginReport::of(f.domain, star, delta);
+    let listed: Vec<EnvId> = report.environments.iter().map(|e| e.env_id).collect();
+    assert_eq!(listed, below);
+    assert_eq!(report.ambiguous, below.len());
+    let total: usize = report.by_strategy.iter().map(|s| s.1).sum();
+    let ambiguous: usize = report.by_strategy.iter().map(|s| s.2).sum();
+    assert_eq!(ambiguous, below.len());
+    assert!(total >= report.with_rival && report.with_rival > 0);
+    let q = report.quantiles;
+    assert!(q.min <= q.p1 && q.p1 <= q.p5 && q.p5 <= q.median, "{q:?}");
+
+    let small = ambiguity::check(f.domain, &f.plan, delta);
+    let large = ambiguity::check(f.domain, &f.plan, 1.0);
+    for s in &small.ambiguous {
+        let margin = match s.why {
+            Ambiguity::ThetaStar { margin, .. } | Ambiguity::Option { margin, .. } => margin,
+        };
+        assert!(margin < delta, "{s:?}");
+        assert!(large.ambiguous.contains(s) || margin >= 1.0, "{s:?}");
+    }
+    assert!(large.ambiguous.len() >= small.ambiguous.len());
+    // At δ = 1 every shown scene where θ* has a rival is listed.
+    let with_rival = large
+        .ambiguous
+        .iter()
+        .filter(|s| matches!(s.why, Ambiguity::ThetaStar { .. }))
+        .count();
+    let shown_interacting: HashSet<EnvId> = f
+        .plan
+        .conditions
+        .iter()
+        .flat_map(|c| c.environment_ids.iter().copied())
+        .chain(f.plan.questions.iter().map(|q| q.env_id))
+        .filter(|&e| {
+            let i = f.domain.index_of(e).unwrap();
+            all[i].and_then(|m| m.rival).is_some()
+        })
+        .collect();
+    assert_eq!(with_rival, shown_interacting.len());
+}
