@@ -34,6 +34,15 @@ pub const FILE_NAME: &str = "domain.bin";
 
 /// The cache key of a precompute.
 pub fn key(settings: &PrecomputeSettings) -> [u8; 32] {
+    let mut settings = serde_json::to_value(settings).expect("settings serialise");
+    // `[precompute] refine` keeps the name the key has always given it, so
+    // that the caches, and the plan snapshots of running studies that name
+    // their domain by this key, stay valid (a test pins the key).
+    if let Some(map) = settings.as_object_mut()
+        && let Some(refine) = map.remove("refine")
+    {
+        map.insert("refine_per_environment".into(), refine);
+    }
     let inputs = serde_json::json!({
         "format": FORMAT_VERSION,
         "algorithm": ALGORITHM_VERSION,
@@ -541,4 +550,23 @@ pub fn load_or_compute_observed(
             cache_file: file,
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The full grid's key under the default settings. A change of the key
+    /// rebuilds every cache once, and a running study then stores its plan
+    /// again under a new snapshot (the snapshot names its domain by this
+    /// key): intended with a new [`ALGORITHM_VERSION`], and then this
+    /// value is updated with it; never as a side effect of renaming code.
+    #[test]
+    fn the_default_key_changes_only_with_the_algorithm() {
+        assert_eq!(ALGORITHM_VERSION, 12);
+        assert_eq!(
+            hex::encode(key(&PrecomputeSettings::default())),
+            "00745d49d2fea6b9344e3a6006e9d0cfdd753da48fa052eebfdacc4d110e8267"
+        );
+    }
 }
