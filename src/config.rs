@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::driving::hypotheses::Hypotheses;
 use crate::driving::library::{PrecomputeSettings, PrecomputeTuning};
 use crate::study::Condition;
-use crate::teaching::{QuestionRule, TeachingConfig};
+use crate::teaching::{AmbiguousScenes, QuestionRule, TeachingConfig};
 
 mod env;
 mod keys;
@@ -121,6 +121,9 @@ pub struct TeachingSettings {
     /// counts them and `select` names the plan's scenes that are
     /// (driving::margins). > 0.
     pub margin: f64,
+    /// "report" (select as the paper does, and list the plan's ambiguous
+    /// scenes) or "avoid" (never show one).
+    pub ambiguous: AmbiguousScenes,
 }
 
 impl Default for TeachingSettings {
@@ -138,7 +141,8 @@ impl Default for TeachingSettings {
             random_sequences: t.random_sequences,
             questions: t.questions,
             fitted: None,
-            margin: crate::driving::margins::DEFAULT_MARGIN,
+            margin: t.margin,
+            ambiguous: t.ambiguous,
         }
     }
 }
@@ -422,6 +426,8 @@ impl Config {
             random_length: t.random_length,
             random_sequences: t.random_sequences,
             questions: t.questions,
+            margin: t.margin,
+            ambiguous: t.ambiguous,
             fitted: t
                 .fitted
                 .as_deref()

@@ -39,6 +39,15 @@ pub struct TeachingArgs {
     /// EXEMPLAR_TEACHING_QUESTIONS; default: paper].
     #[arg(long, value_name = "RULE")]
     pub questions: Option<teaching::QuestionRule>,
+    /// Ambiguous scenes (docs/model.md, "Margins"): report (select as the
+    /// paper does and list them) or avoid (never show one) [env:
+    /// EXEMPLAR_TEACHING_AMBIGUOUS; default: report].
+    #[arg(long, value_name = "RULE")]
+    pub ambiguous: Option<teaching::AmbiguousScenes>,
+    /// δ: a scene where θ*'s optimum beats another strategy by less is
+    /// ambiguous; > 0 [env: EXEMPLAR_TEACHING_MARGIN; default: 0.001].
+    #[arg(long, allow_negative_numbers = true)]
+    pub margin: Option<f64>,
     /// A fit file (`exemplar fit --json`): adds the `fitted` condition,
     /// greedy under the fit's best model at its τ/λ [env:
     /// EXEMPLAR_TEACHING_FITTED; default: none].
@@ -71,6 +80,12 @@ impl TeachingArgs {
             if let Some(v) = self.questions {
                 t.questions = v;
             }
+            if let Some(v) = self.ambiguous {
+                t.ambiguous = v;
+            }
+            if let Some(v) = self.margin {
+                t.margin = v;
+            }
             if let Some(path) = &self.fit {
                 t.fitted = Some(path.clone());
             }
@@ -98,7 +113,7 @@ impl TeachingArgs {
         let (domain, _) = super::precompute::load_domain(&config, self.domain.cache_use());
         let t = std::time::Instant::now();
         let target = teaching.target.unwrap_or(domain.hypotheses.star);
-        let table = DistanceTable::from_domain(&domain, target);
+        let table = DistanceTable::for_teaching(&domain, target, &teaching);
         let distances = t.elapsed().as_secs_f64();
         // Every teaching error comes from the inputs (the configuration, or
         // a grid too reduced to hold test questions).
@@ -135,9 +150,8 @@ struct Output<'a> {
 
 pub fn run(args: SelectArgs) -> anyhow::Result<()> {
     let a = &args.teaching;
-    let (config, _) = a.config()?;
     let (domain, table, plan) = a.plan()?;
-    let ambiguity = teaching::ambiguity::check(&domain, &plan, config.teaching.margin);
+    let ambiguity = teaching::ambiguity::check(&domain, &plan, plan.config.margin);
     let conditions: Vec<_> = plan
         .conditions
         .iter()

@@ -161,7 +161,7 @@ fn domain_and_teaching_settings_flow_from_defaults_through_toml_and_environment_
 fn a_bad_setting_names_itself_and_its_value() {
     /// (file, environment, what the error must say).
     type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], &'a [&'a str]);
-    let cases: [Case; 9] = [
+    let cases: [Case; 11] = [
         (
             "",
             &[("EXEMPLAR_TEACHING_SEED", "x1")],
@@ -195,6 +195,16 @@ fn a_bad_setting_names_itself_and_its_value() {
             &[("EXEMPLAR_TEACHING_QUESTIONS", "best")],
             &["EXEMPLAR_TEACHING_QUESTIONS", "best", "discriminative"],
         ),
+        (
+            "[teaching]\nambiguous = \"hide\"\n",
+            &[],
+            &["hide", "report", "avoid"],
+        ),
+        (
+            "",
+            &[("EXEMPLAR_TEACHING_AMBIGUOUS", "sometimes")],
+            &["EXEMPLAR_TEACHING_AMBIGUOUS", "sometimes"],
+        ),
     ];
     for (toml, env, says) in cases {
         let e = format!("{:#}", load(toml, env, |_| {}).unwrap_err());
@@ -223,6 +233,10 @@ fn every_key_of_precompute_and_teaching_has_its_environment_variable() {
                 serde_json::Value::String(s) if key == "questions" => {
                     assert_eq!(s, "paper");
                     "discriminative".to_string()
+                }
+                serde_json::Value::String(s) if key == "ambiguous" => {
+                    assert_eq!(s, "report");
+                    "avoid".to_string()
                 }
                 serde_json::Value::Null if key == "theta_star" => "-64,-0.1,-1,-0.1,-0.5".into(),
                 serde_json::Value::Null if key == "fitted" => continue, // read from a file

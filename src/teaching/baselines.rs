@@ -36,11 +36,20 @@ pub fn random_baseline(
     table: &DistanceTable,
     config: &TeachingConfig,
 ) -> (Vec<usize>, RandomDraws) {
-    let n = table.environments();
-    let len = config.random_length.min(n);
+    // Drawn among the environments not avoided (all of them unless the
+    // table avoids some: then `pool[k] == k`, and the draws are the same).
+    let pool: Vec<usize> = (0..table.environments())
+        .filter(|&i| !table.is_avoided(i))
+        .collect();
+    let len = config.random_length.min(pool.len());
     let mut rng = seeded::stream(config.seed, streams::RANDOM_BASELINE);
     let sequences: Vec<Vec<usize>> = (0..config.random_sequences)
-        .map(|_| rand::seq::index::sample(&mut rng, n, len).into_vec())
+        .map(|_| {
+            rand::seq::index::sample(&mut rng, pool.len(), len)
+                .into_iter()
+                .map(|k| pool[k])
+                .collect()
+        })
         .collect();
     let engine = Engine::build(table, &UserModel::Exact);
     let prior = engine.prior(table.hypotheses());
@@ -77,7 +86,7 @@ pub fn coverage_random(
 ) -> (Vec<usize>, Vec<Strategy>) {
     let mut rng = seeded::stream(config.seed, streams::COVERAGE_RANDOM);
     let mut by_strategy: Vec<Vec<usize>> = vec![Vec::new(); Strategy::LABELS.len()];
-    for i in 0..table.environments() {
+    for i in (0..table.environments()).filter(|&i| !table.is_avoided(i)) {
         by_strategy[table.env_strategy(i).index()].push(i);
     }
     let mut picks = Vec::new();

@@ -359,7 +359,10 @@ pub fn select_discriminative(
             };
             let mut seen = HashSet::new();
             for _ in 0..OPTION_SETS {
-                if let Some(q) = pools.draw(&mut rng) {
+                if let Some(q) = pools
+                    .draw(&mut rng)
+                    .filter(|q| super::questions::decisive(domain, table, q))
+                {
                     let mut set: Vec<usize> = q.options.iter().map(|o| o.hypothesis).collect();
                     set.sort_unstable();
                     if seen.insert(set) {

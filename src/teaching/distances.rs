@@ -22,11 +22,12 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::{AmbiguousScenes, TeachingConfig};
 use crate::driving::dynamics::{self, Controls, States};
-use crate::driving::env::EnvId;
-use crate::driving::env::{Environment, Goal};
+use crate::driving::env::{EnvId, Environment, Goal};
 use crate::driving::features::{self, Features};
 use crate::driving::library::{Domain, EnvLibrary, OWN_GOAL_ONLY};
+use crate::driving::margins;
 use crate::driving::params::STEPS;
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -81,6 +82,14 @@ pub struct DistanceTable {
     env_ids: Vec<EnvId>,
     env_class: Vec<EnvClass>,
     env_profile: Vec<u32>,
+    /// Per environment: ambiguous and avoided (never shown;
+    /// [`DistanceTable::avoiding`]); all false unless avoiding.
+    ambiguous: Vec<bool>,
+    /// Per profile: some member is not avoided (its representative is then
+    /// the lowest such).
+    showable: Vec<bool>,
+    /// δ, when the ambiguous environments are avoided.
+    avoided_margin: Option<f64>,
     pub stats: TableStats,
 }
 
@@ -320,6 +329,9 @@ impl DistanceTable {
             representative: Vec::new(),
             members: Vec::new(),
             env_profile: Vec::with_capacity(env_ids.len()),
+            ambiguous: vec![false; env_ids.len()],
+            showable: Vec::new(),
+            avoided_margin: None,
             env_ids,
             env_class,
             stats,
@@ -367,7 +379,58 @@ impl DistanceTable {
             }
             table.env_profile.push(p);
         }
+        table.showable = vec![true; table.representative.len()];
         table
+    }
+
+    /// The table teaching selects on: [`Self::from_domain`], avoiding the
+    /// ambiguous environments when `config` says so.
+    pub fn for_teaching(domain: &Domain, target: usize, config: &TeachingConfig) -> DistanceTable {
+        let table = DistanceTable::from_domain(domain, target);
+        match config.ambiguous {
+            AmbiguousScenes::Report => table,
+            AmbiguousScenes::Avoid => {
+                let ambiguous = margins::margins(domain, target)
+                    .iter()
+                    .map(|m| m.is_some_and(|m| m.ambiguous(config.margin)))
+                    .collect();
+                table.avoiding(ambiguous, config.margin)
+            }
+        }
+    }
+
+    /// Marks these environments (by index) ambiguous at δ `margin`, never
+    /// to be shown: a profile's representative becomes its lowest member
+    /// that is not, and a profile with none is never shown.
+    pub fn avoiding(mut self, ambiguous: Vec<bool>, margin: f64) -> Self {
+        assert_eq!(ambiguous.len(), self.env_ids.len());
+        let mut found = vec![false; self.representative.len()];
+        for (i, &a) in ambiguous.iter().enumerate() {
+            let p = self.profile_of(i);
+            if !a && !found[p] {
+                found[p] = true;
+                self.representative[p] = i;
+            }
+        }
+        self.ambiguous = ambiguous;
+        self.showable = found;
+        self.avoided_margin = Some(margin);
+        self
+    }
+
+    /// Whether environment `i` is ambiguous and avoided.
+    pub fn is_avoided(&self, i: usize) -> bool {
+        self.ambiguous[i]
+    }
+
+    /// Whether profile `p` may be shown (some member is not avoided).
+    pub fn showable(&self, p: usize) -> bool {
+        self.showable[p]
+    }
+
+    /// δ, when the table avoids the ambiguous environments.
+    pub fn avoided_margin(&self) -> Option<f64> {
+        self.avoided_margin
     }
 }
 

@@ -263,7 +263,8 @@ pub(super) fn greedy(table: &DistanceTable, model: UserModel, options: GreedyOpt
         if current >= 1.0 {
             break StopReason::PosteriorIsOne;
         }
-        let Some((p, _)) = best_profile(&engine, &belief, 0..table.profiles()) else {
+        let showable = (0..table.profiles()).filter(|&p| table.showable(p));
+        let Some((p, _)) = best_profile(&engine, &belief, showable) else {
             break StopReason::NoEnvironmentRaisesP;
         };
         let next = belief.updated(&engine, table, &model, p);
@@ -290,8 +291,8 @@ pub(super) fn greedy(table: &DistanceTable, model: UserModel, options: GreedyOpt
             })
             .collect();
         while !missing.is_empty() {
-            let allowed =
-                (0..table.profiles()).filter(|&p| missing.contains(&table.profile_strategy(p)));
+            let allowed = (0..table.profiles())
+                .filter(|&p| table.showable(p) && missing.contains(&table.profile_strategy(p)));
             let Some((p, _)) = best_profile(&engine, &belief, allowed) else {
                 uncovered = missing;
                 break;

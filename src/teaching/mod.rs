@@ -186,6 +186,38 @@ pub struct TeachingConfig {
     /// The model of the `fitted` condition, from a fit of an earlier
     /// study's answers (None: the plan has no `fitted` condition).
     pub fitted: Option<FittedModel>,
+    /// δ of the margins ([`crate::driving::margins`]): a scene where the
+    /// target's optimum beats every trajectory of another strategy by less,
+    /// or a question with an option that is not its own hypothesis's best
+    /// of the four by this, is ambiguous. Finite, > 0.
+    pub margin: f64,
+    /// Whether the selection avoids ambiguous scenes or only reports them.
+    pub ambiguous: AmbiguousScenes,
+}
+
+/// What the selection does with ambiguous scenes ([`ambiguity`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AmbiguousScenes {
+    /// Select as the paper does; `select` lists the plan's ambiguous
+    /// scenes.
+    #[default]
+    Report,
+    /// Never a training example, coverage pick, random-baseline draw or
+    /// test question in an ambiguous environment, and only questions whose
+    /// every option is its own hypothesis's best by δ.
+    Avoid,
+}
+
+impl FromStr for AmbiguousScenes {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "report" => Ok(AmbiguousScenes::Report),
+            "avoid" => Ok(AmbiguousScenes::Avoid),
+            _ => Err(format!("{s:?} is not report or avoid")),
+        }
+    }
 }
 
 /// The best-fitting user model of an earlier study, and where it came from
@@ -272,6 +304,8 @@ impl Default for TeachingConfig {
             random_sequences: 1000,
             questions: QuestionRule::Paper,
             fitted: None,
+            margin: crate::driving::margins::DEFAULT_MARGIN,
+            ambiguous: AmbiguousScenes::Report,
         }
     }
 }
@@ -294,6 +328,8 @@ pub enum ConfigError {
     RandomBaseline,
     #[error("the fitted model's parameter {0} is not a finite positive number")]
     FittedParameter(f64),
+    #[error("the margin δ {0} is invalid: it must be a finite reward difference > 0")]
+    Margin(f64),
 }
 
 impl TeachingConfig {
@@ -304,6 +340,9 @@ impl TeachingConfig {
         }
         if !(self.question_threshold.is_finite() && self.question_threshold >= 0.0) {
             return Err(ConfigError::QuestionThreshold(self.question_threshold));
+        }
+        if !(self.margin.is_finite() && self.margin > 0.0) {
+            return Err(ConfigError::Margin(self.margin));
         }
         if let Some(index) = self.target
             && index >= hypotheses
@@ -407,7 +446,7 @@ pub fn plan(domain: &Domain, config: &TeachingConfig) -> Result<TeachingPlan, Te
     }
     let target = config.target.unwrap_or(domain.hypotheses.star);
     let t0 = Instant::now();
-    let table = DistanceTable::from_domain(domain, target);
+    let table = DistanceTable::for_teaching(domain, target, config);
     let distances = t0.elapsed().as_secs_f64();
     let mut plan = plan_with_table(domain, &table, config)?;
     plan.timings.distances = distances;

@@ -97,7 +97,7 @@ pub(super) fn eligible_shuffled(
     rng: &mut impl rand::Rng,
 ) -> Vec<usize> {
     let mut eligible: Vec<usize> = (0..table.environments())
-        .filter(|&i| table.env_strategy(i) == strategy)
+        .filter(|&i| table.env_strategy(i) == strategy && !table.is_avoided(i))
         .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
         .collect();
     eligible.shuffle(rng);
@@ -146,7 +146,19 @@ fn question_in(
     rng: &mut crate::seeded::ChaCha8Rng,
 ) -> Option<SelectedQuestion> {
     let pools = OptionPools::of(domain, table, i, threshold)?;
-    pools.draw(rng)
+    pools.draw(rng).filter(|q| decisive(domain, table, q))
+}
+
+/// Whether every option of `q` is its own hypothesis's best of the four by
+/// the δ the table avoids ambiguity at (always, when it does not).
+pub(super) fn decisive(domain: &Domain, table: &DistanceTable, q: &SelectedQuestion) -> bool {
+    let Some(delta) = table.avoided_margin() else {
+        return true;
+    };
+    let options: Vec<usize> = q.options.iter().map(|o| o.hypothesis).collect();
+    super::ambiguity::option_margins(domain, q.env_index, &options)
+        .iter()
+        .all(|&(_, margin)| margin >= delta)
 }
 
 /// The options environment `i` can offer: θ*'s trajectory, and every other

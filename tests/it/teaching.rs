@@ -782,3 +782,27 @@ fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
         .collect();
     assert_eq!(with_rival, shown_interacting.len());
 }
+
+/// With `ambiguous = "avoid"` no scene of the plan is ambiguous at δ, where
+/// the paper's selection (the default, which only reports them) shows some
+/// on this grid; the unambiguous environments still give all six
+/// questions.
+#[test]
+fn avoiding_ambiguous_scenes_leaves_none_in_the_plan() {
+    use exemplar::teaching::AmbiguousScenes;
+    use exemplar::teaching::ambiguity::check;
+    let f = fixture();
+    let reported = check(f.domain, &f.plan, f.plan.config.margin);
+    assert!(!reported.ambiguous.is_empty(), "{reported:?}");
+    let config = TeachingConfig {
+        ambiguous: AmbiguousScenes::Avoid,
+        ..TeachingConfig::default()
+    };
+    let plan = teaching::plan(f.domain, &config).expect("a plan avoiding ambiguity");
+    let avoided = check(f.domain, &plan, config.margin);
+    assert!(avoided.ambiguous.is_empty(), "{avoided:?}");
+    assert_eq!(plan.questions.len(), 6);
+    for c in &plan.conditions {
+        assert!(!c.environment_ids.is_empty(), "{}", c.condition);
+    }
+}
