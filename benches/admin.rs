@@ -360,7 +360,7 @@ async fn fill(app: &TestApp, completed: usize, in_progress: usize) -> sqlx::Resu
             .bind(env.as_i64())
             .bind(options)
             .bind(*choice as i64)
-            .bind(*chosen as i64)
+            .bind(chosen.as_i64())
             .bind(*correct)
             .bind(*confidence)
             .bind(*shown)

@@ -4,9 +4,33 @@
 //! distance weight is fixed and nonzero, no two members are positive
 //! multiples of each other.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::features::Features;
+
+/// A hypothesis's index in Θ ([`Hypotheses::thetas`]): what a test
+/// question's options, a participant's option order and choice, the plan,
+/// the pilot and the exports name a reward function by. Not a position
+/// (an option's place on the page is a plain index). Serialised as its
+/// number.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default,
+)]
+#[serde(transparent)]
+pub struct HypIndex(pub usize);
+
+impl HypIndex {
+    /// The index as the database stores it.
+    pub fn as_i64(self) -> i64 {
+        self.0 as i64
+    }
+}
+
+impl std::fmt::Display for HypIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
 use super::params::{N_FEATURES, THETA_STAR};
 
 #[derive(Debug, Clone, Serialize)]

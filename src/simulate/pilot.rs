@@ -10,6 +10,7 @@
 //! Both are read into the server's own types (`teaching::Pilot`,
 //! [`SessionView`]).
 
+use crate::driving::hypotheses::HypIndex;
 use crate::study::Condition;
 use crate::teaching::ModelKind;
 pub use crate::teaching::pilot::{Pilot, QuestionPilot};
@@ -64,7 +65,7 @@ impl LearnerQuestion {
             .find(|q| q.position == position)
             .ok_or_else(|| format!("the session view has no question at position {position}"))?;
         // A question is its environment and its set of options.
-        let sorted = |v: &[usize]| {
+        let sorted = |v: &[HypIndex]| {
             let mut v = v.to_vec();
             v.sort_unstable();
             v
@@ -210,7 +211,7 @@ mod tests {
                 .contains("\"strategy\"")
         );
         let qs = questions(&pilot, Condition::Exact, ModelKind::Exact).unwrap();
-        session.questions[1].shown = [30, 10, 40, 99];
+        session.questions[1].shown = [30, 10, 40, 99].map(HypIndex);
         let e = LearnerQuestion::for_position(&session, qs, 1).unwrap_err();
         assert!(e.contains("hypothesis 99"), "{e}");
         session.questions[1].environment_id = EnvId(5);

@@ -7,6 +7,7 @@ use sqlx::{FromRow, SqliteConnection, SqlitePool};
 use super::Participant;
 
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::study::journey::StepKind;
 
 /// What a step's answer holds.
@@ -24,9 +25,9 @@ pub enum Answer {
         question_index: usize,
         environment_id: EnvId,
         /// Hypothesis index of each option, in the order shown.
-        option_order: [usize; 4],
+        option_order: [HypIndex; 4],
         choice_position: usize,
-        chosen_hypothesis: usize,
+        chosen_hypothesis: HypIndex,
         correct: bool,
         confidence: u8,
         /// How the options were watched (None without the page's script).
@@ -214,7 +215,7 @@ pub async fn record_answer_in(
             .bind(environment_id.as_i64())
             .bind(OptionOrder::from(*option_order))
             .bind(*choice_position as i64)
-            .bind(*chosen_hypothesis as i64)
+            .bind(chosen_hypothesis.as_i64())
             .bind(*correct)
             .bind(*confidence)
             .bind(viewing.replays_json())
@@ -232,7 +233,7 @@ pub async fn record_answer_in(
 /// The hypothesis index of each of a test question's four options, in the
 /// order shown: a column of JSON text (`[9,1,4,2]`), read and written
 /// typed, so that a stored order is four indices or its row does not read.
-pub type OptionOrder = sqlx::types::Json<[usize; 4]>;
+pub type OptionOrder = sqlx::types::Json<[HypIndex; 4]>;
 
 /// A stored test answer.
 #[derive(Debug, Clone, FromRow, PartialEq)]

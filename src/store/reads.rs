@@ -5,6 +5,7 @@
 
 use sqlx::{FromRow, SqliteConnection, SqlitePool};
 
+use crate::driving::hypotheses::HypIndex;
 use crate::study::{Condition, Mode, Platform, Status};
 
 /// The SQL condition on `participants p` that makes a participant valid
@@ -522,7 +523,7 @@ impl ValidAnswer {
             participant_id: self.participant_id,
             condition: self.condition,
             question_index: self.question_index as usize,
-            chosen_hypothesis: self.chosen_hypothesis as usize,
+            chosen_hypothesis: HypIndex(self.chosen_hypothesis as usize),
         }
     }
 }

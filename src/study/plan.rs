@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use super::Condition;
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
 use crate::teaching::{DistanceTable, FittedModel, QuestionRule, TeachingConfig, UserModel};
@@ -84,11 +85,11 @@ impl StudyPlan {
                 return Err(PlanError::TestUsedForTraining(e));
             }
             for &h in &question.options {
-                if h >= n {
-                    return Err(PlanError::UnknownHypothesis(h, n));
+                if h.0 >= n {
+                    return Err(PlanError::UnknownHypothesis(h.0, n));
                 }
             }
-            if question.options.get(question.correct) != Some(&domain.hypotheses.star) {
+            if question.options.get(question.correct) != Some(&HypIndex(domain.hypotheses.star)) {
                 return Err(PlanError::WrongCorrectOption(q, question.correct));
             }
         }
@@ -122,7 +123,7 @@ impl StudyPlan {
 
     /// The options of the plan's question `q` in the order a participant
     /// of seed `seed` sees them (hypothesis per displayed position).
-    pub fn shown_options(&self, seed: u64, q: usize) -> [usize; 4] {
+    pub fn shown_options(&self, seed: u64, q: usize) -> [HypIndex; 4] {
         let question = &self.questions[q];
         super::journey::option_order(seed, q).map(|canonical| question.options[canonical])
     }
@@ -203,7 +204,7 @@ impl StudyPlan {
             chosen.swap(0, correct);
             questions.push(TestQuestion {
                 environment_id: e,
-                options: [chosen[0], chosen[1], chosen[2], chosen[3]],
+                options: [chosen[0], chosen[1], chosen[2], chosen[3]].map(HypIndex),
                 correct,
             });
         }

@@ -13,6 +13,7 @@ use super::plan::StudyPlan;
 use super::scoring::{helpful_environments, opposite};
 use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 use crate::teaching::{FittedModel, QuestionRule};
@@ -73,7 +74,7 @@ pub struct QuestionSnapshot {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OptionSnapshot {
-    pub hypothesis: usize,
+    pub hypothesis: HypIndex,
     pub strategy: String,
 }
 
@@ -87,10 +88,10 @@ impl PlanSnapshot {
     /// Describes `plan` on `domain` (the plan must have been validated
     /// against it).
     pub fn new(domain: &Domain, plan: &StudyPlan, domain_key: Option<String>) -> PlanSnapshot {
-        let star = domain.hypotheses.star;
-        let strategy = |env_id: EnvId, h: usize| -> Strategy {
+        let star = HypIndex(domain.hypotheses.star);
+        let strategy = |env_id: EnvId, h: HypIndex| -> Strategy {
             let i = domain.index_of(env_id).expect("the plan was validated");
-            domain.optimum(i, h).strategy
+            domain.optimum(i, h.0).strategy
         };
         let conditions = plan
             .training
@@ -134,8 +135,8 @@ impl PlanSnapshot {
             domain_key,
             environments: domain.env_ids.len(),
             hypotheses: domain.hypotheses.len(),
-            theta_star_index: star,
-            theta_star: domain.hypotheses.thetas[star].to_vec(),
+            theta_star_index: star.0,
+            theta_star: domain.hypotheses.thetas[star.0].to_vec(),
             conditions,
             questions,
             question_rule: (plan.question_rule != QuestionRule::Paper)

@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use super::TeachingPlan;
 use crate::driving::env::{EnvId, Environment};
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::driving::margins;
 use crate::driving::strategy::Strategy;
@@ -30,7 +31,7 @@ pub enum Ambiguity {
     },
     /// A test question's option, the optimum of `hypothesis`, is better
     /// than the best other option under that hypothesis by less than δ.
-    Option { hypothesis: usize, margin: f64 },
+    Option { hypothesis: HypIndex, margin: f64 },
 }
 
 /// One ambiguous scene and where the plan shows it.
@@ -92,7 +93,7 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
         let Some(i) = domain.index_of(q.env_id) else {
             continue;
         };
-        let options: Vec<usize> = q.options.iter().map(|o| o.hypothesis).collect();
+        let options: Vec<HypIndex> = q.options.iter().map(|o| o.hypothesis).collect();
         for (h, margin) in option_margins(domain, i, &options) {
             if margin < delta {
                 ambiguous.push(AmbiguousScene {
@@ -116,16 +117,19 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
 /// For each option of a question in environment index `i` (the optimum of
 /// its hypothesis), its reward under that hypothesis minus the best other
 /// option's.
-pub fn option_margins(domain: &Domain, i: usize, options: &[usize]) -> Vec<(usize, f64)> {
+pub fn option_margins(domain: &Domain, i: usize, options: &[HypIndex]) -> Vec<(HypIndex, f64)> {
     let goal = Environment::from_id(domain.env_ids[i])
         .expect("a domain's ids are valid")
         .goal;
-    let raws: Vec<_> = options.iter().map(|&h| domain.optimum(i, h).raw).collect();
+    let raws: Vec<_> = options
+        .iter()
+        .map(|&h| domain.optimum(i, h.0).raw)
+        .collect();
     options
         .iter()
         .enumerate()
         .map(|(k, &h)| {
-            let theta = &domain.hypotheses.thetas[h];
+            let theta = &domain.hypotheses.thetas[h.0];
             let own = domain.reward(goal, theta, &raws[k]);
             let best_other = raws
                 .iter()

@@ -51,6 +51,7 @@ use super::pilot::{belief, best_shares, option_rewards};
 use super::questions::{OptionPools, SelectedQuestion, eligible_shuffled, physical_key};
 use super::select::ConditionSelection;
 use super::{TeachingConfig, TeachingError, streams};
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -299,7 +300,7 @@ impl Beliefs {
 
 /// Per θ, each option's share of being best.
 fn best_of(domain: &Domain, q: &SelectedQuestion) -> Best {
-    let options: [usize; 4] = std::array::from_fn(|k| q.options[k].hypothesis);
+    let options: [HypIndex; 4] = std::array::from_fn(|k| q.options[k].hypothesis);
     let rewards = option_rewards(domain, q.env_index, &options);
     Best::of(rewards.iter().map(best_shares).collect())
 }
@@ -363,7 +364,7 @@ pub fn select_discriminative(
                     .draw(&mut rng)
                     .filter(|q| super::questions::decisive(domain, table, q))
                 {
-                    let mut set: Vec<usize> = q.options.iter().map(|o| o.hypothesis).collect();
+                    let mut set: Vec<HypIndex> = q.options.iter().map(|o| o.hypothesis).collect();
                     set.sort_unstable();
                     if seen.insert(set) {
                         pool.push(q);

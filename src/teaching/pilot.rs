@@ -41,6 +41,7 @@ use super::models::{ModelKind, UserModel, posterior_weights};
 use super::{Condition, TeachingPlan, TestQuestion};
 use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 
 /// The confidence score of one answer (paper §6.1): +confidence when
@@ -96,7 +97,7 @@ pub fn belief(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f
 pub struct QuestionPilot {
     pub environment_id: EnvId,
     /// Hypothesis of each option, in the plan's canonical order.
-    pub options: [usize; 4],
+    pub options: [HypIndex; 4],
     /// Index into `options` of θ*'s trajectory.
     pub correct: usize,
     /// Probability of choosing each option.
@@ -131,11 +132,11 @@ pub fn predict_question(
 /// Per θ, the reward of each of a question's four options in environment
 /// index `i`: θᵀφ(ξ^{h_j}) on the normalised features, as the domain
 /// defines it.
-pub fn option_rewards(domain: &Domain, i: usize, options: &[usize; 4]) -> Vec<[f64; 4]> {
+pub fn option_rewards(domain: &Domain, i: usize, options: &[HypIndex; 4]) -> Vec<[f64; 4]> {
     let goal = Environment::from_id(domain.env_ids[i])
         .expect("valid id")
         .goal;
-    let raws = options.map(|h| domain.optimum(i, h).raw);
+    let raws = options.map(|h| domain.optimum(i, h.0).raw);
     domain
         .hypotheses
         .thetas
@@ -235,8 +236,8 @@ pub fn question_shares(
             .index_of(q.environment_id)
             .filter(|&i| domain.env_ids.get(i) == Some(&q.environment_id))
             .ok_or(PilotError::UnknownEnvironment(q.environment_id))?;
-        if let Some(&h) = q.options.iter().find(|&&h| h >= n) {
-            return Err(PilotError::UnknownHypothesis(h, n));
+        if let Some(&h) = q.options.iter().find(|&&h| h.0 >= n) {
+            return Err(PilotError::UnknownHypothesis(h.0, n));
         }
         at.push(i);
     }
@@ -485,12 +486,12 @@ mod tests {
         let questions = [
             TestQuestion {
                 environment_id: EnvId(100),
-                options: [5, 6, 0, 7],
+                options: [5, 6, 0, 7].map(HypIndex),
                 correct: 2,
             },
             TestQuestion {
                 environment_id: EnvId(200),
-                options: [0, 1, 2, 3],
+                options: [0, 1, 2, 3].map(HypIndex),
                 correct: 0,
             },
         ];
@@ -519,7 +520,7 @@ mod tests {
             ([1.0, 0.0, 0.0, 0.0], [5, 1, 1, 1])
         );
         assert!(close(b.expected_score, 5.0));
-        assert_eq!(exact.questions[0].options, [5, 6, 0, 7]);
+        assert_eq!(exact.questions[0].options, [5, 6, 0, 7].map(HypIndex));
         let prob = p.get(Condition::Exact, ModelKind::ProbReward).unwrap();
         assert!(close(prob.expected_accuracy, 0.7));
         assert!(close(prob.expected_score, 5.2));
@@ -596,7 +597,7 @@ mod tests {
         let t = table();
         let q = |correct| TestQuestion {
             environment_id: EnvId(100),
-            options: [0, 1, 2, 0],
+            options: [0, 1, 2, 0].map(HypIndex),
             correct,
         };
         let e = pilot_with_shares(

@@ -18,6 +18,7 @@ use super::distances::{DistanceTable, Path, mean_position_distance, path_of_cont
 use super::{TeachingConfig, TeachingError, streams};
 use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::{Domain, OWN_GOAL_ONLY};
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -28,7 +29,7 @@ pub const MIN_OPTION_SEPARATION: f64 = 1.0;
 pub struct QuestionOption {
     /// A hypothesis whose optimum this trajectory is (the target for the
     /// correct option, else the lowest such index).
-    pub hypothesis: usize,
+    pub hypothesis: HypIndex,
     pub strategy: Strategy,
     /// θ*ᵀφ(ξ^θ*) − θ*ᵀφ(this): 0 for the correct option.
     pub reward_gap: f64,
@@ -43,7 +44,7 @@ pub struct TestQuestion {
     pub environment_id: EnvId,
     /// Hypothesis index (into `domain.hypotheses`) of each option, in the
     /// canonical order (participants see them shuffled).
-    pub options: [usize; 4],
+    pub options: [HypIndex; 4],
     /// Index into `options` of the taught hypothesis's own trajectory.
     pub correct: usize,
 }
@@ -155,7 +156,7 @@ pub(super) fn decisive(domain: &Domain, table: &DistanceTable, q: &SelectedQuest
     let Some(delta) = table.avoided_margin() else {
         return true;
     };
-    let options: Vec<usize> = q.options.iter().map(|o| o.hypothesis).collect();
+    let options: Vec<HypIndex> = q.options.iter().map(|o| o.hypothesis).collect();
     super::ambiguity::option_margins(domain, q.env_index, &options)
         .iter()
         .all(|&(_, margin)| margin >= delta)
@@ -221,7 +222,7 @@ impl OptionPools {
                 continue;
             }
             let option = QuestionOption {
-                hypothesis: h,
+                hypothesis: HypIndex(h),
                 strategy: o.strategy,
                 reward_gap: gap,
                 correct: false,
@@ -234,7 +235,7 @@ impl OptionPools {
         }
         let star = (
             QuestionOption {
-                hypothesis: target,
+                hypothesis: HypIndex(target),
                 strategy,
                 reward_gap: 0.0,
                 correct: true,

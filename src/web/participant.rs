@@ -23,6 +23,7 @@ use super::templates::{
 use super::{AppState, Ready};
 use crate::driving::env::EnvId;
 use crate::driving::env::{Environment, Goal};
+use crate::driving::hypotheses::HypIndex;
 use crate::store::{self, Answer, Participant, Recorded};
 use crate::study::journey::{CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step};
 use crate::study::plan::StudyPlan;
@@ -95,7 +96,7 @@ impl<'a> Session<'a> {
 
     /// The plan's question shown at position k, with its options in the
     /// order this participant sees them (hypothesis index per position).
-    fn question_at(&self, k: usize) -> Result<(usize, [usize; 4]), WebError> {
+    fn question_at(&self, k: usize) -> Result<(usize, [HypIndex; 4]), WebError> {
         let order = self.p.question_order().map_err(|e| {
             anyhow::anyhow!(
                 "participant {}'s stored question order does not parse: {e}",
@@ -108,7 +109,7 @@ impl<'a> Session<'a> {
         Ok((q, self.plan().shown_options(self.p.seed(), q)))
     }
 
-    fn scene(&self, id: &str, env_id: EnvId, h: usize) -> Result<Arc<Piece>, WebError> {
+    fn scene(&self, id: &str, env_id: EnvId, h: HypIndex) -> Result<Arc<Piece>, WebError> {
         Ok(self.ready.scene(id, env_id, h)?)
     }
 }
@@ -213,7 +214,7 @@ pub async fn show_current_step(
         .render()?,
         Step::Training(k) => {
             let env_id = s.plan().training_of(s.condition)[k];
-            let star = s.ready.domain.hypotheses.star;
+            let star = HypIndex(s.ready.domain.hypotheses.star);
             scenes.push(s.scene(super::TRAINING_SCENE, env_id, star)?);
             TrainingPage {
                 progress,

@@ -5,6 +5,7 @@ use super::{gzip, svg};
 use crate::driving::dynamics::rollout;
 use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::study::plan::StudyPlan;
 use crate::study::snapshot::PlanSnapshot;
@@ -22,7 +23,7 @@ pub struct Ready {
     pub plan_id: i64,
     /// Every scene the plan can show, rendered and compressed once:
     /// (element id, environment id, hypothesis) → SVG.
-    scenes: HashMap<(String, EnvId, usize), Arc<gzip::Piece>>,
+    scenes: HashMap<(String, EnvId, HypIndex), Arc<gzip::Piece>>,
     /// The frame of each test question's environment (fitted to its four
     /// options, shared by them) and of each training example's (fitted to
     /// θ*'s trajectory): environment id → frame.
@@ -58,7 +59,7 @@ impl Ready {
             scenes: HashMap::new(),
             frames: HashMap::new(),
         };
-        let star = ready.domain.hypotheses.star;
+        let star = HypIndex(ready.domain.hypotheses.star);
         let mut frames = HashMap::new();
         for q in &ready.plan.questions {
             let e = q.environment_id;
@@ -79,7 +80,7 @@ impl Ready {
             }
         }
         ready.frames = frames;
-        let mut wanted: Vec<(String, EnvId, usize)> = Vec::new();
+        let mut wanted: Vec<(String, EnvId, HypIndex)> = Vec::new();
         for &e in ready.plan.training.values().flatten() {
             wanted.push((TRAINING_SCENE.to_string(), e, star));
         }
@@ -106,7 +107,7 @@ impl Ready {
 
     /// The frame that keeps the other car and every one of `hypotheses`'
     /// optima in environment `env_id` in view.
-    fn fit_frame(&self, env_id: EnvId, hypotheses: &[usize]) -> anyhow::Result<svg::Frame> {
+    fn fit_frame(&self, env_id: EnvId, hypotheses: &[HypIndex]) -> anyhow::Result<svg::Frame> {
         let i = self
             .domain
             .index_of(env_id)
@@ -114,7 +115,7 @@ impl Ready {
         let env = Environment::from_id(env_id)?;
         let states: Vec<_> = hypotheses
             .iter()
-            .map(|&h| rollout(&self.domain.optimum(i, h).controls))
+            .map(|&h| rollout(&self.domain.optimum(i, h.0).controls))
             .collect();
         let refs: Vec<_> = states.iter().collect();
         Ok(svg::Frame::fit(&env.other_track(), &refs)?)
@@ -123,7 +124,7 @@ impl Ready {
     /// The frame scenes of environment `env_id` are shown in: the plan's
     /// (a test question's, shared by its options, or a training
     /// example's), else one fitted to hypothesis `h`'s optimum alone.
-    pub fn frame(&self, env_id: EnvId, h: usize) -> anyhow::Result<svg::Frame> {
+    pub fn frame(&self, env_id: EnvId, h: HypIndex) -> anyhow::Result<svg::Frame> {
         match self.frames.get(&env_id) {
             Some(frame) => Ok(frame.clone()),
             None => self.fit_frame(env_id, &[h]),
@@ -133,7 +134,7 @@ impl Ready {
     /// The SVG of hypothesis `h`'s optimal trajectory in environment
     /// `env_id`, with its compressed blocks (rendered now if the plan does
     /// not show it).
-    pub fn scene(&self, id: &str, env_id: EnvId, h: usize) -> anyhow::Result<Arc<gzip::Piece>> {
+    pub fn scene(&self, id: &str, env_id: EnvId, h: HypIndex) -> anyhow::Result<Arc<gzip::Piece>> {
         match self.scenes.get(&(id.to_string(), env_id, h)) {
             Some(scene) => Ok(scene.clone()),
             None => Ok(Arc::new(gzip::Piece::new(
@@ -145,13 +146,13 @@ impl Ready {
     /// Renders hypothesis `h`'s optimum in environment `env_id` afresh, as
     /// element `id` (ids must be unique on a page: the replay refers to
     /// them), in the environment's frame ([`Ready::frame`]).
-    pub fn render_scene(&self, id: &str, env_id: EnvId, h: usize) -> anyhow::Result<String> {
+    pub fn render_scene(&self, id: &str, env_id: EnvId, h: HypIndex) -> anyhow::Result<String> {
         let i = self
             .domain
             .index_of(env_id)
             .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
         let env = Environment::from_id(env_id)?;
-        let states = rollout(&self.domain.optimum(i, h).controls);
+        let states = rollout(&self.domain.optimum(i, h.0).controls);
         let frame = self.frame(env_id, h)?;
         // Options are "option{letter}" on the participant's pages and
         // "q{k}{letter}" on the admin's replay.

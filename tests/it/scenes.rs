@@ -8,6 +8,7 @@ use std::sync::Arc;
 use exemplar::driving::dynamics::rollout;
 use exemplar::driving::env::Environment;
 use exemplar::driving::features::body_centre;
+use exemplar::driving::hypotheses::HypIndex;
 use exemplar::driving::library::Domain;
 use exemplar::driving::params::CAR_LENGTH;
 use exemplar::study::plan::StudyPlan;
@@ -27,8 +28,8 @@ pub fn assert_every_scene_keeps_both_cars_in_view(
     let ready =
         Ready::new(Arc::new(domain), study.clone()).expect("every scene framed and rendered");
     let domain = &ready.domain;
-    let star = domain.hypotheses.star;
-    let mut scenes: Vec<(exemplar::driving::env::EnvId, Vec<usize>)> = study
+    let star = HypIndex(domain.hypotheses.star);
+    let mut scenes: Vec<(exemplar::driving::env::EnvId, Vec<HypIndex>)> = study
         .training
         .values()
         .flatten()
@@ -48,7 +49,7 @@ pub fn assert_every_scene_keeps_both_cars_in_view(
         zoomed += usize::from(frame.level > 0);
         assert!(frame.width >= BASE_WIDTH);
         for &h in &hypotheses {
-            let states = rollout(&domain.optimum(i, h).controls);
+            let states = rollout(&domain.optimum(i, h.0).controls);
             for (t, state) in states.iter().enumerate() {
                 let (a, b) = frame.window(t);
                 let robot = body_centre(state).1;

@@ -17,6 +17,7 @@ use std::sync::OnceLock;
 use exemplar::driving::dynamics::rollout;
 use exemplar::driving::env::EnvId;
 use exemplar::driving::env::Environment;
+use exemplar::driving::hypotheses::HypIndex;
 use exemplar::driving::library::Domain;
 use exemplar::driving::strategy::{EnvClass, Strategy};
 use exemplar::teaching::distances::mean_position_distance;
@@ -451,11 +452,11 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             assert_eq!(q.options.iter().filter(|o| o.strategy == s).count(), 2);
         }
         for o in &q.options {
-            assert_eq!(f.domain.optimum(i, o.hypothesis).strategy, o.strategy);
+            assert_eq!(f.domain.optimum(i, o.hypothesis.0).strategy, o.strategy);
             if o.correct {
-                assert_eq!(o.hypothesis, star);
+                assert_eq!(o.hypothesis.0, star);
             } else {
-                assert_ne!(o.hypothesis, star);
+                assert_ne!(o.hypothesis.0, star);
                 assert!(o.reward_gap >= plan.config.question_threshold);
             }
         }
@@ -463,7 +464,7 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             .options
             .iter()
             .map(|o| {
-                teaching::distances::path_of_controls(&f.domain.optimum(i, o.hypothesis).controls)
+                teaching::distances::path_of_controls(&f.domain.optimum(i, o.hypothesis.0).controls)
             })
             .collect();
         for a in 0..4 {
@@ -627,7 +628,7 @@ fn teachings_plan_becomes_a_study_plan_that_validates_against_the_domain() {
     assert_eq!(plan.questions.len(), 6);
     for (q, tq) in plan.questions.iter().zip(&f.plan.questions) {
         assert_eq!(q.environment_id, tq.env_id);
-        assert_eq!(q.options[q.correct], f.domain.hypotheses.star);
+        assert_eq!(q.options[q.correct].0, f.domain.hypotheses.star);
     }
 }
 
@@ -637,17 +638,17 @@ fn pilot_option_of_each_hypothesis_is_best_under_it_and_choices_sum_to_one() {
     let f = fixture();
     for q in &f.plan.questions {
         let i = f.table.index_of(q.env_id).unwrap();
-        let options: [usize; 4] = std::array::from_fn(|k| q.options[k].hypothesis);
+        let options: [HypIndex; 4] = std::array::from_fn(|k| q.options[k].hypothesis);
         let rewards = option_rewards(f.domain, i, &options);
         assert_eq!(rewards.len(), f.domain.hypotheses.len());
         // Each option is its hypothesis's optimum: best (or tied) under it.
         for (j, &h) in options.iter().enumerate() {
-            let shares = best_shares(&rewards[h]);
+            let shares = best_shares(&rewards[h.0]);
             assert!(
                 shares[j] > 0.0,
                 "env {} option {j} (θ{h}): {:?}",
                 q.env_id,
-                rewards[h]
+                rewards[h.0]
             );
         }
         // Under θ* the correct option wins alone: the others are at least

@@ -14,6 +14,7 @@ use crate::teaching::questions::TestQuestion;
 
 use super::{LOG10_MAX, LOG10_MIN};
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::study::snapshot::PlanSnapshot;
 
 /// One stored answer, as the fit reads it.
@@ -24,7 +25,7 @@ pub struct Choice {
     /// The question's index in the plan.
     pub question_index: usize,
     /// The hypothesis of the option chosen.
-    pub chosen_hypothesis: usize,
+    pub chosen_hypothesis: HypIndex,
 }
 
 impl Design {
@@ -70,13 +71,13 @@ impl Design {
             .questions
             .iter()
             .map(|q| {
-                let options: [usize; 4] = q
+                let options: [HypIndex; 4] = q
                     .options
                     .iter()
                     .map(|o| o.hypothesis)
                     .collect::<Vec<_>>()
                     .try_into()
-                    .map_err(|v: Vec<usize>| {
+                    .map_err(|v: Vec<HypIndex>| {
                         FitError::OtherDomain(format!(
                             "question in environment {} has {} options, not 4",
                             q.environment_id,

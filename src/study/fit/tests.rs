@@ -8,6 +8,7 @@ use super::bootstrap::bootstrap;
 use super::recovery::{RecoverySettings, draw, recovery};
 use super::*;
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::strategy::{EnvClass, Strategy};
 use crate::study::Condition;
 use crate::teaching::distances::{DistanceTable, EnvDistances};
@@ -36,7 +37,7 @@ fn shares(rewards: [[f64; 4]; 3]) -> Vec<[f64; 4]> {
 fn design() -> Design {
     let q = |id, correct| TestQuestion {
         environment_id: EnvId(id),
-        options: [0, 1, 2, 0],
+        options: [0, 1, 2, 0].map(HypIndex),
         correct,
     };
     Design::from_shares(

@@ -14,6 +14,7 @@ use super::super::extract::{Path, Query};
 use crate::driving::describe::{ModelDescription, TrajectoryDescription};
 use crate::driving::env::EnvId;
 use crate::driving::env::N_ENVIRONMENTS;
+use crate::driving::hypotheses::HypIndex;
 use crate::study::snapshot::{ConditionSnapshot, QuestionSnapshot};
 
 /// `GET /admin/api/model`: every constant, Θ, θ*, the features and their
@@ -111,7 +112,7 @@ pub struct ShownQuestion {
     pub environment_id: EnvId,
     /// Hypothesis of the option at each displayed position 0..3 (the radio
     /// button's `value` on the test page).
-    pub shown: [usize; 4],
+    pub shown: [HypIndex; 4],
 }
 
 /// What one participant is shown (also what the simulator reads back).
@@ -204,7 +205,7 @@ mod tests {
             questions: vec![ShownQuestion {
                 position: 0,
                 environment_id: EnvId(8),
-                shown: [41, 31, 21, 11],
+                shown: [41, 31, 21, 11].map(HypIndex),
             }],
         };
         let json = serde_json::to_string(&view).unwrap();

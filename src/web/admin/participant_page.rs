@@ -18,6 +18,7 @@ use super::auth::Identity;
 use super::dashboard::participant_id;
 use super::iso_time;
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::store::{self, AuditEntry, ParticipantRow, ResponseRow, StepEventRow, TrainingRow};
 use crate::study::scoring::{ParticipantScore, confidence_score};
 use crate::study::snapshot::PlanSnapshot;
@@ -44,7 +45,7 @@ pub struct TrainingView {
 
 pub struct OptionView {
     pub letter: char,
-    pub hypothesis: usize,
+    pub hypothesis: HypIndex,
     pub strategy: String,
     pub chosen: bool,
     pub correct: bool,
@@ -201,7 +202,7 @@ fn training_view(
     p: &ParticipantRow,
     t: &TrainingRow,
 ) -> anyhow::Result<TrainingView> {
-    let star = ready.domain.hypotheses.star;
+    let star = HypIndex(ready.domain.hypotheses.star);
     let strategy = snapshot
         .and_then(|s| s.condition(p.condition))
         .and_then(|c| c.examples.get(t.position as usize))
@@ -230,7 +231,7 @@ fn answer_view(
     p: &ParticipantRow,
     a: &ResponseRow,
 ) -> anyhow::Result<AnswerView> {
-    let star = ready.domain.hypotheses.star;
+    let star = HypIndex(ready.domain.hypotheses.star);
     let question = snapshot.and_then(|s| s.questions.get(a.question_index as usize));
     let mut options = Vec::new();
     for (k, h) in a.option_order.0.into_iter().enumerate() {

@@ -8,6 +8,7 @@ use reqwest::header::{COOKIE, SET_COOKIE};
 
 use crate::helpers::{ADMIN_TOKEN, TestApp, attr_after, location, spawn_app};
 use exemplar::driving::env::EnvId;
+use exemplar::driving::hypotheses::HypIndex;
 
 /// A concrete path for a route template.
 fn concrete(path: &str) -> String {
@@ -700,7 +701,7 @@ async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_th
         let q = &v["questions"][k];
         assert_eq!(q["position"], k);
         let env = EnvId(q["environment_id"].as_u64().unwrap() as usize);
-        let shown: [usize; 4] = serde_json::from_value(q["shown"].clone()).unwrap();
+        let shown: [HypIndex; 4] = serde_json::from_value(q["shown"].clone()).unwrap();
         let question = ready
             .plan
             .questions
@@ -745,7 +746,7 @@ async fn the_session_view_shows_the_options_in_the_order_the_test_page_offers_th
             .await
             .unwrap()
             .unwrap();
-        assert_eq!(stored.chosen_hypothesis as usize, shown[2]);
+        assert_eq!(stored.chosen_hypothesis, shown[2].as_i64());
         assert_eq!(
             session_view(&app, &path).await["questions"][k]["shown"],
             q["shown"]
@@ -815,7 +816,7 @@ async fn the_pilot_predicts_every_condition_under_every_model_with_choice_distri
             let mut score = 0.0;
             for (q, plan_q) in questions.iter().zip(&ready.plan.questions) {
                 assert_eq!(q["environment_id"], plan_q.environment_id.0);
-                let options: [usize; 4] = serde_json::from_value(q["options"].clone()).unwrap();
+                let options: [HypIndex; 4] = serde_json::from_value(q["options"].clone()).unwrap();
                 assert_eq!(options, plan_q.options, "the plan's canonical order");
                 assert_eq!(q["correct"], plan_q.correct);
                 let choice: [f64; 4] = serde_json::from_value(q["choice"].clone()).unwrap();

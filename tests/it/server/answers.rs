@@ -8,6 +8,7 @@ use exemplar::study::journey::StepKind;
 
 use super::balance::admit;
 use exemplar::driving::env::EnvId;
+use exemplar::driving::hypotheses::HypIndex;
 
 /// Records one answer in a transaction of its own, as the writer's
 /// fallback does.
@@ -111,9 +112,9 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
         position: 0,
         question_index: 3,
         environment_id: EnvId(5),
-        option_order: [9, 1, 4, 2],
+        option_order: [9, 1, 4, 2].map(HypIndex),
         choice_position: 2,
-        chosen_hypothesis: 4,
+        chosen_hypothesis: HypIndex(4),
         correct: true,
         confidence: 5,
         viewing: store::OptionViewing {
@@ -139,7 +140,7 @@ async fn every_answer_kind_is_stored_with_its_step_and_a_stale_one_writes_nothin
             stored.shown_at,
             stored.answered_at
         ),
-        (3, [9, 1, 4, 2], 2, 4, true, 5, 10_000, 12_000)
+        (3, [9, 1, 4, 2].map(HypIndex), 2, 4, true, 5, 10_000, 12_000)
     );
     // The order is kept as the JSON text the exports and older rows have.
     let (text,): (String,) = sqlx::query_as("SELECT option_order FROM test_answers")
@@ -207,9 +208,9 @@ async fn an_answer_whose_row_is_refused_leaves_the_participant_where_they_were()
         position: 0,
         question_index: 0,
         environment_id: EnvId(5),
-        option_order: [0, 1, 2, 3],
+        option_order: [0, 1, 2, 3].map(HypIndex),
         choice_position: 9,
-        chosen_hypothesis: 4,
+        chosen_hypothesis: HypIndex(4),
         correct: true,
         confidence: 3,
         viewing: store::OptionViewing::default(),

@@ -50,7 +50,7 @@ async fn a_sandbox_mturk_worker_takes_the_whole_journey_and_gets_the_external_su
     let star = app.state.ready().ok().unwrap().domain.hypotheses.star as i64;
     for a in &answers {
         assert_eq!(a.correct, a.chosen_hypothesis == star);
-        assert_eq!(a.option_order[0] as i64, a.chosen_hypothesis);
+        assert_eq!(a.option_order[0].as_i64(), a.chosen_hypothesis);
         assert_eq!(a.confidence, 4);
     }
     // Helpful environments (§6.2) derive from what was shown, per question.

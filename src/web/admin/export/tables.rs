@@ -11,6 +11,7 @@ use super::columns::{
     TRAINING_COLUMNS,
 };
 use super::writer::{ChunkedCsv, Chunks, Out, Stop, flag, neutralise, opt, secs};
+use crate::driving::hypotheses::HypIndex;
 use crate::store;
 use crate::study::scoring::{ParticipantScore, confidence_score};
 use crate::study::{Condition, Mode, Platform, Status};
@@ -227,7 +228,7 @@ async fn write_responses(
         let order = a.option_order.0;
         let plan = a.plan_id.and_then(|id| plans.get(&id));
         let question = plan.and_then(|p| p.questions.get(a.question_index as usize));
-        let strategy_of = |h: usize| -> String {
+        let strategy_of = |h: HypIndex| -> String {
             question
                 .and_then(|q| q.options.iter().find(|o| o.hypothesis == h))
                 .map(|o| o.strategy.clone())
@@ -266,7 +267,7 @@ async fn write_responses(
                 .map(|c| c.to_string())
                 .unwrap_or_default(),
             a.chosen_hypothesis.to_string(),
-            strategy_of(a.chosen_hypothesis as usize),
+            strategy_of(HypIndex(a.chosen_hypothesis as usize)),
             flag(a.correct).into(),
             a.confidence.to_string(),
             confidence_score(a.correct, confidence).to_string(),
