@@ -10,6 +10,8 @@ use crate::config::Config;
 use crate::driving::cache::{self, LoadReport};
 use crate::driving::env::Environment;
 use crate::driving::gap::{self, GapChecks, GapReport};
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 use crate::driving::library::{
     Domain, MergeCompletion, PrecomputeStats, Validation, merge_completion, validate_theta_star,
 };
@@ -89,7 +91,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
     let star = domain.hypotheses.star;
     for (i, lib) in domain.libraries.iter().enumerate() {
         *per_class.entry(lib.class.name()).or_insert(0) += 1;
-        let o = domain.optimum(i, star);
+        let o = domain.optimum(EnvIndex(i), HypIndex(star));
         *per_strategy.entry(o.strategy.name()).or_insert(0) += 1;
     }
     let candidates: usize = domain.libraries.iter().map(|l| l.candidates.len()).sum();

@@ -7,8 +7,10 @@ use crate::driving::describe::TrajectoryDescription;
 use crate::driving::dynamics::{self, Controls, States};
 use crate::driving::env::{EnvId, Environment, OtherTrack};
 use crate::driving::features::Features;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::hypotheses::parse_theta;
 use crate::driving::library::Domain;
+use crate::driving::library::EnvIndex;
 use crate::driving::objective::Problem;
 use crate::driving::optimize::{self, SolverSettings};
 use crate::driving::params::{DT, FEATURE_NAMES, TURN_SMOOTHING};
@@ -66,7 +68,7 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         .into());
     };
     let track = env.other_track();
-    let class = domain.libraries[i].class;
+    let class = domain.libraries[i.0].class;
     if args.all_hypotheses {
         return print_all_hypotheses(&domain, &env, i, &track);
     }
@@ -76,7 +78,7 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
         .or_else(|| theta_arg.and_then(|t| domain.hypotheses.thetas.iter().position(|x| *x == t)));
     let (theta, controls, source) = match hypothesis {
         Some(h) => {
-            let o = domain.optimum(i, h);
+            let o = domain.optimum(i, HypIndex(h));
             (domain.hypotheses.thetas[h], o.controls, "library")
         }
         None => {
@@ -105,14 +107,14 @@ pub fn run(args: TrajectoryArgs) -> anyhow::Result<()> {
 fn print_all_hypotheses(
     domain: &Domain,
     env: &Environment,
-    i: usize,
+    i: EnvIndex,
     track: &OtherTrack,
 ) -> anyhow::Result<()> {
     use std::io::Write;
-    let class = domain.libraries[i].class;
+    let class = domain.libraries[i.0].class;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     for (h, &theta) in domain.hypotheses.thetas.iter().enumerate() {
-        let controls = domain.optimum(i, h).controls;
+        let controls = domain.optimum(i, HypIndex(h)).controls;
         let states = dynamics::rollout(&controls);
         let strategy = strategy::strategy_of(class, env.goal, &states, track).name();
         let description =

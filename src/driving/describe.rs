@@ -8,6 +8,8 @@ use super::env::{Environment, N_ENVIRONMENTS};
 use super::features::{self, Features, Normalization};
 use super::library::Domain;
 use super::params::{self, DT, FEATURE_NAMES, ModelConstants};
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 
 /// Every constant of the model, Θ, θ*, the features and their normalisation.
 #[derive(Debug, Clone, Serialize)]
@@ -69,7 +71,7 @@ impl TrajectoryDescription {
     /// environment number `i`.
     pub fn of_library(domain: &Domain, i: usize, h: usize) -> TrajectoryDescription {
         let env = Environment::from_id(domain.env_ids[i]).expect("a domain's ids are valid");
-        let o = domain.optimum(i, h);
+        let o = domain.optimum(EnvIndex(i), HypIndex(h));
         TrajectoryDescription::new(
             domain,
             &env,
@@ -96,7 +98,7 @@ impl TrajectoryDescription {
         let raw = features::raw_features(env.goal, &states, &track);
         TrajectoryDescription {
             environment: *env,
-            class: i.map_or("unknown", |i| domain.libraries[i].class.name()),
+            class: i.map_or("unknown", |i| domain.libraries[i.0].class.name()),
             hypothesis,
             theta,
             controls: controls.chunks(2).map(|c| [c[0], c[1]]).collect(),

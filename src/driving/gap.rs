@@ -19,6 +19,8 @@ use super::objective::Problem;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 use super::strategy;
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 use crate::quantile::quantile;
 use crate::seeded::{self, ChaCha8Rng};
 
@@ -212,7 +214,7 @@ pub fn check_gaps(
         .map(|&(i, h, s)| {
             let mut rng = seeded::stream(s, GAP_STREAM);
             let env = Environment::from_id(domain.env_ids[i]).expect("valid");
-            let o = domain.optimum(i, h);
+            let o = domain.optimum(EnvIndex(i), HypIndex(h));
             let lib = domain.reward(env.goal, &domain.hypotheses.thetas[h], &o.raw);
             let (smoothed, exact) = reference_rewards(domain, i, h, &mut rng, references);
             Measured {

@@ -38,7 +38,7 @@ use serde::Serialize;
 use super::dynamics::{self, Controls};
 use super::env::{EnvId, Environment, Goal, N_ENVIRONMENTS, PhysicalKey};
 use super::features::{self, Features, Normalization};
-use super::hypotheses::Hypotheses;
+use super::hypotheses::{HypIndex, Hypotheses};
 use super::optimize::SolverSettings;
 use super::params::N_VARS;
 use super::progress::Progress;
@@ -213,6 +213,13 @@ pub struct PrecomputeStats {
     pub seconds_selection: f64,
 }
 
+/// An environment's position in a domain's arrays (`env_ids`,
+/// `libraries`): what [`Domain::index_of`] finds for an [`EnvId`], and
+/// what a distance table built from the domain numbers it by. Not an id:
+/// a reduced grid numbers its environments 0, 1, … whatever their ids.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct EnvIndex(pub usize);
+
 /// A resolved optimum: everything about ξ_E^θ.
 #[derive(Debug, Clone)]
 pub struct Optimum {
@@ -224,11 +231,11 @@ pub struct Optimum {
 impl Domain {
     /// The index of environment `env_id` in this domain's arrays, if the
     /// domain's grid has it.
-    pub fn index_of(&self, env_id: EnvId) -> Option<usize> {
+    pub fn index_of(&self, env_id: EnvId) -> Option<EnvIndex> {
         if self.env_ids.len() == N_ENVIRONMENTS {
-            return Some(env_id.0).filter(|&i| i < N_ENVIRONMENTS);
+            return Some(EnvIndex(env_id.0)).filter(|i| i.0 < N_ENVIRONMENTS);
         }
-        self.env_ids.binary_search(&env_id).ok()
+        self.env_ids.binary_search(&env_id).ok().map(EnvIndex)
     }
 
     pub fn reward(&self, goal: Goal, theta: &Features, raw: &Features) -> f64 {
@@ -236,7 +243,8 @@ impl Domain {
     }
 
     /// The optimal trajectory of hypothesis `h` in the environment at index `i`.
-    pub fn optimum(&self, i: usize, h: usize) -> Optimum {
+    pub fn optimum(&self, at: EnvIndex, h: HypIndex) -> Optimum {
+        let (i, h) = (at.0, h.0);
         let env = Environment::from_id(self.env_ids[i]).expect("valid id");
         let lib = &self.libraries[i];
         let goal_only = &self.goal_only[env.goal.index()];

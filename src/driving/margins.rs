@@ -23,6 +23,8 @@ use super::env::{EnvId, Environment};
 use super::features::{self, Features};
 use super::library::Domain;
 use super::strategy::{self, EnvClass, Strategy};
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 
 /// The default threshold δ, in reward units (θ's reward of a trajectory);
 /// docs/model.md, "Margins", says how it compares with the solver's own
@@ -75,7 +77,7 @@ pub fn margin(domain: &Domain, i: usize, h: usize) -> Option<Margin> {
     let env = Environment::from_id(domain.env_ids[i]).expect("valid id");
     let theta = &domain.hypotheses.thetas[h];
     let reward = |raw: &Features| domain.reward(env.goal, theta, raw);
-    let optimum = domain.optimum(i, h);
+    let optimum = domain.optimum(EnvIndex(i), HypIndex(h));
     let best = reward(&optimum.raw);
     let mut rival: Option<(Strategy, f64)> = None;
     let mut consider = |s: Strategy, r: f64| {

@@ -11,6 +11,7 @@ use super::Condition;
 use crate::driving::env::EnvId;
 use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
+use crate::driving::library::EnvIndex;
 use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
 use crate::teaching::{DistanceTable, FittedModel, QuestionRule, TeachingConfig, UserModel};
 
@@ -184,12 +185,12 @@ impl StudyPlan {
                 continue;
             }
             let mut chosen = vec![star];
-            let mut seen = vec![domain.optimum(i, star).controls];
+            let mut seen = vec![domain.optimum(EnvIndex(i), HypIndex(star)).controls];
             for h in 0..domain.hypotheses.len() {
                 if chosen.len() == 4 {
                     break;
                 }
-                let c = domain.optimum(i, h).controls;
+                let c = domain.optimum(EnvIndex(i), HypIndex(h)).controls;
                 if !seen.contains(&c) {
                     seen.push(c);
                     chosen.push(h);

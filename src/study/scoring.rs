@@ -3,6 +3,7 @@
 //! exports.
 
 use crate::driving::env::EnvId;
+use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::driving::strategy::Strategy;
 
@@ -71,7 +72,11 @@ pub fn theta_star_strategies(domain: &Domain, env_ids: &[EnvId]) -> Vec<Option<S
     let star = domain.hypotheses.star;
     env_ids
         .iter()
-        .map(|&e| domain.index_of(e).map(|i| domain.optimum(i, star).strategy))
+        .map(|&e| {
+            domain
+                .index_of(e)
+                .map(|i| domain.optimum(i, HypIndex(star)).strategy)
+        })
         .collect()
 }
 

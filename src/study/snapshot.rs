@@ -91,7 +91,7 @@ impl PlanSnapshot {
         let star = HypIndex(domain.hypotheses.star);
         let strategy = |env_id: EnvId, h: HypIndex| -> Strategy {
             let i = domain.index_of(env_id).expect("the plan was validated");
-            domain.optimum(i, h.0).strategy
+            domain.optimum(i, h).strategy
         };
         let conditions = plan
             .training

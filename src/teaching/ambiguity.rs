@@ -15,6 +15,7 @@ use super::TeachingPlan;
 use crate::driving::env::{EnvId, Environment};
 use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
+use crate::driving::library::EnvIndex;
 use crate::driving::margins;
 use crate::driving::strategy::Strategy;
 
@@ -75,7 +76,7 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
         let Some(i) = domain.index_of(*e) else {
             continue;
         };
-        let star = margins::margin(domain, i, plan.target);
+        let star = margins::margin(domain, i.0, plan.target);
         if let Some(m) = star.filter(|m| m.ambiguous(delta)) {
             let (rival, _) = m.rival.expect("an ambiguous margin has a rival");
             ambiguous.push(AmbiguousScene {
@@ -94,7 +95,7 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
             continue;
         };
         let options: Vec<HypIndex> = q.options.iter().map(|o| o.hypothesis).collect();
-        for (h, margin) in option_margins(domain, i, &options) {
+        for (h, margin) in option_margins(domain, i.0, &options) {
             if margin < delta {
                 ambiguous.push(AmbiguousScene {
                     env_id: q.env_id,
@@ -123,7 +124,7 @@ pub fn option_margins(domain: &Domain, i: usize, options: &[HypIndex]) -> Vec<(H
         .goal;
     let raws: Vec<_> = options
         .iter()
-        .map(|&h| domain.optimum(i, h.0).raw)
+        .map(|&h| domain.optimum(EnvIndex(i), h).raw)
         .collect();
     options
         .iter()

@@ -43,6 +43,7 @@ use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
+use crate::driving::library::EnvIndex;
 
 /// The confidence score of one answer (paper §6.1): +confidence when
 /// correct, −confidence when wrong. The study scores its participants with
@@ -136,7 +137,7 @@ pub fn option_rewards(domain: &Domain, i: usize, options: &[HypIndex; 4]) -> Vec
     let goal = Environment::from_id(domain.env_ids[i])
         .expect("valid id")
         .goal;
-    let raws = options.map(|h| domain.optimum(i, h.0).raw);
+    let raws = options.map(|h| domain.optimum(EnvIndex(i), h).raw);
     domain
         .hypotheses
         .thetas

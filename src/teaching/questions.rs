@@ -19,6 +19,7 @@ use super::{TeachingConfig, TeachingError, streams};
 use crate::driving::env::EnvId;
 use crate::driving::env::Environment;
 use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 use crate::driving::library::{Domain, OWN_GOAL_ONLY};
 use crate::driving::strategy::{EnvClass, Strategy};
 
@@ -194,7 +195,7 @@ impl OptionPools {
             c => Entry::Candidate(c),
         };
         let target_entry = entry(target);
-        let star = domain.optimum(i, target);
+        let star = domain.optimum(EnvIndex(i), HypIndex(target));
         let star_reward = domain.reward(env.goal, theta, &star.raw);
         let strategy = star.strategy;
         let other = lib
@@ -216,7 +217,7 @@ impl OptionPools {
         let mut same = Vec::new();
         let mut opposite = Vec::new();
         for h in by_hypothesis {
-            let o = domain.optimum(i, h);
+            let o = domain.optimum(EnvIndex(i), HypIndex(h));
             let gap = star_reward - domain.reward(env.goal, theta, &o.raw);
             if !(gap > 0.0 && gap >= threshold) {
                 continue;

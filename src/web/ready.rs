@@ -115,7 +115,7 @@ impl Ready {
         let env = Environment::from_id(env_id)?;
         let states: Vec<_> = hypotheses
             .iter()
-            .map(|&h| rollout(&self.domain.optimum(i, h.0).controls))
+            .map(|&h| rollout(&self.domain.optimum(i, h).controls))
             .collect();
         let refs: Vec<_> = states.iter().collect();
         Ok(svg::Frame::fit(&env.other_track(), &refs)?)
@@ -152,7 +152,7 @@ impl Ready {
             .index_of(env_id)
             .ok_or_else(|| anyhow::anyhow!("environment {env_id} is not in the domain"))?;
         let env = Environment::from_id(env_id)?;
-        let states = rollout(&self.domain.optimum(i, h.0).controls);
+        let states = rollout(&self.domain.optimum(i, h).controls);
         let frame = self.frame(env_id, h)?;
         // Options are "option{letter}" on the participant's pages and
         // "q{k}{letter}" on the admin's replay.

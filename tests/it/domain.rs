@@ -9,6 +9,8 @@ use std::collections::BTreeSet;
 use exemplar::driving::env::{Environment, Goal};
 use exemplar::driving::features::Normalization;
 use exemplar::driving::gap::{Pairs, check_gap};
+use exemplar::driving::hypotheses::HypIndex;
+use exemplar::driving::library::EnvIndex;
 use exemplar::driving::library::{
     PrecomputeSettings, merge_completion, precompute, validate_theta_star,
 };
@@ -32,7 +34,7 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
     );
     let star = domain.hypotheses.star;
     let seen: BTreeSet<Strategy> = (0..domain.env_ids.len())
-        .map(|i| domain.optimum(i, star).strategy)
+        .map(|i| domain.optimum(EnvIndex(i), HypIndex(star)).strategy)
         .collect();
     for s in Strategy::ALL {
         assert!(seen.contains(&s), "no environment where θ* takes {s:?}");
@@ -55,7 +57,9 @@ fn theta_star_on_the_whole_grid_stays_on_the_road_avoids_the_other_car_and_takes
     );
     let abandoned = (0..domain.env_ids.len())
         .filter(|&i| domain.libraries[i].class == EnvClass::Merging)
-        .filter(|&i| domain.optimum(i, star).strategy == Strategy::MergeAbandoned)
+        .filter(|&i| {
+            domain.optimum(EnvIndex(i), HypIndex(star)).strategy == Strategy::MergeAbandoned
+        })
         .count();
     assert_eq!(abandoned, m.merging_environments - m.finished);
 

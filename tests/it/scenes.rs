@@ -49,7 +49,7 @@ pub fn assert_every_scene_keeps_both_cars_in_view(
         zoomed += usize::from(frame.level > 0);
         assert!(frame.width >= BASE_WIDTH);
         for &h in &hypotheses {
-            let states = rollout(&domain.optimum(i, h.0).controls);
+            let states = rollout(&domain.optimum(i, h).controls);
             for (t, state) in states.iter().enumerate() {
                 let (a, b) = frame.window(t);
                 let robot = body_centre(state).1;

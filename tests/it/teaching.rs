@@ -19,6 +19,7 @@ use exemplar::driving::env::EnvId;
 use exemplar::driving::env::Environment;
 use exemplar::driving::hypotheses::HypIndex;
 use exemplar::driving::library::Domain;
+use exemplar::driving::library::EnvIndex;
 use exemplar::driving::strategy::{EnvClass, Strategy};
 use exemplar::teaching::distances::mean_position_distance;
 use exemplar::teaching::{
@@ -72,7 +73,7 @@ fn table_distances_match_the_optima_they_summarise() {
     // from the domain's optima.
     for i in (0..t.environments()).step_by(37) {
         let env = Environment::from_id(t.env_id(i)).unwrap();
-        let o_star = d.optimum(i, star);
+        let o_star = d.optimum(EnvIndex(i), HypIndex(star));
         let path = |u: &[f64; 100]| -> [[f64; 2]; 50] {
             let s = rollout(u);
             let mut p = [[0.0; 2]; 50];
@@ -83,7 +84,7 @@ fn table_distances_match_the_optima_they_summarise() {
         };
         let star_path = path(&o_star.controls);
         for h in (0..t.hypotheses()).step_by(97) {
-            let o = d.optimum(i, h);
+            let o = d.optimum(EnvIndex(i), HypIndex(h));
             let theta = &d.hypotheses.thetas[h];
             let reward = (d.reward(env.goal, theta, &o.raw)
                 - d.reward(env.goal, theta, &o_star.raw))
@@ -444,7 +445,10 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
         );
         assert_ne!(q.class, EnvClass::Other);
         let i = f.table.index_of(q.env_id).unwrap();
-        assert_eq!(f.domain.optimum(i, star).strategy, q.strategy);
+        assert_eq!(
+            f.domain.optimum(EnvIndex(i), HypIndex(star)).strategy,
+            q.strategy
+        );
         assert_eq!(q.options.len(), 4);
         assert!(q.options[q.correct_option].correct);
         assert_eq!(q.options.iter().filter(|o| o.correct).count(), 1);
@@ -452,7 +456,10 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             assert_eq!(q.options.iter().filter(|o| o.strategy == s).count(), 2);
         }
         for o in &q.options {
-            assert_eq!(f.domain.optimum(i, o.hypothesis.0).strategy, o.strategy);
+            assert_eq!(
+                f.domain.optimum(EnvIndex(i), o.hypothesis).strategy,
+                o.strategy
+            );
             if o.correct {
                 assert_eq!(o.hypothesis.0, star);
             } else {
@@ -464,7 +471,9 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             .options
             .iter()
             .map(|o| {
-                teaching::distances::path_of_controls(&f.domain.optimum(i, o.hypothesis.0).controls)
+                teaching::distances::path_of_controls(
+                    &f.domain.optimum(EnvIndex(i), o.hypothesis).controls,
+                )
             })
             .collect();
         for a in 0..4 {
@@ -734,7 +743,10 @@ fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
             assert_eq!(class, EnvClass::Other, "env index {i}");
             continue;
         };
-        assert_eq!(m.strategy, f.domain.optimum(i, star).strategy);
+        assert_eq!(
+            m.strategy,
+            f.domain.optimum(EnvIndex(i), HypIndex(star)).strategy
+        );
         if let Some((rival, r)) = m.rival {
             assert_ne!(rival, m.strategy);
             assert!(m.gap() >= 0.0, "env index {i}: {} over {r}", m.reward);
@@ -778,7 +790,7 @@ fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
         .chain(f.plan.questions.iter().map(|q| q.env_id))
         .filter(|&e| {
             let i = f.domain.index_of(e).unwrap();
-            all[i].and_then(|m| m.rival).is_some()
+            all[i.0].and_then(|m| m.rival).is_some()
         })
         .collect();
     assert_eq!(with_rival, shown_interacting.len());

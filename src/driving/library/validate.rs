@@ -11,6 +11,8 @@ use crate::driving::params::{FEASIBILITY_TOLERANCE, STEPS};
 use crate::driving::strategy::{self, EnvClass, Strategy};
 
 use super::Domain;
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 
 /// Checks of θ*'s optimum over every environment of a domain.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -34,7 +36,7 @@ pub fn validate_theta_star(domain: &Domain) -> Validation {
             let id = domain.env_ids[i];
             let env = Environment::from_id(id).expect("valid");
             let track = env.other_track();
-            let states = dynamics::rollout(&domain.optimum(i, star).controls);
+            let states = dynamics::rollout(&domain.optimum(EnvIndex(i), HypIndex(star)).controls);
             let off_road = features::constraint_violation(&states) > FEASIBILITY_TOLERANCE;
             let collision = strategy::collides(&states, &track).then(|| {
                 let goal_only = &domain.goal_only[env.goal.index()].controls;
@@ -99,7 +101,7 @@ pub fn merge_completion(domain: &Domain) -> MergeCompletion {
             let env = Environment::from_id(id).expect("valid");
             let track = env.other_track();
             let lib = &domain.libraries[i];
-            let o = domain.optimum(i, star);
+            let o = domain.optimum(EnvIndex(i), HypIndex(star));
             let centres = features::body_centres(&dynamics::rollout(&o.controls));
             let finished = strategy::merge_finished(&centres);
             let behind = centres[STEPS].1 < track.y[STEPS];

@@ -91,7 +91,7 @@ pub async fn trajectory_json(
             "{k}: not a parameter of this API (only hypothesis)"
         )));
     }
-    Ok(Json(TrajectoryDescription::of_library(domain, i, h)))
+    Ok(Json(TrajectoryDescription::of_library(domain, i.0, h)))
 }
 
 /// `GET /admin/api/pilot`: the in-silico pilot of the served plan (every
