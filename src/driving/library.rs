@@ -220,6 +220,13 @@ pub struct PrecomputeStats {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct EnvIndex(pub usize);
 
+impl EnvIndex {
+    /// These positions as indices (tests, tools).
+    pub fn all(positions: &[usize]) -> Vec<EnvIndex> {
+        positions.iter().copied().map(EnvIndex).collect()
+    }
+}
+
 /// A resolved optimum: everything about ξ_E^θ.
 #[derive(Debug, Clone)]
 pub struct Optimum {

@@ -95,7 +95,7 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
             continue;
         };
         let options: Vec<HypIndex> = q.options.iter().map(|o| o.hypothesis).collect();
-        for (h, margin) in option_margins(domain, i.0, &options) {
+        for (h, margin) in option_margins(domain, i, &options) {
             if margin < delta {
                 ambiguous.push(AmbiguousScene {
                     env_id: q.env_id,
@@ -118,14 +118,11 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
 /// For each option of a question in environment index `i` (the optimum of
 /// its hypothesis), its reward under that hypothesis minus the best other
 /// option's.
-pub fn option_margins(domain: &Domain, i: usize, options: &[HypIndex]) -> Vec<(HypIndex, f64)> {
-    let goal = Environment::from_id(domain.env_ids[i])
+pub fn option_margins(domain: &Domain, i: EnvIndex, options: &[HypIndex]) -> Vec<(HypIndex, f64)> {
+    let goal = Environment::from_id(domain.env_ids[i.0])
         .expect("a domain's ids are valid")
         .goal;
-    let raws: Vec<_> = options
-        .iter()
-        .map(|&h| domain.optimum(EnvIndex(i), h).raw)
-        .collect();
+    let raws: Vec<_> = options.iter().map(|&h| domain.optimum(i, h).raw).collect();
     options
         .iter()
         .enumerate()

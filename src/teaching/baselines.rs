@@ -16,6 +16,7 @@ use super::distances::DistanceTable;
 use super::engine::Engine;
 use super::models::UserModel;
 use super::{TeachingConfig, streams};
+use crate::driving::library::EnvIndex;
 use crate::driving::strategy::Strategy;
 use crate::seeded;
 
@@ -35,15 +36,13 @@ pub struct RandomDraws {
 pub fn random_baseline(
     table: &DistanceTable,
     config: &TeachingConfig,
-) -> (Vec<usize>, RandomDraws) {
+) -> (Vec<EnvIndex>, RandomDraws) {
     // Drawn among the environments not avoided (all of them unless the
     // table avoids some: then `pool[k] == k`, and the draws are the same).
-    let pool: Vec<usize> = (0..table.environments())
-        .filter(|&i| !table.is_avoided(i))
-        .collect();
+    let pool: Vec<EnvIndex> = table.indices().filter(|&i| !table.is_avoided(i)).collect();
     let len = config.random_length.min(pool.len());
     let mut rng = seeded::stream(config.seed, streams::RANDOM_BASELINE);
-    let sequences: Vec<Vec<usize>> = (0..config.random_sequences)
+    let sequences: Vec<Vec<EnvIndex>> = (0..config.random_sequences)
         .map(|_| {
             rand::seq::index::sample(&mut rng, pool.len(), len)
                 .into_iter()
@@ -83,10 +82,10 @@ pub fn random_baseline(
 pub fn coverage_random(
     table: &DistanceTable,
     config: &TeachingConfig,
-) -> (Vec<usize>, Vec<Strategy>) {
+) -> (Vec<EnvIndex>, Vec<Strategy>) {
     let mut rng = seeded::stream(config.seed, streams::COVERAGE_RANDOM);
-    let mut by_strategy: Vec<Vec<usize>> = vec![Vec::new(); Strategy::LABELS.len()];
-    for i in (0..table.environments()).filter(|&i| !table.is_avoided(i)) {
+    let mut by_strategy: Vec<Vec<EnvIndex>> = vec![Vec::new(); Strategy::LABELS.len()];
+    for i in table.indices().filter(|&i| !table.is_avoided(i)) {
         by_strategy[table.env_strategy(i).index()].push(i);
     }
     let mut picks = Vec::new();
@@ -122,7 +121,7 @@ mod tests {
         assert_eq!(missing.len(), 4);
         let mut sorted = a.clone();
         sorted.sort();
-        assert_eq!(sorted, vec![0, 1, 2, 3]);
+        assert_eq!(sorted, EnvIndex::all(&[0, 1, 2, 3]));
         let differs = (2..20).any(|seed| {
             coverage_random(
                 &t,

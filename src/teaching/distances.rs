@@ -26,6 +26,7 @@ use super::{AmbiguousScenes, TeachingConfig};
 use crate::driving::dynamics::{self, Controls, States};
 use crate::driving::env::{EnvId, Environment, Goal};
 use crate::driving::features::{self, Features};
+use crate::driving::library::EnvIndex;
 use crate::driving::library::{Domain, EnvLibrary, OWN_GOAL_ONLY};
 use crate::driving::margins;
 use crate::driving::params::STEPS;
@@ -178,28 +179,33 @@ impl DistanceTable {
     pub fn profiles(&self) -> usize {
         self.representative.len()
     }
+    /// Every environment's position, in order (a table built from a
+    /// domain numbers them as the domain does).
+    pub fn indices(&self) -> impl Iterator<Item = EnvIndex> + use<> {
+        (0..self.env_ids.len()).map(EnvIndex)
+    }
     pub fn environments(&self) -> usize {
         self.env_ids.len()
     }
-    pub fn env_id(&self, i: usize) -> EnvId {
-        self.env_ids[i]
+    pub fn env_id(&self, i: EnvIndex) -> EnvId {
+        self.env_ids[i.0]
     }
-    pub fn env_class(&self, i: usize) -> EnvClass {
-        self.env_class[i]
+    pub fn env_class(&self, i: EnvIndex) -> EnvClass {
+        self.env_class[i.0]
     }
-    pub fn profile_of(&self, i: usize) -> usize {
-        self.env_profile[i] as usize
+    pub fn profile_of(&self, i: EnvIndex) -> usize {
+        self.env_profile[i.0] as usize
     }
     /// The strategy of the target's optimum in environment `i`.
-    pub fn env_strategy(&self, i: usize) -> Strategy {
+    pub fn env_strategy(&self, i: EnvIndex) -> Strategy {
         self.profile_strategy[self.profile_of(i)]
     }
     pub fn profile_strategy(&self, p: usize) -> Strategy {
         self.profile_strategy[p]
     }
     /// The environment index the greedy search shows for profile `p`.
-    pub fn representative(&self, p: usize) -> usize {
-        self.representative[p]
+    pub fn representative(&self, p: usize) -> EnvIndex {
+        EnvIndex(self.representative[p])
     }
     /// Number of environments sharing profile `p`.
     pub fn members(&self, p: usize) -> usize {
@@ -218,8 +224,8 @@ impl DistanceTable {
         self.same_strategy_row(p)[h / 64] >> (h % 64) & 1 == 1
     }
     /// Environment index of an environment id, if present.
-    pub fn index_of(&self, env_id: EnvId) -> Option<usize> {
-        self.env_ids.binary_search(&env_id).ok()
+    pub fn index_of(&self, env_id: EnvId) -> Option<EnvIndex> {
+        self.env_ids.binary_search(&env_id).ok().map(EnvIndex)
     }
 
     /// A table from hand-built distances (environments in any order).
@@ -406,7 +412,7 @@ impl DistanceTable {
         assert_eq!(ambiguous.len(), self.env_ids.len());
         let mut found = vec![false; self.representative.len()];
         for (i, &a) in ambiguous.iter().enumerate() {
-            let p = self.profile_of(i);
+            let p = self.profile_of(EnvIndex(i));
             if !a && !found[p] {
                 found[p] = true;
                 self.representative[p] = i;
@@ -419,8 +425,8 @@ impl DistanceTable {
     }
 
     /// Whether environment `i` is ambiguous and avoided.
-    pub fn is_avoided(&self, i: usize) -> bool {
-        self.ambiguous[i]
+    pub fn is_avoided(&self, i: EnvIndex) -> bool {
+        self.ambiguous[i.0]
     }
 
     /// Whether profile `p` may be shown (some member is not avoided).
@@ -647,9 +653,9 @@ mod tests {
         assert_eq!(t.environments(), 3);
         assert_eq!(t.profiles(), 2);
         // Sorted by id: 4, 5, 9; 4 and 9 share profile 0.
-        assert_eq!(t.env_id(0), EnvId(4));
-        assert_eq!(t.profile_of(0), t.profile_of(2));
-        assert_eq!(t.representative(t.profile_of(2)), 0);
+        assert_eq!(t.env_id(EnvIndex(0)), EnvId(4));
+        assert_eq!(t.profile_of(EnvIndex(0)), t.profile_of(EnvIndex(2)));
+        assert_eq!(t.representative(t.profile_of(EnvIndex(2))), EnvIndex(0));
         assert_eq!(t.members(0), 2);
         assert!(t.same_strategy(0, 2) && !t.same_strategy(0, 1));
     }

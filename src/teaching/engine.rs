@@ -22,6 +22,7 @@ use serde::Serialize;
 
 use super::distances::DistanceTable;
 use super::models::UserModel;
+use crate::driving::library::EnvIndex;
 use crate::driving::strategy::Strategy;
 
 /// Why a greedy selection stopped.
@@ -211,7 +212,7 @@ impl GreedyRun {
         seen
     }
 
-    pub fn shown_environments(&self, table: &DistanceTable) -> Vec<usize> {
+    pub fn shown_environments(&self, table: &DistanceTable) -> Vec<EnvIndex> {
         self.shown_profiles()
             .into_iter()
             .map(|p| table.representative(p))

@@ -37,6 +37,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::driving::library::Domain;
+use crate::driving::library::EnvIndex;
 use crate::driving::strategy::Strategy;
 
 pub use discriminate::Discrimination;
@@ -468,7 +469,7 @@ pub fn plan_with_table(
     let (conditions, models) = select::select_all(table, config);
     let selection = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let training: Vec<usize> = conditions
+    let training: Vec<EnvIndex> = conditions
         .iter()
         .flat_map(|c| c.environment_indices.iter().copied())
         .collect();
@@ -511,7 +512,7 @@ pub(crate) mod streams {
 
 /// The strategies an example sequence covers, as Fig. 2 counts them, in
 /// [`Strategy::LABELS`] order (the eight strategies, then abandoned merges).
-pub fn strategy_counts(table: &DistanceTable, environment_indices: &[usize]) -> [usize; 9] {
+pub fn strategy_counts(table: &DistanceTable, environment_indices: &[EnvIndex]) -> [usize; 9] {
     let mut counts = [0; 9];
     for &i in environment_indices {
         counts[table.env_strategy(i).index()] += 1;

@@ -19,6 +19,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use super::distances::DistanceTable;
+use crate::driving::library::EnvIndex;
 
 /// Which distance a noisy model measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
@@ -238,7 +239,7 @@ impl UserModel {
 
 /// The unnormalised posterior weights Πᵢ l_θ(Eᵢ) of every hypothesis after
 /// the examples shown in environments `envs` (indices into the table).
-pub fn posterior_weights(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f64> {
+pub fn posterior_weights(table: &DistanceTable, model: &UserModel, envs: &[EnvIndex]) -> Vec<f64> {
     let mut w = vec![1.0; table.hypotheses()];
     let mut row = vec![0.0; table.hypotheses()];
     for &e in envs {
@@ -251,7 +252,7 @@ pub fn posterior_weights(table: &DistanceTable, model: &UserModel, envs: &[usize
 }
 
 /// P_M(θ* | ξ_{E1..n}) by eq. 3 with a uniform prior.
-pub fn posterior(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> f64 {
+pub fn posterior(table: &DistanceTable, model: &UserModel, envs: &[EnvIndex]) -> f64 {
     let w = posterior_weights(table, model, envs);
     posterior_of_weights(&w, table.target())
 }
@@ -262,7 +263,7 @@ pub fn posterior_of_weights(w: &[f64], target: usize) -> f64 {
 }
 
 /// P_M after each prefix E1, E1..2, …, E1..n.
-pub fn posterior_trace(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f64> {
+pub fn posterior_trace(table: &DistanceTable, model: &UserModel, envs: &[EnvIndex]) -> Vec<f64> {
     let mut w = vec![1.0; table.hypotheses()];
     let mut row = vec![0.0; table.hypotheses()];
     envs.iter()
@@ -328,12 +329,15 @@ mod tests {
         let t = table();
         let m = UserModel::Exact;
         // Env 10 keeps θ1 (d = 0): 1/2. Env 20 then removes θ1: 1.
-        assert!(close(posterior(&t, &m, &[0]), 0.5));
-        assert!(close(posterior(&t, &m, &[0, 1]), 1.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0])), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0, 1])), 1.0));
         // Env 30 keeps θ2: 1/2; with env 10 nothing but θ* survives.
-        assert!(close(posterior(&t, &m, &[2]), 0.5));
-        assert!(close(posterior(&t, &m, &[2, 0]), 1.0));
-        assert_eq!(posterior_trace(&t, &m, &[2, 0]), vec![0.5, 1.0]);
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2])), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2, 0])), 1.0));
+        assert_eq!(
+            posterior_trace(&t, &m, &EnvIndex::all(&[2, 0])),
+            vec![0.5, 1.0]
+        );
     }
 
     #[test]
@@ -341,13 +345,16 @@ mod tests {
         let t = table();
         let m = ModelKind::DetReward.with_parameter(0.75);
         // Env 20: θ1 (0.5) and θ2 (0) both kept: 1/3. Env 30: θ1 (1) out: 1/2.
-        assert!(close(posterior(&t, &m, &[1]), 1.0 / 3.0));
-        assert!(close(posterior(&t, &m, &[2]), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[1])), 1.0 / 3.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2])), 0.5));
         // Env 10 then removes θ2 (2 > 0.75): 1.
-        assert!(close(posterior(&t, &m, &[2, 0]), 1.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2, 0])), 1.0));
         // A large τ keeps everything.
         let loose = ModelKind::DetReward.with_parameter(10.0);
-        assert!(close(posterior(&t, &loose, &[0, 1, 2]), 1.0 / 3.0));
+        assert!(close(
+            posterior(&t, &loose, &EnvIndex::all(&[0, 1, 2])),
+            1.0 / 3.0
+        ));
     }
 
     #[test]
@@ -356,11 +363,11 @@ mod tests {
         let m = ModelKind::DetEuclid.with_parameter(1.0);
         // Env 10: θ1 at 1 kept, θ2 at 3 out: 1/2. Env 20: θ2 at 0.5 kept,
         // θ1 at 2 out: 1/2. Both: 1.
-        assert!(close(posterior(&t, &m, &[0]), 0.5));
-        assert!(close(posterior(&t, &m, &[1]), 0.5));
-        assert!(close(posterior(&t, &m, &[0, 1]), 1.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0])), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[1])), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0, 1])), 1.0));
         // Env 30 keeps θ1 (0): with env 10 still 1/2.
-        assert!(close(posterior(&t, &m, &[2, 0]), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2, 0])), 0.5));
     }
 
     #[test]
@@ -370,12 +377,12 @@ mod tests {
         let m = ModelKind::ProbReward.with_parameter(lambda);
         // Env 10: w = (1, 1, e^-4). Env 20: w = (1, e^-1, 1).
         let p10 = 1.0 / (2.0 + (-4.0f64).exp());
-        assert!(close(posterior(&t, &m, &[0]), p10));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0])), p10));
         let p10_20 = 1.0 / (1.0 + (-1.0f64).exp() + (-4.0f64).exp());
-        assert!(close(posterior(&t, &m, &[0, 1]), p10_20));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0, 1])), p10_20));
         // Showing env 10 twice counts twice: w = (1, 1, e^-8).
         assert!(close(
-            posterior(&t, &m, &[0, 0]),
+            posterior(&t, &m, &EnvIndex::all(&[0, 0])),
             1.0 / (2.0 + (-8.0f64).exp())
         ));
     }
@@ -387,7 +394,10 @@ mod tests {
         // Env 10: (1, e^-0.5, e^-1.5); env 30: (1, 1, e^-2).
         let w1 = (-0.5f64).exp();
         let w2 = (-1.5f64 - 2.0).exp();
-        assert!(close(posterior(&t, &m, &[0, 2]), 1.0 / (1.0 + w1 + w2)));
+        assert!(close(
+            posterior(&t, &m, &EnvIndex::all(&[0, 2])),
+            1.0 / (1.0 + w1 + w2)
+        ));
     }
 
     #[test]
@@ -395,9 +405,9 @@ mod tests {
         let t = table();
         let m = UserModel::Strategy;
         // Env 10 removes θ2 (B); env 20 removes θ1 (B); env 30 removes none.
-        assert!(close(posterior(&t, &m, &[0]), 0.5));
-        assert!(close(posterior(&t, &m, &[2]), 1.0 / 3.0));
-        assert!(close(posterior(&t, &m, &[0, 1]), 1.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0])), 0.5));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[2])), 1.0 / 3.0));
+        assert!(close(posterior(&t, &m, &EnvIndex::all(&[0, 1])), 1.0));
     }
 
     #[test]

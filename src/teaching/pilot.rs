@@ -78,7 +78,7 @@ pub fn best_shares(rewards: &[f64; 4]) -> [f64; 4] {
 }
 
 /// The learner's belief P_M(θ | examples shown in `envs`), normalised.
-pub fn belief(table: &DistanceTable, model: &UserModel, envs: &[usize]) -> Vec<f64> {
+pub fn belief(table: &DistanceTable, model: &UserModel, envs: &[EnvIndex]) -> Vec<f64> {
     let mut w = posterior_weights(table, model, envs);
     let total: f64 = w.iter().sum();
     // The target's likelihood is 1 in every environment (its distance to
@@ -133,11 +133,11 @@ pub fn predict_question(
 /// Per θ, the reward of each of a question's four options in environment
 /// index `i`: θᵀφ(ξ^{h_j}) on the normalised features, as the domain
 /// defines it.
-pub fn option_rewards(domain: &Domain, i: usize, options: &[HypIndex; 4]) -> Vec<[f64; 4]> {
-    let goal = Environment::from_id(domain.env_ids[i])
+pub fn option_rewards(domain: &Domain, i: EnvIndex, options: &[HypIndex; 4]) -> Vec<[f64; 4]> {
+    let goal = Environment::from_id(domain.env_ids[i.0])
         .expect("valid id")
         .goal;
-    let raws = options.map(|h| domain.optimum(EnvIndex(i), h).raw);
+    let raws = options.map(|h| domain.optimum(i, h).raw);
     domain
         .hypotheses
         .thetas
@@ -235,7 +235,7 @@ pub fn question_shares(
     for q in questions {
         let i = table
             .index_of(q.environment_id)
-            .filter(|&i| domain.env_ids.get(i) == Some(&q.environment_id))
+            .filter(|&i| domain.env_ids.get(i.0) == Some(&q.environment_id))
             .ok_or(PilotError::UnknownEnvironment(q.environment_id))?;
         if let Some(&h) = q.options.iter().find(|&&h| h.0 >= n) {
             return Err(PilotError::UnknownHypothesis(h.0, n));
@@ -295,7 +295,7 @@ pub fn pilot_with_shares(
             .training
             .iter()
             .map(|&e| table.index_of(e).ok_or(PilotError::UnknownEnvironment(e)))
-            .collect::<Result<Vec<usize>, _>>()?;
+            .collect::<Result<Vec<EnvIndex>, _>>()?;
         envs.push(indices);
     }
     let jobs: Vec<(usize, usize)> = (0..conditions.len())
@@ -459,23 +459,29 @@ mod tests {
     #[test]
     fn beliefs_are_the_normalised_posteriors_worked_by_hand() {
         let t = table();
-        let exact = belief(&t, &UserModel::Exact, &[0]);
+        let exact = belief(&t, &UserModel::Exact, &EnvIndex::all(&[0]));
         assert_eq!(exact, vec![0.5, 0.5, 0.0]);
-        let prob = belief(&t, &prob_reward(), &[0]);
+        let prob = belief(&t, &prob_reward(), &EnvIndex::all(&[0]));
         assert!(close(prob[0], 0.4) && close(prob[1], 0.4) && close(prob[2], 0.2));
     }
 
     #[test]
     fn choice_confidence_and_expected_score_match_the_hand_derivation() {
         let t = table();
-        let (choice, conf, score) =
-            predict_question(&belief(&t, &UserModel::Exact, &[0]), &question_a(), 2);
+        let (choice, conf, score) = predict_question(
+            &belief(&t, &UserModel::Exact, &EnvIndex::all(&[0])),
+            &question_a(),
+            2,
+        );
         assert!(close4(choice, [0.25, 0.0, 0.5, 0.25]), "{choice:?}");
         assert_eq!(conf, [1, 1, 2, 1]);
         assert!(close(score, 0.5), "{score}");
 
-        let (choice, conf, score) =
-            predict_question(&belief(&t, &prob_reward(), &[0]), &question_a(), 2);
+        let (choice, conf, score) = predict_question(
+            &belief(&t, &prob_reward(), &EnvIndex::all(&[0])),
+            &question_a(),
+            2,
+        );
         assert!(close4(choice, [0.2, 0.2, 0.4, 0.2]), "{choice:?}");
         assert_eq!(conf, [1, 1, 2, 1]);
         assert!(close(score, 0.2), "{score}");

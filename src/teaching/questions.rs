@@ -59,7 +59,7 @@ pub struct SelectedQuestion {
     pub class: EnvClass,
     pub env_id: EnvId,
     #[serde(skip)]
-    pub env_index: usize,
+    pub env_index: EnvIndex,
     pub options: Vec<QuestionOption>,
     /// Position of the correct option in `options`.
     pub correct_option: usize,
@@ -97,8 +97,9 @@ pub(super) fn eligible_shuffled(
     strategy: Strategy,
     used: &HashSet<crate::driving::env::PhysicalKey>,
     rng: &mut impl rand::Rng,
-) -> Vec<usize> {
-    let mut eligible: Vec<usize> = (0..table.environments())
+) -> Vec<EnvIndex> {
+    let mut eligible: Vec<EnvIndex> = table
+        .indices()
         .filter(|&i| table.env_strategy(i) == strategy && !table.is_avoided(i))
         .filter(|&i| !used.contains(&physical_key(table.env_id(i))))
         .collect();
@@ -109,7 +110,7 @@ pub(super) fn eligible_shuffled(
 pub fn select_questions(
     domain: &Domain,
     table: &DistanceTable,
-    training: &[usize],
+    training: &[EnvIndex],
     config: &TeachingConfig,
 ) -> Result<Vec<SelectedQuestion>, TeachingError> {
     let mut rng = crate::seeded::stream(config.seed, streams::QUESTIONS);
@@ -143,7 +144,7 @@ pub fn select_questions(
 fn question_in(
     domain: &Domain,
     table: &DistanceTable,
-    i: usize,
+    i: EnvIndex,
     threshold: f64,
     rng: &mut crate::seeded::ChaCha8Rng,
 ) -> Option<SelectedQuestion> {
@@ -170,7 +171,7 @@ pub(super) struct OptionPools {
     strategy: Strategy,
     class: EnvClass,
     env_id: EnvId,
-    env_index: usize,
+    env_index: EnvIndex,
     star: (QuestionOption, Path),
     same: Vec<(QuestionOption, Path)>,
     opposite: Vec<(QuestionOption, Path)>,
@@ -180,10 +181,10 @@ impl OptionPools {
     pub(super) fn of(
         domain: &Domain,
         table: &DistanceTable,
-        i: usize,
+        i: EnvIndex,
         threshold: f64,
     ) -> Option<OptionPools> {
-        let lib = &domain.libraries[i];
+        let lib = &domain.libraries[i.0];
         if lib.best.is_empty() {
             return None;
         }
@@ -195,7 +196,7 @@ impl OptionPools {
             c => Entry::Candidate(c),
         };
         let target_entry = entry(target);
-        let star = domain.optimum(EnvIndex(i), HypIndex(target));
+        let star = domain.optimum(i, HypIndex(target));
         let star_reward = domain.reward(env.goal, theta, &star.raw);
         let strategy = star.strategy;
         let other = lib
@@ -217,7 +218,7 @@ impl OptionPools {
         let mut same = Vec::new();
         let mut opposite = Vec::new();
         for h in by_hypothesis {
-            let o = domain.optimum(EnvIndex(i), HypIndex(h));
+            let o = domain.optimum(i, HypIndex(h));
             let gap = star_reward - domain.reward(env.goal, theta, &o.raw);
             if !(gap > 0.0 && gap >= threshold) {
                 continue;

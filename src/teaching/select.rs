@@ -24,6 +24,7 @@ use super::engine::{GreedyOptions, GreedyRun, Phase, StopReason, greedy};
 use super::models::{ModelKind, UserModel, posterior_trace};
 use super::{Condition, TeachingConfig};
 use crate::driving::env::EnvId;
+use crate::driving::library::EnvIndex;
 use crate::driving::strategy::{EnvClass, Strategy};
 
 /// One greedy pick (a repeat of an earlier environment included).
@@ -55,7 +56,7 @@ pub struct ConditionSelection {
     pub model: Option<UserModel>,
     /// The environments shown, in order (indices into the domain).
     #[serde(skip)]
-    pub environment_indices: Vec<usize>,
+    pub environment_indices: Vec<EnvIndex>,
     pub environment_ids: Vec<EnvId>,
     pub classes: Vec<EnvClass>,
     pub strategies: Vec<Strategy>,
@@ -178,7 +179,7 @@ fn selection_from_run(
 fn baseline_selection(
     table: &DistanceTable,
     condition: Condition,
-    envs: Vec<usize>,
+    envs: Vec<EnvIndex>,
     uncovered: Vec<Strategy>,
 ) -> ConditionSelection {
     let p_after = posterior_trace(table, &UserModel::Exact, &envs);

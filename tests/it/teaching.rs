@@ -71,9 +71,9 @@ fn table_distances_match_the_optima_they_summarise() {
     // Every environment of one class of the reduced grid, a spread of
     // hypotheses: the compressed table equals the distances recomputed
     // from the domain's optima.
-    for i in (0..t.environments()).step_by(37) {
+    for i in t.indices().step_by(37) {
         let env = Environment::from_id(t.env_id(i)).unwrap();
-        let o_star = d.optimum(EnvIndex(i), HypIndex(star));
+        let o_star = d.optimum(i, HypIndex(star));
         let path = |u: &[f64; 100]| -> [[f64; 2]; 50] {
             let s = rollout(u);
             let mut p = [[0.0; 2]; 50];
@@ -84,7 +84,7 @@ fn table_distances_match_the_optima_they_summarise() {
         };
         let star_path = path(&o_star.controls);
         for h in (0..t.hypotheses()).step_by(97) {
-            let o = d.optimum(EnvIndex(i), HypIndex(h));
+            let o = d.optimum(i, HypIndex(h));
             let theta = &d.hypotheses.thetas[h];
             let reward = (d.reward(env.goal, theta, &o.raw)
                 - d.reward(env.goal, theta, &o_star.raw))
@@ -123,9 +123,10 @@ fn goal_only_environments_cannot_tell_theta_star_from_its_rescalings_of_the_last
     // merge environment of class *other* (others may tie with θ* too).
     let f = fixture();
     let t = &f.table;
-    let i = (0..t.environments())
+    let i = t
+        .indices()
         .find(|&i| {
-            f.domain.libraries[i].best.is_empty()
+            f.domain.libraries[i.0].best.is_empty()
                 && Environment::from_id(t.env_id(i)).unwrap().goal.index() == 0
         })
         .expect("a goal-only merge environment");
@@ -445,10 +446,7 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
         );
         assert_ne!(q.class, EnvClass::Other);
         let i = f.table.index_of(q.env_id).unwrap();
-        assert_eq!(
-            f.domain.optimum(EnvIndex(i), HypIndex(star)).strategy,
-            q.strategy
-        );
+        assert_eq!(f.domain.optimum(i, HypIndex(star)).strategy, q.strategy);
         assert_eq!(q.options.len(), 4);
         assert!(q.options[q.correct_option].correct);
         assert_eq!(q.options.iter().filter(|o| o.correct).count(), 1);
@@ -456,10 +454,7 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             assert_eq!(q.options.iter().filter(|o| o.strategy == s).count(), 2);
         }
         for o in &q.options {
-            assert_eq!(
-                f.domain.optimum(EnvIndex(i), o.hypothesis).strategy,
-                o.strategy
-            );
+            assert_eq!(f.domain.optimum(i, o.hypothesis).strategy, o.strategy);
             if o.correct {
                 assert_eq!(o.hypothesis.0, star);
             } else {
@@ -471,9 +466,7 @@ fn assert_valid_questions(f: &Fixture, plan: &TeachingPlan) {
             .options
             .iter()
             .map(|o| {
-                teaching::distances::path_of_controls(
-                    &f.domain.optimum(EnvIndex(i), o.hypothesis).controls,
-                )
+                teaching::distances::path_of_controls(&f.domain.optimum(i, o.hypothesis).controls)
             })
             .collect();
         for a in 0..4 {

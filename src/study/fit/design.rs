@@ -15,6 +15,7 @@ use crate::teaching::questions::TestQuestion;
 use super::{LOG10_MAX, LOG10_MIN};
 use crate::driving::env::EnvId;
 use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 use crate::study::snapshot::PlanSnapshot;
 
 /// One stored answer, as the fit reads it.
@@ -261,7 +262,7 @@ impl Design {
                     .training
                     .iter()
                     .map(|&e| table.index_of(e).ok_or(FitError::UnknownEnvironment(e)))
-                    .collect::<Result<Vec<usize>, _>>()?;
+                    .collect::<Result<Vec<EnvIndex>, _>>()?;
                 Ok(summarise(table, &envs, &shares, n))
             })
             .collect::<Result<Vec<_>, FitError>>()?;
@@ -405,7 +406,7 @@ fn metric_index(m: Metric) -> usize {
 
 fn summarise(
     table: &DistanceTable,
-    envs: &[usize],
+    envs: &[EnvIndex],
     shares: &[Vec<[f64; 4]>],
     n: usize,
 ) -> GroupSummary {

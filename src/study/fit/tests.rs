@@ -9,6 +9,7 @@ use super::recovery::{RecoverySettings, draw, recovery};
 use super::*;
 use crate::driving::env::EnvId;
 use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::EnvIndex;
 use crate::driving::strategy::{EnvClass, Strategy};
 use crate::study::Condition;
 use crate::teaching::distances::{DistanceTable, EnvDistances};
@@ -96,7 +97,7 @@ fn predictions_are_the_pilots_choice_distributions() {
     let t = table();
     for m in models() {
         let pi = d.predictions(&m);
-        for (g, envs) in [[0usize], [1]].iter().enumerate() {
+        for (g, envs) in [[EnvIndex(0)], [EnvIndex(1)]].iter().enumerate() {
             let b = belief(&t, &m, envs);
             for (q, s) in d.shares.iter().enumerate() {
                 let (choice, _, _) = predict_question(&b, s, d.questions[q].correct);
