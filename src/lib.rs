@@ -11,5 +11,6 @@ pub mod simulate;
 pub mod store;
 pub mod study;
 pub mod teaching;
+pub mod text_enum;
 pub mod web;
 pub mod writable;

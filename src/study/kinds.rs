@@ -3,61 +3,7 @@
 //! their `name()` (the database's CHECK constraints list the same words);
 //! `store` maps them for sqlx.
 
-use std::fmt;
-use std::str::FromStr;
-
-use serde::{Deserialize, Serialize};
-
-/// Declares a text-coded enum with `ALL`, `name()`, `Display`, `FromStr`
-/// and serde under the same names.
-macro_rules! text_enum {
-    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
-        $(#[$m])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-        pub enum $name {
-            $($(#[$vm])* #[serde(rename = $text)] $variant),+
-        }
-
-        impl $name {
-            pub const ALL: &'static [$name] = &[$($name::$variant),+];
-
-            pub fn name(self) -> &'static str {
-                match self {
-                    $($name::$variant => $text),+
-                }
-            }
-        }
-
-        impl fmt::Display for $name {
-            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str(self.name())
-            }
-        }
-
-        impl FromStr for $name {
-            type Err = UnknownValue;
-            fn from_str(s: &str) -> Result<Self, UnknownValue> {
-                match s {
-                    $($text => Ok($name::$variant),)+
-                    _ => Err(UnknownValue {
-                        what: stringify!($name),
-                        value: s.to_string(),
-                        allowed: vec![$($text),+],
-                    }),
-                }
-            }
-        }
-    };
-}
-
-/// A value that is not one of an enum's names.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{value:?} is not a {what} (one of: {})", allowed.join(", "))]
-pub struct UnknownValue {
-    pub what: &'static str,
-    pub value: String,
-    pub allowed: Vec<&'static str>,
-}
+use crate::text_enum::text_enum;
 
 text_enum! {
     /// Where a participant came from.

@@ -16,7 +16,8 @@ pub mod stats;
 /// The nine conditions of DESIGN §5: the teaching layer's, shared so that a
 /// condition means one thing from selection to the database.
 pub use crate::teaching::{Condition, UnknownCondition};
-pub use kinds::{Mode, Platform, Status, UnknownValue};
+pub use crate::text_enum::UnknownValue;
+pub use kinds::{Mode, Platform, Status};
 
 #[cfg(test)]
 mod tests {

@@ -36,9 +36,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::driving::library::Domain;
-use crate::driving::library::EnvIndex;
+use crate::driving::library::{Domain, EnvIndex};
 use crate::driving::strategy::Strategy;
+use crate::text_enum::text_enum;
 
 pub use discriminate::Discrimination;
 pub use distances::DistanceTable;
@@ -196,28 +196,18 @@ pub struct TeachingConfig {
     pub ambiguous: AmbiguousScenes,
 }
 
-/// What the selection does with ambiguous scenes ([`ambiguity`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AmbiguousScenes {
-    /// Select as the paper does; `select` lists the plan's ambiguous
-    /// scenes.
-    #[default]
-    Report,
-    /// Never a training example, coverage pick, random-baseline draw or
-    /// test question in an ambiguous environment, and only questions whose
-    /// every option is its own hypothesis's best by δ.
-    Avoid,
-}
-
-impl FromStr for AmbiguousScenes {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "report" => Ok(AmbiguousScenes::Report),
-            "avoid" => Ok(AmbiguousScenes::Avoid),
-            _ => Err(format!("{s:?} is not report or avoid")),
-        }
+text_enum! {
+    /// What the selection does with ambiguous scenes ([`ambiguity`]).
+    #[derive(Default)]
+    AmbiguousScenes {
+        /// Select as the paper does; `select` lists the plan's ambiguous
+        /// scenes.
+        #[default]
+        Report = "report",
+        /// Never a training example, coverage pick, random-baseline draw or
+        /// test question in an ambiguous environment, and only questions
+        /// whose every option is its own hypothesis's best by δ.
+        Avoid = "avoid",
     }
 }
 
@@ -250,44 +240,17 @@ pub struct FitSource {
     pub domain_key: String,
 }
 
-/// How the test questions are chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum QuestionRule {
-    /// Paper §6.1: a random eligible environment per strategy, random
-    /// options ([`questions`]).
-    #[default]
-    Paper,
-    /// The eligible questions that best tell the user models apart
-    /// ([`discriminate`]).
-    Discriminative,
-}
-
-impl QuestionRule {
-    pub fn name(self) -> &'static str {
-        match self {
-            QuestionRule::Paper => "paper",
-            QuestionRule::Discriminative => "discriminative",
-        }
-    }
-}
-
-impl fmt::Display for QuestionRule {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for QuestionRule {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "paper" => Ok(QuestionRule::Paper),
-            "discriminative" => Ok(QuestionRule::Discriminative),
-            other => Err(format!(
-                "unknown question rule {other:?}: expected paper or discriminative"
-            )),
-        }
+text_enum! {
+    /// How the test questions are chosen.
+    #[derive(Default)]
+    QuestionRule {
+        /// Paper §6.1: a random eligible environment per strategy, random
+        /// options ([`questions`]).
+        #[default]
+        Paper = "paper",
+        /// The eligible questions that best tell the user models apart
+        /// ([`discriminate`]).
+        Discriminative = "discriminative",
     }
 }
 
@@ -342,9 +305,8 @@ impl TeachingConfig {
         if !(self.question_threshold.is_finite() && self.question_threshold >= 0.0) {
             return Err(ConfigError::QuestionThreshold(self.question_threshold));
         }
-        if !(self.margin.is_finite() && self.margin > 0.0) {
-            return Err(ConfigError::Margin(self.margin));
-        }
+        crate::driving::margins::check_margin(self.margin)
+            .map_err(|_| ConfigError::Margin(self.margin))?;
         if let Some(index) = self.target
             && index >= hypotheses
         {
