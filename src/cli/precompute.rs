@@ -11,9 +11,9 @@ use crate::driving::cache::{self, LoadReport};
 use crate::driving::env::Environment;
 use crate::driving::gap::{self, GapChecks, GapReport};
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 use crate::driving::library::{
-    Domain, MergeCompletion, PrecomputeStats, Validation, merge_completion, validate_theta_star,
+    Domain, EnvIndex, MergeCompletion, PrecomputeStats, Validation, merge_completion,
+    validate_theta_star,
 };
 use crate::driving::margins::MarginReport;
 
@@ -129,7 +129,7 @@ pub fn run(args: PrecomputeArgs) -> anyhow::Result<()> {
         environments_per_class: per_class,
         environments_per_theta_star_strategy: per_strategy,
         merges: merge_completion(&domain),
-        margins: MarginReport::of(&domain, star, config.teaching.margin),
+        margins: MarginReport::of(&domain, HypIndex(star), config.teaching.margin),
         gap,
         gap_exact,
         validation: args.validate.then(|| validate_theta_star(&domain)),
@@ -235,18 +235,15 @@ fn print_margins(m: &MarginReport) {
             )
         })
         .collect();
-    println!(
-        "{} ambiguous at delta = {}{}{}",
-        m.ambiguous,
-        m.delta,
-        if listed.is_empty() { "" } else { ": " },
-        listed.join(", ")
-            + if m.ambiguous > listed.len() {
-                ", ... (--json lists all)"
-            } else {
-                ""
-            }
-    );
+    let mut line = format!("{} ambiguous at delta = {}", m.ambiguous, m.delta);
+    if !listed.is_empty() {
+        line += ": ";
+        line += &listed.join(", ");
+    }
+    if m.ambiguous > listed.len() {
+        line += ", ... (--json lists all)";
+    }
+    println!("{line}");
 }
 
 /// How θ*'s merges and passes end.

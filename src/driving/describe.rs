@@ -6,10 +6,9 @@ use serde::Serialize;
 use super::dynamics::{self, Controls, State};
 use super::env::{Environment, N_ENVIRONMENTS};
 use super::features::{self, Features, Normalization};
-use super::library::Domain;
+use super::hypotheses::HypIndex;
+use super::library::{Domain, EnvIndex};
 use super::params::{self, DT, FEATURE_NAMES, ModelConstants};
-use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 
 /// Every constant of the model, Θ, θ*, the features and their normalisation.
 #[derive(Debug, Clone, Serialize)]

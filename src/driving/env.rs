@@ -11,9 +11,7 @@ use super::params::{DT, LANE_WIDTH, STEPS};
 /// plans, URLs and the database. Not an index into a domain's arrays: that
 /// is [`super::library::Domain::index_of`]'s answer. Serialised as its
 /// number.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct EnvId(pub usize);
 

@@ -14,13 +14,12 @@ use serde::Serialize;
 use super::dynamics::{self, Controls, round_controls};
 use super::env::{EnvId, Environment};
 use super::features;
-use super::library::Domain;
+use super::hypotheses::HypIndex;
+use super::library::{Domain, EnvIndex};
 use super::objective::Problem;
 use super::optimize::{self, Lateral, SolverSettings};
 use super::params::{EXACT_CONTINUATION, FEASIBILITY_TOLERANCE, TURN_SMOOTHING};
 use super::strategy;
-use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 use crate::quantile::quantile;
 use crate::seeded::{self, ChaCha8Rng};
 
@@ -88,6 +87,12 @@ pub enum References {
     SmoothedAndExact,
 }
 
+impl References {
+    fn exact(self) -> bool {
+        self == References::SmoothedAndExact
+    }
+}
+
 /// Which (environment, hypothesis) pairs a gap check draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pairs {
@@ -106,7 +111,7 @@ pub fn reference_rewards(
     rng: &mut ChaCha8Rng,
     references: References,
 ) -> (f64, Option<f64>) {
-    let exact = references == References::SmoothedAndExact;
+    let exact = references.exact();
     let env = Environment::from_id(domain.env_ids[i]).expect("valid");
     let track = env.other_track();
     let theta = &domain.hypotheses.thetas[h];
@@ -246,7 +251,8 @@ pub fn check_gaps(
     };
     GapChecks {
         smoothed: report(&|m| m.smoothed),
-        exact: (references == References::SmoothedAndExact)
+        exact: references
+            .exact()
             .then(|| report(&|m| m.exact.expect("exact reference computed"))),
     }
 }

@@ -7,15 +7,14 @@
 use serde::{Deserialize, Serialize};
 
 use super::features::Features;
+use super::params::{N_FEATURES, THETA_STAR};
 
 /// A hypothesis's index in Θ ([`Hypotheses::thetas`]): what a test
 /// question's options, a participant's option order and choice, the plan,
 /// the pilot and the exports name a reward function by. Not a position
 /// (an option's place on the page is a plain index). Serialised as its
 /// number.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct HypIndex(pub usize);
 
@@ -31,7 +30,6 @@ impl std::fmt::Display for HypIndex {
         self.0.fmt(f)
     }
 }
-use super::params::{N_FEATURES, THETA_STAR};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Hypotheses {

@@ -21,10 +21,9 @@ use serde::Serialize;
 
 use super::env::{EnvId, Environment};
 use super::features::{self, Features};
-use super::library::Domain;
+use super::hypotheses::HypIndex;
+use super::library::{Domain, EnvIndex};
 use super::strategy::{self, EnvClass, Strategy};
-use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 
 /// The default threshold δ, in reward units (θ's reward of a trajectory);
 /// docs/model.md, "Margins", says how it compares with the solver's own
@@ -67,17 +66,17 @@ impl Margin {
     }
 }
 
-/// Hypothesis `h`'s margin in the environment at index `i`; None for an
+/// Hypothesis `h`'s margin in the environment at `at`; None for an
 /// environment of the *other* class (one strategy only).
-pub fn margin(domain: &Domain, i: usize, h: usize) -> Option<Margin> {
-    let lib = &domain.libraries[i];
+pub fn margin(domain: &Domain, at: EnvIndex, h: HypIndex) -> Option<Margin> {
+    let lib = &domain.libraries[at.0];
     if lib.class == EnvClass::Other {
         return None;
     }
-    let env = Environment::from_id(domain.env_ids[i]).expect("valid id");
-    let theta = &domain.hypotheses.thetas[h];
+    let env = Environment::from_id(domain.env_ids[at.0]).expect("valid id");
+    let theta = &domain.hypotheses.thetas[h.0];
     let reward = |raw: &Features| domain.reward(env.goal, theta, raw);
-    let optimum = domain.optimum(EnvIndex(i), HypIndex(h));
+    let optimum = domain.optimum(at, h);
     let best = reward(&optimum.raw);
     let mut rival: Option<(Strategy, f64)> = None;
     let mut consider = |s: Strategy, r: f64| {
@@ -90,10 +89,10 @@ pub fn margin(domain: &Domain, i: usize, h: usize) -> Option<Margin> {
     }
     // The hypothesis's own goal-only optimum, driven here.
     let track = env.other_track();
-    let controls = &domain.goal_only[env.goal.index()].controls[h];
+    let controls = &domain.goal_only[env.goal.index()].controls[h.0];
     let (states, centres) = features::rollout_with_centres(controls);
     if !strategy::collides_with_centres(&states, &centres, &track) {
-        let mut raw = domain.goal_only[env.goal.index()].own[h];
+        let mut raw = domain.goal_only[env.goal.index()].own[h.0];
         raw[features::DISTANCE] = features::distance_of_centres(&centres, &track);
         let s = strategy::strategy_of_centres(lib.class, env.goal, &centres, &track);
         consider(s, reward(&raw));
@@ -106,10 +105,10 @@ pub fn margin(domain: &Domain, i: usize, h: usize) -> Option<Margin> {
 }
 
 /// Every environment's margin for hypothesis `h`, by environment index.
-pub fn margins(domain: &Domain, h: usize) -> Vec<Option<Margin>> {
+pub fn margins(domain: &Domain, h: HypIndex) -> Vec<Option<Margin>> {
     (0..domain.env_ids.len())
         .into_par_iter()
-        .map(|i| margin(domain, i, h))
+        .map(|i| margin(domain, EnvIndex(i), h))
         .collect()
 }
 
@@ -151,7 +150,7 @@ pub struct MarginReport {
 }
 
 impl MarginReport {
-    pub fn of(domain: &Domain, h: usize, delta: f64) -> MarginReport {
+    pub fn of(domain: &Domain, h: HypIndex, delta: f64) -> MarginReport {
         let all = margins(domain, h);
         let mut by_strategy: Vec<(Strategy, usize, usize)> = Vec::new();
         let mut gaps = Vec::new();
@@ -182,7 +181,7 @@ impl MarginReport {
                 });
             }
         }
-        by_strategy.sort_by_key(|(s, _, _)| Strategy::LABELS.iter().position(|l| l == s));
+        by_strategy.sort_by_key(|(s, _, _)| s.index());
         gaps.sort_by(f64::total_cmp);
         let q = |p: f64| crate::quantile::quantile(&gaps, p);
         MarginReport {

@@ -338,8 +338,6 @@ pub const RESPONSE_ROW_SELECT: &str = "SELECT a.participant_id, p.mode, p.condit
 /// Whose rows of a study a read returns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowsOf {
-    /// Every participant's.
-    Study,
     /// The participants' of one mode (live or preview).
     Mode(Mode),
     /// One participant's, by id.

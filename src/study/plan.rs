@@ -10,8 +10,7 @@ use serde::Serialize;
 use super::Condition;
 use crate::driving::env::EnvId;
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::Domain;
-use crate::driving::library::EnvIndex;
+use crate::driving::library::{Domain, EnvIndex};
 use crate::teaching::pilot::{Pilot, PilotCondition, PilotError};
 use crate::teaching::{DistanceTable, FittedModel, QuestionRule, TeachingConfig, UserModel};
 

@@ -14,8 +14,7 @@ use serde::Serialize;
 use super::TeachingPlan;
 use crate::driving::env::{EnvId, Environment};
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::Domain;
-use crate::driving::library::EnvIndex;
+use crate::driving::library::{Domain, EnvIndex};
 use crate::driving::margins;
 use crate::driving::strategy::Strategy;
 
@@ -76,7 +75,7 @@ pub fn check(domain: &Domain, plan: &TeachingPlan, delta: f64) -> PlanAmbiguity 
         let Some(i) = domain.index_of(*e) else {
             continue;
         };
-        let star = margins::margin(domain, i.0, plan.target);
+        let star = margins::margin(domain, i, HypIndex(plan.target));
         if let Some(m) = star.filter(|m| m.ambiguous(delta)) {
             let (rival, _) = m.rival.expect("an ambiguous margin has a rival");
             ambiguous.push(AmbiguousScene {

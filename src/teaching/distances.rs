@@ -26,8 +26,8 @@ use super::{AmbiguousScenes, TeachingConfig};
 use crate::driving::dynamics::{self, Controls, States};
 use crate::driving::env::{EnvId, Environment, Goal};
 use crate::driving::features::{self, Features};
-use crate::driving::library::EnvIndex;
-use crate::driving::library::{Domain, EnvLibrary, OWN_GOAL_ONLY};
+use crate::driving::hypotheses::HypIndex;
+use crate::driving::library::{Domain, EnvIndex, EnvLibrary, OWN_GOAL_ONLY};
 use crate::driving::margins;
 use crate::driving::params::STEPS;
 use crate::driving::strategy::{EnvClass, Strategy};
@@ -83,9 +83,9 @@ pub struct DistanceTable {
     env_ids: Vec<EnvId>,
     env_class: Vec<EnvClass>,
     env_profile: Vec<u32>,
-    /// Per environment: ambiguous and avoided (never shown;
-    /// [`DistanceTable::avoiding`]); all false unless avoiding.
-    ambiguous: Vec<bool>,
+    /// Per environment: ambiguous and so never shown
+    /// ([`DistanceTable::avoiding`]); all false unless avoiding.
+    avoided: Vec<bool>,
     /// Per profile: some member is not avoided (its representative is then
     /// the lowest such).
     showable: Vec<bool>,
@@ -335,7 +335,7 @@ impl DistanceTable {
             representative: Vec::new(),
             members: Vec::new(),
             env_profile: Vec::with_capacity(env_ids.len()),
-            ambiguous: vec![false; env_ids.len()],
+            avoided: vec![false; env_ids.len()],
             showable: Vec::new(),
             avoided_margin: None,
             env_ids,
@@ -396,11 +396,11 @@ impl DistanceTable {
         match config.ambiguous {
             AmbiguousScenes::Report => table,
             AmbiguousScenes::Avoid => {
-                let ambiguous = margins::margins(domain, target)
+                let avoided = margins::margins(domain, HypIndex(target))
                     .iter()
                     .map(|m| m.is_some_and(|m| m.ambiguous(config.margin)))
                     .collect();
-                table.avoiding(ambiguous, config.margin)
+                table.avoiding(avoided, config.margin)
             }
         }
     }
@@ -408,17 +408,17 @@ impl DistanceTable {
     /// Marks these environments (by index) ambiguous at δ `margin`, never
     /// to be shown: a profile's representative becomes its lowest member
     /// that is not, and a profile with none is never shown.
-    pub fn avoiding(mut self, ambiguous: Vec<bool>, margin: f64) -> Self {
-        assert_eq!(ambiguous.len(), self.env_ids.len());
+    pub fn avoiding(mut self, avoided: Vec<bool>, margin: f64) -> Self {
+        assert_eq!(avoided.len(), self.env_ids.len());
         let mut found = vec![false; self.representative.len()];
-        for (i, &a) in ambiguous.iter().enumerate() {
+        for (i, &a) in avoided.iter().enumerate() {
             let p = self.profile_of(EnvIndex(i));
             if !a && !found[p] {
                 found[p] = true;
                 self.representative[p] = i;
             }
         }
-        self.ambiguous = ambiguous;
+        self.avoided = avoided;
         self.showable = found;
         self.avoided_margin = Some(margin);
         self
@@ -426,7 +426,7 @@ impl DistanceTable {
 
     /// Whether environment `i` is ambiguous and avoided.
     pub fn is_avoided(&self, i: EnvIndex) -> bool {
-        self.ambiguous[i.0]
+        self.avoided[i.0]
     }
 
     /// Whether profile `p` may be shown (some member is not avoided).

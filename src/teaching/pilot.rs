@@ -39,11 +39,9 @@ use serde::{Deserialize, Serialize};
 use super::distances::{DistanceTable, REWARD_TOLERANCE};
 use super::models::{ModelKind, UserModel, posterior_weights};
 use super::{Condition, TeachingPlan, TestQuestion};
-use crate::driving::env::EnvId;
-use crate::driving::env::Environment;
+use crate::driving::env::{EnvId, Environment};
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::Domain;
-use crate::driving::library::EnvIndex;
+use crate::driving::library::{Domain, EnvIndex};
 
 /// The confidence score of one answer (paper §6.1): +confidence when
 /// correct, −confidence when wrong. The study scores its participants with

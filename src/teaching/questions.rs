@@ -16,11 +16,9 @@ use serde::Serialize;
 
 use super::distances::{DistanceTable, Path, mean_position_distance, path_of_controls as path};
 use super::{TeachingConfig, TeachingError, streams};
-use crate::driving::env::EnvId;
-use crate::driving::env::Environment;
+use crate::driving::env::{EnvId, Environment};
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
-use crate::driving::library::{Domain, OWN_GOAL_ONLY};
+use crate::driving::library::{Domain, EnvIndex, OWN_GOAL_ONLY};
 use crate::driving::strategy::{EnvClass, Strategy};
 
 /// Least mean position distance (units) between any two options.

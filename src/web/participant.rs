@@ -21,8 +21,7 @@ use super::templates::{
     OptionView, TestPage, TrainingPage,
 };
 use super::{AppState, Ready};
-use crate::driving::env::EnvId;
-use crate::driving::env::{Environment, Goal};
+use crate::driving::env::{EnvId, Environment, Goal};
 use crate::driving::hypotheses::HypIndex;
 use crate::store::{self, Answer, Participant, Recorded};
 use crate::study::journey::{CONTROL_CHOICES, CONTROL_CORRECT, GENDERS, Journey, Step};

@@ -3,8 +3,7 @@
 
 use super::{gzip, svg};
 use crate::driving::dynamics::rollout;
-use crate::driving::env::EnvId;
-use crate::driving::env::Environment;
+use crate::driving::env::{EnvId, Environment};
 use crate::driving::hypotheses::HypIndex;
 use crate::driving::library::Domain;
 use crate::study::plan::StudyPlan;

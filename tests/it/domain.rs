@@ -10,9 +10,8 @@ use exemplar::driving::env::{Environment, Goal};
 use exemplar::driving::features::Normalization;
 use exemplar::driving::gap::{Pairs, check_gap};
 use exemplar::driving::hypotheses::HypIndex;
-use exemplar::driving::library::EnvIndex;
 use exemplar::driving::library::{
-    PrecomputeSettings, merge_completion, precompute, validate_theta_star,
+    EnvIndex, PrecomputeSettings, merge_completion, precompute, validate_theta_star,
 };
 use exemplar::driving::strategy::{EnvClass, Strategy};
 

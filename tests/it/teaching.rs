@@ -15,11 +15,9 @@ use std::collections::HashSet;
 use std::sync::OnceLock;
 
 use exemplar::driving::dynamics::rollout;
-use exemplar::driving::env::EnvId;
-use exemplar::driving::env::Environment;
+use exemplar::driving::env::{EnvId, Environment};
 use exemplar::driving::hypotheses::HypIndex;
-use exemplar::driving::library::Domain;
-use exemplar::driving::library::EnvIndex;
+use exemplar::driving::library::{Domain, EnvIndex};
 use exemplar::driving::strategy::{EnvClass, Strategy};
 use exemplar::teaching::distances::mean_position_distance;
 use exemplar::teaching::{
@@ -727,7 +725,7 @@ fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
     use exemplar::teaching::ambiguity::{self, Ambiguity};
     let f = fixture();
     let star = f.domain.hypotheses.star;
-    let all = margins(f.domain, star);
+    let all = margins(f.domain, HypIndex(star));
     let delta = 1e-3;
     let mut below = Vec::new();
     for (i, m) in all.iter().enumerate() {
@@ -748,7 +746,7 @@ fn margins_are_never_negative_and_exactly_those_below_delta_are_ambiguous() {
             }
         }
     }
-    let report = MarginReport::of(f.domain, star, delta);
+    let report = MarginReport::of(f.domain, HypIndex(star), delta);
     let listed: Vec<EnvId> = report.environments.iter().map(|e| e.env_id).collect();
     assert_eq!(listed, below);
     assert_eq!(report.ambiguous, below.len());

@@ -4,15 +4,13 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::driving::dynamics;
 use crate::driving::env::{EnvId, Environment};
-use crate::driving::features;
 use crate::driving::params::{FEASIBILITY_TOLERANCE, STEPS};
 use crate::driving::strategy::{self, EnvClass, Strategy};
+use crate::driving::{dynamics, features};
 
-use super::Domain;
+use super::{Domain, EnvIndex};
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 
 /// Checks of θ*'s optimum over every environment of a domain.
 #[derive(Debug, Clone, Default, Serialize)]

@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::driving::library::Domain;
+use crate::driving::library::{Domain, EnvIndex};
 use crate::study::Condition;
 use crate::teaching::TeachingPlan;
 use crate::teaching::distances::DistanceTable;
@@ -15,7 +15,6 @@ use crate::teaching::questions::TestQuestion;
 use super::{LOG10_MAX, LOG10_MIN};
 use crate::driving::env::EnvId;
 use crate::driving::hypotheses::HypIndex;
-use crate::driving::library::EnvIndex;
 use crate::study::snapshot::PlanSnapshot;
 
 /// One stored answer, as the fit reads it.

@@ -12,8 +12,7 @@ use super::super::AppState;
 use super::super::error::WebError;
 use super::super::extract::{Path, Query};
 use crate::driving::describe::{ModelDescription, TrajectoryDescription};
-use crate::driving::env::EnvId;
-use crate::driving::env::N_ENVIRONMENTS;
+use crate::driving::env::{EnvId, N_ENVIRONMENTS};
 use crate::driving::hypotheses::HypIndex;
 use crate::study::snapshot::{ConditionSnapshot, QuestionSnapshot};
 

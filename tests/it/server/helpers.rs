@@ -4,8 +4,7 @@
 use std::sync::{Arc, OnceLock};
 
 use exemplar::config::Config;
-use exemplar::driving::env::EnvId;
-use exemplar::driving::env::N_ENVIRONMENTS;
+use exemplar::driving::env::{EnvId, N_ENVIRONMENTS};
 use exemplar::driving::library::{Domain, PrecomputeSettings, precompute};
 use exemplar::store::{self, TableCounts};
 use exemplar::study::Condition;
