@@ -144,6 +144,9 @@ pub async fn an_experimenter_logs_in_reads_the_dashboard_opens_a_participant_and
     // scene, at every moment, and each question's options alike in scale.
     for screen in [PHONE, LAPTOP] {
         set_viewport(&c, screen).await;
+        if let Some(o) = overflow(&c).await {
+            problems.push(format!("the participant's page at {screen:?}: {o}"));
+        }
         let check = check_scenes(&c).await;
         assert_eq!(check.scenes, scenes);
         problems.extend(check.out_of_view);
